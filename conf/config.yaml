@@ -1,0 +1,26 @@
+# One run = one experiment: `retarget-lab` trains on the training poses and reports MSE per region.
+defaults:
+  - data: embedded
+  - preprocess: paper
+  - model: rbfn
+  - _self_
+
+seed: 0             # the ANN's initialisation seed (the data has its own: data.seed)
+objective: val      # split whose overall MSE the run returns and sweeps optimise: val | test | train
+region: null        # fit and evaluate one region only (upper | eyes | lower), as in the paper's ANN search
+
+# Filled in per job by the sweeper (hydra/sweeper=retarget_optuna); plain runs leave them null.
+trial:
+  storage: null
+  study: null
+  id: null
+  report_every: 10
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,100 @@
+"""`retarget-lab`: the Hydra app. One run = one experiment; `-m` sweeps.
+
+Thin on purpose: compose the config, build the session, call `run_experiment`, save what it returns. All the
+work happens in plain functions that a notebook can call without Hydra.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from hydra.utils import get_method
+from omegaconf import DictConfig, OmegaConf
+
+from retarget_lab.errors import EXIT_USAGE, RetargetError
+from retarget_lab.experiment import run_experiment
+from retarget_lab.results import save_result, write_json
+from retarget_lab.session import CaptureSession
+
+log = logging.getLogger("retarget_lab")
+CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+
+
+def load_data(data: DictConfig) -> CaptureSession:
+    """Call the `data._target_` factory with the other `data.*` keys (not `hydra.utils.instantiate`, which would
+    wrap our one-line errors in its own exception)."""
+    spec = OmegaConf.to_container(data, resolve=True)
+    factory = get_method(spec.pop("_target_"))
+    return factory(**spec)
+
+
+def experiment(cfg: DictConfig) -> float:
+    """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper."""
+    from retarget_lab.trial import TrialReporter  # optuna is imported only when a job belongs to a trial
+
+    reporter = TrialReporter.from_config(**OmegaConf.to_container(cfg.trial, resolve=True))
+    session = load_data(cfg.data)
+    result = run_experiment(
+        session,
+        model=OmegaConf.to_container(cfg.model, resolve=True),
+        preprocess=OmegaConf.to_container(cfg.preprocess, resolve=True),
+        objective=cfg.objective,
+        region=cfg.region,
+        report=reporter.report_and_check if reporter else None,
+    )
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    save_result(result, out_dir)
+    write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
+    log.info("%s", summary(result.metrics, session))
+    log.info("outputs: %s", out_dir)
+    if reporter:
+        reporter.finish(result.metrics, str(out_dir))
+    return result.objective
+
+
+@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
+def _hydra_entry(cfg: DictConfig) -> float:
+    try:
+        return experiment(cfg)
+    except RetargetError as err:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            raise  # the sweeper records it as the trial's failure reason and goes on
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
+def main() -> None:
+    _hydra_entry()
+
+
+def summary(metrics: dict, session: CaptureSession) -> str:
+    """A table a reader can check at a glance: the model's MSE beside the mean predictor's."""
+    splits = [s for s in ("train", "val", "test") if s in metrics["mse"]]
+    regions = [*metrics["regions"], "overall"] if len(metrics["regions"]) > 1 else metrics["regions"]
+    head = f"{'region':<10}" + "".join(f"{s:>11}" for s in splits) + "".join(
+        f"{'mean ' + s:>13}" for s in splits if s != "train")
+    lines = [f"{metrics['model']} on {session.name!r}: "
+             + ", ".join(f"{metrics['n_frames'][s]} {s}" for s in splits) + " frames (MSE in weight units)", head]
+    for r in regions:
+        key = r if r in metrics["mse"][splits[0]] else "overall"
+        lines.append(f"{r:<10}" + "".join(f"{metrics['mse'][s][key]:>11.5f}" for s in splits) + "".join(
+            f"{metrics['baseline_mse'][s][key]:>13.5f}" for s in splits if s != "train"))
+    if "shape" in metrics:
+        eps = ", ".join(f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None)
+        if eps:
+            on = next(iter(metrics["shape"].values()))["selected_on"]
+            lines.append(f"shape parameter (selected on {on}{', optimistic' if on == 'test' else ''}): {eps}")
+    if "ann" in metrics:
+        lines.append("hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items()))
+    lines.append("PCA components: " + ", ".join(f"{r} {n}" for r, n in metrics["pca_components"].items()))
+    lines.append(f"objective ({metrics['objective_split']} MSE): {metrics['objective']:.5f}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

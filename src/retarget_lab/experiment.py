@@ -1,0 +1,281 @@
+"""One experiment as a plain function: fit on the training poses, evaluate on every labelled split.
+
+`run_experiment(session, model={...}, preprocess={...})` is what the Hydra app calls, and what a notebook calls
+directly. The dictionaries are the `model.*` and `preprocess.*` config groups, so a config file, a command-line
+override and a notebook cell all speak the same names.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from sklearn.base import clone
+
+from retarget_lab.errors import RetargetError
+from retarget_lab.evaluate import mean_baseline, region_mse
+from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.pipeline import Retargeter
+from retarget_lab.session import SPLITS, CaptureSession
+
+log = logging.getLogger(__name__)
+
+MODEL_NAMES = ("rbfn", "ann")
+SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
+PREPROCESS_KEYS = ("regions", "stabilise", "refine_iterations", "standardise", "pca_variance", "pca_components",
+                   "whiten", "scale")
+
+
+@dataclass
+class ExperimentResult:
+    metrics: dict
+    curves: pd.DataFrame  # epoch, region, split, mse (weight units); empty for the RBFN
+    predictions: pd.DataFrame  # split, take, frame, shape, region, label, prediction, baseline
+    retargeter: Retargeter
+    selection: pd.DataFrame = field(default_factory=pd.DataFrame)  # region, epsilon, mse (RBFN shape search)
+
+    @property
+    def objective(self) -> float:
+        return self.metrics["objective"]
+
+
+def run_experiment(
+    session: CaptureSession,
+    model: Mapping,
+    preprocess: Mapping | None = None,
+    objective: str = "val",
+    region: str | None = None,
+    report: Callable[[int, float], bool] | None = None,
+) -> ExperimentResult:
+    """Fit the pipeline on the "train" frames and measure MSE on train, val and test.
+
+    `objective` names the split whose overall MSE is returned (a sweeper optimises it); `region` restricts the
+    experiment to one region (the paper's ANN search trains each region on its own). `report(step, mse)` is
+    called with the objective split's MSE during ANN training and may return True to stop (pruning).
+    """
+    session.validate()
+    model = dict(model)
+    preprocess = _check_preprocess(dict(preprocess or {}))
+    if objective not in SPLITS:
+        raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
+    if not session.has_split(objective):
+        raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
+
+    splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
+    started = time.perf_counter()
+    layout = session.layout
+    rt = Retargeter(layout, make_models(model, layout, n_train=len(splits["train"][0]), regions=preprocess.get(
+        "regions", True)), **preprocess)
+    if region is not None and region not in rt.regions:
+        raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
+    fit_regions = [region] if region else rt.regions
+
+    rt.fit_preprocessing(splits["train"][0])
+    encoded = {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
+    inputs, targets = encoded["train"]
+    metrics: dict = {"model": model["name"], "objective_split": objective}
+
+    selection = pd.DataFrame()
+    if model["name"] == "rbfn":
+        selection, chosen = _select_shapes(rt, model, encoded, fit_regions)
+        metrics["shape"] = chosen
+    evals = {s: e for s, e in encoded.items() if s != "train"}
+    callback = _pruning_callback(report, rt, fit_regions, objective) if report else None
+    rt.models = {r: m for r, m in _per_region(rt.models, rt.regions).items() if r in fit_regions}
+    _fit_regions(rt, inputs, targets, evals, callback, fit_regions)
+    metrics["fit_seconds"] = time.perf_counter() - started
+
+    metrics.update(_evaluate(rt, splits, session, fit_regions))
+    metrics["pca_components"] = {r: _n_components(rt, r) for r in fit_regions}
+    metrics["objective"] = metrics["mse"][objective][region or "overall"]
+    curves = _curves(rt, fit_regions)
+    if model["name"] == "ann":
+        metrics["ann"] = {r: _ann_summary(rt.models_[r], curves, r) for r in fit_regions}
+    return ExperimentResult(metrics, curves, _predictions(rt, splits, session, fit_regions), rt, selection)
+
+
+# ---------------------------------------------------------------------------- models
+def make_models(spec: Mapping, layout, n_train: int, regions: bool = True):
+    """Estimators from a `model.*` config: one for every region, or a mapping region -> estimator."""
+    name = spec.get("name")
+    if name not in MODEL_NAMES:
+        raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
+    if name == "rbfn":
+        return RBFNRegressor(kernel=spec.get("kernel", "multiquadric"), epsilon=spec.get("epsilon"),
+                             smooth=spec.get("smooth", 0.0))
+    params = {k: spec[k] for k in ("activation", "optimizer", "learning_rate", "epochs", "loss_reduction", "seed",
+                                   "device") if k in spec}
+    hidden = spec.get("hidden", "huang")
+    if isinstance(hidden, Mapping):  # one topology per region, as in the paper's final system
+        region_names = layout.regions if regions else ["face"]
+        unknown = sorted(set(hidden) - set(region_names))
+        if unknown:
+            raise RetargetError("model.hidden", f"unknown region {unknown[0]!r} (regions: {', '.join(region_names)})")
+        return {r: ANNRegressor(hidden=_topology(hidden.get(r, "huang")), **params) for r in region_names}
+    return ANNRegressor(hidden=_topology(hidden), **params)
+
+
+def _topology(hidden):
+    return hidden if isinstance(hidden, str) else tuple(int(h) for h in hidden)
+
+
+def _per_region(models, regions):
+    return dict(models) if isinstance(models, Mapping) else {r: models for r in regions}
+
+
+def _fit_regions(rt, inputs, targets, evals, callback, fit_regions):
+    only = {r: inputs[r] for r in fit_regions}
+    rt.fit_models(only, {r: targets[r] for r in fit_regions},
+                  {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
+                  callback)
+
+
+# ---------------------------------------------------------------------------- RBF shape search
+def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: list[str]):
+    """The paper's shape-parameter grid (section 5.2), selected on validation frames by default.
+
+    Selecting on the test frames (as the paper did) is available as `model.select_on=test`; the metrics then
+    say `optimistic: true`, because the test error is no longer an unbiased estimate.
+    """
+    kernel = spec.get("kernel", "multiquadric")
+    select_on = spec.get("select_on", "val")
+    search = spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
+    chosen, rows = {}, []
+    if search and select_on not in ("val", "test"):
+        raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
+    if search and select_on not in encoded:
+        raise RetargetError("model.select_on", f"the session has no {select_on!r} frames; label some frames "
+                            f"'{select_on}' or set model.shape_search=false")
+    models = {r: clone(m) for r, m in _per_region(rt.models, rt.regions).items()}
+    for region in fit_regions:
+        if not search:
+            chosen[region] = {"epsilon": spec.get("epsilon"), "selected_on": None, "optimistic": False}
+            continue
+        x, y = encoded["train"][0][region], encoded["train"][1][region]
+        xs, ys = encoded[select_on][0][region], encoded[select_on][1][region]
+        ok = np.isfinite(xs).all(axis=1)
+        grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
+        if len(grid) == 0:
+            raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
+        best, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
+        rows.append(pd.DataFrame({"region": region, "epsilon": grid, "split": select_on,
+                                  "mse": np.asarray(mse) / rt.target_gain**2}))
+        models[region].set_params(epsilon=float(best))
+        chosen[region] = {"epsilon": float(best), "selected_on": select_on, "optimistic": select_on == "test"}
+    rt.models = models
+    return (pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()), chosen
+
+
+# ---------------------------------------------------------------------------- ANN curves and pruning
+def _pruning_callback(report, rt: Retargeter, fit_regions: list[str], objective: str):
+    """Report the objective split's MSE (weight units) to the sweeper; step = epoch, offset per region."""
+    order = {r: i for i, r in enumerate(fit_regions)}
+    epochs = {}
+
+    def callback(region, epoch, train_mse, eval_mse):
+        value = eval_mse.get(objective) if isinstance(eval_mse, Mapping) else eval_mse
+        if value is None:
+            return False
+        epochs.setdefault(region, getattr(rt.models.get(region), "epochs", 0))
+        step = order[region] * epochs[region] + epoch
+        return bool(report(step, float(value) / rt.target_gain**2))
+
+    return callback
+
+
+def _curves(rt: Retargeter, fit_regions: list[str]) -> pd.DataFrame:
+    frames = []
+    g2 = rt.target_gain**2
+    for region in fit_regions:
+        m = rt.models_[region]
+        curves = {"train": getattr(m, "train_curve_", None)}
+        evals = getattr(m, "eval_curves_", None) or {}
+        curves.update(evals)
+        for split, curve in curves.items():
+            if curve is None:
+                continue
+            curve = np.asarray(curve, dtype=float)
+            frames.append(pd.DataFrame({"epoch": np.arange(1, len(curve) + 1), "region": region, "split": split,
+                                        "mse": curve / g2}))
+    if not frames:
+        return pd.DataFrame(columns=["epoch", "region", "split", "mse"])
+    return pd.concat(frames, ignore_index=True)
+
+
+def _ann_summary(model, curves: pd.DataFrame, region: str) -> dict:
+    out = {"hidden_layers": [int(h) for h in model.hidden_layers_], "epochs_trained": int(model.n_epochs_trained_)}
+    for split, group in curves[curves["region"] == region].groupby("split"):
+        best = group.loc[group["mse"].idxmin()]
+        out[f"best_{split}_epoch"] = int(best["epoch"])
+        out[f"best_{split}_mse"] = float(best["mse"])
+    return out
+
+
+# ---------------------------------------------------------------------------- evaluation
+def _evaluate(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]) -> dict:
+    train_weights = splits["train"][1]
+    layout = rt.layout
+    mse, base, counts, unstable = {}, {}, {}, {}
+    for split, (frames, weights) in splits.items():
+        predicted = _predict(rt, frames, fit_regions)
+        mse[split] = _restrict(region_mse(predicted, weights, layout), fit_regions, rt)
+        base[split] = _restrict(region_mse(mean_baseline(train_weights, len(weights)), weights, layout),
+                                fit_regions, rt)
+        counts[split] = len(frames)
+        unstable[split] = int(rt.unstable_frames(frames).sum())
+    return {"mse": mse, "baseline_mse": base, "n_frames": counts, "unstable_frames": unstable,
+            "regions": fit_regions}
+
+
+def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
+    if fit_regions == rt.regions:
+        return table
+    return {r: table[r] for r in fit_regions} | {"overall": table[fit_regions[0]]}
+
+
+def _predict(rt: Retargeter, frames: np.ndarray, fit_regions: list[str]) -> np.ndarray:
+    encoded = rt.encode(frames)
+    outputs = rt.predict_encoded({r: encoded[r] for r in fit_regions})
+    for r in rt.regions:
+        outputs.setdefault(r, np.full((len(frames), len(rt.region_shapes_[r])), np.nan))
+    return rt.decode_weights(outputs, len(frames))
+
+
+def _predictions(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]) -> pd.DataFrame:
+    rows = []
+    train_mean = splits["train"][1].mean(axis=0)
+    shape_region = rt.layout.shape_regions
+    for split, (frames, weights) in splits.items():
+        labels = session.labels[session.labels["split"] == split]
+        predicted = _predict(rt, frames, fit_regions)
+        for j, shape in enumerate(rt.layout.shape_names):
+            if shape_region[shape] not in fit_regions:
+                continue
+            rows.append(pd.DataFrame({
+                "split": split, "take": labels["take"].to_numpy(), "frame": labels["frame"].to_numpy(),
+                "shape": shape, "region": shape_region[shape], "label": weights[:, j],
+                "prediction": predicted[:, j], "baseline": train_mean[j],
+            }))
+    return pd.concat(rows, ignore_index=True)
+
+
+def _n_components(rt: Retargeter, region: str) -> int:
+    """Number of model inputs of a region after the transforms (the PCA count when PCA is on)."""
+    x = rt.transforms_[region].transform(np.zeros((1, 3 * len(rt.region_markers_[region]))))
+    return int(x.shape[1])
+
+
+def _check_preprocess(options: dict) -> dict:
+    unknown = sorted(set(options) - set(PREPROCESS_KEYS))
+    if unknown:
+        raise RetargetError(f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})")
+    scale = options.get("scale", (0.0, 1.0))
+    if scale is not None:
+        if isinstance(scale, str) or len(scale) != 2 or not float(scale[0]) < float(scale[1]):
+            raise RetargetError("preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}")
+        options["scale"] = (float(scale[0]), float(scale[1]))
+    return options

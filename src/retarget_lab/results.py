@@ -1,0 +1,71 @@
+"""Writing one run's outputs: every file goes to a temporary name first and is renamed into place, so an
+interrupted run never leaves a file that looks complete but is not."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from retarget_lab.errors import RetargetError
+
+METRICS = "metrics.json"
+CURVES = "curves.csv"
+PREDICTIONS = "predictions.csv"
+SHAPE_SEARCH = "shape_search.csv"
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call `write(tmp_path)` and rename the result onto `path`; on any failure `path` is left untouched."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        os.close(fd)
+    except OSError as err:
+        raise RetargetError(str(path.parent), f"cannot write here: {err.strerror}") from None
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except OSError as err:
+        raise RetargetError(str(path), f"cannot write: {err.strerror}") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_json(path: Path, obj) -> None:
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps(obj, indent=2, default=_plain) + "\n"))
+
+
+def write_csv(path: Path, frame: pd.DataFrame) -> None:
+    atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False))
+
+
+def save_result(result, out_dir: Path) -> list[Path]:
+    """metrics.json, curves.csv (ANN), predictions.csv, shape_search.csv (RBFN) into `out_dir`."""
+    out_dir = Path(out_dir)
+    written = [out_dir / METRICS, out_dir / PREDICTIONS]
+    write_json(out_dir / METRICS, result.metrics)
+    write_csv(out_dir / PREDICTIONS, result.predictions)
+    if len(result.curves):
+        write_csv(out_dir / CURVES, result.curves)
+        written.append(out_dir / CURVES)
+    if len(result.selection):
+        write_csv(out_dir / SHAPE_SEARCH, result.selection)
+        written.append(out_dir / SHAPE_SEARCH)
+    return written
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    raise TypeError(f"cannot serialise {type(value).__name__}")
