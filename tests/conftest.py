@@ -14,8 +14,14 @@ def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None, timeou
     """Run one of the project's console scripts as a user would, returning the CompletedProcess."""
     full_env = {**os.environ, "PYTHONPATH": str(ROOT / "tests" / "fixtures"), **(env or {})}
     full_env.pop("HYDRA_FULL_ERROR", None)
-    return subprocess.run([str(BIN / args[0]), *args[1:]], cwd=cwd or ROOT, env=full_env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [str(BIN / args[0]), *args[1:]],
+        cwd=cwd or ROOT,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.fixture(scope="session")

@@ -16,13 +16,21 @@ def _compose(*overrides):
 def test_defaults_are_the_paper():
     cfg = _compose()
     assert cfg.model.name == "rbfn" and cfg.model.kernel == "multiquadric"
-    assert cfg.preprocess.pca_variance == 0.85 and cfg.preprocess.whiten and list(cfg.preprocess.scale) == [0, 1]
+    assert (
+        cfg.preprocess.pca_variance == 0.85 and cfg.preprocess.whiten and list(cfg.preprocess.scale) == [0, 1]
+    )
     assert cfg.preprocess.regions
 
 
 def test_ann_overrides_compose():
     cfg = _compose("model=ann", "model.hidden=[10,10]", "seed=3")
     assert cfg.model.name == "ann" and list(cfg.model.hidden) == [10, 10] and cfg.model.seed == 3
+    assert _compose("model=ann", "model.hidden=huang").model.hidden == "huang"
+    assert dict(_compose("model=ann").model.region_hidden) == {
+        "upper": [10, 10],
+        "eyes": [15, 10],
+        "lower": [25],
+    }
 
 
 @pytest.mark.parametrize(
@@ -35,9 +43,14 @@ def test_ann_overrides_compose():
         ["model=rbfn", "model.kernel=linear"],
         ["model=rbfn", "preprocess.pca_components=3", "preprocess.stabilise=false"],
         ["model=ann", "model.epochs=30"],
-        ["model=ann", "model.epochs=30", "preprocess.regions=false", "model.activation=tanh",
-         "preprocess.scale=[-1,1]"],
-        ["model=ann", "model.epochs=30", "model.hidden={upper:[10,10],eyes:[15,10],lower:[25]}"],
+        [
+            "model=ann",
+            "model.epochs=30",
+            "preprocess.regions=false",
+            "model.activation=tanh",
+            "preprocess.scale=[-1,1]",
+        ],
+        ["model=ann", "model.epochs=30", "model.region_hidden={upper:[10,10],eyes:[15,10],lower:[25]}"],
         ["model=ann", "model.epochs=30", "preprocess.scale=null", "model.optimizer=adam"],
         ["model=ann", "model.epochs=30", "region=eyes"],
     ],
@@ -53,13 +66,15 @@ def test_composed_configs_run(embedded_session, overrides):
         region=cfg.region,
     )
     m = result.metrics
-    regions = [cfg.region] if cfg.region else (["upper", "eyes", "lower"] if cfg.preprocess.regions else ["face"])
+    regions = (
+        [cfg.region] if cfg.region else (["upper", "eyes", "lower"] if cfg.preprocess.regions else ["face"])
+    )
     assert m["regions"] == regions
     for split in ("train", "val", "test"):
         assert all(v == v for v in m["mse"][split].values())  # no NaN
     if cfg.model.name == "ann":
         assert set(result.curves["region"]) == set(regions)
-    if "model.hidden={upper:[10,10],eyes:[15,10],lower:[25]}" in overrides:
+    if cfg.model.name == "ann" and cfg.model.hidden is None and cfg.preprocess.regions and not cfg.region:
         assert m["ann"]["eyes"]["hidden_layers"] == [15, 10] and m["ann"]["lower"]["hidden_layers"] == [25]
 
 

@@ -20,6 +20,7 @@ from retarget_lab.errors import EXIT_USAGE, RetargetError
 from retarget_lab.experiment import run_experiment
 from retarget_lab.results import save_result, write_json
 from retarget_lab.session import CaptureSession
+from retarget_lab.trial import open_reporter
 
 log = logging.getLogger("retarget_lab")
 CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
@@ -35,26 +36,46 @@ def load_data(data: DictConfig) -> CaptureSession:
 
 def experiment(cfg: DictConfig) -> float:
     """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper."""
-    from retarget_lab.trial import TrialReporter  # optuna is imported only when a job belongs to a trial
-
-    reporter = TrialReporter.from_config(**OmegaConf.to_container(cfg.trial, resolve=True))
     session = load_data(cfg.data)
-    result = run_experiment(
-        session,
-        model=OmegaConf.to_container(cfg.model, resolve=True),
-        preprocess=OmegaConf.to_container(cfg.preprocess, resolve=True),
-        objective=cfg.objective,
-        region=cfg.region,
-        report=reporter.report_and_check if reporter else None,
-    )
-    out_dir = Path(HydraConfig.get().runtime.output_dir)
-    save_result(result, out_dir)
-    write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
-    log.info("%s", summary(result.metrics, session))
-    log.info("outputs: %s", out_dir)
-    if reporter:
-        reporter.finish(result.metrics, str(out_dir))
+    with open_reporter(OmegaConf.to_container(cfg.trial, resolve=True)) as reporter:
+        pruned = []
+
+        def report(step: int, value: float) -> bool:
+            reporter.report(step, value)
+            if reporter.should_prune():
+                pruned.append(step)
+            return bool(pruned)
+
+        result = run_experiment(
+            session,
+            model=OmegaConf.to_container(cfg.model, resolve=True),
+            preprocess=OmegaConf.to_container(cfg.preprocess, resolve=True),
+            objective=cfg.objective,
+            region=cfg.region,
+            report=report,
+        )
+        out_dir = Path(HydraConfig.get().runtime.output_dir)
+        save_result(result, out_dir)
+        write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
+        log.info("%s", summary(result.metrics, session))
+        log.info("outputs: %s", out_dir)
+        reporter.set_user_attrs(trial_attrs(result.metrics))
+    if pruned:
+        import optuna  # only sweeps prune
+
+        raise optuna.TrialPruned(f"pruned at step {pruned[0]}")
     return result.objective
+
+
+def trial_attrs(metrics: dict) -> dict:
+    """The flat metrics a sweep stores with each trial: mse/<split>/<region>, baseline and PCA counts."""
+    attrs = {
+        f"mse/{split}/{region}": v for split, table in metrics["mse"].items() for region, v in table.items()
+    }
+    attrs |= {f"baseline_mse/{s}/{r}": v for s, t in metrics["baseline_mse"].items() for r, v in t.items()}
+    attrs |= {f"pca_components/{r}": n for r, n in metrics["pca_components"].items()}
+    attrs["fit_seconds"] = metrics["fit_seconds"]
+    return attrs
 
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
@@ -76,21 +97,35 @@ def summary(metrics: dict, session: CaptureSession) -> str:
     """A table a reader can check at a glance: the model's MSE beside the mean predictor's."""
     splits = [s for s in ("train", "val", "test") if s in metrics["mse"]]
     regions = [*metrics["regions"], "overall"] if len(metrics["regions"]) > 1 else metrics["regions"]
-    head = f"{'region':<10}" + "".join(f"{s:>11}" for s in splits) + "".join(
-        f"{'mean ' + s:>13}" for s in splits if s != "train")
-    lines = [f"{metrics['model']} on {session.name!r}: "
-             + ", ".join(f"{metrics['n_frames'][s]} {s}" for s in splits) + " frames (MSE in weight units)", head]
+    head = (
+        f"{'region':<10}"
+        + "".join(f"{s:>11}" for s in splits)
+        + "".join(f"{'mean ' + s:>13}" for s in splits if s != "train")
+    )
+    lines = [
+        f"{metrics['model']} on {session.name!r}: "
+        + ", ".join(f"{metrics['n_frames'][s]} {s}" for s in splits)
+        + " frames (MSE in weight units)",
+        head,
+    ]
     for r in regions:
         key = r if r in metrics["mse"][splits[0]] else "overall"
-        lines.append(f"{r:<10}" + "".join(f"{metrics['mse'][s][key]:>11.5f}" for s in splits) + "".join(
-            f"{metrics['baseline_mse'][s][key]:>13.5f}" for s in splits if s != "train"))
+        lines.append(
+            f"{r:<10}"
+            + "".join(f"{metrics['mse'][s][key]:>11.5f}" for s in splits)
+            + "".join(f"{metrics['baseline_mse'][s][key]:>13.5f}" for s in splits if s != "train")
+        )
     if "shape" in metrics:
-        eps = ", ".join(f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None)
+        eps = ", ".join(
+            f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None
+        )
         if eps:
             on = next(iter(metrics["shape"].values()))["selected_on"]
             lines.append(f"shape parameter (selected on {on}{', optimistic' if on == 'test' else ''}): {eps}")
     if "ann" in metrics:
-        lines.append("hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items()))
+        lines.append(
+            "hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items())
+        )
     lines.append("PCA components: " + ", ".join(f"{r} {n}" for r, n in metrics["pca_components"].items()))
     lines.append(f"objective ({metrics['objective_split']} MSE): {metrics['objective']:.5f}")
     return "\n".join(lines)

@@ -26,8 +26,16 @@ log = logging.getLogger(__name__)
 
 MODEL_NAMES = ("rbfn", "ann")
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
-PREPROCESS_KEYS = ("regions", "stabilise", "refine_iterations", "standardise", "pca_variance", "pca_components",
-                   "whiten", "scale")
+PREPROCESS_KEYS = (
+    "regions",
+    "stabilise",
+    "refine_iterations",
+    "standardise",
+    "pca_variance",
+    "pca_components",
+    "whiten",
+    "scale",
+)
 
 
 @dataclass
@@ -68,8 +76,11 @@ def run_experiment(
     splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
     started = time.perf_counter()
     layout = session.layout
-    rt = Retargeter(layout, make_models(model, layout, n_train=len(splits["train"][0]), regions=preprocess.get(
-        "regions", True)), **preprocess)
+    rt = Retargeter(
+        layout,
+        make_models(model, layout, n_train=len(splits["train"][0]), regions=preprocess.get("regions", True)),
+        **preprocess,
+    )
     if region is not None and region not in rt.regions:
         raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
     fit_regions = [region] if region else rt.regions
@@ -105,18 +116,37 @@ def make_models(spec: Mapping, layout, n_train: int, regions: bool = True):
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
     if name == "rbfn":
-        return RBFNRegressor(kernel=spec.get("kernel", "multiquadric"), epsilon=spec.get("epsilon"),
-                             smooth=spec.get("smooth", 0.0))
-    params = {k: spec[k] for k in ("activation", "optimizer", "learning_rate", "epochs", "loss_reduction", "seed",
-                                   "device") if k in spec}
+        return RBFNRegressor(
+            kernel=spec.get("kernel", "multiquadric"),
+            epsilon=spec.get("epsilon"),
+            smooth=spec.get("smooth", 0.0),
+        )
+    params = {
+        k: spec[k]
+        for k in (
+            "activation",
+            "optimizer",
+            "learning_rate",
+            "epochs",
+            "loss_reduction",
+            "init",
+            "seed",
+            "device",
+        )
+        if k in spec
+    }
     hidden = spec.get("hidden", "huang")
-    if isinstance(hidden, Mapping):  # one topology per region, as in the paper's final system
-        region_names = layout.regions if regions else ["face"]
-        unknown = sorted(set(hidden) - set(region_names))
-        if unknown:
-            raise RetargetError("model.hidden", f"unknown region {unknown[0]!r} (regions: {', '.join(region_names)})")
-        return {r: ANNRegressor(hidden=_topology(hidden.get(r, "huang")), **params) for r in region_names}
-    return ANNRegressor(hidden=_topology(hidden), **params)
+    if hidden is not None:
+        return ANNRegressor(hidden=_topology(hidden), **params)
+    # One topology per region, as in the paper's final system; regions it does not name get Huang's.
+    per_region = dict(spec.get("region_hidden") or {})
+    unknown = sorted(set(per_region) - set(layout.regions) - {"face"})
+    if unknown:
+        raise RetargetError(
+            "model.region_hidden", f"unknown region {unknown[0]!r} (regions: {', '.join(layout.regions)})"
+        )
+    region_names = layout.regions if regions else ["face"]
+    return {r: ANNRegressor(hidden=_topology(per_region.get(r, "huang")), **params) for r in region_names}
 
 
 def _topology(hidden):
@@ -129,9 +159,12 @@ def _per_region(models, regions):
 
 def _fit_regions(rt, inputs, targets, evals, callback, fit_regions):
     only = {r: inputs[r] for r in fit_regions}
-    rt.fit_models(only, {r: targets[r] for r in fit_regions},
-                  {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
-                  callback)
+    rt.fit_models(
+        only,
+        {r: targets[r] for r in fit_regions},
+        {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
+        callback,
+    )
 
 
 # ---------------------------------------------------------------------------- RBF shape search
@@ -143,13 +176,18 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
     """
     kernel = spec.get("kernel", "multiquadric")
     select_on = spec.get("select_on", "val")
-    search = spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
+    search = (
+        spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
+    )
     chosen, rows = {}, []
     if search and select_on not in ("val", "test"):
         raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
     if search and select_on not in encoded:
-        raise RetargetError("model.select_on", f"the session has no {select_on!r} frames; label some frames "
-                            f"'{select_on}' or set model.shape_search=false")
+        raise RetargetError(
+            "model.select_on",
+            f"the session has no {select_on!r} frames; label some frames "
+            f"'{select_on}' or set model.shape_search=false",
+        )
     models = {r: clone(m) for r, m in _per_region(rt.models, rt.regions).items()}
     for region in fit_regions:
         if not search:
@@ -160,10 +198,20 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
         ok = np.isfinite(xs).all(axis=1)
         grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
         if len(grid) == 0:
-            raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
+            raise RetargetError(
+                "model.shape_width", f"region {region!r}: the shape grid has no positive value"
+            )
         best, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
-        rows.append(pd.DataFrame({"region": region, "epsilon": grid, "split": select_on,
-                                  "mse": np.asarray(mse) / rt.target_gain**2}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "region": region,
+                    "epsilon": grid,
+                    "split": select_on,
+                    "mse": np.asarray(mse) / rt.target_gain**2,
+                }
+            )
+        )
         models[region].set_params(epsilon=float(best))
         chosen[region] = {"epsilon": float(best), "selected_on": select_on, "optimistic": select_on == "test"}
     rt.models = models
@@ -199,15 +247,26 @@ def _curves(rt: Retargeter, fit_regions: list[str]) -> pd.DataFrame:
             if curve is None:
                 continue
             curve = np.asarray(curve, dtype=float)
-            frames.append(pd.DataFrame({"epoch": np.arange(1, len(curve) + 1), "region": region, "split": split,
-                                        "mse": curve / g2}))
+            frames.append(
+                pd.DataFrame(
+                    {
+                        "epoch": np.arange(1, len(curve) + 1),
+                        "region": region,
+                        "split": split,
+                        "mse": curve / g2,
+                    }
+                )
+            )
     if not frames:
         return pd.DataFrame(columns=["epoch", "region", "split", "mse"])
     return pd.concat(frames, ignore_index=True)
 
 
 def _ann_summary(model, curves: pd.DataFrame, region: str) -> dict:
-    out = {"hidden_layers": [int(h) for h in model.hidden_layers_], "epochs_trained": int(model.n_epochs_trained_)}
+    out = {
+        "hidden_layers": [int(h) for h in model.hidden_layers_],
+        "epochs_trained": int(model.n_epochs_trained_),
+    }
     for split, group in curves[curves["region"] == region].groupby("split"):
         best = group.loc[group["mse"].idxmin()]
         out[f"best_{split}_epoch"] = int(best["epoch"])
@@ -223,12 +282,18 @@ def _evaluate(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions
     for split, (frames, weights) in splits.items():
         predicted = _predict(rt, frames, fit_regions)
         mse[split] = _restrict(region_mse(predicted, weights, layout), fit_regions, rt)
-        base[split] = _restrict(region_mse(mean_baseline(train_weights, len(weights)), weights, layout),
-                                fit_regions, rt)
+        base[split] = _restrict(
+            region_mse(mean_baseline(train_weights, len(weights)), weights, layout), fit_regions, rt
+        )
         counts[split] = len(frames)
         unstable[split] = int(rt.unstable_frames(frames).sum())
-    return {"mse": mse, "baseline_mse": base, "n_frames": counts, "unstable_frames": unstable,
-            "regions": fit_regions}
+    return {
+        "mse": mse,
+        "baseline_mse": base,
+        "n_frames": counts,
+        "unstable_frames": unstable,
+        "regions": fit_regions,
+    }
 
 
 def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
@@ -245,7 +310,9 @@ def _predict(rt: Retargeter, frames: np.ndarray, fit_regions: list[str]) -> np.n
     return rt.decode_weights(outputs, len(frames))
 
 
-def _predictions(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]) -> pd.DataFrame:
+def _predictions(
+    rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]
+) -> pd.DataFrame:
     rows = []
     train_mean = splits["train"][1].mean(axis=0)
     shape_region = rt.layout.shape_regions
@@ -255,11 +322,20 @@ def _predictions(rt: Retargeter, splits: dict, session: CaptureSession, fit_regi
         for j, shape in enumerate(rt.layout.shape_names):
             if shape_region[shape] not in fit_regions:
                 continue
-            rows.append(pd.DataFrame({
-                "split": split, "take": labels["take"].to_numpy(), "frame": labels["frame"].to_numpy(),
-                "shape": shape, "region": shape_region[shape], "label": weights[:, j],
-                "prediction": predicted[:, j], "baseline": train_mean[j],
-            }))
+            rows.append(
+                pd.DataFrame(
+                    {
+                        "split": split,
+                        "take": labels["take"].to_numpy(),
+                        "frame": labels["frame"].to_numpy(),
+                        "shape": shape,
+                        "region": shape_region[shape],
+                        "label": weights[:, j],
+                        "prediction": predicted[:, j],
+                        "baseline": train_mean[j],
+                    }
+                )
+            )
     return pd.concat(rows, ignore_index=True)
 
 
@@ -272,10 +348,14 @@ def _n_components(rt: Retargeter, region: str) -> int:
 def _check_preprocess(options: dict) -> dict:
     unknown = sorted(set(options) - set(PREPROCESS_KEYS))
     if unknown:
-        raise RetargetError(f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})")
+        raise RetargetError(
+            f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})"
+        )
     scale = options.get("scale", (0.0, 1.0))
     if scale is not None:
         if isinstance(scale, str) or len(scale) != 2 or not float(scale[0]) < float(scale[1]):
-            raise RetargetError("preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}")
+            raise RetargetError(
+                "preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}"
+            )
         options["scale"] = (float(scale[0]), float(scale[1]))
     return options

@@ -23,7 +23,7 @@ from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.preprocess import make_region_transform
-from retarget_lab.session import RIGID, Layout
+from retarget_lab.session import Layout
 from retarget_lab.stabilise import Stabiliser
 
 MIN_RIGID = 3
@@ -72,8 +72,12 @@ class Retargeter:
             if not self.layout.markers_in(region):
                 raise RetargetError("preprocess.regions", f"region {region!r} has blendshapes but no markers")
         self.rigid_index_ = self.layout.marker_index(list(self.layout.rigid_markers))
-        self.region_markers_ = {r: self.layout.marker_index(self.layout.markers_in(r)) for r in self.layout.regions}
-        self.region_shapes_ = {r: self.layout.shape_index(self.layout.shapes_in(r)) for r in self.layout.regions}
+        self.region_markers_ = {
+            r: self.layout.marker_index(self.layout.markers_in(r)) for r in self.layout.regions
+        }
+        self.region_shapes_ = {
+            r: self.layout.shape_index(self.layout.shapes_in(r)) for r in self.layout.regions
+        }
 
     @property
     def regions(self) -> list[str]:
@@ -98,11 +102,16 @@ class Retargeter:
         frames = np.asarray(frames, dtype=float)
         bad = ~np.isfinite(frames).all(axis=(1, 2))
         if bad.any():
-            raise RetargetError("data", f"NaN in {bad.sum()} training frame(s) (first: #{np.flatnonzero(bad)[0]})")
+            raise RetargetError(
+                "data", f"NaN in {bad.sum()} training frame(s) (first: #{np.flatnonzero(bad)[0]})"
+            )
         self.stabiliser_ = None
         if self.stabilise:
-            self.stabiliser_ = Stabiliser(rigid_index=list(self.rigid_index_), refine_iterations=self.refine_iterations,
-                                          min_rigid=MIN_RIGID).fit(frames)
+            self.stabiliser_ = Stabiliser(
+                rigid_index=list(self.rigid_index_),
+                refine_iterations=self.refine_iterations,
+                min_rigid=MIN_RIGID,
+            ).fit(frames)
         aligned = self.align(frames)
         self.transforms_ = {}
         for region, idx in self.region_markers_.items():
@@ -110,11 +119,12 @@ class Retargeter:
             self.transforms_[region] = make_region_transform(**self.transform_options).fit(x)
         return self
 
-    def fit_models(self, inputs: dict, targets: dict, evals: Mapping | None = None,
-                   callback: Callable | None = None) -> Retargeter:
+    def fit_models(
+        self, inputs: dict, targets: dict, evals: Mapping | None = None, callback: Callable | None = None
+    ) -> Retargeter:
         """Fit one model per region on encoded inputs and targets; `evals` = {split: (inputs, targets)}."""
         self.models_ = {}
-        for region in self.regions:
+        for region in inputs:  # usually every region; the paper's ANN search fits one at a time
             model = clone(self.models[region] if isinstance(self.models, Mapping) else self.models)
             kwargs = {}
             accepts = inspect.signature(model.fit).parameters

@@ -38,8 +38,13 @@ class Layout:
 
     @property
     def regions(self) -> list[str]:
-        """Region names in first-seen order of the shapes (the rigid pseudo-region excluded)."""
-        return list(dict.fromkeys(self.shape_regions[s] for s in self.shape_names))
+        """The regions that have blendshapes, in the order their markers first appear in the marker set
+        (a region without markers last, so validation can name it)."""
+        shape_regions = dict.fromkeys(self.shape_regions[s] for s in self.shape_names)
+        marker_order = list(dict.fromkeys(self.marker_regions.get(m) for m in self.marker_names))
+        return sorted(
+            shape_regions, key=lambda r: marker_order.index(r) if r in marker_order else len(marker_order)
+        )
 
     def markers_in(self, region: str) -> list[str]:
         return [m for m in self.marker_names if self.marker_regions[m] == region]
@@ -105,8 +110,10 @@ class CaptureSession:
     def labelled(self, split: str) -> tuple[np.ndarray, np.ndarray]:
         """Marker frames (n, M, 3) and weights (n, B) of the labelled frames of one split."""
         rows = self.labels[self.labels["split"] == split]
-        frames = np.stack([self.takes[t][f] for t, f in zip(rows["take"], rows["frame"])]) if len(rows) else (
-            np.empty((0, len(self.marker_names), 3))
+        frames = (
+            np.stack([self.takes[t][f] for t, f in zip(rows["take"], rows["frame"])])
+            if len(rows)
+            else (np.empty((0, len(self.marker_names), 3)))
         )
         return frames, rows[self.shape_names].to_numpy(dtype=float)
 
@@ -134,7 +141,9 @@ class CaptureSession:
         if unknown:
             raise RetargetError(where, f"rigid markers not in the marker set: {', '.join(unknown)}")
         if len(self.rigid_markers) < 3:
-            raise RetargetError(where, f"needs at least 3 rigid markers for stabilisation, has {len(self.rigid_markers)}")
+            raise RetargetError(
+                where, f"needs at least 3 rigid markers for stabilisation, has {len(self.rigid_markers)}"
+            )
         missing = [s for s in self.shape_names if s not in self.shape_regions]
         if missing:
             raise RetargetError(where, f"blendshapes without a region: {', '.join(missing[:5])}")
@@ -164,7 +173,9 @@ class CaptureSession:
             if take not in self.takes:
                 raise RetargetError(where, f"unknown take {take!r}")
             if not 0 <= frame < len(self.takes[take]):
-                raise RetargetError(where, f"frame {frame} out of range for take {take!r} ({len(self.takes[take])} frames)")
+                raise RetargetError(
+                    where, f"frame {frame} out of range for take {take!r} ({len(self.takes[take])} frames)"
+                )
         weights = self.labels[self.shape_names].to_numpy(dtype=float)
         if not np.isfinite(weights).all():
             raise RetargetError(where, "NaN or infinite weights")

@@ -1,0 +1,16 @@
+"""The two regressors compared in the paper, with scikit-learn's API, and the helpers that tune them."""
+
+from retarget_lab.models.ann import ANNRegressor
+from retarget_lab.models.rbfn import KERNELS, SHAPED_KERNELS, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.topology import huang_topology, shrink_topologies
+
+__all__ = [
+    "KERNELS",
+    "SHAPED_KERNELS",
+    "ANNRegressor",
+    "RBFNRegressor",
+    "huang_topology",
+    "select_shape",
+    "shape_grid",
+    "shrink_topologies",
+]
