@@ -16,7 +16,8 @@ from hydra.types import RunMode
 from hydra.utils import get_method
 from omegaconf import DictConfig, OmegaConf
 
-from retarget_lab.errors import EXIT_USAGE, RetargetError
+from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
+from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
 from retarget_lab.experiment import run_experiment
 from retarget_lab.results import save_result, write_json
 from retarget_lab.session import CaptureSession
@@ -69,9 +70,7 @@ def experiment(cfg: DictConfig) -> float:
 
 def trial_attrs(metrics: dict) -> dict:
     """The flat metrics a sweep stores with each trial: mse/<split>/<region>, baseline and PCA counts."""
-    attrs = {
-        f"mse/{split}/{region}": v for split, table in metrics["mse"].items() for region, v in table.items()
-    }
+    attrs = {f"mse/{split}/{region}": v for split, table in metrics["mse"].items() for region, v in table.items()}
     attrs |= {f"baseline_mse/{s}/{r}": v for s, t in metrics["baseline_mse"].items() for r, v in t.items()}
     attrs |= {f"pca_components/{r}": n for r, n in metrics["pca_components"].items()}
     attrs["fit_seconds"] = metrics["fit_seconds"]
@@ -89,7 +88,9 @@ def _hydra_entry(cfg: DictConfig) -> float:
         sys.exit(EXIT_USAGE)
 
 
+@exit_on_error
 def main() -> None:
+    check_overrides(sys.argv[1:])  # a malformed sweep expression: one line and exit 2, before Hydra starts
     _hydra_entry()
 
 
@@ -116,16 +117,12 @@ def summary(metrics: dict, session: CaptureSession) -> str:
             + "".join(f"{metrics['baseline_mse'][s][key]:>13.5f}" for s in splits if s != "train")
         )
     if "shape" in metrics:
-        eps = ", ".join(
-            f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None
-        )
+        eps = ", ".join(f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None)
         if eps:
             on = next(iter(metrics["shape"].values()))["selected_on"]
             lines.append(f"shape parameter (selected on {on}{', optimistic' if on == 'test' else ''}): {eps}")
     if "ann" in metrics:
-        lines.append(
-            "hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items())
-        )
+        lines.append("hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items()))
     lines.append("PCA components: " + ", ".join(f"{r} {n}" for r, n in metrics["pca_components"].items()))
     lines.append(f"objective ({metrics['objective_split']} MSE): {metrics['objective']:.5f}")
     return "\n".join(lines)

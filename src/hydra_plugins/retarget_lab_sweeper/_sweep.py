@@ -1,0 +1,324 @@
+"""The sweep: check all input first, then ask, launch and tell batches until the study holds n_trials."""
+
+from __future__ import annotations
+
+import logging
+import math
+import random
+import sys
+import time
+from dataclasses import asdict, dataclass
+from datetime import timedelta
+from pathlib import Path
+from typing import Any
+
+import optuna
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import OverrideType
+from hydra.core.plugins import Plugins
+from hydra.core.utils import JobReturn
+from hydra.types import HydraContext, TaskFunction
+from omegaconf import DictConfig, OmegaConf
+from optuna.distributions import check_distribution_compatibility
+from optuna.trial import TrialState
+
+from retarget_lab.errors import RetargetError
+from retarget_lab.trial import PRUNER_ATTR, make_pruner
+
+from ._ledger import FAIL_REASON, OWNER, counts, discard, holds_place, is_stale, me, surplus
+from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
+from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
+from .config import RetargetOptunaSweeperConf
+
+log = logging.getLogger(__name__)
+
+JOB_DIR = "job_dir"  # user attr: the job's output directory
+DEFAULT_SUBDIR = "${hydra.job.num}"
+_ABSENT = object()
+
+
+@dataclass(frozen=True)
+class Asked:
+    """A trial this process created and will launch."""
+
+    number: int
+    trial_id: int
+    params: dict[str, Any]
+
+
+class OptunaSweep:
+    def __init__(
+        self,
+        conf: dict[str, Any],
+        *,
+        hydra_context: HydraContext,
+        task_function: TaskFunction,
+        config: DictConfig,
+    ) -> None:
+        merged = OmegaConf.merge(OmegaConf.structured(RetargetOptunaSweeperConf), conf)
+        self.conf: RetargetOptunaSweeperConf = OmegaConf.to_object(merged)  # type: ignore[assignment]
+        self.config = config
+        self.config_loader = hydra_context.config_loader
+        self.launcher = Plugins.instance().instantiate_launcher(
+            hydra_context=hydra_context, task_function=task_function, config=config
+        )
+
+    # ---- checks: every one before the storage is touched, except the direction of a stored study
+
+    def run(self, arguments: list[str]) -> None:
+        conf = self.conf
+        self._check_options()
+        space = parse_search_space(conf.params, arguments, OverridesParser.create(config_loader=self.config_loader))
+        self.space = space
+        self.exhaustive = conf.sampler.type in EXHAUSTIVE
+        self.n_trials = self._n_trials(space)
+        sampler = make_sampler(conf.sampler)
+        pruner_spec = asdict(conf.pruner)
+        try:
+            pruner = make_pruner(pruner_spec)
+        except RetargetError:  # already names the option (and is a ValueError itself)
+            raise
+        except (ValueError, TypeError) as err:  # Optuna rejects a knob, e.g. a negative n_startup_trials
+            raise RetargetError("hydra.sweeper.pruner", one_line(err)) from None
+        self.url = absolute_storage_url(conf.storage)
+        self._check_job_config(space)
+
+        self.storage = connect(self.url)
+        self.study = open_study(self.storage, self.url, conf.study_name, conf.direction, sampler, pruner)
+        self.study_id = self.storage.get_study_id_from_name(conf.study_name)
+        self._check_stored_space()
+        self.study.set_user_attr(PRUNER_ATTR, pruner_spec)  # the jobs build their pruner from it
+        sweep_dir = Path(self.config.hydra.sweep.dir)
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
+        self._loop()
+
+    def _check_options(self) -> None:
+        conf = self.conf
+        if conf.n_trials < 1:
+            raise RetargetError("hydra.sweeper.n_trials", f"must be at least 1, got {conf.n_trials}")
+        if conf.n_jobs < 1:
+            raise RetargetError("hydra.sweeper.n_jobs", f"must be at least 1, got {conf.n_jobs}")
+        if conf.direction not in ("minimize", "maximize"):
+            raise RetargetError("hydra.sweeper.direction", f"must be minimize or maximize, got '{conf.direction}'")
+        if not 0 <= conf.max_failure_rate <= 1:
+            raise RetargetError("hydra.sweeper.max_failure_rate", f"must lie in [0, 1], got {conf.max_failure_rate}")
+        if not conf.study_name:
+            raise RetargetError("hydra.sweeper.study_name", "must not be empty")
+
+    def _n_trials(self, space: SearchSpace) -> int:
+        if not self.exhaustive:
+            return self.conf.n_trials
+        for param in space.params.values():
+            if param.points is None:
+                raise RetargetError(
+                    param.where,
+                    f"an interval has no grid points; the {self.conf.sampler.type} sampler needs "
+                    "choice or range params",
+                )
+        size = math.prod(len(p.points or ()) for p in space.params.values())
+        if self.conf.n_trials > size:
+            log.info("n_trials %d exceeds the grid: the sweep stops at its %d points", self.conf.n_trials, size)
+        return min(self.conf.n_trials, size)
+
+    def _check_job_config(self, space: SearchSpace) -> None:
+        key = self.conf.trial_key
+        block = OmegaConf.select(self.config, key)
+        if not isinstance(block, DictConfig) or not {"storage", "study", "id"} <= set(block.keys()):
+            raise RetargetError(
+                "hydra.sweeper.trial_key",
+                f"the job config has no block '{key}' with storage, study and id for the sweeper to fill; "
+                f"add `{key}: {{storage: null, study: null, id: null, report_every: 10}}`",
+            )
+        for param in space.params.values():
+            self._check_key(param)
+        # Compose one job as the launcher will: catches what the key check cannot (bad group option, type).
+        first = {name: p.points[0] if p.points else p.distribution.low for name, p in space.params.items()}
+        try:
+            self.config_loader.load_sweep_config(self.config, self._job_overrides(Asked(0, 0, first)))
+        except Exception as err:
+            raise RetargetError("hydra.sweeper.params", f"a job config cannot be composed: {one_line(err)}") from None
+
+    def _check_key(self, param: Param) -> None:
+        override = param.override
+        if override.type != OverrideType.CHANGE or override.package is not None:
+            return  # +key, ++key and key@package: Hydra's composition check decides
+        key = override.key_or_group
+        in_config = OmegaConf.select(self.config, key, default=_ABSENT) is not _ABSENT
+        if not in_config and not self.config_loader.get_group_options(key):
+            raise RetargetError(
+                param.where, f"'{key}' is not in the job config (see --cfg job); write +{key} to add it"
+            )
+
+    def _check_stored_space(self) -> None:
+        """A param's distribution may not change within a study (Optuna refuses, e.g. other choices)."""
+        stored: dict[str, Any] = {}
+        for trial in self.study.get_trials(deepcopy=False):
+            stored.update(trial.distributions)
+        for name, param in self.space.params.items():
+            if name in stored:
+                try:
+                    check_distribution_compatibility(stored[name], param.distribution)
+                except ValueError as err:
+                    raise RetargetError(
+                        param.where,
+                        f"differs from its distribution in study '{self.conf.study_name}' "
+                        f"({one_line(err)}); use another study_name",
+                    ) from None
+
+    # ---- the loop
+
+    def _loop(self) -> None:
+        for trial in self.study.get_trials(deepcopy=False):
+            if is_stale(trial):
+                self._discard(trial.number, f"interrupted: its sweeper ({trial.user_attrs.get(OWNER)}) died")
+        self.rng = random.Random()
+        start, told, failures = time.monotonic(), 0, 0
+        budget = max(self.n_trials - sum(map(holds_place, self.study.get_trials(deepcopy=False))), 0)
+        print(
+            f"study '{self.conf.study_name}' in {self.url}: {self.n_trials - budget}/{self.n_trials} trials "
+            f"done or running, {budget} to go",
+            file=sys.stderr,
+            flush=True,
+        )
+        while True:
+            trials = self.study.get_trials(deepcopy=False)
+            missing = self.n_trials - sum(map(holds_place, trials))
+            if missing <= 0:
+                break
+            size = min(self.conf.n_jobs, missing)
+            is_grid = self.conf.sampler.type == "grid"
+            batch = self._ask_grid(size, trials) if is_grid else [self._ask() for _ in range(size)]
+            if not batch:
+                log.warning("no grid point is left for the %d missing trials (the study holds others)", missing)
+                break
+            batch = self._drop_surplus(batch)
+            if not batch:
+                continue
+            failed = [reason for reason in self._launch(batch) if reason is not None]
+            told += len(batch)
+            failures += len(failed)
+            self._progress(time.monotonic() - start, told)
+            if failures > self.conf.max_failure_rate * budget:
+                raise RetargetError(
+                    "hydra.sweeper.max_failure_rate",
+                    f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
+                )
+
+    def _ask(self) -> Asked:
+        trial = self.study.ask(self.space.distributions)
+        trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, trial.number)
+        self.storage.set_trial_user_attr(trial_id, OWNER, me())
+        return Asked(trial.number, trial_id, trial.params)
+
+    def _ask_grid(self, k: int, trials: list[optuna.trial.FrozenTrial]) -> list[Asked]:
+        """k free grid points, picked at random so that concurrent sweeps rarely reach for the same one."""
+        taken = {self._point(t.params) for t in trials if holds_place(t)}
+        free = [p for p in self.space.grid() if self._point(p) not in taken]
+        asked = []
+        for params in self.rng.sample(free, min(k, len(free))):
+            template = optuna.trial.create_trial(
+                state=TrialState.RUNNING,
+                params=params,
+                distributions=self.space.distributions,
+                user_attrs={OWNER: me()},
+            )
+            trial_id = self.storage.create_new_trial(self.study_id, template_trial=template)
+            asked.append(Asked(self.storage.get_trial_number_from_id(trial_id), trial_id, params))
+        return asked
+
+    def _point(self, params: dict[str, Any]) -> tuple[Any, ...]:
+        return tuple(params.get(name) for name in self.space.params)
+
+    def _drop_surplus(self, batch: list[Asked]) -> list[Asked]:
+        point = (lambda t: self._point(t.params)) if self.exhaustive else None
+        extra = surplus(self.study.get_trials(deepcopy=False), self.n_trials, point)
+        for asked in batch:
+            if asked.number in extra:
+                self._discard(asked.number, "surplus: a concurrent sweep took this place or grid point first")
+        return [a for a in batch if a.number not in extra]
+
+    def _discard(self, number: int, reason: str) -> None:
+        trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, number)
+        discard(self.study, self.storage, trial_id, number, reason)
+
+    def _launch(self, batch: list[Asked]) -> list[str | None]:
+        """Run the batch as one launcher call and tell Optuna each outcome; returns the failure reasons."""
+        try:
+            returns = self.launcher.launch([self._job_overrides(a) for a in batch], initial_job_idx=batch[0].number)
+        except BaseException:  # Ctrl-C or a launcher error: free the places for the next run
+            for asked in batch:
+                self._discard(asked.number, "interrupted: the sweep stopped while the job ran")
+            raise
+        return [self._tell(asked, ret) for asked, ret in zip(batch, returns, strict=True)]
+
+    def _job_overrides(self, asked: Asked) -> list[str]:
+        key = self.conf.trial_key
+        overrides = [
+            *self.space.job_overrides(asked.params),
+            f"{key}.storage={hydra_text(self.url)}",
+            f"{key}.study={hydra_text(self.conf.study_name)}",
+            f"{key}.id={asked.trial_id}",
+        ]
+        # Hydra numbers jobs from 0 in every run; name the job directory after the trial instead, so that a
+        # resumed sweep does not write into the directories of earlier trials.
+        if OmegaConf.to_container(self.config.hydra.sweep, resolve=False).get("subdir") == DEFAULT_SUBDIR:
+            overrides.append(f"hydra.sweep.subdir={asked.number}")
+        return overrides
+
+    def _tell(self, asked: Asked, ret: JobReturn) -> str | None:
+        job_dir = ret.hydra_cfg.hydra.runtime.output_dir if ret.hydra_cfg is not None else ret.working_dir
+        self.storage.set_trial_user_attr(asked.trial_id, JOB_DIR, str(job_dir))
+        try:
+            value = ret.return_value  # re-raises the job's exception
+        except optuna.TrialPruned:
+            self._finish(asked, state=TrialState.PRUNED)
+            return None
+        except Exception as err:
+            reason = f"{type(err).__name__}: {one_line(err)}"
+        else:
+            reason = _bad_objective(value)
+            if reason is None:
+                self._finish(asked, values=float(value))
+                return None
+        self.storage.set_trial_user_attr(asked.trial_id, FAIL_REASON, reason)
+        self._finish(asked, state=TrialState.FAIL)
+        log.warning("trial #%d failed: %s", asked.number, reason)
+        return reason
+
+    def _finish(self, asked: Asked, **outcome: Any) -> None:
+        try:
+            self.study.tell(asked.number, **outcome)
+        except RuntimeError as err:
+            # BruteForceSampler calls study.stop() once the space is exhausted, which Optuna rejects outside
+            # study.optimize() after the trial is stored; nothing is lost.
+            if "Study.stop" not in str(err):
+                raise
+
+    def _progress(self, elapsed: float, told: int) -> None:
+        trials = self.study.get_trials(deepcopy=False)
+        done = sum(map(counts, trials))
+        complete = [t for t in trials if t.state == TrialState.COMPLETE]
+        best = "-"
+        if complete:
+            trial = self.study.best_trial
+            best = f"{trial.value:.4g} (#{trial.number})"
+        remaining = elapsed / told * max(self.n_trials - done, 0)
+        print(
+            f"trials {done}/{self.n_trials} | best {best} | elapsed {_clock(elapsed)} | remaining ~{_clock(remaining)}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def _bad_objective(value: Any) -> str | None:
+    """Why `value` is no objective, or None."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return f"the job returned {value!r}, not a float"
+    return "the job returned NaN" if math.isnan(number) else None
+
+
+def _clock(seconds: float) -> str:
+    return str(timedelta(seconds=round(seconds)))

@@ -1,0 +1,64 @@
+"""The sweeper's structured config, registered as `hydra/sweeper=retarget_optuna`."""
+
+# No `from __future__ import annotations`: Hydra's plugin scan runs this module before it is in sys.modules,
+# where dataclasses cannot resolve string annotations; OmegaConf wants typing's Dict and Optional here.
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional  # noqa: UP035
+
+from hydra.core.config_store import ConfigStore
+
+
+@dataclass
+class SamplerConf:
+    """Which Optuna sampler proposes the params of each trial."""
+
+    # tpe | random | grid | cmaes | bruteforce. grid and bruteforce visit every point of the choice/range
+    # params once (n_trials is capped at the grid size); cmaes needs the `cmaes` package.
+    type: str = "tpe"
+    seed: Optional[int] = None  # noqa: UP045 - reproducible single-process sweeps; give concurrent workers different seeds
+    n_startup_trials: int = 10  # tpe, cmaes: random trials before the model is used
+    multivariate: bool = False  # tpe: model the params jointly
+    constant_liar: bool = False  # tpe: treat running trials as bad, so parallel trials spread out
+
+
+@dataclass
+class PrunerConf:
+    """Which Optuna pruner stops hopeless trials, judging the values jobs report (retarget_lab.trial)."""
+
+    type: str = "none"  # median | hyperband | none (grids usually want full curves, hence off by default)
+    n_startup_trials: int = 5  # median: trials that finish before any trial is pruned
+    n_warmup_steps: int = 0  # median: steps of each trial that are never pruned
+    interval_steps: int = 1  # median: check every k-th reported step
+    min_resource: int = 1  # hyperband: steps before the first rung
+    max_resource: Any = "auto"  # hyperband: the most steps a trial reports, or "auto"
+    reduction_factor: int = 3  # hyperband: 1/reduction_factor of the trials survive each rung
+
+
+@dataclass
+class RetargetOptunaSweeperConf:
+    """`hydra.sweeper` when `hydra/sweeper=retarget_optuna`: see docs of each field."""
+
+    _target_: str = "hydra_plugins.retarget_lab_sweeper.sweeper.RetargetOptunaSweeper"
+    # config key -> grammar: choice(a, b), a,b,c, range(start, stop[, step]) (stop exclusive, exact for
+    # floats), interval(low, high), tag(log, interval(...)), tag(int, interval(...)), tag(log, range(...)),
+    # or a YAML list (a choice). Sweep overrides on the command line join these and win.
+    params: Dict[str, Any] = field(default_factory=dict)  # noqa: UP006
+    # The total number of trials the study should hold: a re-run tops up to it. COMPLETE, PRUNED and FAIL
+    # trials count; trials left RUNNING by a killed sweep do not (they are marked FAIL with "discarded").
+    n_trials: int = 20
+    n_jobs: int = 1  # trials asked per batch = one launcher call; match the launcher's parallelism
+    direction: str = "minimize"  # minimize | maximize; must agree with a stored study
+    study_name: str = "${hydra.job.name}"
+    # An RDB URL (sqlite:///PATH, postgresql://...) or journal:PATH for an Optuna journal file.
+    storage: str = "sqlite:///${hydra.sweep.dir}/optuna.db"
+    sampler: SamplerConf = field(default_factory=SamplerConf)
+    pruner: PrunerConf = field(default_factory=PrunerConf)
+    # Stop with an error once more than this fraction of the trials this run set out to run have failed
+    # (0: at the first failure; 1: never).
+    max_failure_rate: float = 0.5
+    trial_key: str = "trial"  # the job config block that receives storage, study and id
+
+
+ConfigStore.instance().store(
+    group="hydra/sweeper", name="retarget_optuna", node=RetargetOptunaSweeperConf, provider="retarget_lab"
+)

@@ -1,0 +1,31 @@
+"""The Hydra Sweeper plugin: a thin shell whose work lives in `_sweep` (kept out of Hydra's start-up scan)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hydra.plugins.sweeper import Sweeper
+from hydra.types import HydraContext, TaskFunction
+from omegaconf import DictConfig
+
+from retarget_lab.errors import exit_on_error
+
+
+class RetargetOptunaSweeper(Sweeper):
+    """Runs the study described by `RetargetOptunaSweeperConf`, one launcher call per batch of trials."""
+
+    def __init__(self, **conf: Any) -> None:
+        self.conf = conf
+
+    def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
+        from ._sweep import OptunaSweep
+
+        self.sweep_impl = OptunaSweep(
+            self.conf, hydra_context=hydra_context, task_function=task_function, config=config
+        )
+
+    # Hydra reports any exception from a sweeper as a traceback and exit status 1; a SystemExit passes
+    # through untouched, so bad input becomes one `error: ...` line and status 2 here, whatever the app.
+    @exit_on_error
+    def sweep(self, arguments: list[str]) -> None:
+        self.sweep_impl.run(arguments)
