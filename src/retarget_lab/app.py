@@ -6,6 +6,7 @@ work happens in plain functions that a notebook can call without Hydra.
 
 from __future__ import annotations
 
+import inspect
 import logging
 import sys
 from pathlib import Path
@@ -31,7 +32,15 @@ def load_data(data: DictConfig) -> CaptureSession:
     """Call the `data._target_` factory with the other `data.*` keys (not `hydra.utils.instantiate`, which would
     wrap our one-line errors in its own exception)."""
     spec = OmegaConf.to_container(data, resolve=True)
-    factory = get_method(spec.pop("_target_"))
+    target = spec.pop("_target_")
+    try:
+        factory = get_method(target)
+    except Exception:
+        raise RetargetError("data._target_", f"cannot import {target!r}") from None
+    try:
+        inspect.signature(factory).bind(**spec)
+    except TypeError as err:
+        raise RetargetError("data", f"{target}: {err}") from None
     return factory(**spec)
 
 

@@ -1,0 +1,103 @@
+"""The labels CSV: one row per hand-labelled frame — `take`, `frame`, `split`, one column per blendshape.
+
+Blendshape columns are matched by name, in any order. Frames count from 0 within their take. Weights a
+little outside [0, 1] (within `TOLERANCE`, as hand-set or solver weights often are) are clamped; anything
+further out is an error, as is a missing, text or NaN weight.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from retarget_lab.errors import RetargetError
+from retarget_lab.results import write_csv
+from retarget_lab.session import SPLITS
+
+KEYS = ["take", "frame", "split"]
+TOLERANCE = 0.05
+
+
+def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str]) -> pd.DataFrame:
+    """The labels of `path` checked against `takes` (take -> number of frames) and the blendshapes `shape_names`.
+
+    Returns take, frame (int), split, then one float column per shape in `shape_names` order.
+    """
+    path = Path(path)
+    where = str(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+    except FileNotFoundError:
+        raise RetargetError(where, "file not found") from None
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise RetargetError(where, f"not a readable CSV file ({type(err).__name__})") from None
+    if not rows:
+        raise RetargetError(where, "empty file")
+    header = [h.strip() for h in rows[0]]
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise RetargetError(where, f"duplicate columns: {', '.join(dup)}")
+    missing = [k for k in KEYS if k not in header]
+    if missing:
+        raise RetargetError(where, f"missing columns: {', '.join(missing)} (needs take, frame, split, then shapes)")
+    unknown = [h for h in header if h not in KEYS and h not in shape_names]
+    if unknown:
+        raise RetargetError(where, f"unknown blendshapes: {', '.join(unknown)}")
+    missing = [s for s in shape_names if s not in header]
+    if missing:
+        raise RetargetError(where, f"missing blendshape columns: {', '.join(missing[:8])}"
+                                   + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""))
+    col = {h: i for i, h in enumerate(header)}
+    records, seen = [], {}
+    for line, row in enumerate(rows[1:], start=2):
+        if not any(c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise RetargetError(where, f"line {line}: {len(row)} cells, the header has {len(header)}")
+        take, frame, split = (row[col[k]].strip() for k in KEYS)
+        if take not in takes:
+            raise RetargetError(where, f"line {line}: unknown take {take!r}")
+        try:
+            frame = int(frame)
+        except ValueError:
+            raise RetargetError(where, f"line {line}, column 'frame': {frame!r} is not a frame number") from None
+        if not 0 <= frame < takes[take]:
+            raise RetargetError(where, f"line {line}: frame {frame} out of range for take {take!r} "
+                                       f"({takes[take]} frames, counted from 0)")
+        if (take, frame) in seen:
+            raise RetargetError(where, f"line {line}: frame {frame} of take {take!r} is already labelled "
+                                       f"on line {seen[take, frame]}")
+        seen[take, frame] = line
+        if split not in SPLITS:
+            raise RetargetError(where, f"line {line}: unknown split {split!r} (use train, val or test)")
+        records.append([take, frame, split, *(_weight(row[col[s]], where, line, s) for s in shape_names)])
+    if not records:
+        raise RetargetError(where, "no labelled frames")
+    labels = pd.DataFrame(records, columns=[*KEYS, *shape_names])
+    labels["frame"] = labels["frame"].astype(int)
+    labels[list(shape_names)] = labels[list(shape_names)].astype(float)
+    return labels
+
+
+def write_labels(path: str | Path, labels: pd.DataFrame, shape_names: list[str] | None = None) -> None:
+    """take, frame, split, then `shape_names` (default: every other column), written atomically."""
+    shapes = list(shape_names) if shape_names is not None else [c for c in labels.columns if c not in KEYS]
+    write_csv(Path(path), labels[[*KEYS, *shapes]])
+
+
+def _weight(text: str, where: str, line: int, shape: str) -> float:
+    if not text.strip():
+        raise RetargetError(where, f"line {line}, column {shape!r}: missing weight")
+    try:
+        value = float(text)
+    except ValueError:
+        raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a number") from None
+    if not math.isfinite(value):
+        raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a finite weight")
+    if not -TOLERANCE <= value <= 1 + TOLERANCE:
+        raise RetargetError(where, f"line {line}, column {shape!r}: weight {value:g} is outside [0, 1]")
+    return min(max(value, 0.0), 1.0)
