@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
 from retarget_lab.experiment import run_experiment
+from retarget_lab.model_io import save_retargeter
 from retarget_lab.results import save_result, write_json
 from retarget_lab.session import CaptureSession
 from retarget_lab.trial import open_reporter
@@ -66,6 +67,11 @@ def experiment(cfg: DictConfig) -> float:
         )
         out_dir = Path(HydraConfig.get().runtime.output_dir)
         save_result(result, out_dir)
+        save_retargeter(
+            result.retargeter,
+            out_dir / "model",
+            meta={"units": session.units, "rate": session.rate, "session": session.name},
+        )
         write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
         log.info("%s", summary(result.metrics, session))
         log.info("outputs: %s", out_dir)
