@@ -17,6 +17,10 @@ trial:
   report_every: 10
 
 hydra:
+  # sweeps/ (the paper's experiments, `+sweeps=NAME`): relative to the working directory, so run from the
+  # project root, or set RETARGET_LAB_ROOT to it (see docs/sweeps.md).
+  searchpath:
+    - file://${oc.env:RETARGET_LAB_ROOT,.}
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
