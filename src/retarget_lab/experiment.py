@@ -20,7 +20,7 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.evaluate import mean_baseline, region_mse
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.pipeline import Retargeter
-from retarget_lab.session import SPLITS, CaptureSession
+from retarget_lab.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +78,7 @@ def run_experiment(
     layout = session.layout
     rt = Retargeter(
         layout,
-        make_models(model, layout, n_train=len(splits["train"][0]), regions=preprocess.get("regions", True)),
+        make_models(model, layout, regions=preprocess.get("regions", True)),
         **preprocess,
     )
     if region is not None and region not in rt.regions:
@@ -96,8 +96,12 @@ def run_experiment(
         metrics["shape"] = chosen
     evals = {s: e for s, e in encoded.items() if s != "train"}
     callback = _pruning_callback(report, rt, fit_regions, objective) if report else None
-    rt.models = {r: m for r, m in _per_region(rt.models, rt.regions).items() if r in fit_regions}
-    _fit_regions(rt, inputs, targets, evals, callback, fit_regions)
+    rt.fit_models(
+        {r: inputs[r] for r in fit_regions},
+        {r: targets[r] for r in fit_regions},
+        {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
+        callback,
+    )
     metrics["fit_seconds"] = time.perf_counter() - started
 
     metrics.update(_evaluate(rt, splits, session, fit_regions))
@@ -110,7 +114,7 @@ def run_experiment(
 
 
 # ---------------------------------------------------------------------------- models
-def make_models(spec: Mapping, layout, n_train: int, regions: bool = True):
+def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     """Estimators from a `model.*` config: one for every region, or a mapping region -> estimator."""
     name = spec.get("name")
     if name not in MODEL_NAMES:
@@ -157,16 +161,6 @@ def _per_region(models, regions):
     return dict(models) if isinstance(models, Mapping) else {r: models for r in regions}
 
 
-def _fit_regions(rt, inputs, targets, evals, callback, fit_regions):
-    only = {r: inputs[r] for r in fit_regions}
-    rt.fit_models(
-        only,
-        {r: targets[r] for r in fit_regions},
-        {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
-        callback,
-    )
-
-
 # ---------------------------------------------------------------------------- RBF shape search
 def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: list[str]):
     """The paper's shape-parameter grid (section 5.2), selected on validation frames by default.
@@ -176,17 +170,14 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
     """
     kernel = spec.get("kernel", "multiquadric")
     select_on = spec.get("select_on", "val")
-    search = (
-        spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
-    )
+    search = spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
     chosen, rows = {}, []
     if search and select_on not in ("val", "test"):
         raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
     if search and select_on not in encoded:
         raise RetargetError(
             "model.select_on",
-            f"the session has no {select_on!r} frames; label some frames "
-            f"'{select_on}' or set model.shape_search=false",
+            f"the session has no {select_on!r} frames; label some frames '{select_on}' or set model.shape_search=false",
         )
     models = {r: clone(m) for r, m in _per_region(rt.models, rt.regions).items()}
     for region in fit_regions:
@@ -198,9 +189,7 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
         ok = np.isfinite(xs).all(axis=1)
         grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
         if len(grid) == 0:
-            raise RetargetError(
-                "model.shape_width", f"region {region!r}: the shape grid has no positive value"
-            )
+            raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
         best, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
         rows.append(
             pd.DataFrame(
@@ -280,7 +269,7 @@ def _evaluate(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions
     layout = rt.layout
     mse, base, counts, unstable = {}, {}, {}, {}
     for split, (frames, weights) in splits.items():
-        predicted = _predict(rt, frames, fit_regions)
+        predicted = rt.predict(frames)
         mse[split] = _restrict(region_mse(predicted, weights, layout), fit_regions, rt)
         base[split] = _restrict(
             region_mse(mean_baseline(train_weights, len(weights)), weights, layout), fit_regions, rt
@@ -302,23 +291,13 @@ def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
     return {r: table[r] for r in fit_regions} | {"overall": table[fit_regions[0]]}
 
 
-def _predict(rt: Retargeter, frames: np.ndarray, fit_regions: list[str]) -> np.ndarray:
-    encoded = rt.encode(frames)
-    outputs = rt.predict_encoded({r: encoded[r] for r in fit_regions})
-    for r in rt.regions:
-        outputs.setdefault(r, np.full((len(frames), len(rt.region_shapes_[r])), np.nan))
-    return rt.decode_weights(outputs, len(frames))
-
-
-def _predictions(
-    rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]
-) -> pd.DataFrame:
+def _predictions(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]) -> pd.DataFrame:
     rows = []
     train_mean = splits["train"][1].mean(axis=0)
     shape_region = rt.layout.shape_regions
     for split, (frames, weights) in splits.items():
         labels = session.labels[session.labels["split"] == split]
-        predicted = _predict(rt, frames, fit_regions)
+        predicted = rt.predict(frames)
         for j, shape in enumerate(rt.layout.shape_names):
             if shape_region[shape] not in fit_regions:
                 continue
@@ -348,14 +327,10 @@ def _n_components(rt: Retargeter, region: str) -> int:
 def _check_preprocess(options: dict) -> dict:
     unknown = sorted(set(options) - set(PREPROCESS_KEYS))
     if unknown:
-        raise RetargetError(
-            f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})"
-        )
+        raise RetargetError(f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})")
     scale = options.get("scale", (0.0, 1.0))
     if scale is not None:
         if isinstance(scale, str) or len(scale) != 2 or not float(scale[0]) < float(scale[1]):
-            raise RetargetError(
-                "preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}"
-            )
+            raise RetargetError("preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}")
         options["scale"] = (float(scale[0]), float(scale[1]))
     return options

@@ -72,12 +72,8 @@ class Retargeter:
             if not self.layout.markers_in(region):
                 raise RetargetError("preprocess.regions", f"region {region!r} has blendshapes but no markers")
         self.rigid_index_ = self.layout.marker_index(list(self.layout.rigid_markers))
-        self.region_markers_ = {
-            r: self.layout.marker_index(self.layout.markers_in(r)) for r in self.layout.regions
-        }
-        self.region_shapes_ = {
-            r: self.layout.shape_index(self.layout.shapes_in(r)) for r in self.layout.regions
-        }
+        self.region_markers_ = {r: self.layout.marker_index(self.layout.markers_in(r)) for r in self.layout.regions}
+        self.region_shapes_ = {r: self.layout.shape_index(self.layout.shapes_in(r)) for r in self.layout.regions}
 
     @property
     def regions(self) -> list[str]:
@@ -102,9 +98,7 @@ class Retargeter:
         frames = np.asarray(frames, dtype=float)
         bad = ~np.isfinite(frames).all(axis=(1, 2))
         if bad.any():
-            raise RetargetError(
-                "data", f"NaN in {bad.sum()} training frame(s) (first: #{np.flatnonzero(bad)[0]})"
-            )
+            raise RetargetError("data", f"NaN in {bad.sum()} training frame(s) (first: #{np.flatnonzero(bad)[0]})")
         self.stabiliser_ = None
         if self.stabilise:
             self.stabiliser_ = Stabiliser(
@@ -170,13 +164,14 @@ class Retargeter:
 
     # ------------------------------------------------------------------ prediction
     def predict_encoded(self, inputs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Model outputs per region; rows whose inputs are not finite stay NaN (never invented)."""
+        """Model outputs per region; rows whose inputs are not finite stay NaN (never invented), and so does a
+        region without a fitted model (an experiment that fitted one region only)."""
         outputs = {}
         for region, x in inputs.items():
             n_out = len(self.region_shapes_[region])
             y = np.full((len(x), n_out), np.nan)
             ok = np.isfinite(x).all(axis=1)
-            if ok.any():
+            if ok.any() and region in self.models_:
                 y[ok] = np.asarray(self.models_[region].predict(x[ok])).reshape(ok.sum(), n_out)
             outputs[region] = y
         return outputs
