@@ -185,22 +185,22 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
             chosen[region] = {"epsilon": spec.get("epsilon"), "selected_on": None, "optimistic": False}
             continue
         x, y = encoded["train"][0][region], encoded["train"][1][region]
-        xs, ys = encoded[select_on][0][region], encoded[select_on][1][region]
-        ok = np.isfinite(xs).all(axis=1)
         grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
         if len(grid) == 0:
             raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
-        best, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
-        rows.append(
-            pd.DataFrame(
-                {
-                    "region": region,
-                    "epsilon": grid,
-                    "split": select_on,
-                    "mse": np.asarray(mse) / rt.target_gain**2,
-                }
+        # The MSE curve over the grid on every labelled split (the paper's figure plots the test curve);
+        # the choice itself looks at `select_on` only.
+        for split in (s for s in encoded if s != "train"):
+            xs, ys = encoded[split][0][region], encoded[split][1][region]
+            ok = np.isfinite(xs).all(axis=1)
+            eps, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
+            rows.append(
+                pd.DataFrame(
+                    {"region": region, "epsilon": grid, "split": split, "mse": np.asarray(mse) / rt.target_gain**2}
+                )
             )
-        )
+            if split == select_on:
+                best = eps
         models[region].set_params(epsilon=float(best))
         chosen[region] = {"epsilon": float(best), "selected_on": select_on, "optimistic": select_on == "test"}
     rt.models = models
