@@ -243,7 +243,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         net = getattr(self, "_net", None)
         if net is None:  # e.g. weights loaded from a file: rebuild the cache
             net = self._net = _MLP(self.coefs_, self.intercepts_, self.activation)
-        with torch.no_grad():
+        with torch.no_grad(), _torch_threads(1):  # tiny matrices: threads only add synchronisation (see fit)
             out = net(torch.tensor(X)).numpy()
         return out.ravel() if self.y_ndim_ == 1 else out
 

@@ -1,0 +1,199 @@
+"""The paper's model searches as library functions, each run as one batched computation.
+
+- `paper_ann_search`: the ANN topology search of section 5.3, 3 regions x 4 PCA variances x about 30
+  topologies shrinking from Huang's, every network trained at once by `train_population`, with the train, val
+  and test MSE of every network after every epoch.
+- `rbf_kernel_study`: the RBF kernel study of section 5.2, 7 kernels x the shape-parameter grid x regions x
+  PCA variances, each grid solved as one stacked linear solve (`rbf_grid_predict`).
+
+Both use the project's own preprocessing (`Retargeter.fit_preprocessing` / `encode` / `encode_weights`), fitted on
+the training frames per PCA variance, and report MSE in weight units (model-unit MSE / target_gain ** 2).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from retarget_lab.errors import RetargetError
+from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, huang_topology, shape_grid, shrink_topologies
+from retarget_lab.models.population import NetSpec, PopulationCallback, train_population
+from retarget_lab.models.rbfn_batched import rbf_grid_predict
+from retarget_lab.pipeline import Retargeter
+from retarget_lab.session import CaptureSession
+
+PAPER_VARIANCES = (0.80, 0.85, 0.90, 0.95)
+EVAL_SPLITS = ("val", "test")
+
+
+class SearchResult(NamedTuple):
+    networks: pd.DataFrame  # one row per network
+    curves: pd.DataFrame  # network, region, split, epoch, mse (weight units)
+
+
+# ---------------------------------------------------------------------------------------------- data
+def encode_session(
+    session: CaptureSession, pca_variance: float, preprocess: Mapping | None = None
+) -> tuple[Retargeter, dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]]:
+    """The preprocessing fitted on the training frames for one PCA variance, and every labelled split encoded:
+    {split: {region: (inputs, targets)}}. Eval rows whose inputs are not finite (missing markers) are dropped."""
+    session.validate()
+    options = {**dict(preprocess or {}), "pca_variance": pca_variance}
+    rt = Retargeter(session.layout, ANNRegressor(), **options)
+    frames, weights = session.labelled("train")
+    rt.fit_preprocessing(frames)
+    encoded = {}
+    for split in ("train", *EVAL_SPLITS):
+        if not session.has_split(split):
+            continue
+        frames, weights = session.labelled(split)
+        inputs, targets = rt.encode(frames), rt.encode_weights(weights)
+        encoded[split] = {}
+        for region in rt.regions:
+            ok = np.isfinite(inputs[region]).all(axis=1)
+            encoded[split][region] = inputs[region][ok], targets[region][ok]
+    return rt, encoded
+
+
+def _regions(rt: Retargeter, regions: Sequence[str] | None) -> list[str]:
+    if regions is None:
+        return list(rt.regions)
+    unknown = [r for r in regions if r not in rt.regions]
+    if unknown:
+        raise RetargetError("regions", f"unknown region {unknown[0]!r} (regions: {', '.join(rt.regions)})")
+    return list(regions)
+
+
+def search_start(n_outputs: int, n_train: int, step: int = 5) -> tuple[int, int]:
+    """Huang's topology for the region, each layer rounded to the nearest multiple of `step` (halves up, at
+    least `step`): the paper's chosen (10, 10), (15, 10) and (25,) all lie on such grids."""
+    return tuple(max(step, step * math.floor(h / step + 0.5)) for h in huang_topology(n_outputs, n_train))
+
+
+# ---------------------------------------------------------------------------------------------- ANN search
+def paper_ann_search(
+    session: CaptureSession,
+    variances: Sequence[float] = PAPER_VARIANCES,
+    regions: Sequence[str] | None = None,
+    activations: Sequence[str] = ("sigmoid",),
+    epochs: int = 5000,
+    start: tuple[int, ...] | None = None,
+    step: int = 5,
+    min_size: int = 5,
+    optimizer: str = "sgd",
+    learning_rate: float = 0.01,
+    loss_reduction: str = "sum",
+    init: str = "uniform",
+    seed: int = 0,
+    preprocess: Mapping | None = None,
+    callback: PopulationCallback | None = None,
+    device: str = "cpu",
+    threads: int | None = 1,
+) -> SearchResult:
+    """The paper's ANN search (section 5.3): for every region x PCA variance x activation, every topology of
+    `shrink_topologies(start, step, min_size)`, trained on the training poses for `epochs` epochs, with the
+    train, val and test MSE (weight units) after every epoch. `start` None is each region's Huang topology
+    rounded to multiples of `step` (`search_start`); `start=(25, 25)` gives exactly 30 topologies per region.
+    All networks train together (`train_population`); `callback` is its per-epoch population callback."""
+    specs, X, Y, evals, rows = [], [], [], {s: ([], []) for s in EVAL_SPLITS}, []
+    gains = {}
+    for variance in variances:
+        rt, encoded = encode_session(session, variance, preprocess)
+        missing = [s for s in EVAL_SPLITS if s not in encoded]
+        if missing:
+            raise RetargetError("data", f"the session has no {missing[0]!r} frames to measure the search on")
+        gains[variance] = rt.target_gain
+        for region in _regions(rt, regions):
+            x, y = encoded["train"][region]
+            first = start or search_start(y.shape[1], len(x), step)
+            for activation in activations:
+                for hidden in shrink_topologies(tuple(first), step, min_size):
+                    specs.append(NetSpec(hidden, activation, optimizer, learning_rate, loss_reduction, init, seed))
+                    X.append(x)
+                    Y.append(y)
+                    for split in EVAL_SPLITS:
+                        evals[split][0].append(encoded[split][region][0])
+                        evals[split][1].append(encoded[split][region][1])
+                    rows.append(
+                        dict(
+                            network=len(rows), region=region, pca_variance=variance, n_inputs=x.shape[1],
+                            n_outputs=y.shape[1], hidden="-".join(map(str, hidden)), n_layers=len(hidden),
+                            activation=activation,
+                        )
+                    )  # fmt: skip
+    results = train_population(
+        specs, X, Y, evals={s: tuple(v) for s, v in evals.items()}, epochs=epochs, callback=callback,
+        device=device, threads=threads,
+    )  # fmt: skip
+
+    curve_parts = []
+    for row, result in zip(rows, results):
+        g2 = gains[row["pca_variance"]] ** 2
+        curves = {"train": result.train_curve / g2} | {s: c / g2 for s, c in result.eval_curves.items()}
+        row.update(epochs_trained=result.n_epochs_trained, stop_reason=result.stop_reason)
+        for split, curve in curves.items():
+            row[f"final_{split}_mse"] = float(curve[-1]) if len(curve) else np.nan
+            if split != "train":
+                best = int(np.argmin(curve)) if len(curve) else -1
+                row[f"best_{split}_mse"] = float(curve[best]) if len(curve) else np.nan
+                row[f"best_{split}_epoch"] = best + 1
+            curve_parts.append((row["network"], row["region"], split, curve))
+    return SearchResult(pd.DataFrame(rows), _curves_frame(curve_parts))
+
+
+def _curves_frame(parts: list[tuple[int, str, str, np.ndarray]]) -> pd.DataFrame:
+    """One row per (network, split, epoch), built from whole arrays (millions of rows for the full search)."""
+    lengths = np.array([len(p[3]) for p in parts], dtype=np.int64)
+    return pd.DataFrame(
+        {
+            "network": np.repeat([p[0] for p in parts], lengths).astype(np.int32),
+            "region": pd.Categorical(np.repeat([p[1] for p in parts], lengths)),
+            "split": pd.Categorical(np.repeat([p[2] for p in parts], lengths)),
+            "epoch": np.concatenate([np.arange(1, n + 1, dtype=np.int32) for n in lengths]),
+            "mse": np.concatenate([p[3] for p in parts]),
+        }
+    )
+
+
+# ---------------------------------------------------------------------------------------------- RBF study
+def rbf_kernel_study(
+    session: CaptureSession,
+    kernels: Sequence[str] = tuple(KERNELS),
+    variances: Sequence[float] = PAPER_VARIANCES,
+    regions: Sequence[str] | None = None,
+    width: float = 2.0,
+    step: float = 0.01,
+    smooth: float = 0.0,
+    preprocess: Mapping | None = None,
+) -> pd.DataFrame:
+    """The paper's RBF kernel study (section 5.2): for every kernel x region x PCA variance, the val and test
+    MSE (weight units) of the RBF network fitted on the training poses, for every value of the region's
+    shape-parameter grid (`shape_grid(X_train, width, step)`); epsilon is NaN for kernels without one.
+    One row per (kernel, region, pca_variance, epsilon)."""
+    frames = []
+    for variance in variances:
+        rt, encoded = encode_session(session, variance, preprocess)
+        g2 = rt.target_gain**2
+        for region in _regions(rt, regions):
+            x, y = encoded["train"][region]
+            splits = [s for s in EVAL_SPLITS if s in encoded]
+            X_eval = np.vstack([encoded[s][region][0] for s in splits])
+            grid = shape_grid(x, width, step)
+            bounds = np.cumsum([0, *(len(encoded[s][region][0]) for s in splits)])
+            for kernel in kernels:
+                pred = rbf_grid_predict(x, y, X_eval, kernel, grid, smooth)  # (G, val + test rows, m)
+                frame = {
+                    "kernel": kernel,
+                    "region": region,
+                    "pca_variance": variance,
+                    "epsilon": grid if kernel in SHAPED_KERNELS else [np.nan],
+                }
+                for split, a, b in zip(splits, bounds[:-1], bounds[1:]):
+                    mse = np.mean((pred[:, a:b] - encoded[split][region][1][None]) ** 2, axis=(1, 2)) / g2
+                    frame[f"{split}_mse"] = np.where(np.isfinite(mse), mse, np.inf)
+                frames.append(pd.DataFrame(frame))
+    return pd.concat(frames, ignore_index=True)

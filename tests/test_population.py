@@ -1,0 +1,151 @@
+"""train_population: every network equals the same network trained alone by ANNRegressor (1e-5)."""
+
+import numpy as np
+import pytest
+import torch
+
+from retarget_lab.errors import RetargetError
+from retarget_lab.models import ANNRegressor
+from retarget_lab.models.population import NetSpec, train_population
+
+EPOCHS = 120
+
+
+@pytest.fixture(scope="module")
+def data():
+    """Two "regions": different input and output dimensions, shared eval-set names."""
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((33, 6)), rng.random((33, 4)), rng.standard_normal((9, 6)), rng.random((9, 4))
+    b = rng.standard_normal((33, 3)), rng.random((33, 7)), rng.standard_normal((7, 3)), rng.random((7, 7))
+    return {"a": a, "b": b}
+
+
+SPECS = [
+    ("a", NetSpec((7,), "sigmoid", "sgd", 0.01, "sum", seed=1)),
+    ("a", NetSpec((5, 4), "tanh", "sgd", 0.005, "mean", seed=2)),
+    ("b", NetSpec((8, 3), "sigmoid", "adam", 0.01, "sum", seed=3)),
+    ("a", NetSpec((3,), "tanh", "adam", 0.02, "mean", seed=4)),
+    ("b", NetSpec((6, 6), "sigmoid", "sgd", 0.01, "sum", seed=5)),
+    ("a", NetSpec((2, 9), "sigmoid", "sgd", 0.02, "sum", seed=6, epochs=40)),
+    ("b", NetSpec((4,), "sigmoid", "sgd", 0.03, "mean", init="normal", seed=7)),
+    ("a", NetSpec((9, 2), "tanh", "adam", 0.003, "sum", seed=8)),
+    ("b", NetSpec((12, 5), "sigmoid", "sgd", 0.01, "sum", seed=9)),
+]
+
+
+def single(spec: NetSpec, x, y, evals, epochs=EPOCHS, callback=None) -> ANNRegressor:
+    model = ANNRegressor(
+        hidden=spec.hidden, activation=spec.activation, optimizer=spec.optimizer,
+        learning_rate=spec.learning_rate, epochs=spec.epochs or epochs, loss_reduction=spec.loss_reduction,
+        init=spec.init, seed=spec.seed,
+    )  # fmt: skip
+    return model.fit(x, y, eval_set=evals, callback=callback)
+
+
+def population_inputs(data, keys):
+    X = [data[k][0] for k in keys]
+    Y = [data[k][1] for k in keys]
+    evals = {
+        "val": ([data[k][2] for k in keys], [data[k][3] for k in keys]),
+        "test": ([data[k][0][:5] for k in keys], [data[k][1][:5] for k in keys]),
+    }
+    return X, Y, evals
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_population_equals_single_training(data, backend):
+    keys, specs = zip(*SPECS)
+    X, Y, evals = population_inputs(data, keys)
+    results = train_population(list(specs), X, Y, evals=evals, epochs=EPOCHS, backend=backend)
+    assert len(results) == len(specs)
+    for i, (key, spec, result) in enumerate(zip(keys, specs, results)):
+        x, y, xv, yv = data[key]
+        alone = single(spec, x, y, {"val": (xv, yv), "test": (x[:5], y[:5])})
+        assert result.spec.hidden == spec.hidden and result.stop_reason == "epochs"
+        assert result.n_epochs_trained == alone.n_epochs_trained_ == (spec.epochs or EPOCHS)
+        np.testing.assert_allclose(result.train_curve, alone.train_curve_, rtol=0, atol=1e-5, err_msg=f"net {i}")
+        for name in ("val", "test"):
+            np.testing.assert_allclose(result.eval_curves[name], alone.eval_curves_[name], rtol=0, atol=1e-5)
+        for w, w_alone in zip(result.coefs + result.intercepts, alone.coefs_ + alone.intercepts_):
+            assert w.shape == w_alone.shape
+            np.testing.assert_allclose(w, w_alone, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(result.predict(xv), alone.predict(xv), rtol=0, atol=1e-5)
+        assert result.to_estimator().predict(xv).shape == (len(xv), y.shape[1])
+
+
+def test_shared_data_and_1d_targets(data):
+    x, y, xv, yv = data["a"]
+    specs = [NetSpec((4,), seed=s) for s in range(3)] + [NetSpec((3, 3), "tanh", seed=3)]
+    results = train_population(specs, x, y[:, 0], evals={"val": (xv, yv[:, 0])}, epochs=30)
+    for spec, result in zip(specs, results):
+        alone = single(spec, x, y[:, 0], {"val": (xv, yv[:, 0])}, epochs=30)
+        np.testing.assert_allclose(result.eval_curves["val"], alone.eval_curves_["val"], atol=1e-5, rtol=0)
+        assert result.predict(xv).shape == (len(xv),)
+        np.testing.assert_allclose(result.predict(xv), alone.predict(xv), atol=1e-5, rtol=0)
+
+
+def test_callback_stops_networks_and_they_freeze(data):
+    x, y, xv, yv = data["a"]
+    specs = [NetSpec((5,), seed=0), NetSpec((5, 3), seed=1), NetSpec((6,), seed=2)]
+    seen = []
+
+    def callback(epoch, train_mse, eval_mse):
+        seen.append((epoch, np.isnan(train_mse).copy()))
+        assert set(eval_mse) == {"val"} and eval_mse["val"].shape == (3,)
+        return np.array([epoch == 10, epoch == 25, False])
+
+    results = train_population(specs, x, y, evals={"val": (xv, yv)}, epochs=50, callback=callback)
+    assert [r.n_epochs_trained for r in results] == [10, 25, 50]
+    assert [r.stop_reason for r in results] == ["callback", "callback", "epochs"]
+    assert seen[12][1].tolist() == [True, False, False]  # a stopped network reads NaN afterwards
+    for spec, result in zip(specs, results):
+        alone = single(spec, x, y, {"val": (xv, yv)}, epochs=result.n_epochs_trained)
+        np.testing.assert_allclose(result.train_curve, alone.train_curve_, atol=1e-5, rtol=0)
+        np.testing.assert_allclose(result.predict(xv), alone.predict(xv), atol=1e-5, rtol=0)
+
+
+def test_a_diverging_network_stops_alone(data):
+    x, y, xv, yv = data["a"]
+    specs = [NetSpec((5,), learning_rate=50.0, seed=0), NetSpec((5,), seed=0)]
+    with pytest.raises(RetargetError, match="diverged"):
+        single(specs[0], x * 100, y * 100, None, epochs=200)
+    results = train_population(specs, x * 100, y * 100, epochs=200)
+    assert results[0].stop_reason == "diverged" and results[0].n_epochs_trained < 200
+    assert np.isfinite(results[0].train_curve).all()
+    assert results[1].stop_reason == "epochs" and results[1].n_epochs_trained == 200
+    alone = single(specs[1], x * 100, y * 100, None, epochs=200)
+    np.testing.assert_allclose(results[1].train_curve, alone.train_curve_, atol=1e-5, rtol=1e-9)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here")
+def test_cuda_unavailable(data):
+    x, y, _, _ = data["a"]
+    with pytest.raises(RetargetError, match="CUDA is not available") as err:
+        train_population([NetSpec((3,))], x, y, epochs=2, device="cuda")
+    assert err.value.where == "model.device"
+
+
+@pytest.mark.parametrize(
+    ("spec", "where"),
+    [
+        (NetSpec((3,), activation="relu"), "model.activation"),
+        (NetSpec((3,), optimizer="lbfgs"), "model.optimizer"),
+        (NetSpec((0,)), "model.hidden"),
+        (NetSpec((3,), learning_rate=0.0), "model.learning_rate"),
+    ],
+)
+def test_bad_specs_raise_retarget_error(data, spec, where):
+    x, y, _, _ = data["a"]
+    with pytest.raises(RetargetError) as err:
+        train_population([spec], x, y, epochs=2)
+    assert err.value.where == where
+
+
+def test_bad_data_raises_retarget_error(data):
+    x, y, _, _ = data["a"]
+    with pytest.raises(RetargetError, match="one array per network"):
+        train_population([NetSpec((3,)), NetSpec((3,))], [x], [y], epochs=2)
+    bad = x.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(RetargetError, match="NaN"):
+        train_population([NetSpec((3,))], bad, y, epochs=2)
