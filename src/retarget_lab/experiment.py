@@ -209,17 +209,16 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
 
 # ---------------------------------------------------------------------------- ANN curves and pruning
 def _pruning_callback(report, rt: Retargeter, fit_regions: list[str], objective: str):
-    """Report the objective split's MSE (weight units) to the sweeper; step = epoch, offset per region."""
-    order = {r: i for i, r in enumerate(fit_regions)}
-    epochs = {}
+    """Report the objective split's MSE (weight units) to the sweeper. Regions train one after the other, so
+    the step is the epoch counted across regions (region k starts after the epochs of regions 0..k-1)."""
+    models = _per_region(rt.models, rt.regions)
+    offsets = dict(zip(fit_regions, np.cumsum([0] + [getattr(models[r], "epochs", 0) for r in fit_regions])))
 
     def callback(region, epoch, train_mse, eval_mse):
         value = eval_mse.get(objective) if isinstance(eval_mse, Mapping) else eval_mse
         if value is None:
             return False
-        epochs.setdefault(region, getattr(rt.models.get(region), "epochs", 0))
-        step = order[region] * epochs[region] + epoch
-        return bool(report(step, float(value) / rt.target_gain**2))
+        return bool(report(int(offsets[region]) + epoch, float(value) / rt.target_gain**2))
 
     return callback
 

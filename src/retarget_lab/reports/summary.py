@@ -1,0 +1,149 @@
+"""summary.md: the best configuration per model and region, the kernels table, where the test error bottoms
+out over the epochs, and links to the figures."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from retarget_lab.reports.figures import best_per, complete, kernel_table, objective_split, regions
+from retarget_lab.reports.tables import SweepTables
+
+STATES = ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
+
+
+def write_summary(tables: SweepTables, figures: Sequence[Path], path: Path) -> Path:
+    path.write_text(summary_markdown(tables, [f.relative_to(path.parent) for f in figures]))
+    return path
+
+
+def summary_markdown(tables: SweepTables, figures: Sequence[Path] = ()) -> str:
+    trials = tables.trials
+    lines = [f"# Sweep report: {', '.join(tables.studies)}", ""]
+    if not len(trials):
+        return "\n".join([*lines, "No trials yet.", ""])
+    states = trials["state"].value_counts()
+    lines += [
+        f"{len(trials)} trials: " + ", ".join(f"{states[s]} {s.lower()}" for s in STATES if s in states) + ".",
+        "",
+    ]
+    split = objective_split(trials)
+    lines += _best_section(tables, split)
+    lines += _kernel_section(trials)
+    lines += _epoch_section(tables, split)
+    lines += _failures(trials)
+    if figures:
+        lines += ["## Figures", ""] + [f"- [{f.stem}]({f.as_posix()})" for f in figures] + [""]
+    lines += [
+        "Tables (one pandas call each): `pd.read_parquet('trials.parquet')`, `curves.parquet`, "
+        "`shape_search.parquet` (CSV beside them); or `retarget_lab.reports.load_sweep(SWEEP_DIR)`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _best_section(tables: SweepTables, split: str) -> list[str]:
+    trials = tables.trials
+    lines = [
+        "## Best configuration per model and region",
+        "",
+        f"Selected on the {split} frames (the sweep's objective); the paper selected on the test frames, shown "
+        "in the last columns (optimistic: the test error of a trial picked on the test frames).",
+        "",
+        f"| study | model | region | trial | {split} MSE | test MSE | configuration | best on test | its test MSE |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    models = trials.get("config/model.name", pd.Series(["?"] * len(trials), index=trials.index)).fillna("?")
+    for (study, model), mine in trials.groupby([trials["study"], models], sort=False):
+        for region in regions(mine):
+            best = best_per(mine, region, split)
+            on_test = best_per(mine, region, "test")
+            if not len(best):
+                continue
+            row, test_row = best.iloc[0], on_test.iloc[0]
+            lines.append(
+                f"| {study} | {model} | {region} | #{row['number']} | {_fmt(row[f'mse/{split}/{region}'])} | "
+                f"{_fmt(row[f'mse/test/{region}'])} | {_config(row, tables.params)} | "
+                f"#{test_row['number']} | {_fmt(test_row[f'mse/test/{region}'])} |"
+            )
+    return [*lines, ""]
+
+
+def _kernel_section(trials: pd.DataFrame) -> list[str]:
+    column = "config/model.kernel"
+    if column not in trials or "config/model.name" not in trials:
+        return []
+    rbfn = trials[trials["config/model.name"] == "rbfn"]
+    if not len(complete(rbfn)):
+        return []
+    table = kernel_table(rbfn)
+    if table.empty:
+        return []
+    lines = [
+        "## RBF kernels",
+        "",
+        f"Testing MSE per kernel and region (the trial with the lowest {objective_split(trials)} MSE per kernel).",
+        "",
+        "| kernel | " + " | ".join(table.columns) + " |",
+        "|---|" + "---|" * len(table.columns),
+    ]
+    for kernel, row in table.iterrows():
+        lines.append(f"| {kernel} | " + " | ".join(_fmt(v) for v in row) + " |")
+    return [*lines, ""]
+
+
+def _epoch_section(tables: SweepTables, split: str) -> list[str]:
+    curves, trials = tables.curves, tables.trials
+    curves = curves[(curves["source"] == "job") & (curves["split"] == "test")] if len(curves) else curves
+    if not len(curves):
+        return []
+    lines = [
+        "## Where the test error is lowest over the epochs",
+        "",
+        f"For the best trial per region (on {split}): the epoch of its minimum testing MSE.",
+        "",
+        "| region | trial | network | epochs trained | min test MSE | at epoch | final test MSE |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for region in regions(trials):
+        best = best_per(trials[trials["number"].isin(curves["trial"])], region, split)
+        if not len(best):
+            continue
+        row = best.iloc[0]
+        line = curves[(curves["study"] == row["study"]) & (curves["trial"] == row["number"])]
+        line = line[line["region"] == region].sort_values("epoch")
+        if not len(line):
+            continue
+        low = line.loc[line["mse"].idxmin()]
+        network = row.get("config/model.hidden", "")
+        lines.append(
+            f"| {region} | #{row['number']} | {network} | {int(line['epoch'].max())} | {_fmt(low['mse'])} | "
+            f"{int(low['epoch'])} | {_fmt(line['mse'].iloc[-1])} |"
+        )
+    return [*lines, ""]
+
+
+def _failures(trials: pd.DataFrame) -> list[str]:
+    failed = trials[trials["state"] == "FAIL"]
+    if not len(failed):
+        return []
+    lines = ["## Failed trials", ""]
+    for _, row in failed.head(20).iterrows():
+        lines.append(f"- #{row['number']} ({row['study']}): {row.get('fail_reason') or 'no reason recorded'}")
+    if len(failed) > 20:
+        lines.append(f"- ... and {len(failed) - 20} more (trials.csv, column fail_reason)")
+    return [*lines, ""]
+
+
+def _config(row: pd.Series, params: Sequence[str]) -> str:
+    shown = [p for p in params if p in row.index and not (isinstance(row[p], float) and pd.isna(row[p]))]
+    return "; ".join(f"`{p}={row[p]}`" for p in shown) or "-"
+
+
+def _fmt(value: object) -> str:
+    try:
+        return f"{float(value):.4g}"
+    except (TypeError, ValueError):
+        return str(value)

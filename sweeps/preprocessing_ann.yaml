@@ -1,0 +1,29 @@
+# @package _global_
+# The preprocessing study, ANN half (paper section 5.1, figures 6-9): the ANN with Huang's two-layer topology
+# for each region's size (model.hidden=huang), sigmoid, learning rate 0.01, full per-epoch curves; with and
+# without regions, whitening on/off, inputs scaled to [0, 1], [-1, 1] or not at all, PCA to 80/85/90/95 %
+# variance: a grid of 2 x 2 x 3 x 4 = 48 jobs of 3000 epochs (the paper looked at 1000-1500).
+#   retarget-lab -m +sweeps=preprocessing_ann
+#   retarget-lab-report multirun/preprocessing_ann
+defaults:
+  - override /hydra/sweeper: retarget_optuna
+  - override /model: ann
+
+model:
+  hidden: huang
+  activation: sigmoid
+  epochs: 3000
+
+hydra:
+  sweep:
+    dir: multirun/preprocessing_ann
+  sweeper:
+    study_name: preprocessing_ann
+    n_trials: 48
+    sampler:
+      type: grid
+    params:
+      preprocess.regions: choice(true, false)
+      preprocess.whiten: choice(true, false)
+      +sweeps/scale@preprocess: choice(unit, symmetric, none)
+      preprocess.pca_variance: range(0.80, 1.0, 0.05)
