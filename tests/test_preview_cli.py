@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from conftest import run_cli
 from matplotlib import image
 
-from conftest import run_cli
 from retarget_lab.experiment import run_experiment
 from retarget_lab.retarget import retarget_take, write_take
 

@@ -19,9 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
-from retarget_lab.experiment import run_experiment
-from retarget_lab.model_io import save_retargeter
-from retarget_lab.results import save_result, write_json
+from retarget_lab.results import save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
 from retarget_lab.trial import open_reporter
 
@@ -48,6 +46,11 @@ def load_data(data: DictConfig) -> CaptureSession:
 def experiment(cfg: DictConfig) -> float:
     """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper."""
     session = load_data(cfg.data)
+    # Imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run that stops at its
+    # data (a bad file, a missing folder) should say so at once.
+    from retarget_lab.experiment import run_experiment
+    from retarget_lab.model_io import save_retargeter
+
     with open_reporter(OmegaConf.to_container(cfg.trial, resolve=True)) as reporter:
         pruned = []
 
@@ -66,13 +69,13 @@ def experiment(cfg: DictConfig) -> float:
             report=report,
         )
         out_dir = Path(HydraConfig.get().runtime.output_dir)
-        save_result(result, out_dir)
+        write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
         save_retargeter(
             result.retargeter,
             out_dir / "model",
             meta={"units": session.units, "rate": session.rate, "session": session.name},
         )
-        write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
+        save_result(result, out_dir)  # last: its metrics.json marks the run complete
         log.info("%s", summary(result.metrics, session))
         log.info("outputs: %s", out_dir)
         reporter.set_user_attrs(trial_attrs(result.metrics))
@@ -106,7 +109,23 @@ def _hydra_entry(cfg: DictConfig) -> float:
 @exit_on_error
 def main() -> None:
     check_overrides(sys.argv[1:])  # a malformed sweep expression: one line and exit 2, before Hydra starts
+    check_run_dir(sys.argv[1:])
     _hydra_entry()
+
+
+def check_run_dir(argv: list[str]) -> None:
+    """A `hydra.run.dir=` that cannot be created (below a regular file, in a read-only folder) as one line and exit
+    status 2: Hydra creates the folder before the app runs and reports a failure as a traceback."""
+    if "-m" in argv or "--multirun" in argv:
+        return  # the sweeper checks hydra.sweep.dir
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+") != "hydra.run.dir" or not value:
+            continue
+        path = Path(value.split("${", 1)[0] or ".").expanduser().absolute()
+        problem = unwritable_dir(path)
+        if problem:
+            raise RetargetError("hydra.run.dir", f"cannot create {value}: {problem}")
 
 
 def summary(metrics: dict, session: CaptureSession) -> str:

@@ -38,6 +38,18 @@ def atomic_write(path: Path, write) -> None:
             os.unlink(tmp)
 
 
+def unwritable_dir(path: Path) -> str:
+    """Why folder `path` cannot be created or written to ("" when it can): its nearest existing ancestor decides."""
+    ancestor = Path(path).absolute()
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        return f"{ancestor} is not a folder"
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        return f"{ancestor} is not writable"
+    return ""
+
+
 def write_json(path: Path, obj) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(json.dumps(obj, indent=2, default=_plain) + "\n"))
 
@@ -47,10 +59,13 @@ def write_csv(path: Path, frame: pd.DataFrame) -> None:
 
 
 def save_result(result, out_dir: Path) -> list[Path]:
-    """metrics.json, curves.csv (ANN), predictions.csv, shape_search.csv (RBFN) into `out_dir`."""
+    """predictions.csv, curves.csv (ANN), shape_search.csv (RBFN), then metrics.json into `out_dir`.
+
+    metrics.json is what marks a run as complete (sweep reports and resumes look for it), so it is written last:
+    a run that stops while writing the others leaves no metrics.json.
+    """
     out_dir = Path(out_dir)
-    written = [out_dir / METRICS, out_dir / PREDICTIONS]
-    write_json(out_dir / METRICS, result.metrics)
+    written = [out_dir / PREDICTIONS]
     write_csv(out_dir / PREDICTIONS, result.predictions)
     if len(result.curves):
         write_csv(out_dir / CURVES, result.curves)
@@ -58,6 +73,8 @@ def save_result(result, out_dir: Path) -> list[Path]:
     if len(result.selection):
         write_csv(out_dir / SHAPE_SEARCH, result.selection)
         written.append(out_dir / SHAPE_SEARCH)
+    write_json(out_dir / METRICS, result.metrics)
+    written.append(out_dir / METRICS)
     return written
 
 

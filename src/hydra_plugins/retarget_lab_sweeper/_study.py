@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import time
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +36,19 @@ def absolute_storage_url(url: str) -> str:
     return url
 
 
-def connect(url: str) -> BaseStorage:
-    try:
-        return open_storage(url)
-    except Exception as err:  # a missing driver, a refused connection, a file that is not a database...
-        raise RetargetError("hydra.sweeper.storage", f"cannot open {url}: {one_line(err)}") from None
+def connect(url: str, attempts: int = 5) -> BaseStorage:
+    for attempt in range(attempts):
+        try:
+            return open_storage(url)
+        except Exception as err:  # a missing driver, a refused connection, a file that is not a database...
+            # Workers started together on a new storage race to create its tables ("table ... already
+            # exists", "database is locked"): the loser tries again and finds them made.
+            racing = "already exists" in str(err) or "database is locked" in str(err)
+            if racing and attempt + 1 < attempts:
+                time.sleep(0.2 * (attempt + 1))
+                continue
+            raise RetargetError("hydra.sweeper.storage", f"cannot open {url}: {one_line(err)}") from None
+    raise AssertionError("unreachable")
 
 
 def make_sampler(conf: Any) -> BaseSampler:

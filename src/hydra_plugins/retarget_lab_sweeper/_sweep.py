@@ -21,8 +21,10 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf
 from optuna.distributions import check_distribution_compatibility
 from optuna.trial import TrialState
+from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.results import unwritable_dir
 from retarget_lab.trial import PRUNER_ATTR, make_pruner
 
 from ._ledger import FAIL_REASON, OWNER, counts, discard, holds_place, is_stale, me, surplus
@@ -80,6 +82,10 @@ class OptunaSweep:
             raise
         except (ValueError, TypeError) as err:  # Optuna rejects a knob, e.g. a negative n_startup_trials
             raise RetargetError("hydra.sweeper.pruner", one_line(err)) from None
+        sweep_dir = Path(self.config.hydra.sweep.dir)
+        problem = unwritable_dir(sweep_dir)  # before the storage, which by default lives in it
+        if problem:
+            raise RetargetError("hydra.sweep.dir", f"cannot create {sweep_dir}: {problem}")
         self.url = absolute_storage_url(conf.storage)
         self._check_job_config(space)
 
@@ -88,10 +94,21 @@ class OptunaSweep:
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
         self._check_stored_space()
         self.study.set_user_attr(PRUNER_ATTR, pruner_spec)  # the jobs build their pruner from it
-        sweep_dir = Path(self.config.hydra.sweep.dir)
-        sweep_dir.mkdir(parents=True, exist_ok=True)
-        OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
-        self._loop()
+        try:
+            sweep_dir.mkdir(parents=True, exist_ok=True)
+            OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
+        except OSError as err:
+            raise RetargetError("hydra.sweep.dir", f"cannot write {sweep_dir}: {one_line(err)}") from None
+        try:
+            self._loop()
+        except (OSError, optuna.exceptions.StorageInternalError, SQLAlchemyError) as err:
+            # The storage went away mid-sweep (a removed folder, a dropped database server). Every trial told so
+            # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
+            raise RetargetError(
+                "hydra.sweeper.storage",
+                f"lost {self.url} during the sweep ({type(err).__name__}: {one_line(err)}); "
+                "the trials stored so far are kept: re-run the same command to resume",
+            ) from None
 
     def _check_options(self) -> None:
         conf = self.conf
@@ -246,9 +263,13 @@ class OptunaSweep:
         """Run the batch as one launcher call and tell Optuna each outcome; returns the failure reasons."""
         try:
             returns = self.launcher.launch([self._job_overrides(a) for a in batch], initial_job_idx=batch[0].number)
-        except BaseException:  # Ctrl-C or a launcher error: free the places for the next run
+        except BaseException as err:  # Ctrl-C or a launcher error: free the places for the next run
             for asked in batch:
                 self._discard(asked.number, "interrupted: the sweep stopped while the job ran")
+            if isinstance(err, OSError) and err.filename is not None:  # e.g. a job folder that cannot be created
+                raise RetargetError(
+                    "hydra.sweep.dir", f"cannot write {err.filename}: {err.strerror or one_line(err)}"
+                ) from None
             raise
         return [self._tell(asked, ret) for asked, ret in zip(batch, returns, strict=True)]
 

@@ -3,9 +3,11 @@
     retarget-lab-report multirun/ann_search                       # SWEEP_DIR/optuna.db, every study in it
     retarget-lab-report --storage URL --study NAME [--out DIR]    # e.g. a PostgreSQL study shared by machines
     retarget-lab-report multirun/ann_search multirun/ann_search_tanh --out reports/figure9   # side by side
+    retarget-lab-report --paper [--out DIR] [--quick] [--no-rig]  # runs the reproduction report (reports/paper.py)
 
 Writes trials / curves / shape_search as Parquet and CSV, figures/*.png and summary.md into --out (default
-SWEEP_DIR/report, or ./report for a URL).
+SWEEP_DIR/report, or ./report for a URL). --paper runs the paper's experiments itself (no sweep needed) and
+writes report.md, claims.json and figures into --out (default ./paper_report).
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", action="append", default=[], metavar="URL", help="an Optuna storage URL (repeatable)")
     p.add_argument("--study", action="append", default=[], metavar="NAME", help="only these studies (repeatable)")
     p.add_argument("--out", type=Path, help="output directory (default: SWEEP_DIR/report or ./report)")
+    p.add_argument("--paper", action="store_true", help="run the reproduction report (claims of the paper vs ours)")
+    p.add_argument("--quick", action="store_true", help="with --paper: a shortened run (fewer epochs; for tests)")
+    p.add_argument("--no-rig", action="store_true", help="with --paper: skip the real-rig session")
     return p
 
 
@@ -45,6 +50,11 @@ def report(sources: Sequence[str], studies: Sequence[str], out: Path) -> list[Pa
 @exit_on_error
 def main(argv: Sequence[str] | None = None) -> None:
     args = parser().parse_args(argv)
+    if args.paper:
+        paper_main(args)
+        return
+    if args.quick or args.no_rig:
+        raise RetargetError("--quick" if args.quick else "--no-rig", "only applies with --paper")
     sources = [*args.sweeps, *args.storage]
     if not sources:
         raise RetargetError("retarget-lab-report", "give a SWEEP_DIR or --storage URL")
@@ -53,6 +63,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"wrote {len(written)} files to {out}:", file=sys.stderr)
     for path in written:
         print(f"  {path}", file=sys.stderr)
+
+
+def paper_main(args: argparse.Namespace) -> None:
+    """--paper: the reproduction report; it runs its own experiments, so it takes no sweep or storage."""
+    from retarget_lab.reports.paper import paper_report
+
+    if args.sweeps or args.storage or args.study:
+        raise RetargetError("--paper", "runs its own experiments; give no SWEEP_DIR, --storage or --study with it")
+    out = args.out or Path("paper_report")
+    written = paper_report(out, quick=args.quick, rig=not args.no_rig)
+    print(f"wrote {len(written)} files to {out}; the report is {out / 'report.md'}", file=sys.stderr)
 
 
 if __name__ == "__main__":

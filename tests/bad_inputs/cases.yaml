@@ -1,0 +1,363 @@
+# The bad-input corpus: one broken input per case, with the exact one-line error it must give.
+#
+# tests/test_reliability_inputs.py builds a small valid capture-session folder at test time
+# (retarget_lab.synthetic.make_session(seed=0), every take cut down to its labelled frames plus every 40th frame,
+# saved with retarget_lab.io.save_session), applies the case's `recipe` to a copy, and checks that
+#   - `retarget-lab data=session data.path=DIR hydra.run.dir=OUT [overrides]` exits with status 2, prints exactly
+#     one stderr line `error: <where>: <problem>`, no traceback, and leaves no metrics.json in OUT;
+#   - the direct `loader` call (if any) raises RetargetError with the same `<where>: <problem>`.
+# `file` is relative to the session folder (the message names it as DIR/file); `option` is a config option.
+#
+# Keys: id, recipe (a function in test_reliability_inputs.RECIPES), args, file | option, loader, overrides, problem.
+
+# ---------------------------------------------------------------------------------------------- C3D takes
+- id: c3d-empty
+  recipe: write_bytes
+  file: takes/neutral.c3d
+  args: {data: ""}
+  loader: read_c3d
+  problem: empty file
+
+- id: c3d-not-c3d
+  recipe: write_bytes
+  file: takes/neutral.c3d
+  args: {data: "frame,x,y,z\n1,0.5,0.5,0.5\n"}
+  loader: read_c3d
+  problem: not a C3D file (no C3D header signature)
+
+- id: c3d-shorter-than-header
+  recipe: truncate
+  file: takes/neutral.c3d
+  args: {size: 300}
+  loader: read_c3d
+  problem: truncated C3D file (300 bytes, shorter than the 512-byte header)
+
+- id: c3d-truncated-in-parameters
+  recipe: truncate
+  file: takes/neutral.c3d
+  args: {size: 1000}
+  loader: read_c3d
+  problem: truncated C3D file (1000 bytes, the parameter section ends at byte 2048)
+
+- id: c3d-truncated-in-data
+  recipe: truncate
+  file: takes/neutral.c3d
+  args: {size: 20000}
+  loader: read_c3d
+  problem: truncated C3D file (20000 bytes, the header promises 27536)
+
+- id: c3d-unknown-processor
+  recipe: set_byte
+  file: takes/neutral.c3d
+  args: {offset: 515, value: 99}
+  loader: read_c3d
+  problem: corrupt C3D file (unknown processor type 99)
+
+- id: c3d-missing-labels
+  recipe: replace_bytes
+  file: takes/neutral.c3d
+  args: {old: LABELS, new: XABELS}
+  loader: read_c3d
+  problem: no point labels (POINT:LABELS is missing or empty)
+
+- id: c3d-duplicate-labels
+  recipe: raw_c3d
+  file: takes/neutral.c3d
+  args: {rename: {LTemple: RTemple}}
+  loader: read_c3d
+  problem: "duplicate point labels: RTemple"
+
+- id: c3d-non-ascii-label
+  recipe: raw_c3d
+  file: takes/neutral.c3d
+  args: {rename: {MouthCornerL: "CommissureLèvre"}}
+  loader: read_c3d
+  problem: non-ASCII point label 'CommissureLèvre'
+
+- id: c3d-zero-frames
+  recipe: set_u16
+  file: takes/neutral.c3d
+  args: {offset: 8, value: 0}
+  loader: read_c3d
+  problem: has no frames
+
+- id: c3d-all-nan-markers
+  recipe: raw_c3d
+  file: takes/neutral.c3d
+  args: {nan_markers: all}
+  loader: read_c3d
+  problem: marker 'HeadFrontLeft' is occluded in every frame (and 58 more)
+
+- id: c3d-rigid-marker-always-occluded
+  recipe: raw_c3d
+  file: takes/neutral.c3d
+  args: {nan_markers: [NoseBridge]}
+  loader: read_c3d
+  problem: marker 'NoseBridge' is occluded in every frame
+
+- id: c3d-take-lacks-a-marker
+  recipe: drop_marker
+  file: takes/neutral.c3d
+  args: {marker: Chin}
+  loader: load_session
+  problem: missing marker 'Chin' named in session.yaml
+
+- id: c3d-other-rate
+  recipe: raw_c3d
+  file: takes/neutral.c3d
+  args: {rate: 100.0}
+  loader: load_session
+  problem: rate 100 Hz differs from the session rate 120 Hz
+
+# ---------------------------------------------------------------------------------------------- TRC takes
+- id: trc-ragged-row
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 7, append: "\t1.0"}
+  loader: read_trc
+  problem: "line 7: 180 cells, expected 179 (Frame#, Time and 3 per marker for 59 markers)"
+
+- id: trc-short-row
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 9, cut_cells: 4}
+  loader: read_trc
+  problem: "line 9: 175 cells, expected 179 (Frame#, Time and 3 per marker for 59 markers)"
+
+- id: trc-text-in-coordinates
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 5, value: "n/a"}
+  loader: read_trc
+  problem: "line 8: 'n/a' is not a number"
+
+- id: trc-not-trc
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 1, value_line: "Frame,Time,X,Y,Z"}
+  loader: read_trc
+  problem: not a TRC file (line 1 must start with PathFileType, then 4 header lines)
+
+- id: trc-bad-rate
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 3, cell: 0, value: "fast"}
+  loader: read_trc
+  problem: "line 3: DataRate is missing or not a number"
+
+- id: trc-empty
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {empty: true}
+  loader: read_trc
+  problem: empty file
+
+# ---------------------------------------------------------------------------------------------- labels CSV
+- id: labels-unknown-take
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 0, column: take, value: angry}
+  loader: read_labels
+  problem: "line 2: unknown take 'angry'"
+
+- id: labels-frame-out-of-range
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 0, column: frame, value: "5000"}
+  loader: read_labels
+  problem: "line 2: frame 5000 out of range for take 'facs' (152 frames, counted from 0)"
+
+- id: labels-negative-frame
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 1, column: frame, value: "-1"}
+  loader: read_labels
+  problem: "line 3: frame -1 out of range for take 'facs' (152 frames, counted from 0)"
+
+- id: labels-frame-not-a-number
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 2, column: frame, value: "twelve"}
+  loader: read_labels
+  problem: "line 4, column 'frame': 'twelve' is not a frame number"
+
+- id: labels-unknown-shape
+  recipe: labels_add_column
+  file: labels.csv
+  args: {name: tongueOut, value: "0.0"}
+  loader: read_labels
+  problem: "unknown blendshapes: tongueOut"
+
+- id: labels-duplicate-shape
+  recipe: labels_add_column
+  file: labels.csv
+  args: {name: jawOpen, value: "0.0"}
+  loader: read_labels
+  problem: "duplicate columns: jawOpen"
+
+- id: labels-missing-shape
+  recipe: labels_drop_column
+  file: labels.csv
+  args: {name: eyeBlinkLeft}
+  loader: read_labels
+  problem: "missing blendshape columns: eyeBlinkLeft"
+
+- id: labels-text-weight
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 3, column: jawOpen, value: wide}
+  loader: read_labels
+  problem: "line 5, column 'jawOpen': 'wide' is not a number"
+
+- id: labels-nan-weight
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 4, column: browInnerUp, value: NaN}
+  loader: read_labels
+  problem: "line 6, column 'browInnerUp': 'NaN' is not a finite weight"
+
+- id: labels-missing-weight
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 4, column: browInnerUp, value: ""}
+  loader: read_labels
+  problem: "line 6, column 'browInnerUp': missing weight"
+
+- id: labels-weight-far-above-one
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 5, column: mouthSmileLeft, value: "37.5"}
+  loader: read_labels
+  problem: "line 7, column 'mouthSmileLeft': weight 37.5 is outside [0, 1]"
+
+- id: labels-weight-far-below-zero
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 5, column: mouthSmileLeft, value: "-2"}
+  loader: read_labels
+  problem: "line 7, column 'mouthSmileLeft': weight -2 is outside [0, 1]"
+
+- id: labels-unknown-split
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 0, column: split, value: holdout}
+  loader: read_labels
+  problem: "line 2: unknown split 'holdout' (use train, val or test)"
+
+- id: labels-frame-twice
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 1, copy_row: 0}
+  loader: read_labels
+  problem: "line 3: frame 3 of take 'facs' is already labelled on line 2"
+
+- id: labels-empty
+  recipe: write_bytes
+  file: labels.csv
+  args: {data: ""}
+  loader: read_labels
+  problem: empty file
+
+- id: labels-no-train-frames
+  recipe: labels_set
+  file: labels.csv
+  args: {column: split, value: val, all_rows: true}
+  loader: load_session
+  problem: no frames labelled 'train'
+
+# ---------------------------------------------------------------------------------------------- layout YAML
+- id: yaml-unknown-marker
+  recipe: layout_set
+  file: session.yaml
+  args: {key: markers, name: GhostMarker, value: lower}
+  loader: load_session
+  problem: marker 'GhostMarker' is in no take
+
+- id: yaml-region-without-markers
+  recipe: layout_set
+  file: session.yaml
+  args: {key: shapes, name: jawOpen, value: chin}
+  loader: load_session
+  problem: region 'chin' has blendshapes but no markers
+
+- id: yaml-region-without-shapes
+  recipe: layout_set
+  file: session.yaml
+  args: {key: markers, name: Chin, value: chin}
+  loader: load_session
+  problem: region 'chin' has markers but no blendshapes
+
+- id: yaml-empty-markers
+  recipe: layout_set
+  file: session.yaml
+  args: {key: markers, value: {}}
+  loader: load_session
+  problem: "'markers' must be a non-empty mapping of name -> region"
+
+- id: yaml-two-rigid-markers
+  recipe: layout_set
+  file: session.yaml
+  args: {key: markers, name: [HeadFrontLeft, HeadFrontRight, HeadBackLeft, HeadBackRight, LTemple], value: upper}
+  loader: load_session
+  problem: needs at least 3 markers in region 'rigid' for stabilisation, has 2
+
+- id: yaml-not-yaml
+  recipe: write_bytes
+  file: session.yaml
+  args: {data: "markers: {HeadFrontLeft: rigid\nshapes: [\n"}
+  loader: load_session
+  problem: not valid YAML (line 2)
+
+- id: yaml-missing
+  recipe: remove
+  file: session.yaml
+  loader: load_session
+  problem: file not found
+
+- id: takes-none
+  recipe: remove
+  file: takes
+  loader: load_session
+  problem: no takes (*.c3d or *.trc files)
+
+# ---------------------------------------------------------------------------------------------- config values
+- id: config-negative-epochs
+  overrides: [model=ann, model.epochs=-3]
+  option: model.epochs
+  problem: must be an integer >= 1, got -3
+
+- id: config-zero-learning-rate
+  overrides: [model=ann, model.learning_rate=0]
+  option: model.learning_rate
+  problem: must be > 0, got 0
+
+- id: config-pca-variance-zero
+  overrides: [preprocess.pca_variance=0]
+  option: preprocess.pca_variance
+  problem: must be in (0, 1], got 0
+
+- id: config-pca-variance-above-one
+  overrides: [preprocess.pca_variance=1.5]
+  option: preprocess.pca_variance
+  problem: must be in (0, 1], got 1.5
+
+- id: config-pca-more-components-than-samples
+  overrides: [preprocess.pca_components=40]
+  option: preprocess.pca_components
+  problem: asks for 40 components but the region has only 33 training samples (at most 33)
+
+- id: config-unknown-kernel
+  overrides: [model.kernel=sinc]
+  option: model.kernel
+  problem: unknown kernel 'sinc' (choose from multiquadric, inverse, gaussian, linear, cubic, quintic, thin_plate)
+
+- id: config-unknown-activation
+  overrides: [model=ann, model.activation=relu6]
+  option: model.activation
+  problem: unknown value 'relu6' (choose from sigmoid, tanh)
+
+- id: session-folder-missing
+  recipe: remove
+  file: .
+  loader: load_session
+  problem: session folder not found

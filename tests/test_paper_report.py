@@ -1,0 +1,94 @@
+"""`retarget-lab-report --paper --quick`: the reproduction report runs its experiments and writes report.md with a
+row per claim (paper / embedded / rig / verdict) and valid PNG figures; without the shared data the rig column is
+skipped with a note."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from matplotlib.image import imread
+
+from retarget_lab.reports.paper import CLAIMS, VAL_CLAIMS, find_rig_data
+
+ROOT = Path(__file__).resolve().parents[1]
+CLAIM_IDS = [c[0] for c in CLAIMS] + [f"7.{c}" for c in VAL_CLAIMS]
+FIGURES = ["rbfn_regions.png", "kernels.png", "ann_curves.png", "whitening_scaling.png", "activation.png", "timing.png"]
+VERDICTS = ("holds", "partly", "does not hold", "skipped")
+
+
+def _run(out: Path, env: dict[str, str], *extra: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "--quick", "--out", str(out), *extra]
+    return subprocess.run(cmd, cwd=out.parent, env=env, capture_output=True, text=True, timeout=300)
+
+
+def _claim_rows(report: str) -> dict[str, list[str]]:
+    lines = report.splitlines()
+    start = lines.index("| # | claim | paper | embedded | rig | verdict |")
+    rows = {}
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split(" | ")]
+        rows[cells[0]] = cells
+    return rows
+
+
+def _check_common(out: Path) -> tuple[dict[str, list[str]], dict]:
+    report = (out / "report.md").read_text()
+    rows = _claim_rows(report)
+    assert list(rows) == CLAIM_IDS
+    for cid, cells in rows.items():
+        assert len(cells) == 6, (cid, cells)
+        assert cells[2] and cells[3] and cells[4], (cid, cells)
+        assert cells[5].startswith("embedded: **") and "rig: **" in cells[5], cells[5]
+        assert any(f"embedded: **{v}**" in cells[5] for v in VERDICTS), cells[5]
+    for name in FIGURES:
+        path = out / "figures" / name
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert imread(path).shape[0] > 100, name
+        assert f"(figures/{name})" in report
+    assert "How our data differ from the paper's" in report and "Verdict rules" in report
+    assert not list(out.rglob(".*.*")), "temporary files left behind"
+    claims = json.loads((out / "claims.json").read_text())
+    assert [c["id"] for c in claims["claims"]] == CLAIM_IDS and claims["quick"] is True
+    return rows, claims
+
+
+@pytest.mark.skipif(isinstance(find_rig_data(), str), reason="no shared rig data (../shared/data)")
+def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
+    out = tmp_path / "paper"
+    env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT)}
+    done = _run(out, env)
+    assert done.returncode == 0, done.stderr
+    rows, claims = _check_common(out)
+    assert claims["rig_skipped"] is None and len(claims["sessions"]) == 2
+    assert all("rig: **skipped**" not in cells[5] for cells in rows.values())
+    assert not rows["1"][4].startswith("skipped")
+
+
+def test_paper_report_quick_without_shared_data(tmp_path: Path) -> None:
+    empty = tmp_path / "empty_shared"
+    empty.mkdir()
+    out = tmp_path / "paper"
+    env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT), "RETARGET_LAB_SHARED": str(empty)}
+    done = _run(out, env)
+    assert done.returncode == 0, done.stderr
+    assert "rig session skipped" in done.stderr
+    rows, claims = _check_common(out)
+    assert str(empty) in claims["rig_skipped"]
+    assert all(cells[4].startswith("skipped:") and "rig: **skipped**" in cells[5] for cells in rows.values())
+    assert "rig session: **skipped**" in (out / "report.md").read_text()
+
+
+def test_paper_flags_only_with_paper(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--quick"]
+    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "--quick" in done.stderr and "Traceback" not in done.stderr
+    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "some_sweep"]
+    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "--paper" in done.stderr

@@ -1,0 +1,292 @@
+"""Reliability, sweeps: the real `retarget-lab -m hydra/sweeper=retarget_optuna` killed mid-trial and resumed, two
+and three workers on one storage, an output folder that cannot be written, a storage that goes away mid-sweep,
+and a diverging network. Each test counts the trials it expected against those the study holds (lost = 0).
+
+Small ANN grids on one region (eyes) keep every trial around a second.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.trial import FrozenTrial, TrialState
+
+BIN = Path(sys.executable).parent
+STUDY = "app"  # the default study name: ${hydra.job.name}
+ANN = ["model=ann", "region=eyes"]
+GRID = ["hydra.sweeper.sampler.type=grid"]
+COUNTS: dict[str, int] = {}
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+
+def reliability_counts(**counts: int) -> None:
+    """Add measured counts (printed with -s, and summed into $TMP/retarget_lab_reliability/sweeps.json)."""
+    for key, value in counts.items():
+        COUNTS[key] = COUNTS.get(key, 0) + value
+    out = Path(tempfile.gettempdir()) / "retarget_lab_reliability" / "sweeps.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(COUNTS, indent=2, sort_keys=True) + "\n")
+    print(f"reliability counts: {counts}")
+
+
+def sweep(cwd: Path, *args: str, sweep_dir: Path | None = None, wait: bool = True):
+    command = [str(BIN / "retarget-lab"), "-m", "hydra/sweeper=retarget_optuna",
+               f"hydra.sweep.dir={sweep_dir or cwd / 'sweep'}", *args]
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    if not wait:
+        return subprocess.Popen(command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def ok(result: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "Traceback" not in result.stderr
+    return result
+
+
+def sqlite(path: Path) -> str:
+    return f"sqlite:///{path}"
+
+
+def load(storage: str | optuna.storages.BaseStorage) -> optuna.Study:
+    return optuna.load_study(study_name=STUDY, storage=storage)
+
+
+def counted(study: optuna.Study) -> list[FrozenTrial]:
+    ended = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+    return [t for t in study.trials if t.state in ended and "discarded" not in t.user_attrs]
+
+
+def point(trial: FrozenTrial) -> tuple:
+    return tuple(sorted(trial.params.items()))
+
+
+def wait_for(study_url: str, done: int, deadline_s: float = 120, mid_trial: bool = True) -> None:
+    """Until `done` trials are COMPLETE and (mid_trial) the running one has reported an epoch value."""
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        time.sleep(0.2)
+        try:
+            trials = load(study_url).trials
+        except Exception:  # the study is not created yet
+            continue
+        running = [t for t in trials if t.state == TrialState.RUNNING]
+        if sum(t.state == TrialState.COMPLETE for t in trials) >= done and (
+                not mid_trial or (running and running[-1].intermediate_values)):
+            return
+    raise AssertionError(f"the sweep did not reach {done} complete trials in {deadline_s} s")
+
+
+def one_error_line(result: subprocess.CompletedProcess, prefix: str) -> str:
+    assert result.returncode == 2, (result.returncode, result.stderr[-3000:])
+    assert "Traceback" not in result.stdout + result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith(prefix), result.stderr[-3000:]
+    return last
+
+
+# ---------------------------------------------------------------------------------------------- SIGKILL mid-trial
+KILL_GRID = [*ANN, "model.epochs=500", "model.learning_rate=choice(0.01,0.02,0.03,0.05)",
+             "model.hidden=choice([5],[10])", *GRID, "hydra.sweeper.n_trials=100"]
+
+
+@pytest.mark.slow
+def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) -> None:
+    url = sqlite(tmp_path / "sweep" / "optuna.db")
+    process = sweep(tmp_path, *KILL_GRID, wait=False)
+    try:
+        wait_for(url, done=2)
+    finally:
+        process.send_signal(signal.SIGKILL)
+        process.communicate()
+    killed = [t for t in load(url).trials if t.state == TrialState.RUNNING]
+    before = {t.number: (t.params, t.value) for t in load(url).trials if t.state == TrialState.COMPLETE}
+    assert len(killed) == 1 and len(before) >= 2 and killed[0].intermediate_values  # killed while training
+    assert not (Path(killed[0].user_attrs.get("job_dir", tmp_path / "none")) / "metrics.json").exists()
+
+    result = ok(sweep(tmp_path, *KILL_GRID))
+    study = load(url)
+    done = counted(study)
+    assert len(done) == 8 and len({point(t) for t in done}) == 8  # the whole grid, each point once
+    assert all(t.state == TrialState.COMPLETE for t in done)
+    assert {t.number: (t.params, t.value) for t in done if t.number in before} == before  # kept as they were
+    interrupted = [t for t in study.trials if "discarded" in t.user_attrs]
+    assert [t.number for t in interrupted] == [killed[0].number]
+    assert interrupted[0].state == TrialState.FAIL and interrupted[0].user_attrs["discarded"].startswith("interrupted")
+    assert point(killed[0]) in {point(t) for t in done}  # its grid point was run again, once
+    for trial in done:
+        assert (Path(trial.user_attrs["job_dir"]) / "metrics.json").is_file()
+    assert "trials 8/8" in result.stderr
+    reliability_counts(sigkills=1, kill_trials_expected=8, kill_trials_counted=len(done),
+                       trials_lost=8 - len({point(t) for t in done}),
+                       trials_counted_twice=len(done) - len({point(t) for t in done}))
+
+
+# ---------------------------------------------------------------------------------------------- concurrent workers
+@pytest.mark.slow
+@pytest.mark.parametrize("workers", [2, 3])
+def test_concurrent_workers_share_one_grid(tmp_path: Path, workers: int) -> None:
+    args = [*ANN, "model.epochs=60", "model.learning_rate=choice(0.01,0.02,0.05)",
+            "model.hidden=choice([4],[6],[8])", *GRID, "hydra.sweeper.n_trials=100"]
+    processes = [sweep(tmp_path, *args, wait=False) for _ in range(workers)]  # all start on a fresh storage
+    for process in processes:
+        _, err = process.communicate(timeout=300)
+        assert process.returncode == 0, err[-3000:]
+        assert "Traceback" not in err
+    study = load(sqlite(tmp_path / "sweep" / "optuna.db"))
+    done = counted(study)
+    points = {point(t) for t in done}
+    assert len(done) == 9 and len(points) == 9
+    assert all(t.state == TrialState.COMPLETE for t in done)
+    assert all(t.state != TrialState.RUNNING for t in study.trials)
+    assert all(t.user_attrs["discarded"].startswith("surplus") for t in study.trials if "discarded" in t.user_attrs)
+    assert len({t.user_attrs["job_dir"] for t in done}) == 9
+    reliability_counts(concurrent_workers=workers, concurrent_trials_expected=9, concurrent_trials_counted=len(done),
+                       trials_lost=9 - len(points), trials_counted_twice=len(done) - len(points))
+
+
+# ---------------------------------------------------------------------------------------------- unwritable output
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture
+def stored(tmp_path: Path) -> Path:
+    """A study with one finished trial, in a storage outside the sweep folder."""
+    db = tmp_path / "store" / "optuna.db"
+    ok(sweep(tmp_path, *ANN, "model.epochs=20", "model.learning_rate=choice(0.01,0.02)", *GRID,
+             "hydra.sweeper.n_trials=1", f"hydra.sweeper.storage={sqlite(db)}"))
+    return db
+
+
+@pytest.mark.slow
+def test_sweep_folder_that_cannot_be_created(tmp_path: Path, stored: Path) -> None:
+    (tmp_path / "plain_file").write_text("not a folder")
+    digest = _digest(stored)
+    result = sweep(tmp_path, *ANN, "model.epochs=20", "model.learning_rate=choice(0.01,0.02)", *GRID,
+                   "hydra.sweeper.n_trials=2", f"hydra.sweeper.storage={sqlite(stored)}",
+                   sweep_dir=tmp_path / "plain_file" / "sweep")
+    line = one_error_line(result, "error: hydra.sweep.dir: cannot create ")
+    assert line.endswith(f"{tmp_path / 'plain_file'} is not a folder") and len(result.stderr.strip().splitlines()) == 1
+    assert _digest(stored) == digest
+    reliability_counts(unwritable_outputs=1)
+
+
+@pytest.mark.slow
+def test_job_folder_that_cannot_be_created(tmp_path: Path, stored: Path) -> None:
+    """The sweep folder is fine but the next job's folder is taken by a file (as a full or read-only disk would
+    refuse it): a clear error, the trial freed again, and a re-run completes the study."""
+    (tmp_path / "sweep").mkdir(exist_ok=True)
+    (tmp_path / "sweep" / "1").write_text("in the way")  # trial #1's job folder
+    args = [*ANN, "model.epochs=20", "model.learning_rate=choice(0.01,0.02)", *GRID, "hydra.sweeper.n_trials=2",
+            f"hydra.sweeper.storage={sqlite(stored)}"]
+    one_error_line(sweep(tmp_path, *args), f"error: hydra.sweep.dir: cannot write {tmp_path / 'sweep' / '1'}")
+    study = load(sqlite(stored))
+    assert len(counted(study)) == 1 and all(t.state != TrialState.RUNNING for t in study.trials)
+    (tmp_path / "sweep" / "1").unlink()
+    ok(sweep(tmp_path, *args))
+    done = counted(load(sqlite(stored)))
+    assert len(done) == 2 and len({point(t) for t in done}) == 2
+    reliability_counts(unwritable_outputs=1, trials_lost=2 - len({point(t) for t in done}))
+
+
+def test_run_folder_that_cannot_be_created(tmp_path: Path) -> None:
+    (tmp_path / "plain_file").write_text("not a folder")
+    result = subprocess.run([str(BIN / "retarget-lab"), f"hydra.run.dir={tmp_path / 'plain_file' / 'run'}"],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        f"error: hydra.run.dir: cannot create {tmp_path / 'plain_file' / 'run'}: {tmp_path / 'plain_file'} "
+        "is not a folder"]
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes into read-only folders anyway")
+def test_read_only_run_folder(tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        result = subprocess.run([str(BIN / "retarget-lab"), f"hydra.run.dir={locked / 'run'}"],
+                                cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    finally:
+        locked.chmod(0o755)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [
+        f"error: hydra.run.dir: cannot create {locked / 'run'}: {locked} is not writable"]
+
+
+# ---------------------------------------------------------------------------------------------- storage goes away
+@pytest.mark.slow
+def test_storage_that_goes_away_mid_sweep(tmp_path: Path) -> None:
+    """A journal storage whose folder disappears while a trial trains (an unmounted share): one clear error line;
+    once the folder is back, the stored trials are intact and a re-run completes the grid."""
+    store, away = tmp_path / "store", tmp_path / "store_away"
+    journal = store / "journal.log"
+    args = [*ANN, "model.epochs=400", "model.learning_rate=choice(0.01,0.02,0.03)", "model.hidden=choice([5],[10])",
+            *GRID, "hydra.sweeper.n_trials=100", f"hydra.sweeper.storage=journal:{journal}"]
+
+    def storage() -> optuna.storages.JournalStorage:
+        return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
+
+    process = sweep(tmp_path, *args, wait=False)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            time.sleep(0.2)
+            if journal.exists():
+                try:
+                    trials = load(storage()).trials
+                except KeyError:
+                    continue
+                if sum(t.state == TrialState.COMPLETE for t in trials) >= 2:
+                    break
+        store.rename(away)
+        _, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    result = subprocess.CompletedProcess(process.args, process.returncode, "", err)
+    line = one_error_line(result, "error: hydra.sweeper.storage: lost journal:")
+    assert line.endswith("re-run the same command to resume")
+    away.rename(store)
+
+    before = {t.number: (t.params, t.value) for t in load(storage()).trials if t.state == TrialState.COMPLETE}
+    assert len(before) >= 2
+    ok(sweep(tmp_path, *args))
+    done = counted(load(storage()))
+    points = {point(t) for t in done}
+    assert len(done) == 6 and len(points) == 6 and all(t.state == TrialState.COMPLETE for t in done)
+    assert {t.number: (t.params, t.value) for t in done if t.number in before} == before
+    reliability_counts(storage_losses=1, trials_lost=6 - len(points), trials_counted_twice=len(done) - len(points))
+
+
+# ---------------------------------------------------------------------------------------------- divergence
+@pytest.mark.slow
+def test_diverging_network_fails_its_trial_and_the_sweep_goes_on(tmp_path: Path) -> None:
+    ok(sweep(tmp_path, *ANN, "model.epochs=100", "model.learning_rate=choice(0.01,100)",
+             "model.hidden=choice([5],[10])", *GRID))  # the default max_failure_rate, 0.5, lets 2 of 4 fail
+    trials = counted(load(sqlite(tmp_path / "sweep" / "optuna.db")))
+    assert len(trials) == 4
+    diverged = [t for t in trials if t.params["model.learning_rate"] == 100]
+    assert len(diverged) == 2
+    for t in diverged:
+        assert t.state == TrialState.FAIL
+        assert t.user_attrs["fail_reason"].startswith("RetargetError: model.learning_rate: training diverged to NaN")
+        assert not (Path(t.user_attrs["job_dir"]) / "metrics.json").exists()
+    for t in trials:
+        if t not in diverged:
+            assert t.state == TrialState.COMPLETE and t.value is not None
+            assert (Path(t.user_attrs["job_dir"]) / "metrics.json").is_file()
+    reliability_counts(diverging_trials=len(diverged), trials_lost=0)
