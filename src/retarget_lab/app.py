@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import inspect
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -24,7 +25,8 @@ from retarget_lab.session import CaptureSession
 from retarget_lab.trial import open_reporter
 
 log = logging.getLogger("retarget_lab")
-CONF_DIR = str(Path(__file__).resolve().parents[2] / "conf")
+ROOT = Path(__file__).resolve().parents[2]  # the checkout (the project installs editable)
+CONF_DIR = str(ROOT / "conf")
 
 
 def load_data(data: DictConfig) -> CaptureSession:
@@ -110,6 +112,9 @@ def _hydra_entry(cfg: DictConfig) -> float:
 def main() -> None:
     check_overrides(sys.argv[1:])  # a malformed sweep expression: one line and exit 2, before Hydra starts
     check_run_dir(sys.argv[1:])
+    # conf/config.yaml finds sweeps/ through ${oc.env:RETARGET_LAB_ROOT}: default it to this checkout so that
+    # `retarget-lab -m +sweeps=...` works from any working directory.
+    os.environ.setdefault("RETARGET_LAB_ROOT", str(ROOT))
     _hydra_entry()
 
 
