@@ -193,6 +193,25 @@ def test_tpe_sweep_into_sqlite(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("sampler", ["cmaes", "random"])
+def test_other_samplers_run(tmp_path: Path, sampler: str) -> None:
+    ok(
+        run_app(
+            tmp_path,
+            "x=interval(0, 4)",
+            "opt=adam,sgd",
+            f"hydra.sweeper.sampler.type={sampler}",
+            "hydra.sweeper.sampler.seed=0",
+            "hydra.sweeper.n_trials=5",
+        )
+    )
+    trials = load(tmp_path).trials
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 5
+    assert all(0 <= t.params["x"] <= 4 for t in trials)
+    assert len({t.params["x"] for t in trials}) == 5
+
+
+@pytest.mark.slow
 def test_rerun_tops_up(tmp_path: Path) -> None:
     ok(run_app(tmp_path, *TPE, "hydra.sweeper.n_trials=4", "hydra.sweeper.sampler.seed=1"))
     before = [(t.number, t.params, t.value, t.datetime_complete) for t in load(tmp_path).trials]
