@@ -288,8 +288,9 @@ def ann_epoch_stats(m: Measurements, variant: str, select_on: str) -> dict[str, 
         crit = curve(m, variant, r, select_on)
         best = int(np.argmin(crit))
         at = min(FINAL_EPOCHS, len(test)) - 1
-        out[r] = dict(epoch=best + 1, test=float(test[best]), test_min=float(test.min()),
-                      at_1500=float(test[at]), end=float(test[-1]), end_epoch=len(test))  # fmt: skip
+        out[r] = dict(epoch=best + 1, test=float(test[best]), test_min=float(test.min()), at_1500=float(test[at]),
+                      end=float(test[-1]), end_epoch=len(test), crit=float(crit[best]),
+                      crit_end=float(crit[-1]))  # fmt: skip
     return out
 
 
@@ -316,7 +317,9 @@ def claim_kernels(m: Measurements, select_on: str) -> tuple[str, str]:
 
 def claim_epochs(m: Measurements, select_on: str) -> tuple[str, str]:
     stats = ann_epoch_stats(m, "sigmoid [0,1]", select_on)
-    ok = [EPOCH_WINDOW[0] <= s["epoch"] <= EPOCH_WINDOW[1] and s["end"] >= RISE * s["test"] for s in stats.values()]
+    # "rises after" on the curve that chose the epoch (test for the paper's selection, val for ours)
+    lo, hi = EPOCH_WINDOW
+    ok = [lo <= s["epoch"] <= hi and s["crit_end"] >= RISE * s["crit"] for s in stats.values()]
     end = stats["upper"]["end_epoch"]
     there, last = _triple({r: s["test"] for r, s in stats.items()}), _triple({r: s["end"] for r, s in stats.items()})
     epochs = " / ".join(str(s["epoch"]) for s in stats.values())
@@ -398,7 +401,8 @@ CLAIMS: list[tuple[str, str, str, Callable | None, str]] = [
     ("3a", "ANN test error reaches its minimum around 1000-1500 epochs and rises after (5.1, 5.3, fig. 6, 12)",
      "minimum at ~1000-1500, rising to 5000", claim_epochs,
      f"final topologies, sigmoid, [0,1]: holds if in every region the minimum lies in epochs {EPOCH_WINDOW[0]}-"
-     f"{EPOCH_WINDOW[1]} and the last epoch's test MSE is >= {RISE:g}x the minimum; partly if in some regions."),
+     f"{EPOCH_WINDOW[1]} and the last epoch's MSE is >= {RISE:g}x the minimum (on the curve that selects: test "
+     "in 3a, val in 7.3a); partly if in some regions."),
     ("3b", "ANN test error at 1500 epochs for 10-10 / 15-10 / 25 (5.3, fig. 12)", "about 0.04 / 0.03 / 0.01",
      claim_ann_values, f"holds if every region is within a factor {SCALE_FACTOR:g} of the paper's value; partly if "
      "some are. Same units (weights in [0, 1]) but other data: a comparison of scale, not of results."),
