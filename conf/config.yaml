@@ -14,7 +14,9 @@ trial:
   storage: null
   study: null
   id: null
-  report_every: 10
+  report_every: 10  # write every k-th intermediate value to Optuna (plus the last): curves.csv keeps them all
+  batch: null       # population sweeps (hydra.sweeper.population=true): the job's trials as JSON, see
+                    # docs/population_sweeps.md
 
 hydra:
   # sweeps/ (the paper's experiments, `+sweeps=NAME`): relative to the working directory, so run from the

@@ -16,6 +16,8 @@ preprocess:
   pca_variance: 0.85
   whiten: true
   scale: [0, 1]
+trial:
+  report_every: 250            # Optuna's copy of each val curve; curves.csv has every epoch
 
 hydra:
   sweep:
@@ -23,6 +25,8 @@ hydra:
   sweeper:
     study_name: ann_epochs
     n_trials: 30
+    population: true           # all 30 networks as one population in one job
+    n_jobs: 30
     sampler:
       type: grid
     params:

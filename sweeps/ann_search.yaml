@@ -17,6 +17,8 @@ model:
   epochs: 5000
 preprocess:
   scale: [0, 1]
+trial:
+  report_every: 250            # Optuna gets 21 points of each val curve (each one a database write); curves.csv has all
 
 hydra:
   sweep:
@@ -24,6 +26,8 @@ hydra:
   sweeper:
     study_name: ann_search
     n_trials: 360
+    population: true           # the whole grid trains as one population in one job (docs/population_sweeps.md)
+    n_jobs: 360
     sampler:
       type: grid
     params:

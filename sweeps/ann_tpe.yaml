@@ -14,6 +14,8 @@ model:
   hidden: huang
 preprocess:
   scale: [0, 1]
+trial:
+  report_every: 50             # the pruner's granularity, in epochs: each report is a database write
 
 hydra:
   sweep:

@@ -13,6 +13,8 @@ model:
   hidden: huang
   activation: sigmoid
   epochs: 3000
+trial:
+  report_every: 250            # Optuna's copy of each val curve; curves.csv has every epoch
 
 hydra:
   sweep:
@@ -20,6 +22,8 @@ hydra:
   sweeper:
     study_name: preprocessing_ann
     n_trials: 48
+    population: true           # one population job per scale choice (a config group: composed by Hydra)
+    n_jobs: 48
     sampler:
       type: grid
     params:

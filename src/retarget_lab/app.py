@@ -22,7 +22,6 @@ from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
 from retarget_lab.results import save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
-from retarget_lab.trial import open_reporter
 
 log = logging.getLogger("retarget_lab")
 ROOT = Path(__file__).resolve().parents[2]  # the checkout (the project installs editable)
@@ -45,47 +44,36 @@ def load_data(data: DictConfig) -> CaptureSession:
     return factory(**spec)
 
 
-def experiment(cfg: DictConfig) -> float:
-    """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper."""
+def experiment(cfg: DictConfig) -> float | dict:
+    """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper, or, for a population
+    job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    # population_task is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
+    # that stops at its data (a bad file, a missing folder) should say so at once.
+    if cfg.trial.get("batch") is not None:
+        from retarget_lab.population_task import run_batch
+
+        return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
     session = load_data(cfg.data)
-    # Imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run that stops at its
-    # data (a bad file, a missing folder) should say so at once.
-    from retarget_lab.experiment import run_experiment
+    from retarget_lab.population_task import run_trial
+
+    return run_trial(OmegaConf.to_container(cfg, resolve=True), session, out_dir, save_run)
+
+
+def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> dict:
+    """Write a run's files (config.json, model/, then save_result's, metrics.json last); its trial attrs."""
     from retarget_lab.model_io import save_retargeter
 
-    with open_reporter(OmegaConf.to_container(cfg.trial, resolve=True)) as reporter:
-        pruned = []
-
-        def report(step: int, value: float) -> bool:
-            reporter.report(step, value)
-            if reporter.should_prune():
-                pruned.append(step)
-            return bool(pruned)
-
-        result = run_experiment(
-            session,
-            model=OmegaConf.to_container(cfg.model, resolve=True),
-            preprocess=OmegaConf.to_container(cfg.preprocess, resolve=True),
-            objective=cfg.objective,
-            region=cfg.region,
-            report=report,
-        )
-        out_dir = Path(HydraConfig.get().runtime.output_dir)
-        write_json(out_dir / "config.json", OmegaConf.to_container(cfg, resolve=True))
-        save_retargeter(
-            result.retargeter,
-            out_dir / "model",
-            meta={"units": session.units, "rate": session.rate, "session": session.name},
-        )
-        save_result(result, out_dir)  # last: its metrics.json marks the run complete
-        log.info("%s", summary(result.metrics, session))
-        log.info("outputs: %s", out_dir)
-        reporter.set_user_attrs(trial_attrs(result.metrics))
-    if pruned:
-        import optuna  # only sweeps prune
-
-        raise optuna.TrialPruned(f"pruned at step {pruned[0]}")
-    return result.objective
+    write_json(out_dir / "config.json", config)
+    save_retargeter(
+        result.retargeter,
+        out_dir / "model",
+        meta={"units": session.units, "rate": session.rate, "session": session.name},
+    )
+    save_result(result, out_dir)  # last: its metrics.json marks the run complete
+    log.info("%s", summary(result.metrics, session))
+    log.info("outputs: %s", out_dir)
+    return trial_attrs(result.metrics)
 
 
 def trial_attrs(metrics: dict) -> dict:

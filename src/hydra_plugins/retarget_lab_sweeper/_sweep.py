@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import random
@@ -36,6 +37,7 @@ log = logging.getLogger(__name__)
 
 JOB_DIR = "job_dir"  # user attr: the job's output directory
 DEFAULT_SUBDIR = "${hydra.job.num}"
+BATCH_KEY = "batch"  # population mode: the trial block's key that receives the batch (JSON)
 _ABSENT = object()
 
 
@@ -70,7 +72,8 @@ class OptunaSweep:
     def run(self, arguments: list[str]) -> None:
         conf = self.conf
         self._check_options()
-        space = parse_search_space(conf.params, arguments, OverridesParser.create(config_loader=self.config_loader))
+        self.parser = OverridesParser.create(config_loader=self.config_loader)
+        space = parse_search_space(conf.params, arguments, self.parser)
         self.space = space
         self.exhaustive = conf.sampler.type in EXHAUSTIVE
         self.n_trials = self._n_trials(space)
@@ -141,18 +144,20 @@ class OptunaSweep:
     def _check_job_config(self, space: SearchSpace) -> None:
         key = self.conf.trial_key
         block = OmegaConf.select(self.config, key)
-        if not isinstance(block, DictConfig) or not {"storage", "study", "id"} <= set(block.keys()):
+        needed = {"storage", "study", "id"} | ({BATCH_KEY} if self.conf.population else set())
+        if not isinstance(block, DictConfig) or not needed <= set(block.keys()):
             raise RetargetError(
                 "hydra.sweeper.trial_key",
-                f"the job config has no block '{key}' with storage, study and id for the sweeper to fill; "
-                f"add `{key}: {{storage: null, study: null, id: null, report_every: 10}}`",
+                f"the job config has no block '{key}' with {', '.join(sorted(needed))} for the sweeper to fill; "
+                f"add `{key}: {{storage: null, study: null, id: null, batch: null, report_every: 10}}`",
             )
         for param in space.params.values():
             self._check_key(param)
         # Compose one job as the launcher will: catches what the key check cannot (bad group option, type).
-        first = {name: p.points[0] if p.points else p.distribution.low for name, p in space.params.items()}
+        first = Asked(0, 0, {name: p.points[0] if p.points else p.distribution.low for name, p in space.params.items()})
+        overrides = self._population_jobs([first])[0][0] if self.conf.population else self._job_overrides(first)
         try:
-            self.config_loader.load_sweep_config(self.config, self._job_overrides(Asked(0, 0, first)))
+            self.config_loader.load_sweep_config(self.config, overrides)
         except Exception as err:
             raise RetargetError("hydra.sweeper.params", f"a job config cannot be composed: {one_line(err)}") from None
 
@@ -261,8 +266,9 @@ class OptunaSweep:
 
     def _launch(self, batch: list[Asked]) -> list[str | None]:
         """Run the batch as one launcher call and tell Optuna each outcome; returns the failure reasons."""
+        jobs = self._population_jobs(batch) if self.conf.population else [(self._job_overrides(a), [a]) for a in batch]
         try:
-            returns = self.launcher.launch([self._job_overrides(a) for a in batch], initial_job_idx=batch[0].number)
+            returns = self.launcher.launch([overrides for overrides, _ in jobs], initial_job_idx=batch[0].number)
         except BaseException as err:  # Ctrl-C or a launcher error: free the places for the next run
             for asked in batch:
                 self._discard(asked.number, "interrupted: the sweep stopped while the job ran")
@@ -271,7 +277,10 @@ class OptunaSweep:
                     "hydra.sweep.dir", f"cannot write {err.filename}: {err.strerror or one_line(err)}"
                 ) from None
             raise
-        return [self._tell(asked, ret) for asked, ret in zip(batch, returns, strict=True)]
+        if not self.conf.population:
+            return [self._tell(asked, ret) for asked, ret in zip(batch, returns, strict=True)]
+        told = [self._tell_batch(members, ret) for (_, members), ret in zip(jobs, returns, strict=True)]
+        return [reason for reasons in told for reason in reasons]
 
     def _job_overrides(self, asked: Asked) -> list[str]:
         key = self.conf.trial_key
@@ -286,6 +295,88 @@ class OptunaSweep:
         if OmegaConf.to_container(self.config.hydra.sweep, resolve=False).get("subdir") == DEFAULT_SUBDIR:
             overrides.append(f"hydra.sweep.subdir={asked.number}")
         return overrides
+
+    # ---- population mode: one job trains a whole batch of trials
+
+    def _applied_in_job(self, param: Param) -> bool:
+        """Whether the job can apply `param` to its config itself (a plain `key=value` on an existing key);
+        config-group choices and `+`/`@` overrides need Hydra's composition, so they stay job overrides."""
+        override = param.override
+        if override.type != OverrideType.CHANGE or override.package is not None:
+            return False
+        key = override.key_or_group
+        return not self.config_loader.get_group_options(key) and (
+            OmegaConf.select(self.config, key, default=_ABSENT) is not _ABSENT
+        )
+
+    def _population_jobs(self, batch: list[Asked]) -> list[tuple[list[str], list[Asked]]]:
+        """The batch as jobs: one per distinct combination of composed (config-group) params, each told the
+        ids, numbers and in-job params of its trials through `<trial_key>.batch` (JSON in a quoted string)."""
+        key = self.conf.trial_key
+        groups: dict[tuple[str, ...], list[Asked]] = {}
+        for asked in batch:
+            composed = tuple(
+                p.to_override(asked.params[n]) for n, p in self.space.params.items() if not self._applied_in_job(p)
+            )
+            groups.setdefault(composed, []).append(asked)
+        jobs = []
+        for composed, members in groups.items():
+            entries = [
+                {
+                    "id": a.trial_id,
+                    "number": a.number,
+                    "params": {
+                        n: self.parser.parse_override(p.to_override(a.params[n])).value()
+                        for n, p in self.space.params.items()
+                        if self._applied_in_job(p)
+                    },
+                }
+                for a in members
+            ]
+            overrides = [
+                *self.space.fixed,
+                *composed,
+                f"{key}.storage={hydra_text(self.url)}",
+                f"{key}.study={hydra_text(self.conf.study_name)}",
+                f"{key}.{BATCH_KEY}={hydra_text(json.dumps(entries, separators=(',', ':')))}",
+            ]
+            if OmegaConf.to_container(self.config.hydra.sweep, resolve=False).get("subdir") == DEFAULT_SUBDIR:
+                overrides.append(f"hydra.sweep.subdir=batch_{members[0].number}")
+            jobs.append((overrides, members))
+        return jobs
+
+    def _tell_batch(self, members: list[Asked], ret: JobReturn) -> list[str | None]:
+        """Tell each trial of a population job the outcome the job returned for it: {number: {"state",
+        "value", "reason", "job_dir"}}. A job that failed as a whole fails every trial with its reason."""
+        batch_dir = ret.hydra_cfg.hydra.runtime.output_dir if ret.hydra_cfg is not None else ret.working_dir
+        try:
+            outcomes = ret.return_value  # re-raises the job's exception
+            job_reason = None if isinstance(outcomes, dict) else f"the batch job returned {outcomes!r}, not a dict"
+        except Exception as err:
+            outcomes, job_reason = {}, f"{type(err).__name__}: {one_line(err)}"
+        reasons = []
+        for asked in members:
+            outcome = outcomes.get(asked.number, outcomes.get(str(asked.number))) if job_reason is None else None
+            if outcome is None:
+                outcome = {"state": "FAIL", "reason": job_reason or "the batch job returned no outcome for it"}
+            self.storage.set_trial_user_attr(asked.trial_id, JOB_DIR, str(outcome.get("job_dir") or batch_dir))
+            state, reason = outcome.get("state"), outcome.get("reason")
+            if state == "PRUNED":
+                self._finish(asked, state=TrialState.PRUNED)
+                reasons.append(None)
+                continue
+            if state == "COMPLETE":
+                reason = _bad_objective(outcome.get("value"))
+                if reason is None:
+                    self._finish(asked, values=float(outcome["value"]))
+                    reasons.append(None)
+                    continue
+            reason = reason or f"the batch job returned state {state!r}"
+            self.storage.set_trial_user_attr(asked.trial_id, FAIL_REASON, reason)
+            self._finish(asked, state=TrialState.FAIL)
+            log.warning("trial #%d failed: %s", asked.number, reason)
+            reasons.append(reason)
+        return reasons
 
     def _tell(self, asked: Asked, ret: JobReturn) -> str | None:
         job_dir = ret.hydra_cfg.hydra.runtime.output_dir if ret.hydra_cfg is not None else ret.working_dir

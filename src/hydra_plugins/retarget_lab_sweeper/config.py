@@ -57,6 +57,11 @@ class RetargetOptunaSweeperConf:
     # (0: at the first failure; 1: never).
     max_failure_rate: float = 0.5
     trial_key: str = "trial"  # the job config block that receives storage, study and id
+    # Train each batch of n_jobs asked trials as one population inside one job (docs/population_sweeps.md):
+    # the job gets `<trial_key>.batch` (the trials' ids, numbers and params as JSON) instead of one id and
+    # returns each trial's outcome; Hydra's per-job overhead is paid per batch. Config-group params (model=...,
+    # +group@pkg=...) cannot be applied inside a job: trials that differ in them go to separate jobs.
+    population: bool = False
 
 
 ConfigStore.instance().store(
