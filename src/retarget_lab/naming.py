@@ -13,13 +13,13 @@ the single shape's value, and a single shape the mean of its halves.
 
 from __future__ import annotations
 
-import csv
 import re
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from retarget_lab.csvfile import read_csv_rows
 from retarget_lab.errors import RetargetError
 from retarget_lab.shapes import ARKIT_SHAPES
 
@@ -130,16 +130,7 @@ def read_livelinkface_rotations(path: str | Path, fps: float = 60.0) -> pd.DataF
 
 def _read_llf(path: Path, fps: float) -> tuple[np.ndarray, pd.DataFrame, pd.DataFrame]:
     where = str(path)
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise RetargetError(where, "file not found") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
-        raise RetargetError(where, f"not a readable CSV file ({type(err).__name__})") from None
-    if not rows:
-        raise RetargetError(where, "empty file")
-    header = [h.strip() for h in rows[0]]
+    header, rows = read_csv_rows(path)
     col = {h: i for i, h in enumerate(header)}
     if len(col) != len(header):
         dup = sorted({h for h in header if header.count(h) > 1})
@@ -147,13 +138,13 @@ def _read_llf(path: Path, fps: float) -> tuple[np.ndarray, pd.DataFrame, pd.Data
     shapes = [s for s in ARKIT_52 if to_arkit(s) in col]
     if "Timecode" not in col or not shapes:
         raise RetargetError(where, "not a Live Link Face CSV (needs Timecode and ARKit blendshape columns)")
-    if len(rows) < 2:
+    if not rows:
         raise RetargetError(where, "no frames")
     rotations = [r for r in LLF_ROTATIONS if r in col]
-    times = np.empty(len(rows) - 1)
-    values = np.empty((len(rows) - 1, len(shapes) + len(rotations)))
+    times = np.empty(len(rows))
+    values = np.empty((len(rows), len(shapes) + len(rotations)))
     idx = [col[to_arkit(s)] for s in shapes] + [col[r] for r in rotations]
-    for i, row in enumerate(rows[1:]):
+    for i, row in enumerate(rows):
         line = i + 2
         if len(row) != len(header):
             raise RetargetError(where, f"line {line}: {len(row)} cells, the header has {len(header)}")

@@ -7,12 +7,12 @@ further out is an error, as is a missing, text or NaN weight.
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path
 
 import pandas as pd
 
+from retarget_lab.csvfile import read_csv_rows
 from retarget_lab.errors import RetargetError
 from retarget_lab.results import write_csv
 from retarget_lab.session import SPLITS
@@ -28,16 +28,7 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
     """
     path = Path(path)
     where = str(path)
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise RetargetError(where, "file not found") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
-        raise RetargetError(where, f"not a readable CSV file ({type(err).__name__})") from None
-    if not rows:
-        raise RetargetError(where, "empty file")
-    header = [h.strip() for h in rows[0]]
+    header, rows = read_csv_rows(path)
     dup = sorted({h for h in header if header.count(h) > 1})
     if dup:
         raise RetargetError(where, f"duplicate columns: {', '.join(dup)}")
@@ -53,7 +44,7 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
                                    + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""))
     col = {h: i for i, h in enumerate(header)}
     records, seen = [], {}
-    for line, row in enumerate(rows[1:], start=2):
+    for line, row in enumerate(rows, start=2):
         if not any(c.strip() for c in row):
             continue
         if len(row) != len(header):
