@@ -212,6 +212,24 @@ def test_other_samplers_run(tmp_path: Path, sampler: str) -> None:
 
 
 @pytest.mark.slow
+def test_bruteforce_visits_each_point_once(tmp_path: Path) -> None:
+    ok(
+        run_app(
+            tmp_path,
+            "x=range(0, 3)",
+            "opt=adam,sgd",
+            "hydra.sweeper.sampler.type=bruteforce",
+            "hydra.sweeper.n_trials=50",
+        )
+    )
+    trials = load(tmp_path).trials
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 6  # capped at the size of the space
+    assert sorted((t.params["x"], t.params["opt"]) for t in trials) == [
+        (x, o) for x in range(3) for o in ("adam", "sgd")
+    ]
+
+
+@pytest.mark.slow
 def test_rerun_tops_up(tmp_path: Path) -> None:
     ok(run_app(tmp_path, *TPE, "hydra.sweeper.n_trials=4", "hydra.sweeper.sampler.seed=1"))
     before = [(t.number, t.params, t.value, t.datetime_complete) for t in load(tmp_path).trials]
@@ -278,8 +296,15 @@ def test_two_concurrent_sweeps_share_one_grid(tmp_path: Path) -> None:
     assert all(t.state == TrialState.COMPLETE for t in done)
 
 
+PRUNERS = {
+    "median": ["hydra.sweeper.pruner.n_startup_trials=2", "hydra.sweeper.pruner.n_warmup_steps=2"],
+    "hyperband": ["hydra.sweeper.pruner.min_resource=2", "hydra.sweeper.pruner.max_resource=12"],
+}
+
+
 @pytest.mark.slow
-def test_pruning_cuts_epochs(tmp_path: Path) -> None:
+@pytest.mark.parametrize("pruner", sorted(PRUNERS))
+def test_pruning_cuts_epochs(tmp_path: Path, pruner: str) -> None:
     args = [
         "x=interval(0, 6)",
         "epochs=12",
@@ -288,16 +313,7 @@ def test_pruning_cuts_epochs(tmp_path: Path) -> None:
         "hydra.sweeper.sampler.seed=0",
     ]
     ok(run_app(tmp_path, *args, sweep_dir="plain"))
-    ok(
-        run_app(
-            tmp_path,
-            *args,
-            "hydra.sweeper.pruner.type=median",
-            "hydra.sweeper.pruner.n_startup_trials=2",
-            "hydra.sweeper.pruner.n_warmup_steps=2",
-            sweep_dir="pruned",
-        )
-    )
+    ok(run_app(tmp_path, *args, f"hydra.sweeper.pruner.type={pruner}", *PRUNERS[pruner], sweep_dir="pruned"))
 
     def epochs(study: optuna.Study) -> int:
         return sum(len(t.intermediate_values) for t in study.trials)
