@@ -1,0 +1,144 @@
+"""Population sweeps (hydra.sweeper.population=true): a batch of trials trained as one population in one job,
+through the real `retarget-lab -m` with SQLite; each trial told its own outcome, with its own curve and files."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+from conftest import run_cli
+from omegaconf import OmegaConf
+from optuna.trial import TrialState
+
+from retarget_lab.app import load_data
+from retarget_lab.experiment import run_experiment
+
+pytestmark = pytest.mark.slow
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+SMALL = ("model.epochs=30", "trial.report_every=10", "hydra.sweeper.population=true")
+GRID = ("region=upper,lower", "preprocess.pca_variance=0.8,0.9", "model.hidden=[5],[10,5]")
+
+
+def sweep(out: Path, *overrides: str) -> optuna.Study:
+    result = run_cli("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *overrides)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return optuna.load_study(study_name="ann_search", storage=f"sqlite:///{out}/optuna.db")
+
+
+def assert_close(ours, theirs, path: str = "metrics") -> None:
+    """Equal structure, numbers equal to 1e-9 (relative)."""
+    if isinstance(theirs, dict):
+        assert set(ours) == set(theirs), path
+        for key in theirs:
+            assert_close(ours[key], theirs[key], f"{path}.{key}")
+    elif isinstance(theirs, (list, tuple)):
+        assert len(ours) == len(theirs), path
+        for i, (a, b) in enumerate(zip(ours, theirs)):
+            assert_close(a, b, f"{path}[{i}]")
+    elif isinstance(theirs, float):
+        assert math.isclose(ours, theirs, rel_tol=1e-9, abs_tol=1e-12), f"{path}: {ours} != {theirs}"
+    else:
+        assert ours == theirs, path
+
+
+@pytest.fixture(scope="module")
+def grid_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("population") / "sweep"
+    sweep(out, *SMALL, *GRID, "hydra.sweeper.n_trials=6", "hydra.sweeper.n_jobs=8")
+    return out
+
+
+def test_every_trial_is_told_with_its_own_curve_attrs_and_folder(grid_sweep: Path) -> None:
+    study = optuna.load_study(study_name="ann_search", storage=f"sqlite:///{grid_sweep}/optuna.db")
+    trials = study.get_trials()
+    assert len(trials) == 6 and all(t.state == TrialState.COMPLETE for t in trials)
+    batches = {Path(t.user_attrs["job_dir"]).parent for t in trials}
+    assert batches == {grid_sweep / "batch_0"}  # one job trained the whole batch
+    points = set()
+    for t in trials:
+        job = Path(t.user_attrs["job_dir"])
+        assert job.name == f"trial_{t.number}"
+        for name in ("metrics.json", "curves.csv", "predictions.csv", "config.json", "model"):
+            assert (job / name).exists(), name
+        metrics = json.loads((job / "metrics.json").read_text())
+        assert t.value == metrics["objective"]
+        assert t.user_attrs[f"mse/val/{t.params['region']}"] == metrics["mse"]["val"][t.params["region"]]
+        assert sorted(t.intermediate_values) == [10, 20, 30]  # report_every=10 of 30 epochs
+        curves = pd.read_csv(job / "curves.csv")
+        val = curves[curves["split"] == "val"].set_index("epoch")["mse"]
+        assert len(val) == 30
+        assert all(t.intermediate_values[e] == pytest.approx(val[e], rel=1e-12) for e in (10, 20, 30))
+        config = json.loads((job / "config.json").read_text())
+        assert config["trial"]["id"] == t._trial_id and config["trial"]["batch"] is None
+        assert config["region"] == t.params["region"]
+        assert config["model"]["hidden"] == json.loads(t.params["model.hidden"])
+        points.add((t.params["region"], t.params["preprocess.pca_variance"], t.params["model.hidden"]))
+    assert len(points) == 6  # distinct grid points, one curve each
+    assert len({tuple(t.intermediate_values.values()) for t in trials}) == 6
+
+
+def test_metrics_equal_a_single_run_of_the_same_config(grid_sweep: Path) -> None:
+    study = optuna.load_study(study_name="ann_search", storage=f"sqlite:///{grid_sweep}/optuna.db")
+    for t in study.get_trials()[:2]:
+        job = Path(t.user_attrs["job_dir"])
+        config = json.loads((job / "config.json").read_text())
+        single = run_experiment(
+            load_data(OmegaConf.create(config["data"])),
+            model=config["model"],
+            preprocess=config["preprocess"],
+            objective=config["objective"],
+            region=config["region"],
+        )
+        ours = json.loads((job / "metrics.json").read_text())
+        theirs = json.loads(json.dumps(single.metrics, default=lambda v: v.tolist() if hasattr(v, "tolist") else v))
+        ours.pop("fit_seconds"), theirs.pop("fit_seconds")
+        assert_close(ours, theirs)
+
+
+def test_resume_tops_up_in_a_new_batch(grid_sweep: Path) -> None:
+    study = sweep(grid_sweep, *SMALL, *GRID, "hydra.sweeper.n_trials=8", "hydra.sweeper.n_jobs=8")
+    trials = study.get_trials()
+    assert len(trials) == 8 and all(t.state == TrialState.COMPLETE for t in trials)
+    assert {Path(t.user_attrs["job_dir"]).parent.name for t in trials[6:]} == {"batch_6"}
+    assert len({tuple(t.params.values()) for t in trials}) == 8
+
+
+def test_invalid_trial_fails_alone(tmp_path: Path) -> None:
+    study = sweep(
+        tmp_path / "sweep", "model.epochs=10", "hydra.sweeper.population=true", "region=upper,nose",
+        "model.hidden=[5],[10]", "preprocess.pca_variance=0.8", "hydra.sweeper.n_trials=4", "hydra.sweeper.n_jobs=4",
+        "hydra.sweeper.max_failure_rate=1",
+    )  # fmt: skip
+    trials = study.get_trials()
+    assert len(trials) == 4
+    for t in trials:
+        if t.params["region"] == "nose":
+            assert t.state == TrialState.FAIL
+            assert t.user_attrs["fail_reason"].startswith("RetargetError: region: unknown region 'nose'")
+        else:
+            assert t.state == TrialState.COMPLETE and (Path(t.user_attrs["job_dir"]) / "metrics.json").is_file()
+
+
+def test_median_pruner_stops_networks_of_bad_trials(tmp_path: Path) -> None:
+    """Two good trials complete first; a second run trains two hopeless ones (learning rate 1e-7) as one
+    population: the median pruner stops their networks early, and they are PRUNED with short curves."""
+    out = tmp_path / "sweep"
+    common = (
+        "hydra.sweeper.population=true", "region=upper", "preprocess.pca_variance=0.8",
+        "model.hidden=[5],[10],[15],[20]",
+        "model.epochs=200", "trial.report_every=20", "hydra.sweeper.pruner.type=median",
+        "hydra.sweeper.pruner.n_startup_trials=2", "hydra.sweeper.n_jobs=4",
+    )  # fmt: skip
+    sweep(out, *common, "hydra.sweeper.n_trials=2")
+    study = sweep(out, *common, "hydra.sweeper.n_trials=4", "model.learning_rate=1e-7")
+    trials = sorted(study.get_trials(), key=lambda t: t.number)
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2 + [TrialState.PRUNED] * 2
+    for t in trials[2:]:
+        assert max(t.intermediate_values) < 200
+        metrics = json.loads((Path(t.user_attrs["job_dir"]) / "metrics.json").read_text())
+        assert metrics["ann"]["upper"]["epochs_trained"] == max(t.intermediate_values) < 200
