@@ -149,3 +149,35 @@ def test_bad_data_raises_retarget_error(data):
     bad[0, 0] = np.nan
     with pytest.raises(RetargetError, match="NaN"):
         train_population([NetSpec((3,))], bad, y, epochs=2)
+
+
+def test_shared_inputs_mixed_with_own_inputs(data):
+    """Networks sharing an input matrix (one product for all of them in layer 0) and networks with their own,
+    of several depths (a linear model too), in one population: each equals ANNRegressor trained alone, and
+    running epoch by epoch (a callback) gives exactly what running bucket by bucket (none) gives."""
+    x, y, xv, yv = data["a"]
+    x2 = x[::-1].copy()  # other inputs, same shape
+    nets = [
+        (x, NetSpec((6,), seed=0)),
+        (x.copy(), NetSpec((4,), "sigmoid", "sgd", 0.02, "mean", seed=1)),  # equal values: shared as well
+        (x2, NetSpec((5,), seed=2)),
+        (x, NetSpec((), seed=3)),
+        (x2, NetSpec((), seed=4)),
+        (x, NetSpec((7, 3), seed=5)),
+        (x2, NetSpec((2, 6), seed=6)),
+        (x, NetSpec((5, 4, 3), "tanh", "adam", 0.01, seed=7)),
+        (x2, NetSpec((3, 3, 3), "tanh", "adam", 0.01, seed=8)),
+    ]
+    X = [inputs for inputs, _ in nets]
+    specs = [spec for _, spec in nets]
+    evals = {"val": ([xv] * len(nets), [yv] * len(nets))}
+    results = train_population(specs, X, [y] * len(nets), evals=evals, epochs=60)
+    epoch_major = train_population(specs, X, [y] * len(nets), evals=evals, epochs=60, callback=lambda *a: None)
+    for (inputs, spec), result, again in zip(nets, results, epoch_major):
+        alone = single(spec, inputs, y, {"val": (xv, yv)}, epochs=60)
+        np.testing.assert_allclose(result.train_curve, alone.train_curve_, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(result.eval_curves["val"], alone.eval_curves_["val"], rtol=0, atol=1e-9)
+        for w, w_alone in zip(result.coefs + result.intercepts, alone.coefs_ + alone.intercepts_):
+            np.testing.assert_allclose(w, w_alone, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(result.train_curve, again.train_curve)
+        np.testing.assert_array_equal(result.eval_curves["val"], again.eval_curves["val"])

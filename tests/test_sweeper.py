@@ -250,12 +250,12 @@ def test_killed_sweep_resumes_without_loss_or_duplicates(tmp_path: Path) -> None
     process = run_app(tmp_path, *args, wait=False)
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and process.poll() is None:
             time.sleep(0.3)
             if (tmp_path / "sweep" / "optuna.db").exists():
                 try:
                     trials = load(tmp_path).trials
-                except KeyError:
+                except Exception:  # the study is not there yet, or this reader raced the sweeper to create it
                     continue
                 if sum(t.state == TrialState.COMPLETE for t in trials) >= 2 and trials[-1].state == TrialState.RUNNING:
                     break

@@ -41,9 +41,10 @@ def connect(url: str, attempts: int = 5) -> BaseStorage:
         try:
             return open_storage(url)
         except Exception as err:  # a missing driver, a refused connection, a file that is not a database...
-            # Workers started together on a new storage race to create its tables ("table ... already
-            # exists", "database is locked"): the loser tries again and finds them made.
-            racing = "already exists" in str(err) or "database is locked" in str(err)
+            # Processes opening a new storage together (workers, a report) race to create its tables and to
+            # stamp its schema version ("table ... already exists", "UNIQUE constraint failed:
+            # alembic_version...", "database is locked"): the loser tries again and finds them made.
+            racing = any(s in str(err) for s in ("already exists", "alembic_version", "database is locked"))
             if racing and attempt + 1 < attempts:
                 time.sleep(0.2 * (attempt + 1))
                 continue

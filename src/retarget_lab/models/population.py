@@ -9,14 +9,15 @@ How the networks are batched, top to bottom:
    training and evaluation samples.
 2. Inside a group, networks are sorted by size and cut into "buckets" (a dynamic programme over the sorted
    list trades the work wasted on padding against the fixed cost of one more bucket per epoch).
-3. A bucket is one batched network: weights W_l of shape (P, d_l, d_l+1), biases (P, 1, d_l+1), where d_l is
-   the largest layer l in the bucket. A smaller network sits in the top-left corner of those arrays, zeros
-   around it. Padded inputs and targets are zero, and padded hidden units are multiplied by a 0/1 mask after
-   the activation (sigmoid(0) = 0.5 would leak otherwise). Then every padded weight gets an exactly zero
-   gradient, so it stays zero under SGD and Adam alike, and every network computes exactly its own function.
-4. Each epoch, per bucket: one backward pass on the training rows (gradients by hand, the math below),
-   the update, then one forward pass on the training *and* evaluation rows at once, which gives the train
-   and eval MSE of the updated networks and the errors the next epoch differentiates.
+3. A bucket is one batched network, laid out rows first (see `_Bucket`): networks that share an input
+   matrix (the same region and PCA variance) compute their first layer as ONE product X @ [W_1 | ... | W_q],
+   and its gradient as one X^T @ [delta_1 | ... | delta_q]; later layers are stacked products, zero-padded
+   to the bucket's largest sizes. Padded weights have learning rate 0, so every network computes exactly
+   its own function and its own weights get exactly their own gradients.
+4. Each epoch, per bucket: one backward pass on the training rows (gradients by hand, the math in
+   `_Bucket`), the update, then one forward pass on the training *and* evaluation rows at once, which gives
+   the train and eval MSE of the updated networks and the errors the next epoch differentiates. Without a
+   callback each bucket runs all its epochs before the next one starts (its arrays stay in the caches).
 
 Why numpy on the CPU: on these tiny stacked matrices, numpy's `matmul` (OpenBLAS) ran 3-4x faster than
 torch's `bmm` (MKL) on the development machine, and `scipy.special.expit` / `np.tanh` several times faster
@@ -42,6 +43,10 @@ BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8  # torch.optim.Adam's defaults, which 
 # The fixed cost of one bucket per epoch (Python and array dispatch, ~20 array operations), expressed in
 # multiply-adds of the matrix products: a bucket must save at least this much padding to be worth it.
 BUCKET_OVERHEAD_MACS = 1e6
+RUN_OVERHEAD_MACS = 1e5  # one more run (input matrix) in a bucket: two more products per epoch
+# Bias into a hidden layer's constant unit: sigmoid(50) and tanh(50) are exactly 1.0, their derivatives 0.
+CONSTANT_BIAS = 50.0
+ELEMENTWISE_MACS = 30  # one hidden unit on one row: ~8 elementwise passes (exp the dearest), in multiply-adds
 
 # callback(epoch, train_mse (P,), {eval name: mse (P,)}) -> networks to stop (bool (P,)) or None.
 # Entries of networks that are no longer training are NaN.
@@ -105,26 +110,43 @@ class PopulationResult:
 
 # ------------------------------------------------------------------------------------------ array backends
 def _sigmoid_(a: np.ndarray) -> np.ndarray:
-    """1 / (1 + exp(-a)) in place (3x faster than scipy's expit here); exp overflows to inf for a << 0: 0."""
+    """1 / (1 + exp(-a)) in place (3x faster than scipy's expit here): exactly 0 at -inf, 1 at +inf."""
     np.negative(a, out=a)
     np.exp(a, out=a)
     a += 1.0
-    return np.reciprocal(a, out=a)
+    return np.divide(1.0, a, out=a)  # np.reciprocal is 2x slower (not vectorised for float64)
 
 
 def _tanh_(a: np.ndarray) -> np.ndarray:
     return np.tanh(a, out=a)
 
 
+def _sigmoid_grad_(delta: np.ndarray, h: np.ndarray, tmp: np.ndarray) -> None:
+    """delta *= sigmoid'(a) = h (1 - h), in place; tmp: scratch of delta's shape."""
+    np.subtract(1.0, h, out=tmp)
+    tmp *= h
+    delta *= tmp
+
+
+def _tanh_grad_(delta: np.ndarray, h: np.ndarray, tmp: np.ndarray) -> None:
+    """delta *= tanh'(a) = 1 - h^2, in place."""
+    np.multiply(h, h, out=tmp)
+    np.subtract(1.0, tmp, out=tmp)
+    delta *= tmp
+
+
 class _NumpyBackend:
     name = "numpy"
     act = {"sigmoid": _sigmoid_, "tanh": _tanh_}
+    act_grad = {"sigmoid": _sigmoid_grad_, "tanh": _tanh_grad_}
 
     def asarray(self, a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=np.float64)
 
     def numpy(self, a: np.ndarray) -> np.ndarray:
         return a
+
+    matmul = staticmethod(np.matmul)  # matmul(a, b, out): strided views in and out go straight to BLAS
 
     sqrt = staticmethod(np.sqrt)
 
@@ -136,7 +158,11 @@ class _NumpyBackend:
 
 class _TorchBackend:
     name = "torch"
-    act = {"sigmoid": torch.sigmoid, "tanh": torch.tanh}
+    act = {"sigmoid": torch.Tensor.sigmoid_, "tanh": torch.Tensor.tanh_}
+    act_grad = {
+        "sigmoid": lambda delta, h, tmp: delta.mul_(h * (1 - h)),
+        "tanh": lambda delta, h, tmp: delta.mul_(1 - h * h),
+    }
 
     def __init__(self, device: str) -> None:
         self.device = torch.device(device)
@@ -146,6 +172,10 @@ class _TorchBackend:
 
     def numpy(self, a: torch.Tensor) -> np.ndarray:
         return a.cpu().numpy()
+
+    @staticmethod
+    def matmul(a: torch.Tensor, b: torch.Tensor, out: torch.Tensor) -> None:
+        out.copy_(a @ b)  # out is a strided view; torch's out= would not write through it
 
     sqrt = staticmethod(torch.sqrt)
 
@@ -177,131 +207,220 @@ def _backend(device: str, backend: str | None):
 
 # ------------------------------------------------------------------------------------------ one bucket
 class _Bucket:
-    """P networks of one depth, activation and optimiser, zero-padded to the bucket's largest sizes, trained
-    as one batched network. Rows of X and Y: the n training rows, then each eval set's rows.
+    """P networks of one depth, activation and optimiser, trained as one batched network.
 
-    A bias is a weight from a constant-1 input: every layer's input H_l carries a last column of ones and
-    W_l (P, d_l + 1, d_l+1) holds the biases in its last row, so H_l @ W_l = h_l @ W + b, and the bias
-    gradient is part of H_l^T delta. The H_l are allocated once; each forward pass writes into them."""
+    Layer k (k = 0 .. K-1) has c_k columns per network: a hidden layer D_k + 1 (D_k its largest size in the
+    bucket, plus one constant unit, below), the output layer M (the largest output count). Rows: the n
+    training rows, then each eval set's rows, R in all.
 
-    def __init__(self, xp, ids: list[int], specs, data, sizes: list[list[int]], n_train: int, n_eval: list[int]):
-        self.xp, self.ids, self.sizes = xp, ids, sizes
-        self.sigmoid = specs[ids[0]].activation == "sigmoid"
-        self.g = xp.act[specs[ids[0]].activation]
-        self.adam = specs[ids[0]].optimizer == "adam"
+    Layout, rows first: layer k's outputs for the whole bucket are ONE (R, P * c_k) array H_k, network p in
+    columns [p c_k, (p + 1) c_k). The training rows are then a prefix, every elementwise pass runs over one
+    contiguous array, and
+    - layer 0 of the networks that share an input matrix X (same region and PCA variance: a "run", side by
+      side in the bucket) is ONE product X @ [W_a | ... | W_b], and its gradient ONE product
+      X^T @ [delta_a | ... | delta_b]: inputs are never padded;
+    - every later layer is a stacked product over the networks, (P, R, c_k-1) @ (P, c_k-1, c_k), on views.
+
+    Biases and padding, without masks: each hidden layer ends with a constant unit whose output, 1, is the
+    next layer's bias input (the last row of W holds the biases: H @ W = h @ W + b, and H^T delta includes the
+    bias gradient). Its only nonzero weight in is its bias, CONSTANT_BIAS, where sigmoid and tanh round to
+    exactly 1 (and their derivatives to exactly 0). The units between a network's own and the constant one
+    are padding: all their weights in and out are 0, so whatever they output (sigmoid(0) = 0.5), they add 0
+    to the next layer, and get a zero delta back. Every weight that is not one of a network's own (padding,
+    the constant units' weights in) has learning rate 0, so it never moves, under SGD and Adam alike: each
+    network computes exactly its own function, and its own weights get exactly their own gradients.
+
+    All weights live in one flat vector theta (gradient, learning rates and Adam moments alike: one update
+    per bucket); W0 (one (d + 1, (b - a) c_0) matrix per run) and W (k >= 1: (P, c_k-1, c_k)) are views of
+    it. WT holds copies of the W^T, refreshed after each update (delta @ W^T is 1.6x faster from them)."""
+
+    def __init__(self, xp, ids, specs, data, inputs, sizes, n_train: int, n_eval: list[int]):
+        """ids: the networks, sorted so that equal `inputs` (index of the input matrix) are side by side;
+        data[i] = (X, Y) on every row; sizes: [n_in, *hidden, n_out] per network."""
+        spec = specs[ids[0]]
+        self.xp, self.ids, self.sizes = xp, np.array(ids), sizes
+        self.g, self.g_grad = xp.act[spec.activation], xp.act_grad[spec.activation]
+        self.adam = spec.optimizer == "adam"
         self.n, self.n_eval = n_train, n_eval
-        P, rows = len(ids), n_train + sum(n_eval)
-        self.dims = [max(col) for col in zip(*sizes)]  # the padded layer sizes
+        self.P = P = len(ids)
+        R, K = n_train + sum(n_eval), len(sizes[0]) - 1
+        dims = [max(col) for col in zip(*sizes)]
+        self.c = c = [d + 1 for d in dims[1:-1]] + [dims[-1]]
 
-        H = [np.ones((P, rows, d + 1)) for d in self.dims[:-1]]  # layer inputs, with the ones column
-        H[0][..., :-1] = 0.0
-        Y = np.zeros((P, rows, self.dims[-1]))
-        W = [np.zeros((P, a + 1, b)) for a, b in zip(self.dims[:-1], self.dims[1:])]
-        masks = [np.zeros((P, 1, d)) for d in self.dims[1:-1]]
+        # Runs [a, b) of networks with one input matrix, which gets a ones column (layer 0's bias input).
+        self.runs, a = [], 0
+        for b in range(1, P + 1):
+            if b == P or inputs[ids[b]] != inputs[ids[a]]:
+                self.runs.append((a, b, np.hstack([data[ids[a]][0], np.ones((R, 1))])))
+                a = b
+        blocks = [np.zeros((x.shape[1], b - a, c[0])) for a, b, x in self.runs]  # layer 0, per run
+        blocks += [np.zeros((P, ci, co)) for ci, co in zip(c[:-1], c[1:])]  # layers 1 .. K-1
+        owner = [np.zeros(w.shape, dtype=int) - 1 for w in blocks]  # which network a weight is of; -1: none
+        Y = np.zeros((R, P, c[-1]))
         self.m_out = np.array([s[-1] for s in sizes], dtype=float)  # real outputs, for the MSE
         scale = np.ones(P)  # d(0.5 * sum of squares)/d(output) = err ("sum"); mean of squares: 2 err / (n m)
-        for p, (i, size) in enumerate(zip(ids, sizes)):
-            x, y = data[i]
-            H[0][p, :, : size[0]], Y[p, :, : size[-1]] = x, y
-            coefs, intercepts = init_weights(size, specs[i].init, specs[i].seed)
-            for l, (w, b) in enumerate(zip(coefs, intercepts)):
-                W[l][p, : w.shape[0], : w.shape[1]] = w
-                W[l][p, -1, : b.shape[0]] = b
-            for l, d in enumerate(size[1:-1]):
-                masks[l][p, 0, :d] = 1.0
-            if specs[i].loss_reduction == "mean":
-                scale[p] = 2.0 / (n_train * self.m_out[p])
-        self.H, self.Y, self.W = [xp.asarray(h) for h in H], xp.asarray(Y), [xp.asarray(w) for w in W]
-        self.masks = [xp.asarray(m) for m in masks]
-        self.scale = None if np.all(scale == 1) else xp.asarray(scale[:, None, None])
+        for r, (a, b, _) in enumerate(self.runs):
+            for p in range(a, b):
+                i, size = ids[p], sizes[p]
+                Y[:, p, : size[-1]] = data[i][1]
+                coefs, intercepts = init_weights(size, specs[i].init, specs[i].seed)
+                for k, (w, bias) in enumerate(zip(coefs, intercepts)):
+                    j = r if k == 0 else len(self.runs) + k - 1
+                    Wk, own = (blocks[j][:, p - a], owner[j][:, p - a]) if k == 0 else (blocks[j][p], owner[j][p])
+                    Wk[: w.shape[0], : w.shape[1]], Wk[-1, : w.shape[1]] = w, bias  # (c_k-1, c_k), biases last
+                    own[: w.shape[0], : w.shape[1]], own[-1, : w.shape[1]] = p, p
+                    if k < K - 1:  # a hidden layer: its constant unit (the padded units' weights stay 0)
+                        Wk[-1, -1] = CONSTANT_BIAS
+                if specs[i].loss_reduction == "mean":
+                    scale[p] = 2.0 / (n_train * self.m_out[p])
+
+        self.owner = np.concatenate([o.ravel() for o in owner])
+        self.theta = xp.asarray(np.concatenate([w.ravel() for w in blocks]))
+        self.grad = xp.asarray(np.zeros(len(self.owner)))
+        self.W0, self.G0 = self._views(self.theta, blocks, 0), self._views(self.grad, blocks, 0)
+        self.W, self.G = self._views(self.theta, blocks, 1), self._views(self.grad, blocks, 1)
+        self.WT = [None, *(xp.asarray(np.ascontiguousarray(W.mT)) for W in blocks[len(self.runs) :])]
+        self.X = [xp.asarray(x) for _, _, x in self.runs]
+        self.Y = xp.asarray(Y.reshape(R, -1))
+        self.H = [xp.asarray(np.zeros((R, P * ck))) for ck in c]  # layer outputs (the last: output, then error)
+        self.D = [xp.asarray(np.zeros((n_train, P * ck))) for ck in c[:-1]]  # hidden layers' deltas
+        self.tmp = [xp.asarray(np.zeros((n_train, P * ck))) for ck in c[:-1]]
+        self.scale = None if np.all(scale == 1) else xp.asarray(np.repeat(scale, c[-1])[None, :])
         # Row k of `splits` picks split k's rows (train, then each eval set): splits @ err^2 sums them.
         bounds = np.cumsum([0, n_train, *n_eval])
-        splits = np.zeros((1, len(bounds) - 1, rows))
+        splits = np.zeros((len(bounds) - 1, R))
         for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
-            splits[0, k, a:b] = 1.0
+            splits[k, a:b] = 1.0
         self.splits = xp.asarray(splits)
+        # The views the products read and write, made once (no copies): stacked (P, rows, c_k) views of
+        # the buffers, layer 0's outputs and deltas per run, and the delta of each layer's outputs.
+        st, n = self._stacked, n_train
+        self.err = self.H[-1]
+        self.delta_out = self.err[:n] if self.scale is None else xp.asarray(np.zeros((n, P * c[-1])))
+        deltas = [*self.D, self.delta_out]
+        self.H_st = [st(h, k) for k, h in enumerate(self.H)]
+        self.HnT_st = [st(h[:n], k).mT for k, h in enumerate(self.H)]  # training rows, transposed: H^T
+        self.delta_st = [st(d, k) for k, d in enumerate(deltas)]
+        self.run_out = [self.H[0][:, a * c[0] : b * c[0]] for a, b, _ in self.runs]
+        self.run_delta = [deltas[0][:, a * c[0] : b * c[0]] for a, b, _ in self.runs]
+        self.XnT = [x[:n].T for x in self.X]
         self.split_counts = np.diff(bounds)
         self.lr_np = np.array([specs[i].learning_rate for i in ids], dtype=float)
         self.set_active(np.ones(P, dtype=bool))
         if self.adam:
-            self.m = [xp.asarray(np.zeros(w.shape)) for w in W]
-            self.v = [xp.asarray(np.zeros(w.shape)) for w in W]
+            self.m, self.v = xp.asarray(np.zeros(len(self.owner))), xp.asarray(np.zeros(len(self.owner)))
         self.forward()
+
+    def _views(self, flat, blocks: list[np.ndarray], k: int) -> list:
+        """Views of `flat` shaped like the blocks: k = 0, layer 0's matrices per run, (d + 1, (b - a) c_0);
+        k = 1: [None, W_1, ..., W_K-1] (stacked per network)."""
+        offsets = np.cumsum([0, *(w.size for w in blocks)])
+        views = [flat[o : o + w.size].reshape(w.shape) for o, w in zip(offsets, blocks)]
+        if k == 0:
+            return [v.reshape(v.shape[0], -1) for v in views[: len(self.runs)]]
+        return [None, *views[len(self.runs) :]]
+
+    def _stacked(self, a, k: int):
+        """(rows, P c_k) -> (P, rows, c_k): layer k's per-network matrices, as a view."""
+        return a.reshape(a.shape[0], self.P, self.c[k]).swapaxes(0, 1)
 
     def set_active(self, active: np.ndarray) -> None:
-        """Stopped networks get a zero step size: their weights freeze (their curves are cut afterwards)."""
+        """Per-weight learning rates: the owner's, 0 for padding and for stopped networks (their weights
+        freeze; their curves are cut afterwards)."""
         self.active = active
-        self.lr = self.xp.asarray((self.lr_np * active)[:, None, None])
+        self.lr = self.xp.asarray(np.append(self.lr_np * active, 0.0)[self.owner])  # owner -1: the 0 appended
 
     def forward(self) -> None:
-        """h_l = g(H_l-1 @ W_l) * mask_l through the hidden layers, then a linear output layer; keeps the layer
-        inputs H and the output error on every row."""
-        for l, mask in enumerate(self.masks):
-            h = self.g(self.H[l] @ self.W[l])
-            self.H[l + 1][..., :-1] = h * mask if self.sigmoid else h  # padded units: tanh(0) is already 0
-        self.err = self.H[-1] @ self.W[-1] - self.Y
+        """H_k = g(H_k-1 @ W_k) through the hidden layers (activations in place), then a linear output layer;
+        keeps the layer outputs H and the output error (in H[-1]) on every row."""
+        for X, W, out in zip(self.X, self.W0, self.run_out):  # layer 0: X @ [W_a | ... | W_b] per run
+            self.xp.matmul(X, W, out)
+        for k in range(1, len(self.c)):
+            self.g(self.H[k - 1])
+            self.xp.matmul(self.H_st[k - 1], self.W[k], self.H_st[k])
+        self.err -= self.Y  # err is H[-1]
 
-    def gradients(self) -> list:
-        """Back-propagation of each network's own loss on the training rows: dLoss/dW_l for every layer."""
-        n = self.n
-        delta = self.err[:, :n] if self.scale is None else self.err[:, :n] * self.scale  # dLoss / d(output)
-        grads = []
-        for l in reversed(range(len(self.W))):
-            H = self.H[l][:, :n]
-            grads.append(H.mT @ delta)
-            if l > 0:  # back through W_l (not its bias row) and the activation
-                h = H[..., :-1]
-                dg = h * (1 - h) if self.sigmoid else 1 - h * h  # sigmoid' = h (1 - h), tanh' = 1 - h^2
-                delta = (delta @ self.W[l][:, :-1].mT) * dg
-        return grads[::-1]
+    def gradients(self) -> None:
+        """Back-propagation of each network's own loss on the training rows into self.grad (dLoss/dtheta):
+        dLoss/dW_k = H_k-1^T delta_k, and delta_k-1 = (delta_k @ W_k^T) * g'(a_k-1)."""
+        xp, n = self.xp, self.n
+        if self.scale is not None:  # dLoss / d(output): err, or err * 2 / (n m) for the mean
+            self.delta_out[...] = self.err[:n] * self.scale
+        for k in range(len(self.c) - 1, 0, -1):
+            xp.matmul(self.HnT_st[k - 1], self.delta_st[k], self.G[k])  # H_k-1^T delta_k
+            xp.matmul(self.delta_st[k], self.WT[k], self.delta_st[k - 1])  # delta_k @ W_k^T, into D[k-1]
+            self.g_grad(self.D[k - 1], self.H[k - 1][:n], self.tmp[k - 1])  # sigmoid' = h (1 - h), tanh' = 1 - h^2
+        for XT, delta, G in zip(self.XnT, self.run_delta, self.G0):  # X^T @ [delta_a | ... | delta_b] per run
+            xp.matmul(XT, delta, G)
 
-    def epoch(self, t: int) -> tuple[np.ndarray, list[np.ndarray]]:
-        """One full-batch step, then the forward pass of the updated networks; returns (train MSE (P,),
-        [eval MSE (P,) per eval set])."""
-        for l, grad in enumerate(self.gradients()):
-            if self.adam:  # torch.optim.Adam, elementwise per weight, so batched as is
-                self.m[l] = BETA1 * self.m[l] + (1 - BETA1) * grad
-                self.v[l] = BETA2 * self.v[l] + (1 - BETA2) * grad * grad
-                denom = self.xp.sqrt(self.v[l]) / math.sqrt(1 - BETA2**t) + ADAM_EPS
-                self.W[l] -= (self.lr / (1 - BETA1**t)) * self.m[l] / denom
-            else:
-                self.W[l] -= self.lr * grad
+    def epoch(self, t: int) -> np.ndarray:
+        """One full-batch step, then the forward pass of the updated networks; returns the MSE of every network
+        (columns) on the training rows and each eval set (rows): (1 + eval sets, P)."""
+        self.gradients()
+        theta, grad = self.theta, self.grad
+        if self.adam:  # torch.optim.Adam, elementwise per weight, so batched as is
+            self.m *= BETA1
+            self.m += (1 - BETA1) * grad
+            self.v *= BETA2
+            self.v += (1 - BETA2) * grad * grad
+            denom = self.xp.sqrt(self.v) / math.sqrt(1 - BETA2**t) + ADAM_EPS
+            theta -= (self.lr / (1 - BETA1**t)) * self.m / denom
+        else:
+            grad *= self.lr
+            theta -= grad
+        for W, WT in zip(self.W[1:], self.WT[1:]):
+            WT[...] = W.mT
         self.forward()
-        sse = self.xp.numpy((self.splits @ (self.err * self.err)).sum(axis=2))  # (P, splits): sum of squares
-        mse = sse / (self.split_counts[None, :] * self.m_out[:, None])
-        return mse[:, 0], [mse[:, k] for k in range(1, mse.shape[1])]
+        sse = (self.splits @ (self.err * self.err)).reshape(len(self.splits), self.P, -1).sum(axis=2)
+        return self.xp.numpy(sse) / (self.split_counts[:, None] * self.m_out[None, :])
 
     def weights(self, p: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Network p's own weights and biases, cut out of the padded arrays."""
         size = self.sizes[p]
-        coefs = [self.xp.numpy(W[p, :a, :b]).copy() for W, a, b in zip(self.W, size[:-1], size[1:])]
-        intercepts = [self.xp.numpy(W[p, -1, :b]).copy() for W, b in zip(self.W, size[1:])]
+        r = next(r for r, (a, b, _) in enumerate(self.runs) if a <= p < b)
+        a, b, x = self.runs[r]
+        mats = [self.W0[r].reshape(x.shape[1], b - a, self.c[0])[:, p - a], *(W[p] for W in self.W[1:])]
+        coefs = [self.xp.numpy(W[:fan_in, :fan_out]).copy() for W, fan_in, fan_out in zip(mats, size[:-1], size[1:])]
+        intercepts = [self.xp.numpy(W[-1, :fan_out]).copy() for W, fan_out in zip(mats, size[1:])]
         return coefs, intercepts
 
 
 # ------------------------------------------------------------------------------------------ bucketing
-def _macs(dims: Sequence[int], rows: int, n_train: int) -> float:
-    """Multiply-adds of one padded network per epoch: forward on every row, two products back on the
-    training rows."""
-    return sum(a * b for a, b in zip(dims[:-1], dims[1:])) * (rows + 2 * n_train)
+def _bucket_cost(dims, n_nets, in_rows, n_runs, rows: int, n_train: int):
+    """Estimated cost of one bucket epoch in multiply-adds: layer 0 per run (in_rows: the networks' input
+    sizes + 1, summed; forward on every row, the gradient on the training rows), the later layers padded to
+    `dims` (forward, weight gradient, delta back), the elementwise passes over the hidden units, and the
+    fixed costs of the bucket and of each run. Works elementwise on arrays (dims: one per layer size)."""
+    c = [d + 1 for d in dims[1:-1]] + [dims[-1]]
+    first = in_rows * c[0] * (rows + n_train)
+    later = sum(a * b for a, b in zip(c[:-1], c[1:])) * (rows + 2 * n_train)
+    elementwise = ELEMENTWISE_MACS * sum(c[:-1]) * rows
+    return BUCKET_OVERHEAD_MACS + RUN_OVERHEAD_MACS * n_runs + first + n_nets * (later + elementwise)
 
 
-def _plan_buckets(sizes: list[list[int]], rows: int, n_train: int) -> list[list[int]]:
+def _plan_buckets(sizes: list[list[int]], inputs: list[int], rows: int, n_train: int) -> list[list[int]]:
     """Cut networks of one group (same depth) into buckets: sort by size, then choose the contiguous cuts that
-    minimise the padded work plus BUCKET_OVERHEAD_MACS per bucket (a dynamic programme, O(P^2))."""
+    minimise the summed `_bucket_cost` (a dynamic programme, O(P^2), each step vectorised over the possible
+    starts of the last bucket). inputs[k]: network k's input matrix; each bucket comes back sorted by it
+    (networks sharing an input side by side)."""
     order = sorted(range(len(sizes)), key=lambda i: sizes[i][::-1])  # outputs first: regions stay together
-    best = [0.0] + [math.inf] * len(order)  # best[j]: cost of the first j networks
+    S = np.array([sizes[i] for i in order])
+    best = np.zeros(len(order) + 1)  # best[j]: cost of the first j networks
     cut = [0] * (len(order) + 1)
     for j in range(1, len(order) + 1):
-        dims = [0] * len(sizes[order[0]])
-        for i in range(j - 1, -1, -1):  # bucket = order[i:j]
-            dims = [max(a, b) for a, b in zip(dims, sizes[order[i]])]
-            cost = best[i] + BUCKET_OVERHEAD_MACS + (j - i) * _macs(dims, rows, n_train)
-            if cost < best[j]:
-                best[j], cut[j] = cost, i
+        # The last bucket is order[i:j]; row r of these arrays is i = j - 1 - r.
+        dims = np.maximum.accumulate(S[j - 1 :: -1], axis=0)
+        in_rows = np.cumsum(S[j - 1 :: -1, 0] + 1)
+        runs, seen = [], set()
+        for i in range(j - 1, -1, -1):
+            seen.add(inputs[order[i]])
+            runs.append(len(seen))
+        cost = best[j - 1 :: -1] + _bucket_cost(dims.T, np.arange(1, j + 1), in_rows, np.array(runs), rows, n_train)
+        r = int(np.argmin(cost))
+        best[j], cut[j] = cost[r], j - 1 - r
     buckets, j = [], len(order)
     while j > 0:
-        buckets.append([order[k] for k in range(cut[j], j)])
+        buckets.append(sorted(order[cut[j] : j], key=lambda k: inputs[k]))
         j = cut[j]
     return buckets[::-1]
 
@@ -396,6 +515,9 @@ def train_population(
                 np.vstack([y, *(evals_data[n][i][1] for n in names)]),
             )
         )
+    # Networks with the same input rows (one region and PCA variance, say) share layer 0's products.
+    input_ids: dict[tuple, int] = {}
+    inputs = [input_ids.setdefault((x.shape, x.tobytes()), len(input_ids)) for x, _ in data]
     limits = np.array([spec.epochs or epochs for spec in specs])
     E = int(limits.max()) if P else 0
     y_ndim = [np.ndim(y) for y in _per_spec(Y_train, P, "Y_train")]
@@ -410,40 +532,48 @@ def train_population(
         buckets = []
         for (_, _, _, sizes), ids in groups.items():
             layer_sizes = [[data[i][0].shape[1], *specs[i].hidden, data[i][1].shape[1]] for i in ids]
-            for part in _plan_buckets(layer_sizes, sum(sizes), sizes[0]):
+            for part in _plan_buckets(layer_sizes, [inputs[i] for i in ids], sum(sizes), sizes[0]):
                 members, member_sizes = [ids[k] for k in part], [layer_sizes[k] for k in part]
-                buckets.append(_Bucket(xp, members, specs, data, member_sizes, sizes[0], list(sizes[1:])))
+                buckets.append(_Bucket(xp, members, specs, data, inputs, member_sizes, sizes[0], list(sizes[1:])))
         curves = np.full((1 + len(names), E, P), np.nan)  # [train, *evals] x epoch x network
         trained = np.zeros(P, dtype=int)
         reason = np.array(["epochs"] * P, dtype=object)
         active = np.ones(P, dtype=bool)
-        for t in range(1, E + 1):
-            for bucket in buckets:
-                if not bucket.active.any():
+        # With a callback, each epoch ends with the whole population (the callback sees it all). Without one, no
+        # network depends on another, so each bucket runs all its epochs alone: its arrays stay in the CPU
+        # caches (cycling through every bucket each epoch made the search ~1.5x slower).
+        for part in [buckets] if callback is not None else [[bucket] for bucket in buckets]:
+            ids = np.sort(np.concatenate([bucket.ids for bucket in part]))  # with a callback: all, in order
+            first_limit, all_active = limits[ids].min(), True
+            for t in range(1, E + 1):
+                for bucket in part:
+                    if bucket.active.any():
+                        curves[:, t - 1, bucket.ids] = bucket.epoch(t)
+                if callback is None and all_active and t < first_limit and np.isfinite(curves[0, t - 1, ids]).all():
+                    trained[ids] = t  # the common case, nothing to decide (what follows does nothing)
                     continue
-                train_mse, eval_mse = bucket.epoch(t)
-                curves[0, t - 1, bucket.ids] = train_mse
-                for k, mse in enumerate(eval_mse):
-                    curves[1 + k, t - 1, bucket.ids] = mse
-            now = curves[:, t - 1]
-            now[:, ~active] = np.nan
-            diverged = active & ~np.isfinite(now[0])
-            reason[diverged] = "diverged"
-            active &= ~diverged
-            trained[active] = t
-            if callback is not None and active.any():
-                train_now = np.where(active, now[0], np.nan)
-                stop = callback(t, train_now, {n: np.where(active, now[1 + k], np.nan) for k, n in enumerate(names)})
-                if stop is not None:
-                    stop = active & np.asarray(stop, dtype=bool)
-                    reason[stop] = "callback"
-                    active &= ~stop
-            active &= limits > t
-            for bucket in buckets:
-                if not np.array_equal(bucket.active, active[bucket.ids]):
-                    bucket.set_active(active[bucket.ids])
-            if not active.any():
-                break
+                act = active[ids]
+                now = curves[:, t - 1, ids]
+                now[:, ~act] = np.nan
+                curves[:, t - 1, ids] = now
+                diverged = act & ~np.isfinite(now[0])
+                reason[ids[diverged]] = "diverged"
+                act &= ~diverged
+                trained[ids[act]] = t
+                if callback is not None and act.any():
+                    train_now = np.where(act, now[0], np.nan)
+                    stop = callback(t, train_now, {n: np.where(act, now[1 + k], np.nan) for k, n in enumerate(names)})
+                    if stop is not None:
+                        stop = act & np.asarray(stop, dtype=bool)
+                        reason[ids[stop]] = "callback"
+                        act &= ~stop
+                act &= limits[ids] > t
+                active[ids], all_active = act, act.all()
+                for bucket in part:
+                    if not np.array_equal(bucket.active, active[bucket.ids]):
+                        bucket.set_active(active[bucket.ids])
+                if not act.any():
+                    break
 
         results: list[PopulationResult | None] = [None] * P
         for bucket in buckets:
