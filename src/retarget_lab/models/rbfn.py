@@ -146,26 +146,15 @@ def select_shape(
 
     Kernels without a shape parameter return (None, [their one MSE]). A grid value whose system is singular
     gets MSE inf."""
+    from retarget_lab.models.rbfn_batched import rbf_grid_mse  # every grid value in one stacked solve
+
     _check_kernel(kernel)
-    X_train, X_sel = np.asarray(X_train, dtype=np.float64), np.asarray(X_sel, dtype=np.float64)
-    Y_train = np.asarray(y_train, dtype=np.float64).reshape(len(X_train), -1)
-    Y_sel = np.asarray(y_sel, dtype=np.float64).reshape(len(X_sel), -1)
-    r_train, r_sel = squareform(pdist(X_train)), cdist(X_sel, X_train)  # distances once, kernels per epsilon
-    phi = KERNELS[kernel]
-
-    def mse(eps: float) -> float:
-        try:
-            W = _solve(phi(r_train, eps), Y_train, smooth, kernel)
-        except RetargetError:
-            return np.inf
-        return float(np.mean((phi(r_sel, eps) @ W - Y_sel) ** 2))
-
     if kernel not in SHAPED_KERNELS:
-        return None, np.array([mse(1.0)])
+        return None, rbf_grid_mse(X_train, y_train, X_sel, y_sel, kernel, None, smooth)
     grid = shape_grid(X_train) if grid is None else np.asarray(grid, dtype=np.float64)
     if grid.size == 0 or np.any(grid <= 0):
         raise RetargetError("model.epsilon", "the shape-parameter grid must be non-empty and positive")
-    errors = np.array([mse(eps) for eps in grid])
+    errors = rbf_grid_mse(X_train, y_train, X_sel, y_sel, kernel, grid, smooth)
     errors[~np.isfinite(errors)] = np.inf  # argmin must never pick a NaN
     if not np.any(np.isfinite(errors)):
         raise RetargetError("model.epsilon", f"the {kernel} RBF system is singular for every grid value")
