@@ -112,7 +112,9 @@ def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) ->
         process.communicate()
     killed = [t for t in load(url).trials if t.state == TrialState.RUNNING]
     before = {t.number: (t.params, t.value) for t in load(url).trials if t.state == TrialState.COMPLETE}
-    assert len(killed) == 1 and len(before) >= 2 and killed[0].intermediate_values  # killed while training
+    # Killed inside a trial: usually after it reported epochs, but the next trial may have just started when the
+    # signal lands (wait_for saw the previous one mid-training), so its intermediate values may still be empty.
+    assert len(killed) == 1 and len(before) >= 2
     assert not (Path(killed[0].user_attrs.get("job_dir", tmp_path / "none")) / "metrics.json").exists()
 
     result = ok(sweep(tmp_path, *KILL_GRID))
