@@ -283,18 +283,24 @@ class OptunaSweep:
         return [reason for reasons in told for reason in reasons]
 
     def _job_overrides(self, asked: Asked) -> list[str]:
-        key = self.conf.trial_key
         overrides = [
             *self.space.job_overrides(asked.params),
-            f"{key}.storage={hydra_text(self.url)}",
-            f"{key}.study={hydra_text(self.conf.study_name)}",
-            f"{key}.id={asked.trial_id}",
+            *self._storage_overrides(),
+            f"{self.conf.trial_key}.id={asked.trial_id}",
         ]
-        # Hydra numbers jobs from 0 in every run; name the job directory after the trial instead, so that a
-        # resumed sweep does not write into the directories of earlier trials.
+        return overrides + self._subdir_override(str(asked.number))
+
+    def _storage_overrides(self) -> list[str]:
+        """How every job reaches the study: `<trial_key>.storage` and `<trial_key>.study`."""
+        key = self.conf.trial_key
+        return [f"{key}.storage={hydra_text(self.url)}", f"{key}.study={hydra_text(self.conf.study_name)}"]
+
+    def _subdir_override(self, name: str) -> list[str]:
+        """Hydra numbers jobs from 0 in every run; name the job directory after the trial (or batch) instead, so
+        that a resumed sweep does not write into the directories of earlier trials. A user's subdir is kept."""
         if OmegaConf.to_container(self.config.hydra.sweep, resolve=False).get("subdir") == DEFAULT_SUBDIR:
-            overrides.append(f"hydra.sweep.subdir={asked.number}")
-        return overrides
+            return [f"hydra.sweep.subdir={name}"]
+        return []
 
     # ---- population mode: one job trains a whole batch of trials
 
@@ -336,13 +342,10 @@ class OptunaSweep:
             overrides = [
                 *self.space.fixed,
                 *composed,
-                f"{key}.storage={hydra_text(self.url)}",
-                f"{key}.study={hydra_text(self.conf.study_name)}",
+                *self._storage_overrides(),
                 f"{key}.{BATCH_KEY}={hydra_text(json.dumps(entries, separators=(',', ':')))}",
             ]
-            if OmegaConf.to_container(self.config.hydra.sweep, resolve=False).get("subdir") == DEFAULT_SUBDIR:
-                overrides.append(f"hydra.sweep.subdir=batch_{members[0].number}")
-            jobs.append((overrides, members))
+            jobs.append((overrides + self._subdir_override(f"batch_{members[0].number}"), members))
         return jobs
 
     def _tell_batch(self, members: list[Asked], ret: JobReturn) -> list[str | None]:
