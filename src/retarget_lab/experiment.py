@@ -104,13 +104,15 @@ def run_experiment(
     )
     metrics["fit_seconds"] = time.perf_counter() - started
 
-    metrics.update(_evaluate(rt, splits, session, fit_regions))
+    predicted = _predicted(rt, encoded, splits)
+    metrics.update(_evaluate(rt, splits, predicted, fit_regions))
     metrics["pca_components"] = {r: _n_components(rt, r) for r in fit_regions}
     metrics["objective"] = metrics["mse"][objective][region or "overall"]
     curves = _curves(rt, fit_regions)
     if model["name"] == "ann":
         metrics["ann"] = {r: _ann_summary(rt.models_[r], curves, r) for r in fit_regions}
-    return ExperimentResult(metrics, curves, _predictions(rt, splits, session, fit_regions), rt, selection)
+    predictions = _predictions(rt, splits, predicted, session, fit_regions)
+    return ExperimentResult(metrics, curves, predictions, rt, selection)
 
 
 # ---------------------------------------------------------------------------- models
@@ -263,13 +265,18 @@ def _ann_summary(model, curves: pd.DataFrame, region: str) -> dict:
 
 
 # ---------------------------------------------------------------------------- evaluation
-def _evaluate(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]) -> dict:
+def _predicted(rt: Retargeter, encoded: dict, splits: dict) -> dict[str, np.ndarray]:
+    """Each split's predicted weights, from its already encoded inputs (= rt.predict(frames), without encoding
+    the frames again)."""
+    return {s: rt.decode_weights(rt.predict_encoded(encoded[s][0]), len(frames)) for s, (frames, _) in splits.items()}
+
+
+def _evaluate(rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> dict:
     train_weights = splits["train"][1]
     layout = rt.layout
     mse, base, counts, unstable = {}, {}, {}, {}
     for split, (frames, weights) in splits.items():
-        predicted = rt.predict(frames)
-        mse[split] = _restrict(region_mse(predicted, weights, layout), fit_regions, rt)
+        mse[split] = _restrict(region_mse(predicted[split], weights, layout), fit_regions, rt)
         base[split] = _restrict(
             region_mse(mean_baseline(train_weights, len(weights)), weights, layout), fit_regions, rt
         )
@@ -290,31 +297,34 @@ def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
     return {r: table[r] for r in fit_regions} | {"overall": table[fit_regions[0]]}
 
 
-def _predictions(rt: Retargeter, splits: dict, session: CaptureSession, fit_regions: list[str]) -> pd.DataFrame:
-    rows = []
+def _predictions(
+    rt: Retargeter, splits: dict, predicted: dict, session: CaptureSession, fit_regions: list[str]
+) -> pd.DataFrame:
+    """One row per (split, shape of a fitted region, labelled frame): label, prediction and the train-mean
+    baseline; rows grouped by split, then shape, then frame."""
     train_mean = splits["train"][1].mean(axis=0)
+    names = rt.layout.shape_names
     shape_region = rt.layout.shape_regions
-    for split, (frames, weights) in splits.items():
+    cols = np.array([j for j, name in enumerate(names) if shape_region[name] in fit_regions], dtype=int)
+    frames = []
+    for split, (_, weights) in splits.items():
         labels = session.labels[session.labels["split"] == split]
-        predicted = rt.predict(frames)
-        for j, shape in enumerate(rt.layout.shape_names):
-            if shape_region[shape] not in fit_regions:
-                continue
-            rows.append(
-                pd.DataFrame(
-                    {
-                        "split": split,
-                        "take": labels["take"].to_numpy(),
-                        "frame": labels["frame"].to_numpy(),
-                        "shape": shape,
-                        "region": shape_region[shape],
-                        "label": weights[:, j],
-                        "prediction": predicted[:, j],
-                        "baseline": train_mean[j],
-                    }
-                )
+        n = len(weights)
+        frames.append(
+            pd.DataFrame(
+                {
+                    "split": split,
+                    "take": np.tile(labels["take"].to_numpy(), len(cols)),
+                    "frame": np.tile(labels["frame"].to_numpy(), len(cols)),
+                    "shape": np.repeat(np.asarray(names, dtype=object)[cols], n),
+                    "region": np.repeat(np.array([shape_region[names[j]] for j in cols], dtype=object), n),
+                    "label": weights[:, cols].T.ravel(),
+                    "prediction": predicted[split][:, cols].T.ravel(),
+                    "baseline": np.repeat(train_mean[cols], n),
+                }
             )
-    return pd.concat(rows, ignore_index=True)
+        )
+    return pd.concat(frames, ignore_index=True)
 
 
 def _n_components(rt: Retargeter, region: str) -> int:

@@ -40,6 +40,7 @@ from retarget_lab.experiment import (
     _evaluate,
     _n_components,
     _per_region,
+    _predicted,
     _predictions,
     make_models,
     run_experiment,
@@ -49,7 +50,7 @@ from retarget_lab.models.topology import huang_topology
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.results import write_json
 from retarget_lab.session import SPLITS, CaptureSession
-from retarget_lab.trial import NullReporter, open_reporter
+from retarget_lab.trial import NullReporter, flush, open_reporter
 
 log = logging.getLogger("retarget_lab")
 
@@ -96,6 +97,7 @@ class _Trial:
     reporter: NullReporter = field(default_factory=NullReporter)
     session: CaptureSession | None = None
     rt: Retargeter | None = None
+    encoded: dict = field(default_factory=dict)  # split -> (inputs, targets) per region, shared by its group
     fit_regions: list[str] = field(default_factory=list)
     nets: list[int] = field(default_factory=list)  # indices into the population, in fit_regions order
     pruned_at: int | None = None
@@ -140,6 +142,7 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
     base = copy.deepcopy(job_cfg)
     base.trial.batch = None  # not copied into every trial's config
     sessions: dict[str, CaptureSession | Exception] = {}
+    studies: dict = {}  # (storage, study) -> the loaded study, shared by the trials' reporters
     single: list[_Trial] = []
     try:
         for trial, trial_params in zip(trials, params):
@@ -149,7 +152,7 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
                 if trial.config["model"].get("name") != "ann":
                     single.append(trial)  # what the population cannot train: run_experiment, in this job
                     continue
-                trial.reporter = open_reporter(trial.config["trial"])
+                trial.reporter = open_reporter(trial.config["trial"], deferred=True, studies=studies)
             except Exception as err:
                 trial.fail(err)
         _train_ann_trials([t for t in trials if t.outcome is None and t not in single])
@@ -164,11 +167,12 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
             if trial.outcome is None:
                 _finish(trial, save)
     finally:
-        for trial in trials:
-            try:
+        try:  # every trial's last step and metrics, in one transaction
+            for trial in trials:
                 trial.reporter.close()
-            except Exception as err:  # the storage went away: the sweeper will say so when it tells
-                log.warning("trial #%d: could not write its last report: %s", trial.number, err)
+            flush([trial.reporter for trial in trials])
+        except Exception as err:  # the storage went away: the sweeper will say so when it tells
+            log.warning("could not write the trials' last reports and metrics: %s", err)
     outcomes = {t.number: t.outcome for t in trials}
     write_json(out_dir / "batch.json", {str(n): o for n, o in outcomes.items()})
     for number, o in outcomes.items():
@@ -216,6 +220,7 @@ def _train_ann_trials(trials: list[_Trial]) -> None:
             evals={s: ([n.data[s][0] for n in group], [n.data[s][1] for n in group]) for s in evals},
             epochs=max(n.spec.epochs for n in group),
             callback=_reporting_callback(group, evals),
+            callback_epochs=_report_epochs(group, evals),
             device=device,
         )
         results |= dict(zip(members, trained))
@@ -252,6 +257,7 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
         encodings[key] = rt, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
     fitted, encoded = encodings[key]
     rt.stabiliser_, rt.transforms_ = fitted.stabiliser_, fitted.transforms_
+    trial.encoded = encoded
 
     nets, offset = [], 0
     models = _per_region(rt.models, rt.regions)
@@ -269,6 +275,17 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
         nets.append(_Net(trial, r, spec, str(est.device), data, offset))
         offset += int(est.epochs)
     return nets
+
+
+def _report_epochs(nets: list[_Net], evals: tuple[str, ...]) -> list[int]:
+    """The epochs at which some network's step is due (a multiple of its trial's report_every)."""
+    due: set[int] = set()
+    for net in nets:
+        every = int(net.trial.config["trial"].get("report_every") or 1)
+        if net.trial.config["objective"] in evals:
+            first = -net.offset % every or every  # the first epoch >= 1 with (offset + epoch) % every == 0
+            due.update(range(first, net.spec.epochs + 1, every))
+    return sorted(due)
 
 
 def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
@@ -295,6 +312,7 @@ def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
             trial = nets[i].trial
             trial.reporter.report(int(steps[i]), float(values[i] / gain2[i]))
             touched[id(trial)] = trial
+        flush([t.reporter for t in touched.values()])  # this epoch's values of all trials: one transaction
         stop = np.zeros(len(nets), dtype=bool)
         for trial in touched.values():
             if trial.pruned_at is None and trial.reporter.should_prune():
@@ -337,12 +355,14 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
         metrics: dict = {"model": config["model"]["name"], "objective_split": objective}
         metrics["fit_seconds"] = trial.fit_seconds  # the trial's share of the batch's preprocessing + training
-        metrics.update(_evaluate(rt, splits, session, fit_regions))
+        predicted = _predicted(rt, trial.encoded, splits)
+        metrics.update(_evaluate(rt, splits, predicted, fit_regions))
         metrics["pca_components"] = {r: _n_components(rt, r) for r in fit_regions}
         metrics["objective"] = metrics["mse"][objective][region or "overall"]
         curves = _curves(rt, fit_regions)
         metrics["ann"] = {r: _ann_summary(rt.models_[r], curves, r) for r in fit_regions}
-        result = ExperimentResult(metrics, curves, _predictions(rt, splits, session, fit_regions), rt, pd.DataFrame())
+        predictions = _predictions(rt, splits, predicted, session, fit_regions)
+        result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
         trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))
     except Exception as err:
         trial.fail(err)

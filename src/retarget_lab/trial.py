@@ -10,8 +10,13 @@ A job that decides to stop raises `optuna.TrialPruned`; the sweeper records the 
 
 Writes per trial are bounded: `report` writes one intermediate value every `report_every`-th step plus the
 last step reported (written by `close`, i.e. when the `with` block ends), so at most
-ceil(steps / report_every) + 1 rows; `set_user_attrs` writes one row per key. `should_prune` only reads, and
-only right after a step that was written.
+ceil(steps / report_every) + 1 rows; `set_user_attrs` writes one row per key. `should_prune` only reads, only
+right after a step that was written, and not at all when the study has no pruner.
+
+Every write is a database transaction, and on SQLite every commit waits for the disk (2-20 ms here). A
+reporter opened with `deferred=True` queues its writes instead, and `flush(reporters)` writes the queues of
+many trials in ONE transaction (`write_trials`): a population job reports all its trials' epoch in one
+commit, and stores all their metrics in another.
 
 No Hydra here: a notebook can build a reporter from hand-written values.
 """
@@ -20,13 +25,14 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import optuna
 from optuna.pruners import BasePruner, HyperbandPruner, MedianPruner, NopPruner
 from optuna.storages import BaseStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend, JournalStorage
+from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 
@@ -93,50 +99,132 @@ class NullReporter:
 
 
 class TrialReporter(NullReporter):
-    """Reports to the running trial `trial_id` of study `study` in the storage at `storage`."""
+    """Reports to the running trial `trial_id` of `study` (loaded with its pruner: `load_study`).
 
-    def __init__(self, storage: str, study: str, trial_id: int, report_every: int = 1) -> None:
+    deferred=True queues every write until `flush()` (or `flush([...])` of many reporters, or `close`)."""
+
+    def __init__(self, study: optuna.Study, trial_id: int, report_every: int = 1, deferred: bool = False) -> None:
         if not isinstance(report_every, int) or report_every < 1:
             raise RetargetError("trial.report_every", f"must be a positive integer, got {report_every!r}")
-        self.report_every = report_every
-        store = open_storage(storage)
-        pruner = make_pruner(store.get_study_user_attrs(store.get_study_id_from_name(study)).get(PRUNER_ATTR))
-        self._trial = optuna.trial.Trial(optuna.load_study(study_name=study, storage=store, pruner=pruner), trial_id)
+        self.report_every, self.deferred = report_every, deferred
+        self.trial_id = trial_id
+        self._study = study
         self._pending: tuple[int, float] | None = None  # the latest step, when it was not written yet
         self._written = False  # whether the latest report() was written, so the pruner has news to judge
+        self._values: list[tuple[int, int, float]] = []  # queued (trial_id, step, value)
+        self._attrs: list[tuple[int, str, Any]] = []  # queued (trial_id, key, value)
 
     def report(self, step: int, value: float) -> None:
         self._written = step % self.report_every == 0
         if self._written:
-            self._trial.report(float(value), step)
+            self._values.append((self.trial_id, int(step), float(value)))
             self._pending = None
+            self._write()
         else:
             self._pending = (step, float(value))
 
     def should_prune(self) -> bool:
-        return self._written and self._trial.should_prune()
+        if not self._written or isinstance(self._study.pruner, NopPruner):
+            return False
+        self.flush()  # the pruner reads the storage
+        # What optuna.trial.Trial.should_prune does, but with the trial as stored: Trial keeps its own copy of
+        # the intermediate values, updated only by its own report(), which the batched writes bypass.
+        return self._study.pruner.prune(self._study, self._study._storage.get_trial(self.trial_id))
 
     def set_user_attrs(self, attrs: Mapping[str, Any]) -> None:
-        for key, value in attrs.items():
-            self._trial.set_user_attr(key, _plain(value))
+        self._attrs += [(self.trial_id, key, _plain(value)) for key, value in attrs.items()]
+        self._write()
+
+    def flush(self, others: Sequence[NullReporter] = ()) -> None:
+        """Write this reporter's queue, and those of `others` on the same storage, in one transaction."""
+        group = [self, *(r for r in others if isinstance(r, TrialReporter) and r is not self)]
+        values = [v for r in group for v in r._values]
+        attrs = [a for r in group for a in r._attrs]
+        if values or attrs:
+            write_trials(self._study._storage, values, attrs)
+        for r in group:
+            r._values, r._attrs = [], []
 
     def close(self) -> None:
+        """Write the last step (queue it, when deferred: `flush` writes it)."""
         if self._pending is not None:
             step, value = self._pending
-            self._trial.report(value, step)
+            self._values.append((self.trial_id, int(step), value))
             self._pending = None
+        self._write()
+
+    def _write(self) -> None:
+        if not self.deferred:
+            self.flush()
 
 
-def open_reporter(trial: Mapping[str, Any] | None) -> NullReporter:
-    """The reporter for a job with config block `trial`: a TrialReporter inside a sweep, else a no-op."""
+def flush(reporters: Sequence[NullReporter]) -> None:
+    """Write the queued values and attrs of all `reporters`, one transaction per storage."""
+    live = [r for r in reporters if isinstance(r, TrialReporter)]
+    by_storage: dict[int, list[TrialReporter]] = {}
+    for r in live:
+        by_storage.setdefault(id(r._study._storage), []).append(r)
+    for group in by_storage.values():
+        group[0].flush(group[1:])
+
+
+def write_trials(
+    storage: BaseStorage, values: Sequence[tuple[int, int, float]], attrs: Sequence[tuple[int, str, Any]]
+) -> None:
+    """Intermediate values (trial id, step, value) and user attrs (trial id, key, value) of any trials.
+
+    On an RDB storage in one transaction: the rows Optuna's own setters would write, through their
+    `_without_commit` halves (one commit instead of one per row). If that fails (a concurrent writer took a
+    unique key, a trial was finished meanwhile), nothing of it is kept and every row goes through Optuna's
+    public setter instead (the rows that can be written are; then the first error is raised); so does a
+    storage without such halves (a journal file, another Optuna)."""
+    backend = getattr(storage, "_backend", storage)  # Optuna wraps an RDBStorage in a _CachedStorage
+    if isinstance(backend, RDBStorage) and hasattr(backend, "_set_trial_intermediate_value_without_commit"):
+        from optuna.storages._rdb.models import TrialUserAttributeModel
+
+        session = backend.scoped_session()
+        try:
+            for trial_id, step, value in values:
+                backend._set_trial_intermediate_value_without_commit(session, trial_id, step, value)
+            for trial_id, key, value in attrs:
+                backend._set_trial_attr_without_commit(session, TrialUserAttributeModel, trial_id, key, value)
+            session.commit()
+            return
+        except (SQLAlchemyError, RuntimeError):  # a concurrent writer, a finished trial, a lock: row by row
+            session.rollback()
+        finally:
+            session.close()
+    rows = [(storage.set_trial_intermediate_value, row) for row in values]
+    rows += [(storage.set_trial_user_attr, row) for row in attrs]
+    errors = []
+    for setter, row in rows:
+        try:
+            setter(*row)
+        except Exception as err:  # write the other trials' rows anyway
+            errors.append(err)
+    if errors:
+        raise errors[0]
+
+
+def load_study(storage: str, study: str) -> optuna.Study:
+    """Study `study` in the storage at URL `storage`, with the pruner the sweeper stored with it."""
+    store = open_storage(storage)
+    pruner = make_pruner(store.get_study_user_attrs(store.get_study_id_from_name(study)).get(PRUNER_ATTR))
+    return optuna.load_study(study_name=study, storage=store, pruner=pruner)
+
+
+def open_reporter(
+    trial: Mapping[str, Any] | None, deferred: bool = False, studies: dict[tuple[str, str], optuna.Study] | None = None
+) -> NullReporter:
+    """The reporter for a job with config block `trial`: a TrialReporter inside a sweep, else a no-op.
+    `studies` caches loaded studies by (storage, study) for a job that opens many reporters."""
     if trial is None or trial.get("id") is None:
         return NullReporter()
-    return TrialReporter(
-        storage=str(trial["storage"]),
-        study=str(trial["study"]),
-        trial_id=int(trial["id"]),
-        report_every=trial.get("report_every") or 1,
-    )
+    key = (str(trial["storage"]), str(trial["study"]))
+    studies = {} if studies is None else studies
+    if key not in studies:
+        studies[key] = load_study(*key)
+    return TrialReporter(studies[key], int(trial["id"]), trial.get("report_every") or 1, deferred=deferred)
 
 
 def _plain(value: Any) -> Any:

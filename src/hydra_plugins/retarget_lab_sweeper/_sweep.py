@@ -26,7 +26,7 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.results import unwritable_dir
-from retarget_lab.trial import PRUNER_ATTR, make_pruner
+from retarget_lab.trial import PRUNER_ATTR, make_pruner, write_trials
 
 from ._ledger import FAIL_REASON, OWNER, counts, discard, holds_place, is_stale, me, surplus
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
@@ -319,11 +319,17 @@ class OptunaSweep:
         """The batch as jobs: one per distinct combination of composed (config-group) params, each told the
         ids, numbers and in-job params of its trials through `<trial_key>.batch` (JSON in a quoted string)."""
         key = self.conf.trial_key
+        in_job = {n: p for n, p in self.space.params.items() if self._applied_in_job(p)}
+        values: dict[str, Any] = {}  # override -> its parsed value (Hydra's parser: ~5 ms a call; grids repeat)
+
+        def value(override: str) -> Any:
+            if override not in values:
+                values[override] = self.parser.parse_override(override).value()
+            return values[override]
+
         groups: dict[tuple[str, ...], list[Asked]] = {}
         for asked in batch:
-            composed = tuple(
-                p.to_override(asked.params[n]) for n, p in self.space.params.items() if not self._applied_in_job(p)
-            )
+            composed = tuple(p.to_override(asked.params[n]) for n, p in self.space.params.items() if n not in in_job)
             groups.setdefault(composed, []).append(asked)
         jobs = []
         for composed, members in groups.items():
@@ -331,11 +337,7 @@ class OptunaSweep:
                 {
                     "id": a.trial_id,
                     "number": a.number,
-                    "params": {
-                        n: self.parser.parse_override(p.to_override(a.params[n])).value()
-                        for n, p in self.space.params.items()
-                        if self._applied_in_job(p)
-                    },
+                    "params": {n: value(p.to_override(a.params[n])) for n, p in in_job.items()},
                 }
                 for a in members
             ]
@@ -357,29 +359,30 @@ class OptunaSweep:
             job_reason = None if isinstance(outcomes, dict) else f"the batch job returned {outcomes!r}, not a dict"
         except Exception as err:
             outcomes, job_reason = {}, f"{type(err).__name__}: {one_line(err)}"
-        reasons = []
+        attrs, tells = [], []  # the trials' job_dir / fail_reason attrs go in one transaction, then each tell
         for asked in members:
             outcome = outcomes.get(asked.number, outcomes.get(str(asked.number))) if job_reason is None else None
             if outcome is None:
                 outcome = {"state": "FAIL", "reason": job_reason or "the batch job returned no outcome for it"}
-            self.storage.set_trial_user_attr(asked.trial_id, JOB_DIR, str(outcome.get("job_dir") or batch_dir))
+            attrs.append((asked.trial_id, JOB_DIR, str(outcome.get("job_dir") or batch_dir)))
             state, reason = outcome.get("state"), outcome.get("reason")
             if state == "PRUNED":
-                self._finish(asked, state=TrialState.PRUNED)
-                reasons.append(None)
+                tells.append((asked, {"state": TrialState.PRUNED}, None))
                 continue
             if state == "COMPLETE":
                 reason = _bad_objective(outcome.get("value"))
                 if reason is None:
-                    self._finish(asked, values=float(outcome["value"]))
-                    reasons.append(None)
+                    tells.append((asked, {"values": float(outcome["value"])}, None))
                     continue
             reason = reason or f"the batch job returned state {state!r}"
-            self.storage.set_trial_user_attr(asked.trial_id, FAIL_REASON, reason)
-            self._finish(asked, state=TrialState.FAIL)
-            log.warning("trial #%d failed: %s", asked.number, reason)
-            reasons.append(reason)
-        return reasons
+            attrs.append((asked.trial_id, FAIL_REASON, reason))
+            tells.append((asked, {"state": TrialState.FAIL}, reason))
+        write_trials(self.storage, [], attrs)
+        for asked, outcome, reason in tells:
+            self._finish(asked, **outcome)
+            if reason is not None:
+                log.warning("trial #%d failed: %s", asked.number, reason)
+        return [reason for _, _, reason in tells]
 
     def _tell(self, asked: Asked, ret: JobReturn) -> str | None:
         job_dir = ret.hydra_cfg.hydra.runtime.output_dir if ret.hydra_cfg is not None else ret.working_dir

@@ -16,8 +16,9 @@ How the networks are batched, top to bottom:
    its own function and its own weights get exactly their own gradients.
 4. Each epoch, per bucket: one backward pass on the training rows (gradients by hand, the math in
    `_Bucket`), the update, then one forward pass on the training *and* evaluation rows at once, which gives
-   the train and eval MSE of the updated networks and the errors the next epoch differentiates. Without a
-   callback each bucket runs all its epochs before the next one starts (its arrays stay in the caches).
+   the train and eval MSE of the updated networks and the errors the next epoch differentiates. Each bucket
+   runs all its epochs (or, with a callback, all those up to the callback's next epoch) before the next
+   bucket starts: its arrays stay in the caches.
 
 Why numpy on the CPU: on these tiny stacked matrices, numpy's `matmul` (OpenBLAS) ran 3-4x faster than
 torch's `bmm` (MKL) on the development machine, and `scipy.special.expit` / `np.tanh` several times faster
@@ -461,6 +462,32 @@ def _check_spec(spec: NetSpec, epochs: int) -> None:
         raise RetargetError("model.hidden", f"a population needs explicit layer sizes, got {spec.hidden!r}")
 
 
+def _run_epochs(bucket: _Bucket, epochs: range, curves, trained, reason, active, limits) -> None:
+    """Train `bucket` through `epochs`, recording its curves; networks that diverge (train MSE not finite) or
+    reach their own epoch limit stop (their weights freeze, their curves stay NaN from there)."""
+    ids = bucket.ids
+    first_limit = limits[ids].min()
+    for t in epochs:
+        act = active[ids]
+        if not act.any():
+            return
+        now = bucket.epoch(t)
+        if act.all() and t < first_limit and np.isfinite(now[0]).all():
+            curves[:, t - 1, ids] = now  # the common case: nothing to decide
+            trained[ids] = t
+            continue
+        now[:, ~act] = np.nan
+        curves[:, t - 1, ids] = now
+        diverged = act & ~np.isfinite(now[0])
+        reason[ids[diverged]] = "diverged"
+        act &= ~diverged
+        trained[ids[act]] = t
+        act &= limits[ids] > t
+        active[ids] = act
+        if not np.array_equal(bucket.active, act):
+            bucket.set_active(act)
+
+
 def train_population(
     specs: Sequence[NetSpec],
     X_train,
@@ -468,6 +495,7 @@ def train_population(
     evals: Mapping[str, tuple] | None = None,
     epochs: int = 1500,
     callback: PopulationCallback | None = None,
+    callback_epochs: Sequence[int] | None = None,
     device: str = "cpu",
     backend: str | None = None,
     threads: int | None = 1,
@@ -478,7 +506,8 @@ def train_population(
     differ in inputs and outputs, e.g. regions and PCA variances). `evals` = {name: (X, Y)}, each shared or
     per spec like the training data; every name gets a curve. `epochs` is the default of specs whose
     `epochs` is None. `callback(epoch, train_mse, eval_mse)` sees the whole population after every epoch
-    and returns the networks to stop (e.g. pruning). A network whose train MSE stops being finite is stopped
+    and returns the networks to stop (e.g. pruning); `callback_epochs` (e.g. every 250th) limits the calls to
+    those epochs, which lets the buckets run the epochs between alone (faster). A network whose train MSE stops being finite is stopped
     with stop_reason "diverged" (ANNRegressor raises instead; a population goes on).
 
     device "cpu" (numpy, or torch with backend="torch") or "cuda"; `threads`: BLAS / torch threads during
@@ -536,44 +565,37 @@ def train_population(
                 members, member_sizes = [ids[k] for k in part], [layer_sizes[k] for k in part]
                 buckets.append(_Bucket(xp, members, specs, data, inputs, member_sizes, sizes[0], list(sizes[1:])))
         curves = np.full((1 + len(names), E, P), np.nan)  # [train, *evals] x epoch x network
-        trained = np.zeros(P, dtype=int)
+        trained = np.zeros(P, dtype=int)  # epochs completed (with finite train MSE)
         reason = np.array(["epochs"] * P, dtype=object)
         active = np.ones(P, dtype=bool)
-        # With a callback, each epoch ends with the whole population (the callback sees it all). Without one, no
-        # network depends on another, so each bucket runs all its epochs alone: its arrays stay in the CPU
-        # caches (cycling through every bucket each epoch made the search ~1.5x slower).
-        for part in [buckets] if callback is not None else [[bucket] for bucket in buckets]:
-            ids = np.sort(np.concatenate([bucket.ids for bucket in part]))  # with a callback: all, in order
-            first_limit, all_active = limits[ids].min(), True
-            for t in range(1, E + 1):
-                for bucket in part:
-                    if bucket.active.any():
-                        curves[:, t - 1, bucket.ids] = bucket.epoch(t)
-                if callback is None and all_active and t < first_limit and np.isfinite(curves[0, t - 1, ids]).all():
-                    trained[ids] = t  # the common case, nothing to decide (what follows does nothing)
-                    continue
-                act = active[ids]
-                now = curves[:, t - 1, ids]
-                now[:, ~act] = np.nan
-                curves[:, t - 1, ids] = now
-                diverged = act & ~np.isfinite(now[0])
-                reason[ids[diverged]] = "diverged"
-                act &= ~diverged
-                trained[ids[act]] = t
-                if callback is not None and act.any():
-                    train_now = np.where(act, now[0], np.nan)
-                    stop = callback(t, train_now, {n: np.where(act, now[1 + k], np.nan) for k, n in enumerate(names)})
-                    if stop is not None:
-                        stop = act & np.asarray(stop, dtype=bool)
-                        reason[ids[stop]] = "callback"
-                        act &= ~stop
-                act &= limits[ids] > t
-                active[ids], all_active = act, act.all()
-                for bucket in part:
-                    if not np.array_equal(bucket.active, active[bucket.ids]):
-                        bucket.set_active(active[bucket.ids])
-                if not act.any():
-                    break
+        # Between two epochs at which the callback is due (all epochs, or `callback_epochs`), networks do not
+        # depend on each other, so each bucket runs that stretch of epochs alone and its arrays stay in the
+        # CPU caches (cycling through every bucket each epoch made the search ~1.5x slower). At a due epoch the
+        # callback sees the whole population.
+        due: list[int] = []
+        if callback is not None:
+            due = list(range(1, E + 1)) if callback_epochs is None else sorted({int(e) for e in callback_epochs})
+            due = [t for t in due if 1 <= t <= E]
+        due_set = set(due)
+        start = 0
+        for end in sorted({*due, E}):
+            for bucket in buckets:
+                _run_epochs(bucket, range(start + 1, end + 1), curves, trained, reason, active, limits)
+            if end in due_set and (trained == end).any():
+                now = trained == end  # the networks that trained this epoch
+                train_now = np.where(now, curves[0, end - 1], np.nan)
+                evals_now = {n: np.where(now, curves[1 + k, end - 1], np.nan) for k, n in enumerate(names)}
+                stop = callback(end, train_now, evals_now)
+                if stop is not None:
+                    stop = now & np.asarray(stop, dtype=bool)
+                    reason[stop] = "callback"
+                    active &= ~stop
+                    for bucket in buckets:
+                        if not np.array_equal(bucket.active, active[bucket.ids]):
+                            bucket.set_active(active[bucket.ids])
+            start = end
+            if not active.any():
+                break
 
         results: list[PopulationResult | None] = [None] * P
         for bucket in buckets:
