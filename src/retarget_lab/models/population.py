@@ -507,8 +507,9 @@ def train_population(
     per spec like the training data; every name gets a curve. `epochs` is the default of specs whose
     `epochs` is None. `callback(epoch, train_mse, eval_mse)` sees the whole population after every epoch
     and returns the networks to stop (e.g. pruning); `callback_epochs` (e.g. every 250th) limits the calls to
-    those epochs, which lets the buckets run the epochs between alone (faster). A network whose train MSE stops being finite is stopped
-    with stop_reason "diverged" (ANNRegressor raises instead; a population goes on).
+    those epochs, which lets the buckets run the epochs between alone (faster). A network whose train MSE
+    stops being finite is stopped with stop_reason "diverged" (ANNRegressor raises instead; a population
+    goes on).
 
     device "cpu" (numpy, or torch with backend="torch") or "cuda"; `threads`: BLAS / torch threads during
     training (None leaves the current setting; 1 was fastest on the 2-core development machine)."""
