@@ -106,7 +106,7 @@ def run_experiment(
 
     predicted = _predicted(rt, encoded, splits)
     metrics.update(_evaluate(rt, splits, predicted, fit_regions))
-    metrics["pca_components"] = {r: _n_components(rt, r) for r in fit_regions}
+    metrics["pca_components"] = {r: int(inputs[r].shape[1]) for r in fit_regions}  # model inputs (PCA count)
     metrics["objective"] = metrics["mse"][objective][region or "overall"]
     curves = _curves(rt, fit_regions)
     if model["name"] == "ann":
@@ -226,30 +226,24 @@ def _pruning_callback(report, rt: Retargeter, fit_regions: list[str], objective:
 
 
 def _curves(rt: Retargeter, fit_regions: list[str]) -> pd.DataFrame:
-    frames = []
+    """One row per (region, split, epoch): the MSE in weight units, epochs counted from 1."""
     g2 = rt.target_gain**2
+    parts = []  # (region, split, curve)
     for region in fit_regions:
         m = rt.models_[region]
-        curves = {"train": getattr(m, "train_curve_", None)}
-        evals = getattr(m, "eval_curves_", None) or {}
-        curves.update(evals)
-        for split, curve in curves.items():
-            if curve is None:
-                continue
-            curve = np.asarray(curve, dtype=float)
-            frames.append(
-                pd.DataFrame(
-                    {
-                        "epoch": np.arange(1, len(curve) + 1),
-                        "region": region,
-                        "split": split,
-                        "mse": curve / g2,
-                    }
-                )
-            )
-    if not frames:
+        curves = {"train": getattr(m, "train_curve_", None), **(getattr(m, "eval_curves_", None) or {})}
+        parts += [(region, split, np.asarray(c, dtype=float)) for split, c in curves.items() if c is not None]
+    if not parts:
         return pd.DataFrame(columns=["epoch", "region", "split", "mse"])
-    return pd.concat(frames, ignore_index=True)
+    lengths = [len(c) for _, _, c in parts]
+    return pd.DataFrame(
+        {
+            "epoch": np.concatenate([np.arange(1, n + 1) for n in lengths]),
+            "region": np.repeat(np.array([r for r, _, _ in parts], dtype=object), lengths),
+            "split": np.repeat(np.array([s for _, s, _ in parts], dtype=object), lengths),
+            "mse": np.concatenate([c for _, _, c in parts]) / g2,
+        }
+    )
 
 
 def _ann_summary(model, curves: pd.DataFrame, region: str) -> dict:
@@ -257,10 +251,12 @@ def _ann_summary(model, curves: pd.DataFrame, region: str) -> dict:
         "hidden_layers": [int(h) for h in model.hidden_layers_],
         "epochs_trained": int(model.n_epochs_trained_),
     }
-    for split, group in curves[curves["region"] == region].groupby("split"):
-        best = group.loc[group["mse"].idxmin()]
-        out[f"best_{split}_epoch"] = int(best["epoch"])
-        out[f"best_{split}_mse"] = float(best["mse"])
+    mine = curves[curves["region"] == region]
+    for split in sorted(set(mine["split"])):
+        group = mine[mine["split"] == split]
+        best = int(np.argmin(group["mse"].to_numpy()))  # the first minimum, as idxmin
+        out[f"best_{split}_epoch"] = int(group["epoch"].iat[best])
+        out[f"best_{split}_mse"] = float(group["mse"].iat[best])
     return out
 
 
@@ -303,34 +299,23 @@ def _predictions(
     """One row per (split, shape of a fitted region, labelled frame): label, prediction and the train-mean
     baseline; rows grouped by split, then shape, then frame."""
     train_mean = splits["train"][1].mean(axis=0)
-    names = rt.layout.shape_names
-    shape_region = rt.layout.shape_regions
-    cols = np.array([j for j, name in enumerate(names) if shape_region[name] in fit_regions], dtype=int)
-    frames = []
+    names = np.asarray(rt.layout.shape_names, dtype=object)
+    regions = np.array([rt.layout.shape_regions[n] for n in names], dtype=object)
+    cols = np.flatnonzero(np.isin(regions, fit_regions))
+    columns: dict[str, list] = {k: [] for k in ("split", "take", "frame", "shape", "region", "label", "prediction")}
+    columns["baseline"] = []
     for split, (_, weights) in splits.items():
         labels = session.labels[session.labels["split"] == split]
         n = len(weights)
-        frames.append(
-            pd.DataFrame(
-                {
-                    "split": split,
-                    "take": np.tile(labels["take"].to_numpy(), len(cols)),
-                    "frame": np.tile(labels["frame"].to_numpy(), len(cols)),
-                    "shape": np.repeat(np.asarray(names, dtype=object)[cols], n),
-                    "region": np.repeat(np.array([shape_region[names[j]] for j in cols], dtype=object), n),
-                    "label": weights[:, cols].T.ravel(),
-                    "prediction": predicted[split][:, cols].T.ravel(),
-                    "baseline": np.repeat(train_mean[cols], n),
-                }
-            )
-        )
-    return pd.concat(frames, ignore_index=True)
-
-
-def _n_components(rt: Retargeter, region: str) -> int:
-    """Number of model inputs of a region after the transforms (the PCA count when PCA is on)."""
-    x = rt.transforms_[region].transform(np.zeros((1, 3 * len(rt.region_markers_[region]))))
-    return int(x.shape[1])
+        columns["split"].append(np.full(n * len(cols), split, dtype=object))
+        columns["take"].append(np.tile(labels["take"].to_numpy(dtype=object), len(cols)))
+        columns["frame"].append(np.tile(labels["frame"].to_numpy(), len(cols)))
+        columns["shape"].append(np.repeat(names[cols], n))
+        columns["region"].append(np.repeat(regions[cols], n))
+        columns["label"].append(weights[:, cols].T.ravel())
+        columns["prediction"].append(predicted[split][:, cols].T.ravel())
+        columns["baseline"].append(np.repeat(train_mean[cols], n))
+    return pd.DataFrame({k: np.concatenate(v) for k, v in columns.items()})
 
 
 def _check_preprocess(options: dict) -> dict:

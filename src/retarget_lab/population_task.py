@@ -38,7 +38,6 @@ from retarget_lab.experiment import (
     _check_preprocess,
     _curves,
     _evaluate,
-    _n_components,
     _per_region,
     _predicted,
     _predictions,
@@ -98,6 +97,7 @@ class _Trial:
     session: CaptureSession | None = None
     rt: Retargeter | None = None
     encoded: dict = field(default_factory=dict)  # split -> (inputs, targets) per region, shared by its group
+    splits: dict = field(default_factory=dict)  # split -> (frames, weights) of the session, shared likewise
     fit_regions: list[str] = field(default_factory=list)
     nets: list[int] = field(default_factory=list)  # indices into the population, in fit_regions order
     pruned_at: int | None = None
@@ -254,8 +254,8 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
     if key not in encodings:
         splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
         rt.fit_preprocessing(splits["train"][0])
-        encodings[key] = rt, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
-    fitted, encoded = encodings[key]
+        encodings[key] = rt, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}, splits
+    fitted, encoded, trial.splits = encodings[key]
     rt.stabiliser_, rt.transforms_ = fitted.stabiliser_, fitted.transforms_
     trial.encoded = encoded
 
@@ -352,12 +352,12 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
     try:
         config, session, rt, fit_regions = trial.config, trial.session, trial.rt, trial.fit_regions
         objective, region = config["objective"], config["region"]
-        splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
+        splits = trial.splits
         metrics: dict = {"model": config["model"]["name"], "objective_split": objective}
         metrics["fit_seconds"] = trial.fit_seconds  # the trial's share of the batch's preprocessing + training
         predicted = _predicted(rt, trial.encoded, splits)
         metrics.update(_evaluate(rt, splits, predicted, fit_regions))
-        metrics["pca_components"] = {r: _n_components(rt, r) for r in fit_regions}
+        metrics["pca_components"] = {r: int(trial.encoded["train"][0][r].shape[1]) for r in fit_regions}  # inputs
         metrics["objective"] = metrics["mse"][objective][region or "overall"]
         curves = _curves(rt, fit_regions)
         metrics["ann"] = {r: _ann_summary(rt.models_[r], curves, r) for r in fit_regions}

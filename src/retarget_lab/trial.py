@@ -24,6 +24,7 @@ No Hydra here: a notebook can build a reporter from hand-written values.
 from __future__ import annotations
 
 import functools
+import json
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -171,29 +172,21 @@ def flush(reporters: Sequence[NullReporter]) -> None:
 def write_trials(
     storage: BaseStorage, values: Sequence[tuple[int, int, float]], attrs: Sequence[tuple[int, str, Any]]
 ) -> None:
-    """Intermediate values (trial id, step, value) and user attrs (trial id, key, value) of any trials.
+    """Intermediate values (trial id, step, value) and user attrs (trial id, key, value) of any trials; a later
+    row for the same step or key wins, as with Optuna's setters.
 
-    On an RDB storage in one transaction: the rows Optuna's own setters would write, through their
-    `_without_commit` halves (one commit instead of one per row). If that fails (a concurrent writer took a
-    unique key, a trial was finished meanwhile), nothing of it is kept and every row goes through Optuna's
+    On an RDB storage in ONE transaction of a few bulk statements (`_write_rdb`): Optuna's setters spend one
+    transaction and three statements per row. If that fails (a trial finished meanwhile, a concurrent writer
+    took a unique key, another Optuna schema), nothing of it is kept and every row goes through Optuna's
     public setter instead (the rows that can be written are; then the first error is raised); so does a
-    storage without such halves (a journal file, another Optuna)."""
+    storage that is not an RDB (a journal file)."""
     backend = getattr(storage, "_backend", storage)  # Optuna wraps an RDBStorage in a _CachedStorage
-    if isinstance(backend, RDBStorage) and hasattr(backend, "_set_trial_intermediate_value_without_commit"):
-        from optuna.storages._rdb.models import TrialUserAttributeModel
-
-        session = backend.scoped_session()
+    if isinstance(backend, RDBStorage):
         try:
-            for trial_id, step, value in values:
-                backend._set_trial_intermediate_value_without_commit(session, trial_id, step, value)
-            for trial_id, key, value in attrs:
-                backend._set_trial_attr_without_commit(session, TrialUserAttributeModel, trial_id, key, value)
-            session.commit()
+            _write_rdb(backend, values, attrs)
             return
-        except (SQLAlchemyError, RuntimeError):  # a concurrent writer, a finished trial, a lock: row by row
-            session.rollback()
-        finally:
-            session.close()
+        except (SQLAlchemyError, RuntimeError, KeyError, AttributeError, ImportError):
+            pass
     rows = [(storage.set_trial_intermediate_value, row) for row in values]
     rows += [(storage.set_trial_user_attr, row) for row in attrs]
     errors = []
@@ -204,6 +197,55 @@ def write_trials(
             errors.append(err)
     if errors:
         raise errors[0]
+
+
+def _write_rdb(backend: RDBStorage, values: Sequence[tuple], attrs: Sequence[tuple]) -> None:
+    """The rows Optuna's setters would write, in one transaction: check every trial is still running, delete
+    the rows being replaced, insert all rows (one statement per table and set of keys)."""
+    from optuna.storages._rdb.models import TrialIntermediateValueModel, TrialModel, TrialUserAttributeModel
+    from sqlalchemy import delete, insert, select
+
+    tables = [
+        (TrialIntermediateValueModel, "step", {(t, s): v for t, s, v in values}),
+        (TrialUserAttributeModel, "key", {(t, k): v for t, k, v in attrs}),
+    ]
+    ids = sorted({t for _, _, rows in tables for t, _ in rows})
+    if not ids:
+        return
+    session = backend.scoped_session()
+    try:
+        query = select(TrialModel.trial_id, TrialModel.state).where(TrialModel.trial_id.in_(ids))
+        states = dict(session.execute(query).all())
+        for trial_id in ids:
+            backend.check_trial_is_updatable(trial_id, states[trial_id])  # KeyError: no such trial
+        for model, key, rows in tables:
+            if not rows:
+                continue
+            column = getattr(model, key)
+            keys_of: dict[int, set] = {}
+            for t, k in rows:
+                keys_of.setdefault(t, set()).add(k)
+            by_keys: dict[frozenset, list[int]] = {}  # trials that replace the same keys: one DELETE
+            for t, keys in keys_of.items():
+                by_keys.setdefault(frozenset(keys), []).append(t)
+            for keys, trials in by_keys.items():
+                session.execute(delete(model).where(model.trial_id.in_(trials), column.in_(sorted(keys))))
+            if model is TrialIntermediateValueModel:
+                records = []
+                for (t, step), value in rows.items():
+                    stored, kind = model.intermediate_value_to_stored_repr(value)
+                    records.append(
+                        {"trial_id": t, "step": step, "intermediate_value": stored, "intermediate_value_type": kind}
+                    )
+            else:
+                records = [{"trial_id": t, "key": k, "value_json": json.dumps(v)} for (t, k), v in rows.items()]
+            session.execute(insert(model), records)
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    finally:
+        session.close()
 
 
 def load_study(storage: str, study: str) -> optuna.Study:

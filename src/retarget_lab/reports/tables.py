@@ -21,7 +21,7 @@ from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.results import CURVES, SHAPE_SEARCH
+from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv
 from retarget_lab.trial import JOURNAL_PREFIX, open_storage
 
 DB_NAME = "optuna.db"
@@ -71,7 +71,7 @@ class SweepTables:
         for name in ("trials", "curves", "shape_search"):
             frame = _parquet_safe(getattr(self, name))
             frame.to_parquet(out_dir / f"{name}.parquet", index=False)
-            frame.to_csv(out_dir / f"{name}.csv", index=False)
+            write_csv(out_dir / f"{name}.csv", frame)
             written += [out_dir / f"{name}.parquet", out_dir / f"{name}.csv"]
         return written
 

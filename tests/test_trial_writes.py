@@ -1,0 +1,125 @@
+"""Batched Optuna writes (`retarget_lab.trial.write_trials`, deferred reporters): the same stored trials as
+Optuna's own setters, in one transaction, and the same errors."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import optuna
+import pytest
+from sqlalchemy import event
+
+from retarget_lab.trial import flush, open_reporter, open_storage, write_trials
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+VALUES = [(0, 0.5), (10, 0.25), (20, math.inf), (30, math.nan), (10, 0.125)]  # step 10 twice: the last wins
+ATTRS = [("mse/val/overall", 0.01), ("regions", ["upper"]), ("shape", {"eps": 1.5}), ("mse/val/overall", 0.02)]
+
+
+def _study(url: str, name: str) -> tuple[optuna.Study, list[int]]:
+    study = optuna.create_study(study_name=name, storage=open_storage(url))
+    ids = [study.ask()._trial_id for _ in range(3)]
+    return study, ids
+
+
+def _stored(study: optuna.Study) -> list[tuple[dict, dict]]:
+    trials = optuna.load_study(study_name=study.study_name, storage=study._storage).get_trials()
+    return [(t.intermediate_values, t.user_attrs) for t in trials]
+
+
+def _rows(ids: list[int]) -> tuple[list, list]:
+    values = [(t, step, v + k) for k, t in enumerate(ids) for step, v in VALUES]
+    attrs = [(t, key, v) for t in ids for key, v in ATTRS]
+    return values, attrs
+
+
+def _same(a: list[tuple[dict, dict]], b: list[tuple[dict, dict]]) -> None:
+    assert len(a) == len(b)
+    for (va, ua), (vb, ub) in zip(a, b):
+        assert ua == ub
+        assert va.keys() == vb.keys()
+        for step in va:
+            assert va[step] == vb[step] or (math.isnan(va[step]) and math.isnan(vb[step]))
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "journal"])
+def test_batched_writes_store_what_optunas_setters_store(tmp_path: Path, backend: str) -> None:
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}" if backend == "sqlite" else f"journal:{tmp_path / 'journal.log'}"
+    batched, ids_b = _study(url, "batched")
+    single, ids_s = _study(url, "single")
+    # Rows already there are replaced, as the setters replace them.
+    batched._storage.set_trial_intermediate_value(ids_b[0], 10, 9.0)
+    single._storage.set_trial_intermediate_value(ids_s[0], 10, 9.0)
+    batched._storage.set_trial_user_attr(ids_b[1], "regions", "old")
+    single._storage.set_trial_user_attr(ids_s[1], "regions", "old")
+
+    write_trials(batched._storage, *_rows(ids_b))
+    values, attrs = _rows(ids_s)
+    for row in values:
+        single._storage.set_trial_intermediate_value(*row)
+    for row in attrs:
+        single._storage.set_trial_user_attr(*row)
+    _same(_stored(batched), _stored(single))
+    assert _stored(batched)[0][0][10] == 0.125 and _stored(batched)[0][1]["mse/val/overall"] == 0.02
+
+
+def test_batched_writes_are_one_transaction(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    study, ids = _study(url, "s")
+    commits = []
+
+    def count(conn) -> None:
+        commits.append(1)
+
+    engine = open_storage(url).engine
+    event.listen(engine, "commit", count)
+    try:
+        write_trials(study._storage, *_rows(ids))
+    finally:
+        event.remove(engine, "commit", count)
+    assert len(commits) == 1  # Optuna's setters: one per row (45 here)
+    assert all(len(v) == 4 and len(u) == 3 for v, u in _stored(study))
+
+
+def test_a_finished_trial_fails_alone(tmp_path: Path) -> None:
+    """One finished trial in the batch: its rows raise as Optuna's setter raises; the others are written."""
+    study, ids = _study(f"sqlite:///{tmp_path / 'db.sqlite'}", "s")
+    study.tell(study.trials[1].number, 1.0)
+    with pytest.raises(optuna.exceptions.UpdateFinishedTrialError):
+        write_trials(study._storage, *_rows(ids))
+    stored = _stored(study)
+    assert len(stored[0][0]) == 4 and len(stored[2][1]) == 3
+    assert stored[1] == ({}, {})
+
+
+def test_deferred_reporters_write_on_flush_and_prune_on_the_stored_curve(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    storage = open_storage(url)
+    study = optuna.create_study(study_name="s", storage=storage)
+    study.set_user_attr("pruner", {"type": "median", "n_startup_trials": 1, "n_warmup_steps": 0})
+    for value in (1.0, 2.0):  # two completed trials with low curves
+        done = study.ask()
+        for step in range(5):
+            done.report(value, step)
+        study.tell(done, value)
+    running = [study.ask()._trial_id for _ in range(2)]
+    studies: dict = {}
+    config = {"storage": url, "study": "s", "report_every": 2}
+    reporters = [open_reporter({**config, "id": t}, deferred=True, studies=studies) for t in running]
+    assert len(studies) == 1  # loaded once, shared
+    for step in range(5):
+        for k, reporter in enumerate(reporters):
+            reporter.report(step, 10.0 * (k + 1))
+        if step == 2:
+            assert _stored(study)[2][0] == {}  # queued, not written
+            flush(reporters)
+            assert _stored(study)[2][0] == {0: 10.0, 2: 10.0}
+            assert [r.should_prune() for r in reporters] == [True, True]  # worse than the median
+    for reporter in reporters:
+        reporter.set_user_attrs({"final": 1})
+        reporter.close()  # queues the last step (4 is due: written already; nothing pending)
+    flush(reporters)
+    expected = [({0: 10.0, 2: 10.0, 4: 10.0}, {"final": 1}), ({0: 20.0, 2: 20.0, 4: 20.0}, {"final": 1})]
+    assert _stored(study)[2:] == expected
