@@ -17,6 +17,7 @@ trial:
   report_every: 10  # write every k-th intermediate value to Optuna (plus the last): curves.csv keeps them all
   batch: null       # population sweeps (hydra.sweeper.population=true): the job's trials as JSON, see
                     # docs/population_sweeps.md
+  workers: 1        # population jobs: threads that train buckets of networks side by side (same results)
 
 hydra:
   # sweeps/ (the paper's experiments, `+sweeps=NAME`): relative to the working directory, so run from the

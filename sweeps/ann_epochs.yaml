@@ -18,6 +18,7 @@ preprocess:
   scale: [0, 1]
 trial:
   report_every: 250            # Optuna's copy of each val curve; curves.csv has every epoch
+  workers: 2                   # two threads train the buckets side by side (~1.3x on 2 cores; same results)
 
 hydra:
   sweep:

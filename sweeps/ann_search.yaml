@@ -19,6 +19,7 @@ preprocess:
   scale: [0, 1]
 trial:
   report_every: 250            # Optuna gets 21 points of each val curve (each one a database write); curves.csv has all
+  workers: 2                   # two threads train the buckets side by side (~1.3x on 2 cores; same results)
 
 hydra:
   sweep:

@@ -4,8 +4,7 @@
 #   retarget-lab -m +sweeps=ann_search_tanh
 #   retarget-lab-report multirun/ann_search_tanh
 # For figure 9 (sigmoid versus tanh) report both studies together:
-#   retarget-lab-report --storage sqlite:///multirun/ann_search/optuna.db --study ann_search \
-#     --also sqlite:///multirun/ann_search_tanh/optuna.db:ann_search_tanh --out reports/figure9
+#   retarget-lab-report multirun/ann_search multirun/ann_search_tanh --out reports/figure9
 defaults:
   - ann_search
   - _self_

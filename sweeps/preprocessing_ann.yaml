@@ -15,6 +15,7 @@ model:
   epochs: 3000
 trial:
   report_every: 250            # Optuna's copy of each val curve; curves.csv has every epoch
+  workers: 2                   # two threads train the buckets side by side (~1.3x on 2 cores; same results)
 
 hydra:
   sweep:

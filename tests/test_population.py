@@ -181,3 +181,39 @@ def test_shared_inputs_mixed_with_own_inputs(data):
             np.testing.assert_allclose(w, w_alone, rtol=0, atol=1e-9)
         np.testing.assert_array_equal(result.train_curve, again.train_curve)
         np.testing.assert_array_equal(result.eval_curves["val"], again.eval_curves["val"])
+
+
+def test_workers_and_callback_epochs_change_nothing_but_speed(data):
+    """Buckets trained by 2 threads, and a callback called at chosen epochs only, give bit-identical results
+    to one thread and a callback every epoch that acts at those epochs."""
+    keys, specs = zip(*SPECS)
+    X, Y, evals = population_inputs(data, keys)
+    chosen = [10, 30, 31, 90]
+    seen = {"every": [], "chosen": []}
+
+    def stopper(name):
+        def callback(epoch, train_mse, eval_mse):
+            if name == "every" and epoch not in chosen:
+                return None
+            seen[name].append((epoch, train_mse.copy(), eval_mse["val"].copy()))
+            return np.arange(len(train_mse)) == (epoch % len(train_mse))  # stops one network now and then
+
+        return callback
+
+    one = train_population(list(specs), X, Y, evals=evals, epochs=EPOCHS, callback=stopper("every"))
+    two = train_population(
+        list(specs), X, Y, evals=evals, epochs=EPOCHS, callback=stopper("chosen"), callback_epochs=chosen, workers=2
+    )
+    assert [e for e, *_ in seen["every"]] == [e for e, *_ in seen["chosen"]] == chosen
+    for (_, t1, v1), (_, t2, v2) in zip(seen["every"], seen["chosen"]):
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(v1, v2)
+    for a, b in zip(one, two):
+        assert a.stop_reason == b.stop_reason and a.n_epochs_trained == b.n_epochs_trained
+        np.testing.assert_array_equal(a.train_curve, b.train_curve)
+        np.testing.assert_array_equal(a.eval_curves["test"], b.eval_curves["test"])
+        for w1, w2 in zip(a.coefs + a.intercepts, b.coefs + b.intercepts):
+            np.testing.assert_array_equal(w1, w2)
+    assert {r.stop_reason for r in two} == {"callback", "epochs"}
+    with pytest.raises(RetargetError, match="workers"):
+        train_population(list(specs), X, Y, epochs=5, workers=0)

@@ -110,7 +110,7 @@ def run_experiment(
     metrics["objective"] = metrics["mse"][objective][region or "overall"]
     curves = _curves(rt, fit_regions)
     if model["name"] == "ann":
-        metrics["ann"] = {r: _ann_summary(rt.models_[r], curves, r) for r in fit_regions}
+        metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
@@ -246,17 +246,20 @@ def _curves(rt: Retargeter, fit_regions: list[str]) -> pd.DataFrame:
     )
 
 
-def _ann_summary(model, curves: pd.DataFrame, region: str) -> dict:
+def _ann_summary(model, gain2: float) -> dict:
+    """The network's layers and epochs, and each curve's best epoch (the first minimum) and MSE (weight units)."""
     out = {
         "hidden_layers": [int(h) for h in model.hidden_layers_],
         "epochs_trained": int(model.n_epochs_trained_),
     }
-    mine = curves[curves["region"] == region]
-    for split in sorted(set(mine["split"])):
-        group = mine[mine["split"] == split]
-        best = int(np.argmin(group["mse"].to_numpy()))  # the first minimum, as idxmin
-        out[f"best_{split}_epoch"] = int(group["epoch"].iat[best])
-        out[f"best_{split}_mse"] = float(group["mse"].iat[best])
+    curves = {"train": getattr(model, "train_curve_", None), **(getattr(model, "eval_curves_", None) or {})}
+    for split in sorted(curves):
+        curve = np.asarray(curves[split] if curves[split] is not None else [], dtype=float)
+        if not np.isfinite(curve).any():
+            continue
+        best = int(np.nanargmin(curve))
+        out[f"best_{split}_epoch"] = best + 1
+        out[f"best_{split}_mse"] = float(curve[best] / gain2)
     return out
 
 

@@ -139,6 +139,9 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
         params = [dict(e.get("params") or {}) for e in entries]
     except (TypeError, ValueError, KeyError) as err:
         raise RetargetError("trial.batch", f"needs a JSON list of {{id, number, params}}: {err}") from None
+    workers = job_cfg.trial.get("workers") or 1
+    if not isinstance(workers, int) or workers < 1:
+        raise RetargetError("trial.workers", f"must be an integer >= 1, got {workers!r}")
     base = copy.deepcopy(job_cfg)
     base.trial.batch = None  # not copied into every trial's config
     sessions: dict[str, CaptureSession | Exception] = {}
@@ -155,7 +158,7 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
                 trial.reporter = open_reporter(trial.config["trial"], deferred=True, studies=studies)
             except Exception as err:
                 trial.fail(err)
-        _train_ann_trials([t for t in trials if t.outcome is None and t not in single])
+        _train_ann_trials([t for t in trials if t.outcome is None and t not in single], workers)
         for trial in single:
             try:
                 trial.decide("COMPLETE", run_trial(trial.config, trial.session, trial.out_dir, save))
@@ -195,8 +198,9 @@ def _session(data: Mapping, cache: dict, load_data: LoadData) -> CaptureSession:
 
 
 # ---------------------------------------------------------------------------------------------- ANN trials
-def _train_ann_trials(trials: list[_Trial]) -> None:
-    """Prepare every trial as run_experiment would, then train all their networks together."""
+def _train_ann_trials(trials: list[_Trial], workers: int = 1) -> None:
+    """Prepare every trial as run_experiment would, then train all their networks together (`workers`
+    threads: train_population's)."""
     started = time.perf_counter()
     encodings: dict[str, tuple[Retargeter, dict]] = {}
     nets: list[_Net] = []
@@ -222,6 +226,7 @@ def _train_ann_trials(trials: list[_Trial]) -> None:
             callback=_reporting_callback(group, evals),
             callback_epochs=_report_epochs(group, evals),
             device=device,
+            workers=workers,
         )
         results |= dict(zip(members, trained))
     seconds = (time.perf_counter() - started) / max(len(trials), 1)
@@ -360,7 +365,7 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         metrics["pca_components"] = {r: int(trial.encoded["train"][0][r].shape[1]) for r in fit_regions}  # inputs
         metrics["objective"] = metrics["mse"][objective][region or "overall"]
         curves = _curves(rt, fit_regions)
-        metrics["ann"] = {r: _ann_summary(rt.models_[r], curves, r) for r in fit_regions}
+        metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
         predictions = _predictions(rt, splits, predicted, session, fit_regions)
         result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
         trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))

@@ -93,6 +93,7 @@ def paper_ann_search(
     callback: PopulationCallback | None = None,
     device: str = "cpu",
     threads: int | None = 1,
+    workers: int = 1,
 ) -> SearchResult:
     """The paper's ANN search (section 5.3): for every region x PCA variance x activation, every topology of
     `shrink_topologies(start, step, min_size)`, trained on the training poses for `epochs` epochs, with the
@@ -127,7 +128,7 @@ def paper_ann_search(
                     )  # fmt: skip
     results = train_population(
         specs, X, Y, evals={s: tuple(v) for s, v in evals.items()}, epochs=epochs, callback=callback,
-        device=device, threads=threads,
+        device=device, threads=threads, workers=workers,
     )  # fmt: skip
 
     curve_parts = []
