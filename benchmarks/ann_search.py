@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/ann_search.py --epochs 5000
     .venv/bin/python benchmarks/ann_search.py --quick    # 1 variance, 300 epochs, sklearn on 1/4
     .venv/bin/python benchmarks/ann_search.py --full     # sklearn on every network (slow: minutes)
+    .venv/bin/python benchmarks/ann_search.py --workers 2  # ours with 2 bucket threads only (default: 1, then 2)
 
 Ours: `paper_ann_search` = preprocessing per variance + every network trained at once by `train_population`, with
 train, val and test MSE after every epoch. The peer: `MLPRegressor(solver="sgd", full batch, logistic, lr 0.01,
@@ -46,6 +47,8 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=None, help="epochs per network (default 2000; quick 300)")
     parser.add_argument("--every", type=int, default=None, help="sklearn on every k-th network (default 8)")
     parser.add_argument("--threads", type=int, default=1, help="BLAS threads for our trainer (default 1)")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2],
+                        help="our trainer's bucket threads; each value is one timed run (default: 1 2)")  # fmt: skip
     args = parser.parse_args()
     epochs = args.epochs or (300 if args.quick else 2000)
     variances = PAPER_VARIANCES[1:2] if args.quick else PAPER_VARIANCES
@@ -54,14 +57,16 @@ def main() -> None:
     _common.print_machine()
     session = make_session()
 
-    started = time.perf_counter()
-    result = paper_ann_search(session, variances=variances, epochs=epochs, threads=args.threads)
-    ours = time.perf_counter() - started
-    nets = result.networks
-    rss_ours = _common.peak_rss_mb()
-    print(f"ours: {len(nets)} networks ({nets.groupby('region').size().to_dict()}), {epochs} epochs, "
-          f"{len(result.curves):,} curve rows (train/val/test every epoch): {ours:.2f} s, "
-          f"peak RSS {rss_ours:.0f} MB")  # fmt: skip
+    times = {}
+    for workers in args.workers:
+        started = time.perf_counter()
+        result = paper_ann_search(session, variances=variances, epochs=epochs, threads=args.threads, workers=workers)
+        times[workers] = time.perf_counter() - started
+        nets = result.networks
+        rss_ours = _common.peak_rss_mb()
+        print(f"ours, workers={workers}: {len(nets)} networks ({nets.groupby('region').size().to_dict()}), "
+              f"{epochs} epochs, {len(result.curves):,} curve rows (train/val/test every epoch): "
+              f"{times[workers]:.2f} s, peak RSS {rss_ours:.0f} MB")  # fmt: skip
 
     # The peer, on the same encoded data and topologies.
     encoded = {v: encode_session(session, v)[1] for v in variances}
@@ -87,8 +92,8 @@ def main() -> None:
     fit_all, partial_all = fit_s * scale, partial_s * scale
     print(f"sklearn fit (no curves):              {fit_all:8.2f} s ({note})")
     print(f"sklearn partial_fit + test per epoch: {partial_all:8.2f} s ({note})")
-    print(f"ratio vs fit:         {fit_all / ours:6.1f}x")
-    print(f"ratio vs partial_fit: {partial_all / ours:6.1f}x")
+    for workers, ours in times.items():
+        print(f"workers={workers}: ratio vs fit {fit_all / ours:6.1f}x, vs partial_fit {partial_all / ours:6.1f}x")
     print(f"peak RSS of the whole run: {_common.peak_rss_mb():.0f} MB (ours alone: {rss_ours:.0f} MB)")
 
 

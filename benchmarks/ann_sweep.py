@@ -69,6 +69,26 @@ def write_cost(storage_dir: Path, writes: int = 200) -> tuple[float, float]:
     return report, attr
 
 
+def batched_write_cost(storage_dir: Path, trials: int = 360, values: int = 21, attrs: int = 16) -> float:
+    """Seconds per row when `trials` trials' values and attrs go through `write_trials` (one transaction per
+    call, as a population job writes them: one call per reported epoch, one for all attrs)."""
+    from retarget_lab.trial import write_trials
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    path = storage_dir / "batched_cost.db"
+    storage = optuna.storages.RDBStorage(f"sqlite:///{path}")
+    study = optuna.create_study(storage=storage)
+    ids = [study.ask()._trial_id for _ in range(trials)]
+    started = time.perf_counter()
+    for step in range(values):
+        write_trials(storage, [(t, step, 0.1) for t in ids], [])
+    write_trials(storage, [], [(t, f"k{k}", 0.1) for t in ids for k in range(attrs)])
+    seconds = (time.perf_counter() - started) / (trials * (values + attrs))
+    storage.engine.dispose()
+    path.unlink()
+    return seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, default=None, help="model.epochs (default: the sweep file's 5000)")
@@ -98,11 +118,13 @@ def main() -> None:
           f"together {ours + report:.1f} s (target <= 45 s); peak RSS of a child {rss:.0f} MB")  # fmt: skip
 
     per_report, per_attr = write_cost(storage_dir)
-    print(f"storage: {values:.0f} intermediate values + {attrs:.0f} user attrs per trial; one report "
-          f"{per_report * 1e3:.2f} ms, one user attr {per_attr * 1e3:.2f} ms on {storage_dir}: "
-          f"~{(values * per_report + attrs * per_attr) * 1e3:.0f} ms of writes per trial "
-          f"(~{(values * per_report + attrs * per_attr) * len(trials):.0f} s for the sweep, besides the "
-          "sweeper's ask and tell)")  # fmt: skip
+    batched = batched_write_cost(storage_dir, len(trials), round(values), round(attrs))
+    print(f"storage: {values:.0f} intermediate values + {attrs:.0f} user attrs per trial. One at a time (a "
+          f"single-trial job): one report {per_report * 1e3:.2f} ms, one user attr {per_attr * 1e3:.2f} ms on "
+          f"{storage_dir}: ~{(values * per_report + attrs * per_attr) * 1e3:.0f} ms per trial "
+          f"(~{(values * per_report + attrs * per_attr) * len(trials):.0f} s for the sweep). Batched (a "
+          f"population job): {batched * 1e3:.3f} ms per row, ~{batched * (values + attrs) * len(trials):.1f} s "
+          "for the sweep; besides both, the sweeper's ask and tell")  # fmt: skip
     epochs = args.epochs or 5000
     for every in (1, 10, 50, 250):
         n = -(-epochs // every) + (epochs % every != 0)
