@@ -6,8 +6,9 @@ A population job gets the trials of one batch in `trial.batch` (JSON: each trial
 applied (`OmegaConf.update`, as Hydra applies a `key=value` override). ANN trials are then prepared as
 `run_experiment` would prepare them, the preprocessing is fitted once per (data, preprocess) group, and the
 networks of *all* trials train together in one `train_population` call (one per device and set of eval splits).
-Each trial still reports its own curve to its own Optuna trial (one `TrialReporter` each; the pruner stops a
-trial's networks through the population's stop mask), and writes into `<job dir>/trial_<number>/` exactly the
+Each trial still reports its own curve to its own Optuna trial (one deferred `TrialReporter` each, their
+writes batched into one transaction per reported epoch and one for all metrics; the pruner stops a trial's
+networks through the population's stop mask), and writes into `<job dir>/trial_<number>/` exactly the
 files a single run writes. Trials the population cannot train (the RBFN) run `run_experiment` one by one in the
 same job. The job returns {trial number: {"state", "value", "reason", "job_dir"}} for the sweeper to tell.
 
@@ -294,9 +295,10 @@ def _report_epochs(nets: list[_Net], evals: tuple[str, ...]) -> list[int]:
 
 
 def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
-    """The population callback: after every epoch, each network whose step is due (every trial.report_every-th)
-    reports its trial's objective split MSE (weight units) at step offset + epoch, as a single run does; a
-    trial its pruner stops has all its networks stopped. Steps that are not due are skipped without a call."""
+    """The population callback, called at the epochs `_report_epochs` lists: each network whose step is due
+    (every trial.report_every-th) reports its trial's objective split MSE (weight units) at step offset + epoch,
+    as a single run does, all trials' values in one storage transaction; a trial its pruner stops has all its
+    networks stopped."""
     offsets = np.array([n.offset for n in nets])
     every = np.array([int(n.trial.config["trial"].get("report_every") or 1) for n in nets])
     gain2 = np.array([n.trial.rt.target_gain ** 2 for n in nets])
