@@ -142,3 +142,15 @@ def test_median_pruner_stops_networks_of_bad_trials(tmp_path: Path) -> None:
         assert max(t.intermediate_values) < 200
         metrics = json.loads((Path(t.user_attrs["job_dir"]) / "metrics.json").read_text())
         assert metrics["ann"]["upper"]["epochs_trained"] == max(t.intermediate_values) < 200
+
+
+@pytest.mark.parametrize("workers", ["0", "two"])
+def test_bad_trial_workers_fails_the_batch_with_one_line(tmp_path: Path, workers: str) -> None:
+    result = run_cli(
+        "retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={tmp_path / 'sweep'}", *SMALL,
+        "hydra.sweeper.n_trials=2", "hydra.sweeper.n_jobs=2", f"trial.workers={workers}",
+    )  # fmt: skip
+    assert result.returncode == 2
+    error = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert len(error) == 1 and "Traceback" not in result.stderr
+    assert f"trial.workers: must be an integer >= 1, got {workers if workers == '0' else repr(workers)}" in error[0]

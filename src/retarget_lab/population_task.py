@@ -140,8 +140,9 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
         params = [dict(e.get("params") or {}) for e in entries]
     except (TypeError, ValueError, KeyError) as err:
         raise RetargetError("trial.batch", f"needs a JSON list of {{id, number, params}}: {err}") from None
-    workers = job_cfg.trial.get("workers") or 1
-    if not isinstance(workers, int) or workers < 1:
+    workers = job_cfg.trial.get("workers")
+    workers = 1 if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise RetargetError("trial.workers", f"must be an integer >= 1, got {workers!r}")
     base = copy.deepcopy(job_cfg)
     base.trial.batch = None  # not copied into every trial's config
