@@ -102,7 +102,8 @@ class NullReporter:
 class TrialReporter(NullReporter):
     """Reports to the running trial `trial_id` of `study` (loaded with its pruner: `load_study`).
 
-    deferred=True queues every write until `flush()` (or `flush([...])` of many reporters, or `close`)."""
+    deferred=True queues every write until `flush()` (or the module's `flush(reporters)`, which writes the
+    queues of many reporters in one transaction)."""
 
     def __init__(self, study: optuna.Study, trial_id: int, report_every: int = 1, deferred: bool = False) -> None:
         if not isinstance(report_every, int) or report_every < 1:
@@ -136,15 +137,9 @@ class TrialReporter(NullReporter):
         self._attrs += [(self.trial_id, key, _plain(value)) for key, value in attrs.items()]
         self._write()
 
-    def flush(self, others: Sequence[NullReporter] = ()) -> None:
-        """Write this reporter's queue, and those of `others` on the same storage, in one transaction."""
-        group = [self, *(r for r in others if isinstance(r, TrialReporter) and r is not self)]
-        values = [v for r in group for v in r._values]
-        attrs = [a for r in group for a in r._attrs]
-        if values or attrs:
-            write_trials(self._study._storage, values, attrs)
-        for r in group:
-            r._values, r._attrs = [], []
+    def flush(self) -> None:
+        """Write this reporter's queue (one transaction)."""
+        flush([self])
 
     def close(self) -> None:
         """Write the last step (queue it, when deferred: `flush` writes it)."""
@@ -160,13 +155,17 @@ class TrialReporter(NullReporter):
 
 
 def flush(reporters: Sequence[NullReporter]) -> None:
-    """Write the queued values and attrs of all `reporters`, one transaction per storage."""
-    live = [r for r in reporters if isinstance(r, TrialReporter)]
+    """Write the queued values and attrs of all `reporters`: one transaction per storage."""
     by_storage: dict[int, list[TrialReporter]] = {}
-    for r in live:
-        by_storage.setdefault(id(r._study._storage), []).append(r)
+    for r in reporters:
+        if isinstance(r, TrialReporter) and (r._values or r._attrs):
+            by_storage.setdefault(id(r._study._storage), []).append(r)
     for group in by_storage.values():
-        group[0].flush(group[1:])
+        values = [v for r in group for v in r._values]
+        attrs = [a for r in group for a in r._attrs]
+        for r in group:
+            r._values, r._attrs = [], []
+        write_trials(group[0]._study._storage, values, attrs)
 
 
 def write_trials(
