@@ -589,33 +589,35 @@ def train_population(
         # (numpy and BLAS release the GIL in every array operation), dearest first so the stretch ends evenly.
         order = sorted(buckets, key=lambda b: -b.cost)
         pool = ThreadPoolExecutor(workers) if workers > 1 and len(buckets) > 1 else None
-        start = 0
-        for end in sorted({*due, E}):
-            stretch = range(start + 1, end + 1)
-            if pool is None:
-                for bucket in order:
-                    _run_epochs(bucket, stretch, curves, trained, reason, active, limits)
-            else:
-                jobs = [pool.submit(_run_epochs, b, stretch, curves, trained, reason, active, limits) for b in order]
-                for job in jobs:
-                    job.result()
-            if end in due_set and (trained == end).any():
-                now = trained == end  # the networks that trained this epoch
-                train_now = np.where(now, curves[0, end - 1], np.nan)
-                evals_now = {n: np.where(now, curves[1 + k, end - 1], np.nan) for k, n in enumerate(names)}
-                stop = callback(end, train_now, evals_now)
-                if stop is not None:
-                    stop = now & np.asarray(stop, dtype=bool)
-                    reason[stop] = "callback"
-                    active &= ~stop
-                    for bucket in buckets:
-                        if not np.array_equal(bucket.active, active[bucket.ids]):
-                            bucket.set_active(active[bucket.ids])
-            start = end
-            if not active.any():
-                break
-        if pool is not None:
-            pool.shutdown()
+        try:
+            start = 0
+            for end in sorted({*due, E}):
+                stretch = range(start + 1, end + 1)
+                if pool is None:
+                    for bucket in order:
+                        _run_epochs(bucket, stretch, curves, trained, reason, active, limits)
+                else:
+                    args = (stretch, curves, trained, reason, active, limits)
+                    for job in [pool.submit(_run_epochs, bucket, *args) for bucket in order]:
+                        job.result()
+                if end in due_set and (trained == end).any():
+                    now = trained == end  # the networks that trained this epoch
+                    train_now = np.where(now, curves[0, end - 1], np.nan)
+                    evals_now = {n: np.where(now, curves[1 + k, end - 1], np.nan) for k, n in enumerate(names)}
+                    stop = callback(end, train_now, evals_now)
+                    if stop is not None:
+                        stop = now & np.asarray(stop, dtype=bool)
+                        reason[stop] = "callback"
+                        active &= ~stop
+                        for bucket in buckets:
+                            if not np.array_equal(bucket.active, active[bucket.ids]):
+                                bucket.set_active(active[bucket.ids])
+                start = end
+                if not active.any():
+                    break
+        finally:
+            if pool is not None:
+                pool.shutdown()
 
         results: list[PopulationResult | None] = [None] * P
         for bucket in buckets:
