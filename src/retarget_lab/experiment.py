@@ -253,8 +253,8 @@ def _ann_summary(model, gain2: float) -> dict:
         "epochs_trained": int(model.n_epochs_trained_),
     }
     curves = {"train": getattr(model, "train_curve_", None), **(getattr(model, "eval_curves_", None) or {})}
-    for split in sorted(curves):
-        curve = np.asarray(curves[split] if curves[split] is not None else [], dtype=float)
+    for split in sorted(k for k, c in curves.items() if c is not None):
+        curve = np.asarray(curves[split], dtype=float)
         if not np.isfinite(curve).any():
             continue
         best = int(np.nanargmin(curve))
@@ -305,8 +305,8 @@ def _predictions(
     names = np.asarray(rt.layout.shape_names, dtype=object)
     regions = np.array([rt.layout.shape_regions[n] for n in names], dtype=object)
     cols = np.flatnonzero(np.isin(regions, fit_regions))
-    columns: dict[str, list] = {k: [] for k in ("split", "take", "frame", "shape", "region", "label", "prediction")}
-    columns["baseline"] = []
+    keys = ("split", "take", "frame", "shape", "region", "label", "prediction", "baseline")
+    columns: dict[str, list] = {k: [] for k in keys}
     for split, (_, weights) in splits.items():
         labels = session.labels[session.labels["split"] == split]
         n = len(weights)
