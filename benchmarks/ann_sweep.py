@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/ann_sweep.py --epochs 2000    # shorter networks
     .venv/bin/python benchmarks/ann_sweep.py --storage-dir /dev/shm   # the Optuna storage on tmpfs (no fsync)
     .venv/bin/python benchmarks/ann_sweep.py --subset 0       # skip the one-job-per-trial comparison
+    .venv/bin/python benchmarks/ann_sweep.py --journal        # hydra.sweeper.storage=journal:... instead of SQLite
 
 Ours: `retarget-lab -m +sweeps=ann_search` with `hydra.sweeper.population=true` (the sweep file's setting): every
 trial of the batch trains in one job as one population, reports its own coarse curve to Optuna, writes its own
@@ -31,6 +32,8 @@ from pathlib import Path  # noqa: E402
 
 import optuna  # noqa: E402
 
+from retarget_lab.trial import open_storage  # noqa: E402
+
 BIN = Path(sys.executable).parent
 STUDY = "ann_search"
 
@@ -44,8 +47,11 @@ def run(*args: str) -> float:
     return seconds
 
 
-def sweep(out: Path, storage_dir: Path, *overrides: str) -> float:
-    storage = f"sqlite:///{storage_dir / (out.name + '.db')}"
+def storage_url(storage_dir: Path, name: str, journal: bool) -> str:
+    return f"journal:{storage_dir / (name + '.journal')}" if journal else f"sqlite:///{storage_dir / (name + '.db')}"
+
+
+def sweep(out: Path, storage: str, *overrides: str) -> float:
     return run("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}",
                f"hydra.sweeper.storage={storage}", *overrides)  # fmt: skip
 
@@ -95,6 +101,7 @@ def main() -> None:
     parser.add_argument("--report-every", type=int, default=None, help="trial.report_every (default: the sweep's)")
     parser.add_argument("--subset", type=int, default=12, help="trials of the population-off comparison (0: skip)")
     parser.add_argument("--storage-dir", type=Path, default=None, help="folder of the SQLite files (default: tmp)")
+    parser.add_argument("--journal", action="store_true", help="an Optuna journal file instead of SQLite")
     args = parser.parse_args()
     _common.print_machine()
     work = Path(tempfile.mkdtemp(prefix="ann_sweep_"))
@@ -105,11 +112,12 @@ def main() -> None:
     print(f"sweep dir {work}, storage in {storage_dir}, overrides {extra or 'none'}")
 
     pop = work / "population"
-    ours = sweep(pop, storage_dir, *extra)
-    report = run("retarget-lab-report", "--storage", f"sqlite:///{storage_dir / 'population.db'}",
+    url = storage_url(storage_dir, "population", args.journal)
+    ours = sweep(pop, url, *extra)
+    report = run("retarget-lab-report", "--storage", url,
                  "--out", str(work / "report"))  # fmt: skip
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    study = optuna.load_study(study_name=STUDY, storage=f"sqlite:///{storage_dir / 'population.db'}")
+    study = optuna.load_study(study_name=STUDY, storage=open_storage(url))
     trials = study.get_trials(deepcopy=False)
     states = {s: sum(t.state.name == s for t in trials) for s in ("COMPLETE", "PRUNED", "FAIL")}
     values = sum(len(t.intermediate_values) for t in trials) / len(trials)
@@ -133,14 +141,15 @@ def main() -> None:
 
     if args.subset:
         single = work / "single"
-        peer = sweep(single, storage_dir, *extra, "hydra.sweeper.population=false", "hydra.sweeper.n_jobs=1",
+        peer = sweep(single, storage_url(storage_dir, "single", args.journal), *extra,
+                     "hydra.sweeper.population=false", "hydra.sweeper.n_jobs=1",
                      f"hydra.sweeper.n_trials={args.subset}")  # fmt: skip
         scaled = peer * len(trials) / args.subset
         print(f"population off (one job per trial): {args.subset} trials {peer:.1f} s, scaled to {len(trials)}: "
               f"{scaled:.0f} s; ratio {scaled / ours:.1f}x")  # fmt: skip
     if not os.environ.get("KEEP"):
         shutil.rmtree(work, ignore_errors=True)
-        for db in ("population.db", "single.db"):
+        for db in ("population.db", "single.db", "population.journal", "single.journal"):
             (storage_dir / db).unlink(missing_ok=True)
 
 

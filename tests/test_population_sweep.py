@@ -154,3 +154,25 @@ def test_bad_trial_workers_fails_the_batch_with_one_line(tmp_path: Path, workers
     error = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
     assert len(error) == 1 and "Traceback" not in result.stderr
     assert f"trial.workers: must be an integer >= 1, got {workers if workers == '0' else repr(workers)}" in error[0]
+
+
+def test_a_journal_storage_sweep_and_its_report(tmp_path: Path) -> None:
+    """hydra.sweeper.storage=journal:<sweep dir>/optuna.journal: the population job's batched writes land in the
+    journal as they do in SQLite, and `retarget-lab-report SWEEP_DIR` finds the journal."""
+    out = tmp_path / "sweep"
+    result = run_cli(
+        "retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *SMALL, "hydra.sweeper.n_trials=3",
+        f"hydra.sweeper.storage=journal:{out / 'optuna.journal'}",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    journal = optuna.storages.journal
+    storage = journal.JournalStorage(journal.JournalFileBackend(str(out / "optuna.journal")))
+    trials = optuna.load_study(study_name="ann_search", storage=storage).get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 3
+    for t in trials:
+        assert sorted(t.intermediate_values) == [10, 20, 30]  # report_every=10 over epochs 1..30
+        assert "mse/val/overall" in t.user_attrs and (Path(t.user_attrs["job_dir"]) / "curves.csv").is_file()
+    report = run_cli("retarget-lab-report", str(out), "--out", str(tmp_path / "report"))
+    assert report.returncode == 0, report.stderr[-3000:]
+    trials_table = pd.read_csv(tmp_path / "report" / "trials.csv")
+    assert len(trials_table) == 3 and set(trials_table["state"]) == {"COMPLETE"}

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import optuna
 import pytest
+from optuna.storages.journal import JournalFileBackend, JournalStorage
 from sqlalchemy import event
 
 from retarget_lab.trial import flush, open_reporter, open_storage, write_trials
@@ -83,9 +84,27 @@ def test_batched_writes_are_one_transaction(tmp_path: Path) -> None:
     assert all(len(v) == 4 and len(u) == 3 for v, u in _stored(study))
 
 
-def test_a_finished_trial_fails_alone(tmp_path: Path) -> None:
+def test_batched_journal_writes_are_one_append(tmp_path: Path) -> None:
+    storage = open_storage(f"journal:{tmp_path / 'journal.log'}")
+    study, ids = _study(f"journal:{tmp_path / 'journal.log'}", "s")
+    appends = []
+    append = storage._backend.append_logs
+    storage._backend.append_logs = lambda logs: (appends.append(len(logs)), append(logs))
+    try:
+        write_trials(storage, *_rows(ids))
+    finally:
+        storage._backend.append_logs = append
+    assert appends == [3 * (len(VALUES) + len(ATTRS))]  # Optuna's setters: one append (lock, fsync) per row
+    reread = JournalStorage(JournalFileBackend(str(tmp_path / "journal.log")))  # what another process sees
+    trials = optuna.load_study(study_name="s", storage=reread).get_trials()
+    assert all(len(t.intermediate_values) == 4 and len(t.user_attrs) == 3 for t in trials)
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "journal"])
+def test_a_finished_trial_fails_alone(tmp_path: Path, backend: str) -> None:
     """One finished trial in the batch: its rows raise as Optuna's setter raises; the others are written."""
-    study, ids = _study(f"sqlite:///{tmp_path / 'db.sqlite'}", "s")
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}" if backend == "sqlite" else f"journal:{tmp_path / 'journal.log'}"
+    study, ids = _study(url, "s")
     study.tell(study.trials[1].number, 1.0)
     with pytest.raises(optuna.exceptions.UpdateFinishedTrialError):
         write_trials(study._storage, *_rows(ids))

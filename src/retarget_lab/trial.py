@@ -175,14 +175,19 @@ def write_trials(
     row for the same step or key wins, as with Optuna's setters.
 
     On an RDB storage in ONE transaction of a few bulk statements (`_write_rdb`): Optuna's setters spend one
-    transaction and three statements per row. If that fails (a trial finished meanwhile, a concurrent writer
-    took a unique key, another Optuna schema), nothing of it is kept and every row goes through Optuna's
-    public setter instead (the rows that can be written are; then the first error is raised); so does a
-    storage that is not an RDB (a journal file)."""
-    backend = getattr(storage, "_backend", storage)  # Optuna wraps an RDBStorage in a _CachedStorage
-    if isinstance(backend, RDBStorage):
+    transaction and three statements per row. On a journal file in one append of all the log records
+    (`_write_journal`): the setters append, lock and fsync once per row. If that fails (a trial finished
+    meanwhile, a concurrent writer took a unique key, another Optuna), nothing of it is kept and every row
+    goes through Optuna's public setter instead (the rows that can be written are; then the first error is
+    raised); so does any other storage."""
+    batched, target = None, getattr(storage, "_backend", storage)  # Optuna wraps an RDBStorage in a _CachedStorage
+    if isinstance(storage, JournalStorage):
+        batched, target = _write_journal, storage
+    elif isinstance(target, RDBStorage):
+        batched = _write_rdb
+    if batched is not None:
         try:
-            _write_rdb(backend, values, attrs)
+            batched(target, values, attrs)
             return
         except (SQLAlchemyError, RuntimeError, KeyError, AttributeError, ImportError):
             pass
@@ -245,6 +250,33 @@ def _write_rdb(backend: RDBStorage, values: Sequence[tuple], attrs: Sequence[tup
         raise
     finally:
         session.close()
+
+
+def _write_journal(storage: JournalStorage, values: Sequence[tuple], attrs: Sequence[tuple]) -> None:
+    """The log records Optuna's setters would append to a journal, in one append (one lock, one fsync),
+    after checking that every trial is still running."""
+    from optuna.exceptions import UpdateFinishedTrialError
+    from optuna.storages.journal._storage import JournalOperation
+
+    for trial_id in sorted({row[0] for row in (*values, *attrs)}):
+        trial = storage.get_trial(trial_id)  # KeyError: no such trial
+        if trial.state.is_finished():
+            raise UpdateFinishedTrialError(f"trial #{trial.number} is finished")
+    if not (values or attrs):
+        return
+    worker = storage._replay_result.worker_id
+    logs = [
+        {"op_code": JournalOperation.SET_TRIAL_INTERMEDIATE_VALUE, "worker_id": worker, "trial_id": t, "step": s,
+         "intermediate_value": v}
+        for t, s, v in values
+    ]  # fmt: skip
+    logs += [
+        {"op_code": JournalOperation.SET_TRIAL_USER_ATTR, "worker_id": worker, "trial_id": t, "user_attr": {k: v}}
+        for t, k, v in attrs
+    ]
+    with storage._thread_lock:
+        storage._backend.append_logs(logs)
+        storage._sync_with_backend()
 
 
 def load_study(storage: str, study: str) -> optuna.Study:

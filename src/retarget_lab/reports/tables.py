@@ -25,6 +25,7 @@ from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv
 from retarget_lab.trial import JOURNAL_PREFIX, open_storage
 
 DB_NAME = "optuna.db"
+JOURNAL_NAME = "optuna.journal"  # the journal-file storage's name in a sweep directory (docs/population_sweeps.md)
 DISCARDED = "discarded"  # user attr of a trial that never ran to its end (hydra_plugins...._ledger)
 HIDDEN_ATTRS = ("sweeper", DISCARDED)  # bookkeeping, not results
 DEFAULT_REGIONS = ("upper", "eyes", "lower")  # the pipeline's order when a job left no metrics.json
@@ -77,7 +78,7 @@ class SweepTables:
 
 
 def storage_url(source: str | Path) -> str:
-    """The storage URL of `source`: a sweep directory (its optuna.db) or a URL as it is."""
+    """The storage URL of `source`: a sweep directory (its optuna.db, else its optuna.journal) or a URL as it is."""
     text = str(source)
     if "://" in text or text.startswith(JOURNAL_PREFIX):
         if text.startswith("sqlite:///") and not Path(text[len("sqlite:///") :]).is_file():
@@ -88,10 +89,12 @@ def storage_url(source: str | Path) -> str:
     path = Path(text)
     if not path.is_dir():
         raise RetargetError(text, "no such sweep directory")
-    db = path / DB_NAME
-    if not db.is_file():
-        raise RetargetError(text, f"no {DB_NAME} here: not a retarget_optuna sweep directory (or not started)")
-    return f"sqlite:///{db.resolve()}"
+    db, journal = path / DB_NAME, path / JOURNAL_NAME
+    if db.is_file():
+        return f"sqlite:///{db.resolve()}"
+    if journal.is_file():  # a sweep run with hydra.sweeper.storage=journal:<sweep dir>/optuna.journal
+        return f"{JOURNAL_PREFIX}{journal.resolve()}"
+    raise RetargetError(text, f"no {DB_NAME} here: not a retarget_optuna sweep directory (or not started)")
 
 
 def connect(url: str) -> BaseStorage:
