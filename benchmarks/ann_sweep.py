@@ -2,9 +2,9 @@
 
     .venv/bin/python benchmarks/ann_sweep.py                  # sweeps/ann_search as it is (population, 5000 epochs)
     .venv/bin/python benchmarks/ann_sweep.py --epochs 2000    # shorter networks
-    .venv/bin/python benchmarks/ann_sweep.py --storage-dir /dev/shm   # the Optuna storage on tmpfs (no fsync)
+    .venv/bin/python benchmarks/ann_sweep.py --storage-dir /dev/shm   # the storage file on tmpfs (no fsync)
     .venv/bin/python benchmarks/ann_sweep.py --subset 0       # skip the one-job-per-trial comparison
-    .venv/bin/python benchmarks/ann_sweep.py --journal        # hydra.sweeper.storage=journal:... instead of SQLite
+    .venv/bin/python benchmarks/ann_sweep.py --sqlite         # SQLite instead of the sweep file's journal file
 
 Ours: `retarget-lab -m +sweeps=ann_search` with `hydra.sweeper.population=true` (the sweep file's setting): every
 trial of the batch trains in one job as one population, reports its own coarse curve to Optuna, writes its own
@@ -100,8 +100,9 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=None, help="model.epochs (default: the sweep file's 5000)")
     parser.add_argument("--report-every", type=int, default=None, help="trial.report_every (default: the sweep's)")
     parser.add_argument("--subset", type=int, default=12, help="trials of the population-off comparison (0: skip)")
-    parser.add_argument("--storage-dir", type=Path, default=None, help="folder of the SQLite files (default: tmp)")
-    parser.add_argument("--journal", action="store_true", help="an Optuna journal file instead of SQLite")
+    parser.add_argument("--storage-dir", type=Path, default=None, help="folder of the storage files (default: tmp)")
+    parser.add_argument("--sqlite", action="store_true",
+                        help="SQLite storage instead of the sweep file's journal file")  # fmt: skip
     args = parser.parse_args()
     _common.print_machine()
     work = Path(tempfile.mkdtemp(prefix="ann_sweep_"))
@@ -112,7 +113,7 @@ def main() -> None:
     print(f"sweep dir {work}, storage in {storage_dir}, overrides {extra or 'none'}")
 
     pop = work / "population"
-    url = storage_url(storage_dir, "population", args.journal)
+    url = storage_url(storage_dir, "population", journal=not args.sqlite)
     ours = sweep(pop, url, *extra)
     report = run("retarget-lab-report", "--storage", url,
                  "--out", str(work / "report"))  # fmt: skip
@@ -141,7 +142,7 @@ def main() -> None:
 
     if args.subset:
         single = work / "single"
-        peer = sweep(single, storage_url(storage_dir, "single", args.journal), *extra,
+        peer = sweep(single, storage_url(storage_dir, "single", journal=not args.sqlite), *extra,
                      "hydra.sweeper.population=false", "hydra.sweeper.n_jobs=1",
                      f"hydra.sweeper.n_trials={args.subset}")  # fmt: skip
         scaled = peer * len(trials) / args.subset

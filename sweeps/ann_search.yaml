@@ -26,6 +26,10 @@ hydra:
     dir: multirun/ann_search
   sweeper:
     study_name: ann_search
+    # An Optuna journal file, not SQLite: the sweeper asks and tells 360 trials at once, ~0.5 ms each here
+    # against 7-10 ms through SQLite's ORM (5-8 s of the sweep; docs/population_sweeps.md). The report reads
+    # it the same way: retarget-lab-report multirun/ann_search.
+    storage: journal:${hydra.sweep.dir}/optuna.journal
     n_trials: 360
     population: true           # the whole grid trains as one population in one job (docs/population_sweeps.md)
     n_jobs: 360

@@ -16,6 +16,8 @@ from optuna.trial import TrialState
 
 from retarget_lab.app import load_data
 from retarget_lab.experiment import run_experiment
+from retarget_lab.reports.tables import storage_url
+from retarget_lab.trial import open_storage
 
 pytestmark = pytest.mark.slow
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -27,7 +29,12 @@ GRID = ("region=upper,lower", "preprocess.pca_variance=0.8,0.9", "model.hidden=[
 def sweep(out: Path, *overrides: str) -> optuna.Study:
     result = run_cli("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *overrides)
     assert result.returncode == 0, result.stderr[-3000:]
-    return optuna.load_study(study_name="ann_search", storage=f"sqlite:///{out}/optuna.db")
+    return load(out)
+
+
+def load(out: Path) -> optuna.Study:
+    """The sweep's study, from its storage (sweeps/ann_search.yaml: a journal file in the sweep dir)."""
+    return optuna.load_study(study_name="ann_search", storage=open_storage(storage_url(out)))
 
 
 def assert_close(ours, theirs, path: str = "metrics") -> None:
@@ -54,7 +61,7 @@ def grid_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_every_trial_is_told_with_its_own_curve_attrs_and_folder(grid_sweep: Path) -> None:
-    study = optuna.load_study(study_name="ann_search", storage=f"sqlite:///{grid_sweep}/optuna.db")
+    study = load(grid_sweep)
     trials = study.get_trials()
     assert len(trials) == 6 and all(t.state == TrialState.COMPLETE for t in trials)
     batches = {Path(t.user_attrs["job_dir"]).parent for t in trials}
@@ -83,7 +90,7 @@ def test_every_trial_is_told_with_its_own_curve_attrs_and_folder(grid_sweep: Pat
 
 
 def test_metrics_equal_a_single_run_of_the_same_config(grid_sweep: Path) -> None:
-    study = optuna.load_study(study_name="ann_search", storage=f"sqlite:///{grid_sweep}/optuna.db")
+    study = load(grid_sweep)
     for t in study.get_trials()[:2]:
         job = Path(t.user_attrs["job_dir"])
         config = json.loads((job / "config.json").read_text())
@@ -157,14 +164,13 @@ def test_bad_trial_workers_fails_the_batch_with_one_line(tmp_path: Path, workers
 
 
 def test_a_journal_storage_sweep_and_its_report(tmp_path: Path) -> None:
-    """hydra.sweeper.storage=journal:<sweep dir>/optuna.journal: the population job's batched writes land in the
-    journal as they do in SQLite, and `retarget-lab-report SWEEP_DIR` finds the journal."""
+    """sweeps/ann_search.yaml's storage, a journal file in the sweep dir: the population job's batched writes
+    land in it as they do in SQLite, and `retarget-lab-report SWEEP_DIR` finds it."""
     out = tmp_path / "sweep"
-    result = run_cli(
-        "retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *SMALL, "hydra.sweeper.n_trials=3",
-        f"hydra.sweeper.storage=journal:{out / 'optuna.journal'}",
-    )  # fmt: skip
+    result = run_cli("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *SMALL,
+                     "hydra.sweeper.n_trials=3")  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
+    assert (out / "optuna.journal").is_file() and not (out / "optuna.db").exists()
     journal = optuna.storages.journal
     storage = journal.JournalStorage(journal.JournalFileBackend(str(out / "optuna.journal")))
     trials = optuna.load_study(study_name="ann_search", storage=storage).get_trials()

@@ -16,6 +16,8 @@ from PIL import Image
 
 from retarget_lab.app import CONF_DIR
 from retarget_lab.models.topology import shrink_topologies
+from retarget_lab.reports.tables import storage_url
+from retarget_lab.trial import open_storage
 
 SWEEPS = ROOT / "sweeps"
 SWEEP_FILES = sorted(p.stem for p in SWEEPS.glob("*.yaml"))
@@ -27,7 +29,7 @@ def sweep(tmp_path: Path, name: str, *overrides: str, sub: str | None = None) ->
     out = tmp_path / (sub or name)
     result = run_cli("retarget-lab", "-m", f"+sweeps={name}", f"hydra.sweep.dir={out}", *overrides)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert (out / "optuna.db").is_file()
+    assert (out / "optuna.db").is_file() or (out / "optuna.journal").is_file()  # ann_search: a journal file
     return out
 
 
@@ -57,7 +59,7 @@ def assert_png(path: Path) -> None:
 
 
 def study(sweep_dir: Path, name: str) -> optuna.Study:
-    return optuna.load_study(study_name=name, storage=f"sqlite:///{sweep_dir / 'optuna.db'}")
+    return optuna.load_study(study_name=name, storage=open_storage(storage_url(sweep_dir)))
 
 
 # ---- the files themselves (composition only: fast)
