@@ -219,14 +219,15 @@ def _train_ann_trials(trials: list[_Trial], workers: int = 1) -> None:
     results: dict[int, PopulationResult] = {}
     for (device, evals), members in populations.items():
         group = [nets[i] for i in members]
+        callback, callback_epochs = _reporting_callback(group, evals)
         trained = train_population(
             [n.spec for n in group],
             [n.data["train"][0] for n in group],
             [n.data["train"][1] for n in group],
             evals={s: ([n.data[s][0] for n in group], [n.data[s][1] for n in group]) for s in evals},
             epochs=max(n.spec.epochs for n in group),
-            callback=_reporting_callback(group, evals),
-            callback_epochs=_report_epochs(group, evals),
+            callback=callback,
+            callback_epochs=callback_epochs,
             device=device,
             workers=workers,
         )
@@ -284,27 +285,20 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
     return nets
 
 
-def _report_epochs(nets: list[_Net], evals: tuple[str, ...]) -> list[int]:
-    """The epochs at which some network's step is due (a multiple of its trial's report_every)."""
-    due: set[int] = set()
-    for net in nets:
-        every = int(net.trial.config["trial"].get("report_every") or 1)
-        if net.trial.config["objective"] in evals:
-            first = -net.offset % every or every  # the first epoch >= 1 with (offset + epoch) % every == 0
-            due.update(range(first, net.spec.epochs + 1, every))
-    return sorted(due)
-
-
 def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
-    """The population callback, called at the epochs `_report_epochs` lists: each network whose step is due
-    (every trial.report_every-th) reports its trial's objective split MSE (weight units) at step offset + epoch,
-    as a single run does, all trials' values in one storage transaction; a trial its pruner stops has all its
-    networks stopped."""
+    """The population callback and the epochs it must be called at (those where some network's step is due).
+    Each network whose step is due (every trial.report_every-th) reports its trial's objective split MSE
+    (weight units) at step offset + epoch, as a single run does, all trials' values in one storage
+    transaction; a trial its pruner stops has all its networks stopped."""
     offsets = np.array([n.offset for n in nets])
     every = np.array([int(n.trial.config["trial"].get("report_every") or 1) for n in nets])
     gain2 = np.array([n.trial.rt.target_gain ** 2 for n in nets])
     objective = np.array([n.trial.config["objective"] for n in nets])
     reports = np.isin(objective, evals)  # objective=train: a single run reports nothing either
+    due_epochs: set[int] = set()
+    for net, k, on in zip(nets, every, reports):
+        if on:  # the first epoch >= 1 with (offset + epoch) % k == 0, then every k-th
+            due_epochs.update(range(-net.offset % k or k, net.spec.epochs + 1, k))
 
     def callback(epoch: int, train_mse: np.ndarray, eval_mse: dict[str, np.ndarray]) -> np.ndarray | None:
         steps = offsets + epoch
@@ -329,7 +323,7 @@ def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
                 stop |= np.array([n.trial is trial for n in nets])
         return stop
 
-    return callback
+    return callback, sorted(due_epochs)
 
 
 def _install(trial: _Trial, trained: list[tuple[_Net, PopulationResult]]) -> None:
