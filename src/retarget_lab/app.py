@@ -10,6 +10,7 @@ import inspect
 import logging
 import os
 import sys
+from importlib import resources
 from pathlib import Path
 
 import hydra
@@ -24,8 +25,16 @@ from retarget_lab.results import save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
 
 log = logging.getLogger("retarget_lab")
-ROOT = Path(__file__).resolve().parents[2]  # the checkout (the project installs editable)
-CONF_DIR = str(ROOT / "conf")
+# The configs ship inside the package (pyproject.toml maps the checkout's conf/ to retarget_lab.conf and its
+# sweeps/ to retarget_lab.conf.sweeps), so a wheel and an editable install find them the same way.
+CONF_PACKAGE = "retarget_lab.conf"
+CONF_DIR = str(resources.files(CONF_PACKAGE))  # the config folder itself (initialize_config_dir, --help)
+
+
+def sweeps_root() -> Path:
+    """The folder that holds the shipped sweeps/ group: the checkout in an editable install (where sweeps/ is a
+    top-level folder beside conf/), retarget_lab/conf in a wheel (where it already is a group of the configs)."""
+    return Path(str(resources.files(f"{CONF_PACKAGE}.sweeps"))).parent
 
 
 def load_data(data: DictConfig) -> CaptureSession:
@@ -85,7 +94,7 @@ def trial_attrs(metrics: dict) -> dict:
     return attrs
 
 
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
+@hydra.main(version_base="1.3", config_path=f"pkg://{CONF_PACKAGE}", config_name="config")
 def _hydra_entry(cfg: DictConfig) -> float:
     try:
         return experiment(cfg)
@@ -100,9 +109,9 @@ def _hydra_entry(cfg: DictConfig) -> float:
 def main() -> None:
     check_overrides(sys.argv[1:])  # a malformed sweep expression: one line and exit 2, before Hydra starts
     check_run_dir(sys.argv[1:])
-    # conf/config.yaml finds sweeps/ through ${oc.env:RETARGET_LAB_ROOT}: default it to this checkout so that
-    # `retarget-lab -m +sweeps=...` works from any working directory.
-    os.environ.setdefault("RETARGET_LAB_ROOT", str(ROOT))
+    # conf/config.yaml adds ${oc.env:RETARGET_LAB_ROOT} to the search path: default it to the shipped sweeps' root
+    # so that `retarget-lab -m +sweeps=...` works from any working directory, in any install.
+    os.environ.setdefault("RETARGET_LAB_ROOT", str(sweeps_root()))
     _hydra_entry()
 
 
