@@ -6,7 +6,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_DATA = ROOT.parent / "shared" / "data"
+# The workspace's raw third-party files (OBJ rig, CSV take); RETARGET_LAB_SHARED=EMPTY_DIR hides them, as on a fresh
+# clone: the packed rig (retarget_lab.rig_asset) is all the rig tests need, only comparisons with the raw files skip.
+SHARED_DATA = Path(os.environ.get("RETARGET_LAB_SHARED") or ROOT.parent / "shared") / "data"
 BIN = Path(sys.executable).parent
 
 

@@ -1,6 +1,6 @@
 """`retarget-lab-report --paper --quick`: the reproduction report runs its experiments and writes report.md with a
-row per claim (paper / embedded / rig / verdict) and valid PNG figures; without the shared data the rig column is
-skipped with a note."""
+row per claim (paper / embedded / rig / verdict) and valid PNG figures; the rig column comes from the packed rig
+(no shared data needed), and `--no-rig` skips it with a note."""
 
 from __future__ import annotations
 
@@ -10,10 +10,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from matplotlib.image import imread
 
-from retarget_lab.reports.paper import CLAIMS, VAL_CLAIMS, find_rig_data
+from retarget_lab.reports.paper import CLAIMS, VAL_CLAIMS
 
 ROOT = Path(__file__).resolve().parents[1]
 CLAIM_IDS = [c[0] for c in CLAIMS] + [f"7.{c}" for c in VAL_CLAIMS]
@@ -59,10 +58,10 @@ def _check_common(out: Path) -> tuple[dict[str, list[str]], dict]:
     return rows, claims
 
 
-@pytest.mark.skipif(isinstance(find_rig_data(), str), reason="no shared rig data (../shared/data)")
 def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
     out = tmp_path / "paper"
-    env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT)}
+    # the rig session comes from the packed asset: no shared data is looked up
+    env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT), "RETARGET_LAB_SHARED": str(tmp_path / "no_shared")}
     done = _run(out, env)
     assert done.returncode == 0, done.stderr
     rows, claims = _check_common(out)
@@ -71,16 +70,14 @@ def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
     assert not rows["1"][4].startswith("skipped")
 
 
-def test_paper_report_quick_without_shared_data(tmp_path: Path) -> None:
-    empty = tmp_path / "empty_shared"
-    empty.mkdir()
+def test_paper_report_quick_without_rig(tmp_path: Path) -> None:
     out = tmp_path / "paper"
-    env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT), "RETARGET_LAB_SHARED": str(empty)}
-    done = _run(out, env)
+    env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT)}
+    done = _run(out, env, "--no-rig")
     assert done.returncode == 0, done.stderr
     assert "rig session skipped" in done.stderr
     rows, claims = _check_common(out)
-    assert str(empty) in claims["rig_skipped"]
+    assert claims["rig_skipped"] == "--no-rig was given"
     assert all(cells[4].startswith("skipped:") and "rig: **skipped**" in cells[5] for cells in rows.values())
     assert "rig session: **skipped**" in (out / "report.md").read_text()
 

@@ -7,7 +7,8 @@ from matplotlib.image import imread
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.preview import plot_weight_curves, render_animation, render_frame
-from retarget_lab.rig import load_obj_rig, procedural_face_rig
+from retarget_lab.rig import procedural_face_rig
+from retarget_lab.rig_asset import load_packed_rig
 from retarget_lab.shapes import ARKIT_SHAPES
 
 
@@ -53,8 +54,8 @@ def test_frame_beside_markers(tmp_path):
     _assert_picture(path, (500, 300))
 
 
-def test_ict_frame(shared_data, tmp_path):
-    rig = load_obj_rig(shared_data / "ict-facekit")
+def test_ict_frame(tmp_path):
+    rig = load_packed_rig()
     pred = _weights(jawOpen=0.6, browInnerUp=1.0, eyeBlinkRight=1.0)
     path = render_frame(
         rig, pred, np.zeros(51), shape_names=ARKIT_SHAPES, path=tmp_path / "ict.png", size=(800, 400)

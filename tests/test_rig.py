@@ -8,11 +8,9 @@ import pytest
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.rig import load_obj_rig, procedural_face_rig
+from retarget_lab.rig_asset import load_packed_rig, load_packed_take
 from retarget_lab.rig_session import make_rig_session
 from retarget_lab.shapes import ARKIT_SHAPES
-
-ICT = "ict-facekit"
-ROM = "livelinkface/alex_rom_3.csv"
 
 
 def _obj(path, vertices, faces=()):
@@ -23,21 +21,21 @@ def _obj(path, vertices, faces=()):
 
 @pytest.fixture(scope="module")
 def ict_rig():
-    from conftest import SHARED_DATA
-
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"shared third-party data not found at {SHARED_DATA}")
+    """The packed ICT-FaceKit rig (equal to the OBJ folder's: tests/test_rig_asset.py); no shared data needed."""
     started = time.perf_counter()
-    rig = load_obj_rig(SHARED_DATA / ICT)
+    rig = load_packed_rig()
     print(f"loaded the ICT rig in {time.perf_counter() - started:.2f} s")
     return rig
 
 
 @pytest.fixture(scope="module")
-def ict_session(ict_rig):
-    from conftest import SHARED_DATA
+def rom_take():
+    return {"alex_rom_3": load_packed_take()}
 
-    return make_rig_session(ict_rig, SHARED_DATA / ROM, seed=0)
+
+@pytest.fixture(scope="module")
+def ict_session(ict_rig, rom_take):
+    return make_rig_session(ict_rig, rom_take, seed=0)
 
 
 # ------------------------------------------------------------------------------------------- OBJ rigs
@@ -234,8 +232,8 @@ def test_proxy_model_beats_the_mean(ict_session):
 
 
 @pytest.mark.parametrize("train_poses", ["peaks", "facs"])
-def test_other_training_poses(ict_rig, shared_data, train_poses):
-    s = make_rig_session(ict_rig, shared_data / ROM, seed=1, train_poses=train_poses, gap_rate=0.0)
+def test_other_training_poses(ict_rig, rom_take, train_poses):
+    s = make_rig_session(ict_rig, rom_take, seed=1, train_poses=train_poses, gap_rate=0.0)
     train = s.labels[s.labels["split"] == "train"]
     if train_poses == "facs":
         assert set(train["take"]) == {"facs"} and "facs" in s.takes

@@ -1,12 +1,13 @@
-"""The full path on a real rig: build a capture session from the shared ICT-FaceKit rig and the Live Link Face
-performance, train the project's pipeline, save it, export a take to C3D and retarget it with the CLI."""
+"""The full path on a real rig: build a capture session from the packed ICT-FaceKit rig and the Live Link Face
+performance (retarget_lab.rig_asset, no shared data needed), train the project's pipeline, save it, export a take
+to C3D and retarget it with the CLI."""
 
 import json
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SHARED_DATA, run_cli
+from conftest import run_cli
 
 from retarget_lab.experiment import run_experiment
 from retarget_lab.io import save_session
@@ -15,11 +16,9 @@ from retarget_lab.model_io import save_retargeter
 
 @pytest.fixture(scope="module")
 def rig_session():
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"shared third-party data not found at {SHARED_DATA}")
     from retarget_lab.rig_session import load_rig_session
 
-    return load_rig_session(SHARED_DATA / "ict-facekit", SHARED_DATA / "livelinkface" / "alex_rom_3.csv", seed=0)
+    return load_rig_session("ict", "alex_rom_3", seed=0)
 
 
 @pytest.mark.parametrize("model", [{"name": "rbfn"}, {"name": "ann", "hidden": [20], "epochs": 1500}])

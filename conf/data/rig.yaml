@@ -1,11 +1,12 @@
 # A virtual capture session on a real rig (retarget_lab.rig_session): the ICT-FaceKit head performs a real
 # Live Link Face take; an actor with another identity wears 52 face + 6 rigid markers. Loads in about 3 s.
-# Paths are relative to the working directory (run `retarget-lab data=rig` from the project root), or set
-# RETARGET_LAB_SHARED to the folder that holds data/ (default ../shared, beside the project).
-# rig: an OBJ rig folder (ICT layout) or "procedural"; curves: one Live Link Face CSV or a list (one take each).
+# Both ship packed inside the package (retarget_lab.rig_asset, MIT-licensed, see retarget_lab/assets/).
+# rig: "ict" (the packed ICT-FaceKit cut), an OBJ rig folder (ICT layout, e.g. the full kit) or "procedural";
+# curves: "alex_rom_3" (the packed take) or one Live Link Face CSV or a list (one take each). Paths are
+# relative to the working directory.
 _target_: retarget_lab.rig_session.load_rig_session
-rig: ${oc.env:RETARGET_LAB_SHARED,../shared}/data/ict-facekit
-curves: ${oc.env:RETARGET_LAB_SHARED,../shared}/data/livelinkface/alex_rom_3.csv
+rig: ict
+curves: alex_rom_3
 seed: 0
 train_poses: farthest   # farthest (n_train frames far apart in weight space) | peaks | facs
 n_train: 40

@@ -1,7 +1,7 @@
 """`retarget-lab-preview`: look at retargeted weight curves on a rig, headless.
 
     retarget-lab-preview weights.csv --rig procedural --frame 240 --out frame.png
-    retarget-lab-preview weights.csv --rig ../shared/data/ict-facekit --take takes/happy.c3d --frame 240
+    retarget-lab-preview weights.csv --rig ict --take takes/happy.c3d --frame 240
     retarget-lab-preview weights.csv --rig procedural --gif take.gif --every 4
     retarget-lab-preview weights.csv --curves curves.png [--truth labels_or_truth.csv]
 
@@ -39,11 +39,14 @@ def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
 
 def load_rig(spec: str, shape_names: list[str]):
     from retarget_lab.rig import load_obj_rig, procedural_face_rig
+    from retarget_lab.rig_asset import PACKED_RIGS, load_packed_rig
 
     if spec == "procedural":
         return procedural_face_rig(shape_names)
+    if spec in PACKED_RIGS:
+        return load_packed_rig(spec)
     if not Path(spec).is_dir():
-        raise RetargetError("--rig", f"not a rig folder: {spec} (or use 'procedural')")
+        raise RetargetError("--rig", f"not a rig folder: {spec} (or use 'ict' or 'procedural')")
     return load_obj_rig(Path(spec))
 
 
@@ -51,7 +54,8 @@ def load_rig(spec: str, shape_names: list[str]):
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="retarget-lab-preview", description=__doc__.split("\n\n")[0])
     parser.add_argument("weights", type=Path, help="weights CSV from retarget-lab-retarget")
-    parser.add_argument("--rig", default="procedural", help="OBJ rig folder (ICT-FaceKit layout) or 'procedural'")
+    rig_help = "'ict' (the packed ICT-FaceKit rig), an OBJ rig folder (ICT layout) or 'procedural'"
+    parser.add_argument("--rig", default="procedural", help=rig_help)
     parser.add_argument("--frame", type=int, default=None, help="frame index to render as a PNG")
     parser.add_argument("--out", type=Path, default=Path("preview.png"))
     parser.add_argument("--take", type=Path, default=None, help="the take (C3D/TRC) to show the actor's markers")

@@ -448,21 +448,30 @@ def make_rig_session(
 
 
 def load_rig_session(rig: str | Path, curves: str | Path | list, seed: int = 0, **knobs) -> CaptureSession:
-    """make_rig_session from files: `rig` an OBJ rig folder (or "procedural"), `curves` one or more
-    Live Link Face CSVs (one take each, named by the file stem). Relative paths are relative to the
-    working directory (the project root for `retarget-lab`, which does not change directory)."""
+    """make_rig_session from names or files: `rig` the packed "ict" rig (retarget_lab.rig_asset), an OBJ rig
+    folder or "procedural"; `curves` the packed take "alex_rom_3" or Live Link Face CSVs, one or a list (one
+    take each, named by the file stem). Relative paths are relative to the working directory (the project root
+    for `retarget-lab`, which does not change directory)."""
+    from retarget_lab.rig_asset import PACKED_RIGS, PACKED_TAKES, load_packed_rig, load_packed_take
+
     if str(rig) == "procedural":
         target = procedural_face_rig(ARKIT_SHAPES)
+    elif str(rig) in PACKED_RIGS:
+        target = load_packed_rig(str(rig))
     else:
         folder = Path(rig)
         if not folder.is_dir():
             raise RetargetError("data.rig", f"rig folder not found: {folder} (relative to {Path.cwd()})")
         target = load_obj_rig(folder)
-    paths = [curves] if isinstance(curves, (str, Path)) else list(curves)
-    for p in paths:
-        if not Path(p).is_file():
+    takes: dict = {}
+    for p in [curves] if isinstance(curves, (str, Path)) else list(curves):
+        if str(p) in PACKED_TAKES:
+            takes[str(p)] = load_packed_take(str(p))
+        elif Path(p).is_file():
+            takes[Path(p).stem] = Path(p)
+        else:
             raise RetargetError("data.curves", f"curves file not found: {p} (relative to {Path.cwd()})")
-    return make_rig_session(target, {Path(p).stem: Path(p) for p in paths}, seed=seed, **knobs)
+    return make_rig_session(target, takes, seed=seed, **knobs)
 
 
 def _check(**knobs) -> None:

@@ -36,7 +36,6 @@ from retarget_lab.results import atomic_write, write_csv, write_json
 from retarget_lab.search import encode_session, rbf_kernel_study
 from retarget_lab.session import CaptureSession
 
-PROJECT_ROOT = Path(__file__).resolve().parents[3]
 REGIONS = ("upper", "eyes", "lower")
 FINAL_TOPOLOGIES = {"upper": (10, 10), "eyes": (15, 10), "lower": (25,)}  # section 5.3 / 5.4
 FINAL_EPOCHS = 1500
@@ -216,20 +215,6 @@ def _run_ann(session: CaptureSession, settings: Settings) -> tuple[pd.DataFrame,
     population = {"population_s": seconds, "population_networks": len(specs),
                   "population_epochs": settings.curve_epochs}  # fmt: skip
     return pd.DataFrame(rows), pd.concat(parts, ignore_index=True), population
-
-
-def find_rig_data() -> tuple[Path, Path] | str:
-    """The ICT-FaceKit rig and the Live Link Face take, as conf/data/rig.yaml finds them: under
-    $RETARGET_LAB_SHARED/data when that is set, else ../shared/data (beside the working directory, then beside
-    the project). Returns the two paths, or why they were not found."""
-    env = os.environ.get("RETARGET_LAB_SHARED")
-    bases = [Path(env)] if env else [Path.cwd().parent / "shared", PROJECT_ROOT.parent / "shared"]
-    for base in bases:
-        rig, curves = base / "data" / "ict-facekit", base / "data" / "livelinkface" / "alex_rom_3.csv"
-        if rig.is_dir() and curves.is_file():
-            return rig, curves
-    where = " or ".join(str(b / "data") for b in dict.fromkeys(bases))
-    return f"no ict-facekit/ and livelinkface/alex_rom_3.csv under {where} (set RETARGET_LAB_SHARED)"
 
 
 # ============================================================================================== claims
@@ -722,14 +707,10 @@ def paper_report(
     if not rig:
         rig_note = "--no-rig was given"
     else:
-        found = find_rig_data()
-        if isinstance(found, str):
-            rig_note = found
-        else:
-            t = time.perf_counter()
-            session = load_rig_session(*found, seed=0)
-            log(f"  rig session loaded from {found[0].parent} ({time.perf_counter() - t:.1f} s)")
-            sessions.append(measure_session(session, settings, log))
+        t = time.perf_counter()
+        session = load_rig_session("ict", "alex_rom_3", seed=0)  # the packed rig and take (retarget_lab.rig_asset)
+        log(f"  rig session built from the packed ICT-FaceKit rig and take ({time.perf_counter() - t:.1f} s)")
+        sessions.append(measure_session(session, settings, log))
     rig_m = sessions[1] if len(sessions) > 1 else None
     if rig_note:
         log(f"  rig session skipped: {rig_note}")
@@ -760,5 +741,5 @@ def _command(quick: bool, rig: bool, out: Path) -> str:
                      *([] if rig else ["--no-rig"])])  # fmt: skip
 
 
-__all__ = ["Claim", "Measurements", "Settings", "build_claims", "find_rig_data", "measure_session", "paper_report",
+__all__ = ["Claim", "Measurements", "Settings", "build_claims", "measure_session", "paper_report",
            "plot_epoch_curves", "plot_kernel_bars"]
