@@ -27,7 +27,7 @@ def test_default_run_beats_mean_baseline_in_every_region(tmp_path, model):
     if model == "ann":
         import pandas as pd
 
-        curves = pd.read_csv(tmp_path / "curves.csv")
+        curves = pd.read_parquet(tmp_path / "curves.parquet")
         assert set(curves.columns) == {"epoch", "region", "split", "mse"}
         assert set(curves["split"]) == {"train", "val", "test"}
         assert curves["epoch"].max() == 1500

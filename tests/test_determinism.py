@@ -18,7 +18,7 @@ MODELS = {
     "rbfn": ["model=rbfn"],
 }
 RUNS = {"1-thread": 1, "2-threads": 2}  # two fresh processes (same-thread reruns: tests/test_app.py)
-FILES = ("curves.csv", "predictions.csv", "shape_search.csv", "config.json")
+FILES = ("curves.parquet", "predictions.csv", "shape_search.csv", "config.json")
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +58,7 @@ def test_bit_identical_across_processes_and_thread_counts(runs: dict[tuple[str, 
                 assert (out / name).read_bytes() == (outs[0] / name).read_bytes(), name
                 compared += 1
     if model == "ann":
-        assert (outs[0] / "curves.csv").is_file()
+        assert (outs[0] / "curves.parquet").is_file()
     else:
         assert (outs[0] / "shape_search.csv").is_file()
     out = Path(tempfile.gettempdir()) / "retarget_lab_reliability" / f"determinism-{model}.json"

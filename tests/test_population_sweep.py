@@ -70,13 +70,13 @@ def test_every_trial_is_told_with_its_own_curve_attrs_and_folder(grid_sweep: Pat
     for t in trials:
         job = Path(t.user_attrs["job_dir"])
         assert job.name == f"trial_{t.number}"
-        for name in ("metrics.json", "curves.csv", "predictions.csv", "config.json", "model"):
+        for name in ("metrics.json", "curves.parquet", "predictions.csv", "config.json", "model"):
             assert (job / name).exists(), name
         metrics = json.loads((job / "metrics.json").read_text())
         assert t.value == metrics["objective"]
         assert t.user_attrs[f"mse/val/{t.params['region']}"] == metrics["mse"]["val"][t.params["region"]]
         assert sorted(t.intermediate_values) == [10, 20, 30]  # report_every=10 of 30 epochs
-        curves = pd.read_csv(job / "curves.csv")
+        curves = pd.read_parquet(job / "curves.parquet")
         val = curves[curves["split"] == "val"].set_index("epoch")["mse"]
         assert len(val) == 30
         assert all(t.intermediate_values[e] == pytest.approx(val[e], rel=1e-12) for e in (10, 20, 30))
@@ -177,7 +177,7 @@ def test_a_journal_storage_sweep_and_its_report(tmp_path: Path) -> None:
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 3
     for t in trials:
         assert sorted(t.intermediate_values) == [10, 20, 30]  # report_every=10 over epochs 1..30
-        assert "mse/val/overall" in t.user_attrs and (Path(t.user_attrs["job_dir"]) / "curves.csv").is_file()
+        assert "mse/val/overall" in t.user_attrs and (Path(t.user_attrs["job_dir"]) / "curves.parquet").is_file()
     report = run_cli("retarget-lab-report", str(out), "--out", str(tmp_path / "report"))
     assert report.returncode == 0, report.stderr[-3000:]
     trials_table = pd.read_csv(tmp_path / "report" / "trials.csv")

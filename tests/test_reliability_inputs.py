@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
-from retarget_lab.results import METRICS, atomic_write, save_result, write_csv, write_json
+from retarget_lab.results import METRICS, atomic_write, save_result, write_json
 from retarget_lab.session import CaptureSession
 from retarget_lab.synthetic import make_session
 
@@ -342,7 +342,7 @@ def test_atomic_write_into_a_path_below_a_file(tmp_path: Path) -> None:
     assert str(err.value) == f"{tmp_path / 'plain' / 'run'}: cannot write here: Not a directory"
 
 
-@pytest.mark.parametrize("fail_on", ["predictions.csv", "curves.csv", "shape_search.csv"])
+@pytest.mark.parametrize("fail_on", ["predictions.csv", "curves.parquet", "shape_search.csv"])
 def test_interrupted_save_result_leaves_no_metrics(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                    fail_on: str) -> None:
     """metrics.json marks a run complete, so it is written last: a failure before leaves none."""
@@ -356,12 +356,16 @@ def test_interrupted_save_result_leaves_no_metrics(tmp_path: Path, monkeypatch: 
         curves = pd.DataFrame({"epoch": [1]})
         selection = pd.DataFrame({"epsilon": [0.1]})
 
-    def failing_csv(path: Path, frame: pd.DataFrame) -> None:
-        if Path(path).name == fail_on:
-            atomic_write(path, lambda tmp: (tmp.write_text("half"), (_ for _ in ()).throw(Halfway(fail_on))))
-        write_csv(path, frame)
+    def failing(write: Callable) -> Callable:
+        def write_or_fail(path: Path, frame: pd.DataFrame) -> None:
+            if Path(path).name == fail_on:
+                atomic_write(path, lambda tmp: (tmp.write_text("half"), (_ for _ in ()).throw(Halfway(fail_on))))
+            write(path, frame)
 
-    monkeypatch.setattr(results, "write_csv", failing_csv)
+        return write_or_fail
+
+    monkeypatch.setattr(results, "write_csv", failing(results.write_csv))
+    monkeypatch.setattr(results, "write_parquet", failing(results.write_parquet))
     with pytest.raises(Halfway):
         save_result(Result(), tmp_path)
     assert not (tmp_path / METRICS).exists()

@@ -127,7 +127,7 @@ def test_report_cli_on_a_half_finished_study(half_finished: Path, tmp_path: Path
     with Image.open(out / "figures" / "curves_best.png") as image:
         assert image.format == "PNG" and np.asarray(image.convert("L")).std() > 5
     for name in ("trials", "curves", "shape_search"):
-        assert (out / f"{name}.parquet").is_file() and (out / f"{name}.csv").is_file()
+        assert (out / f"{name}.parquet").is_file() and (out / f"{name}.csv").is_file() == (name != "curves")
 
 
 @pytest.mark.parametrize(

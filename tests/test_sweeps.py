@@ -40,7 +40,10 @@ def report(*sources: Path, out: Path) -> dict[str, pd.DataFrame]:
     tables = {}
     for name in ("trials", "curves", "shape_search"):
         frame = pd.read_parquet(out / f"{name}.parquet")
-        assert len(pd.read_csv(out / f"{name}.csv")) == len(frame)
+        if name == "curves":  # Parquet only, unless --curves-csv
+            assert not (out / "curves.csv").exists()
+        else:
+            assert len(pd.read_csv(out / f"{name}.csv")) == len(frame)
         tables[name] = frame
     summary = (out / "summary.md").read_text()
     for link in re.findall(r"\]\((figures/[^)]+\.png)\)", summary):
@@ -111,7 +114,7 @@ def test_paper_final_plain_run_from_another_directory(tmp_path: Path) -> None:
     )  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     assert "hidden layers: upper [10, 10], eyes [15, 10], lower [25]" in result.stdout + result.stderr
-    assert len(pd.read_csv(out / "curves.csv")) == 3 * 3 * 20
+    assert len(pd.read_parquet(out / "curves.parquet")) == 3 * 3 * 20
 
 
 # ---- shortened sweeps through the real entry point, then the report

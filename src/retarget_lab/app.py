@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
-from retarget_lab.results import save_result, unwritable_dir, write_json
+from retarget_lab.results import check_curves_format, save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
 
 log = logging.getLogger("retarget_lab")
@@ -57,6 +57,7 @@ def experiment(cfg: DictConfig) -> float | dict:
     """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper, or, for a population
     job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    check_curves_format(cfg.get("curves_format", "parquet"))  # before training, not after
     # population_task is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
     # that stops at its data (a bad file, a missing folder) should say so at once.
     if cfg.trial.get("batch") is not None:
@@ -79,7 +80,7 @@ def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> di
         out_dir / "model",
         meta={"units": session.units, "rate": session.rate, "session": session.name},
     )
-    save_result(result, out_dir)  # last: its metrics.json marks the run complete
+    save_result(result, out_dir, config.get("curves_format", "parquet"))  # last: metrics.json marks the run complete
     log.info("%s", summary(result.metrics, session))
     log.info("outputs: %s", out_dir)
     return trial_attrs(result.metrics)

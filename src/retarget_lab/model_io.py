@@ -34,6 +34,7 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.models import ANNRegressor, RBFNRegressor
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.preprocess import PCAReducer, RangeScaler, Standardizer
+from retarget_lab.results import shared_mode
 from retarget_lab.session import Layout
 from retarget_lab.stabilise import Stabiliser
 
@@ -155,7 +156,7 @@ def _write_folder(folder: Path, text: str, arrays: dict[str, np.ndarray]) -> Non
         raise RetargetError(str(folder.parent), f"cannot write here: {err.strerror}") from None
     old = tmp.with_name(tmp.name[: -len(".tmp")] + ".old")
     try:
-        os.chmod(tmp, 0o755)  # mkdtemp makes it private; a model folder is an ordinary output
+        os.chmod(tmp, shared_mode(directory=True))  # mkdtemp makes it private; a model folder is an ordinary output
         np.savez(tmp / ARRAYS, **arrays)
         (tmp / MODEL_JSON).write_text(text)
         if folder.exists():  # a directory cannot be renamed onto a non-empty one: move the old model aside

@@ -12,17 +12,41 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pa_csv
+import pyarrow.parquet as pq
 
 from retarget_lab.errors import RetargetError
 
 METRICS = "metrics.json"
-CURVES = "curves.csv"
+CURVES = "curves.parquet"  # a run's ANN curves; curves.csv with curves_format=csv
+CURVE_FORMATS = ("parquet", "csv")
 PREDICTIONS = "predictions.csv"
 SHAPE_SEARCH = "shape_search.csv"
 
 
+def current_umask() -> int:
+    """The process's umask, read without changing it where the OS allows (Linux: /proc/self/status). os.umask can
+    only be read by setting it, which would race with the threads of a population job; it is the fallback."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def shared_mode(directory: bool = False) -> int:
+    """The mode open() and mkdir() give a new file or folder under the umask (0644 / 0755 under the usual 022):
+    what a temporary file or folder gets before it is renamed into place (mkstemp and mkdtemp make them private,
+    and colleagues on a shared server could not read the outputs)."""
+    return (0o777 if directory else 0o666) & ~current_umask()
+
+
 def atomic_write(path: Path, write) -> None:
-    """Call `write(tmp_path)` and rename the result onto `path`; on any failure `path` is left untouched."""
+    """Call `write(tmp_path)` and rename the result onto `path`; on any failure `path` is left untouched.
+    The file gets the mode the umask gives new files."""
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -32,6 +56,7 @@ def atomic_write(path: Path, write) -> None:
         raise RetargetError(str(path.parent), f"cannot write here: {err.strerror}") from None
     try:
         write(Path(tmp))
+        os.chmod(tmp, shared_mode())  # after write: a writer that replaces tmp (matplotlib, ezc3d) keeps it too
         os.replace(tmp, path)
     except OSError as err:
         raise RetargetError(str(path), f"cannot write: {err.strerror}") from None
@@ -63,18 +88,34 @@ def write_csv(path: Path, frame: pd.DataFrame) -> None:
     atomic_write(path, lambda tmp: pa_csv.write_csv(table, tmp))
 
 
-def save_result(result, out_dir: Path) -> list[Path]:
-    """predictions.csv, curves.csv (ANN), shape_search.csv (RBFN), then metrics.json into `out_dir`.
+def write_parquet(path: Path, frame: pd.DataFrame) -> None:
+    """`frame` as Parquet (columnar and compressed: a 5000-epoch curve table is ~15x smaller than its CSV, and a
+    reader can load only the columns it needs)."""
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def check_curves_format(curves_format: str) -> str:
+    if curves_format not in CURVE_FORMATS:
+        raise RetargetError("curves_format", f"must be {' or '.join(CURVE_FORMATS)}, got {curves_format!r}")
+    return curves_format
+
+
+def save_result(result, out_dir: Path, curves_format: str = "parquet") -> list[Path]:
+    """predictions.csv, curves.parquet (ANN; curves.csv with curves_format="csv"), shape_search.csv (RBFN), then
+    metrics.json into `out_dir`.
 
     metrics.json is what marks a run as complete (sweep reports and resumes look for it), so it is written last:
     a run that stops while writing the others leaves no metrics.json.
     """
     out_dir = Path(out_dir)
+    check_curves_format(curves_format)
     written = [out_dir / PREDICTIONS]
     write_csv(out_dir / PREDICTIONS, result.predictions)
     if len(result.curves):
-        write_csv(out_dir / CURVES, result.curves)
-        written.append(out_dir / CURVES)
+        curves = out_dir / f"curves.{curves_format}"
+        (write_parquet if curves_format == "parquet" else write_csv)(curves, result.curves)
+        written.append(curves)
     if len(result.selection):
         write_csv(out_dir / SHAPE_SEARCH, result.selection)
         written.append(out_dir / SHAPE_SEARCH)

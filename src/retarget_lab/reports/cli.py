@@ -31,16 +31,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--storage", action="append", default=[], metavar="URL", help="an Optuna storage URL (repeatable)")
     p.add_argument("--study", action="append", default=[], metavar="NAME", help="only these studies (repeatable)")
     p.add_argument("--out", type=Path, help="output directory (default: SWEEP_DIR/report or ./report)")
+    p.add_argument("--curves-csv", action="store_true", help="write curves.csv beside curves.parquet (large)")
     p.add_argument("--paper", action="store_true", help="run the reproduction report (claims of the paper vs ours)")
     p.add_argument("--quick", action="store_true", help="with --paper: a shortened run (fewer epochs; for tests)")
     p.add_argument("--no-rig", action="store_true", help="with --paper: skip the real-rig session")
     return p
 
 
-def report(sources: Sequence[str], studies: Sequence[str], out: Path) -> list[Path]:
+def report(sources: Sequence[str], studies: Sequence[str], out: Path, curves_csv: bool = False) -> list[Path]:
     """Load, write the tables, the figures and summary.md; returns every path written."""
     tables = load_sweeps(sources, studies or None)
-    written = tables.write(out)
+    written = tables.write(out, curves_csv=curves_csv)
     figures = write_figures(tables, out / "figures")
     written += figures
     written.append(write_summary(tables, figures, out / "summary.md"))
@@ -59,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if not sources:
         raise RetargetError("retarget-lab-report", "give a SWEEP_DIR or --storage URL")
     out = args.out or (Path(args.sweeps[0]) / "report" if args.sweeps else Path("report"))
-    written = report(sources, args.study, out)
+    written = report(sources, args.study, out, curves_csv=args.curves_csv)
     print(f"wrote {len(written)} files to {out}:", file=sys.stderr)
     for path in written:
         print(f"  {path}", file=sys.stderr)
@@ -69,7 +70,7 @@ def paper_main(args: argparse.Namespace) -> None:
     """--paper: the reproduction report; it runs its own experiments, so it takes no sweep or storage."""
     from retarget_lab.reports.paper import paper_report
 
-    if args.sweeps or args.storage or args.study:
+    if args.sweeps or args.storage or args.study or args.curves_csv:
         raise RetargetError("--paper", "runs its own experiments; give no SWEEP_DIR, --storage or --study with it")
     out = args.out or Path("paper_report")
     written = paper_report(out, quick=args.quick, rig=not args.no_rig)

@@ -38,7 +38,8 @@ def summary_markdown(tables: SweepTables, figures: Sequence[Path] = ()) -> str:
         lines += ["## Figures", ""] + [f"- [{f.stem}]({f.as_posix()})" for f in figures] + [""]
     lines += [
         "Tables (one pandas call each): `pd.read_parquet('trials.parquet')`, `curves.parquet`, "
-        "`shape_search.parquet` (CSV beside them); or `retarget_lab.reports.load_sweep(SWEEP_DIR)`.",
+        "`shape_search.parquet` (CSV beside the trials and shape search; curves.csv with `--curves-csv`); or "
+        "`retarget_lab.reports.load_sweep(SWEEP_DIR)`.",
         "",
     ]
     return "\n".join(lines)

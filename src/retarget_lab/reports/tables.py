@@ -1,8 +1,10 @@
 """A sweep's Optuna study (or studies) and its job directories as tidy pandas tables.
 
 Works on a sweep that is still running or was interrupted: RUNNING and FAIL trials keep their state, a job
-directory that is gone or half-written is skipped, and a trial without curves.csv falls back to the values it
-reported to Optuna while it ran (the objective split, every `trial.report_every`-th epoch).
+directory that is gone or half-written is skipped, and a trial without a curves file (curves.parquet, or curves.csv
+from `curves_format=csv`) falls back to the values it reported to Optuna while it ran (the objective split, every
+`trial.report_every`-th epoch). The curves table is kept compact (categories, int32), because a 360-trial search
+has 5.4 million curve rows.
 """
 
 from __future__ import annotations
@@ -14,14 +16,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import optuna
 import pandas as pd
+import pyarrow as pa
 from omegaconf import OmegaConf
 from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv
+from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv, write_parquet
 from retarget_lab.trial import JOURNAL_PREFIX, open_storage
 
 DB_NAME = "optuna.db"
@@ -49,6 +53,7 @@ CONFIG_KEYS = (
     "objective",
 )
 CURVE_COLUMNS = ["study", "trial", "region", "split", "epoch", "mse", "source"]
+JOB_CURVE_COLUMNS = ["region", "split", "epoch", "mse"]  # what the tables read of a job's curves file
 SHAPE_COLUMNS = ["study", "trial", "kernel", "region", "epsilon", "split", "mse"]
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -65,15 +70,17 @@ class SweepTables:
     metrics: list[str] = field(default_factory=list)
     studies: list[str] = field(default_factory=list)
 
-    def write(self, out_dir: Path) -> list[Path]:
-        """Each table as Parquet and CSV in `out_dir`."""
-        out_dir.mkdir(parents=True, exist_ok=True)
+    def write(self, out_dir: Path, curves_csv: bool = False) -> list[Path]:
+        """Each table as Parquet in `out_dir`, and as CSV beside it, except the curves (a 360-trial search's
+        curves.csv is ~340 MB beside a ~50 MB Parquet file) unless `curves_csv`."""
         written = []
         for name in ("trials", "curves", "shape_search"):
             frame = _parquet_safe(getattr(self, name))
-            frame.to_parquet(out_dir / f"{name}.parquet", index=False)
-            write_csv(out_dir / f"{name}.csv", frame)
-            written += [out_dir / f"{name}.parquet", out_dir / f"{name}.csv"]
+            write_parquet(out_dir / f"{name}.parquet", frame)
+            written.append(out_dir / f"{name}.parquet")
+            if name != "curves" or curves_csv:
+                write_csv(out_dir / f"{name}.csv", frame)
+                written.append(out_dir / f"{name}.csv")
         return written
 
 
@@ -122,7 +129,7 @@ def load_sweep(source: str | Path, study: str | Sequence[str] | None = None) -> 
 
 def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = None) -> SweepTables:
     """Several sweeps (e.g. sigmoid and tanh searches) as one set of tables, told apart by `study`."""
-    rows, curves, shapes, params, metrics, names = [], [], [], {}, {}, []
+    rows, curves, shapes, params, metrics, names = [], CurveParts(), [], {}, {}, []
     for source in sources:
         url = storage_url(source)
         storage = connect(url)
@@ -141,12 +148,12 @@ def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = N
                 params |= dict.fromkeys(trial.params)
                 metrics |= dict.fromkeys(k for k in trial.user_attrs if _is_metric(k))
                 rows.append(row)
-                curves.append(trial_curves(name, trial, job))
+                curves.add(trial_curves(name, trial, job))
                 shapes.append(trial_shapes(name, trial, job, row.get("config/model.kernel")))
     trials_frame = pd.DataFrame(rows)
     return SweepTables(
         trials=trials_frame,
-        curves=_concat(curves, CURVE_COLUMNS),
+        curves=curves.frame(),
         shape_search=_concat(shapes, SHAPE_COLUMNS),
         params=list(params),
         metrics=list(metrics),
@@ -181,6 +188,20 @@ class JobDir:
         except (OSError, ValueError):  # half-written by a job that is still running elsewhere
             return None
 
+    def curves(self) -> pd.DataFrame | None:
+        """The job's curves (curves.parquet, else curves.csv): only the columns the tables use."""
+        if self.path is None:
+            return None
+        parquet, csv = self.path / CURVES, self.path / "curves.csv"
+        try:
+            if parquet.is_file():
+                return pd.read_parquet(parquet, columns=JOB_CURVE_COLUMNS)
+            if csv.is_file():
+                return pd.read_csv(csv, usecols=JOB_CURVE_COLUMNS)
+        except (OSError, ValueError, pa.ArrowException):  # half-written by a job that is still running elsewhere
+            return None
+        return None
+
 
 def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
     duration = trial.duration.total_seconds() if trial.duration is not None else math.nan
@@ -203,8 +224,8 @@ def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
 
 
 def trial_curves(study: str, trial: FrozenTrial, job: JobDir) -> pd.DataFrame:
-    """The job's curves.csv, or else the trial's intermediate values mapped back to (region, epoch)."""
-    curves = job.csv(CURVES)
+    """The job's curves file, or else the trial's intermediate values mapped back to (region, epoch)."""
+    curves = job.curves()
     if curves is not None and len(curves):
         curves = curves.assign(study=study, trial=trial.number, source="job")
         return curves[CURVE_COLUMNS]
@@ -311,6 +332,50 @@ def _number(value: Any) -> Any:
     return value
 
 
+class CurveParts:
+    """The curve rows of many trials, kept as compact columns and joined once: study, region, split and source as
+    categories (one byte a row), trial and epoch as int32, mse as float64. A 360-trial search's 5.4 million rows
+    then take ~110 MB, where object strings took ~400 MB."""
+
+    def __init__(self) -> None:
+        self.keys: list[tuple[str, int, str]] = []  # (study, trial, source) of each part
+        self.columns: dict[str, list] = {c: [] for c in JOB_CURVE_COLUMNS}
+
+    def add(self, frame: pd.DataFrame) -> None:
+        """One trial's curves (CURVE_COLUMNS, one study, trial and source)."""
+        if not len(frame):
+            return
+        first = frame.iloc[0]
+        self.keys.append((str(first["study"]), int(first["trial"]), str(first["source"])))
+        for c in ("region", "split"):
+            self.columns[c].append(pd.Categorical(frame[c].astype(str)))
+        self.columns["epoch"].append(frame["epoch"].to_numpy(np.int32))
+        self.columns["mse"].append(frame["mse"].to_numpy(np.float64))
+
+    def frame(self) -> pd.DataFrame:
+        if not self.keys:
+            return pd.DataFrame(columns=CURVE_COLUMNS)
+        sizes = np.array([len(e) for e in self.columns["epoch"]])
+        out = {
+            "study": _repeated_category([k[0] for k in self.keys], sizes),
+            "trial": np.repeat(np.array([k[1] for k in self.keys], dtype=np.int32), sizes),
+            "source": _repeated_category([k[2] for k in self.keys], sizes),
+        }
+        # one column at a time, dropping its parts as it is joined, so the parts and the result never both
+        # exist whole
+        for c in ("region", "split"):
+            out[c] = pd.api.types.union_categoricals(self.columns.pop(c), sort_categories=True)
+        for c in ("epoch", "mse"):
+            out[c] = np.concatenate(self.columns.pop(c))
+        return pd.DataFrame(out, copy=False)[CURVE_COLUMNS]
+
+
+def _repeated_category(values: list[str], sizes: np.ndarray) -> pd.Categorical:
+    categories = sorted(set(values))
+    codes = np.array([categories.index(v) for v in values], dtype=np.int8 if len(categories) < 128 else np.int32)
+    return pd.Categorical.from_codes(np.repeat(codes, sizes), categories)
+
+
 def _concat(frames: list[pd.DataFrame], columns: list[str]) -> pd.DataFrame:
     frames = [f for f in frames if len(f)]
     if not frames:
@@ -319,11 +384,12 @@ def _concat(frames: list[pd.DataFrame], columns: list[str]) -> pd.DataFrame:
 
 
 def _parquet_safe(frame: pd.DataFrame) -> pd.DataFrame:
-    """Parquet wants one type per column: a column that mixes types (True and "none") becomes text."""
-    out = frame.copy()
-    for column in out.columns:
-        if out[column].dtype == object:
-            kinds = {type(v) for v in out[column] if v is not None and not (isinstance(v, float) and math.isnan(v))}
+    """Parquet wants one type per column: a column that mixes types (True and "none") becomes text. The frame
+    itself when no column does (no copy of a large curves table)."""
+    mixed = {}
+    for column in frame.columns:
+        if frame[column].dtype == object:
+            kinds = {type(v) for v in frame[column] if v is not None and not (isinstance(v, float) and math.isnan(v))}
             if len(kinds) > 1:
-                out[column] = out[column].map(lambda v: None if v is None else str(v))
-    return out
+                mixed[column] = frame[column].map(lambda v: None if v is None else str(v))
+    return frame.assign(**mixed) if mixed else frame
