@@ -25,6 +25,7 @@ from optuna.trial import TrialState
 from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.provenance import record_study_provenance
 from retarget_lab.results import unwritable_dir
 from retarget_lab.trial import PRUNER_ATTR, make_pruner, write_trials
 
@@ -97,6 +98,8 @@ class OptunaSweep:
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
         self._check_stored_space()
         self.study.set_user_attr(PRUNER_ATTR, pruner_spec)  # the jobs build their pruner from it
+        data = OmegaConf.to_container(self.config.data, resolve=True) if "data" in self.config else None
+        record_study_provenance(self.study, data)  # retarget_lab.provenance: code, environment, data
         try:
             sweep_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
