@@ -16,6 +16,7 @@ from optuna.trial import TrialState
 
 from retarget_lab.app import load_data
 from retarget_lab.experiment import run_experiment
+from retarget_lab.provenance import session_fingerprint
 from retarget_lab.reports.tables import storage_url
 from retarget_lab.trial import open_storage
 
@@ -94,8 +95,9 @@ def test_metrics_equal_a_single_run_of_the_same_config(grid_sweep: Path) -> None
     for t in study.get_trials()[:2]:
         job = Path(t.user_attrs["job_dir"])
         config = json.loads((job / "config.json").read_text())
+        session = load_data(OmegaConf.create(config["data"]))
         single = run_experiment(
-            load_data(OmegaConf.create(config["data"])),
+            session,
             model=config["model"],
             preprocess=config["preprocess"],
             objective=config["objective"],
@@ -104,6 +106,7 @@ def test_metrics_equal_a_single_run_of_the_same_config(grid_sweep: Path) -> None
         ours = json.loads((job / "metrics.json").read_text())
         theirs = json.loads(json.dumps(single.metrics, default=lambda v: v.tolist() if hasattr(v, "tolist") else v))
         ours.pop("fit_seconds"), theirs.pop("fit_seconds")
+        assert ours.pop("provenance")["data"]["sha256"] == session_fingerprint(session)  # saved runs only
         assert_close(ours, theirs)
 
 

@@ -4,8 +4,6 @@ import json
 import subprocess
 import sys
 import time
-import types
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -189,7 +187,7 @@ def test_an_eleven_second_clip_is_fast(rt, embedded_session):
 
 
 # ---------------------------------------------------------------------------------------------- writers
-def test_csv_json_and_blender_script(rt, embedded_session, tmp_path, monkeypatch, capsys):
+def test_csv_json_and_blender_script(rt, embedded_session, tmp_path):
     positions, labels, rate = take(embedded_session, "happy")
     result = retarget_take(rt, positions, labels, rate)
     written = write_take(result, tmp_path / "weights.csv")
@@ -211,32 +209,8 @@ def test_csv_json_and_blender_script(rt, embedded_session, tmp_path, monkeypatch
 
     script = (tmp_path / BLENDER_SCRIPT).read_text()
     compile(script, BLENDER_SCRIPT, "exec")
-    assert "key_blocks" in script and "keyframe_insert" in script and "'weights.json'" in script
-
-    # Run it against a stand-in for Blender's bpy: shapes the mesh has are keyed, the others reported.
-    class Block:
-        def __init__(self):
-            self.value, self.keys = 0.0, []
-
-        def keyframe_insert(self, data_path, frame):
-            self.keys.append((frame, self.value))
-
-    blocks = {"jawOpen": Block(), "eyeBlinkLeft": Block(), "Basis": Block()}
-    shape_keys = SimpleNamespace(key_blocks=blocks)
-    mesh = SimpleNamespace(type="MESH", name="Face", data=SimpleNamespace(shape_keys=shape_keys))
-    scene = SimpleNamespace(render=SimpleNamespace(fps=24, fps_base=1.0), frame_start=1, frame_end=250)
-    bpy = types.ModuleType("bpy")
-    bpy.context = SimpleNamespace(active_object=mesh, scene=scene)
-    bpy.path = SimpleNamespace(abspath=lambda p: str(tmp_path / "elsewhere") if p == "//" else p)
-    monkeypatch.setitem(sys.modules, "bpy", bpy)
-    monkeypatch.setattr(sys, "argv", ["blender"])
-    exec(compile(script, str(tmp_path / BLENDER_SCRIPT), "exec"), {"__file__": str(tmp_path / BLENDER_SCRIPT)})
-    keys = blocks["jawOpen"].keys
-    assert len(keys) == (~np.isnan(result.weights[:, lower])).sum()
-    assert keys[0] == (1, pytest.approx(result.weights[0, lower]))
-    assert blocks["Basis"].keys == [] and scene.render.fps == 120 and scene.frame_end == len(positions)
-    out = capsys.readouterr().out
-    assert "keyed 2 shape keys" in out and "browDownLeft" in out
+    # what it does in Blender is tested in real Blender: tests/test_blender.py
+    assert "key_blocks" in script and "foreach_set" in script and "'weights.json'" in script
 
 
 def test_weights_table_flags_are_ints(rt, embedded_session):

@@ -232,7 +232,12 @@ BLENDER_TEMPLATE = '''\
 or open it in Blender's Text Editor with the face mesh active and press Run Script. Frame f of the take is
 keyed at scene frame FIRST_FRAME + f, and the scene's frame rate is set to the take's. Frames without a
 weight (null: the region's markers were missing) get no key. Shape names the mesh lacks are skipped and
-printed. Blender clamps a value to the shape key's slider range (0..1 unless widened).
+printed. Each shape key's F-curve is written whole (keyframe_points.add + foreach_set: about a second for a
+minute of 52 shapes at 120 Hz, where one keyframe_insert per key took minutes) and replaces that shape key's
+earlier animation. INTERPOLATION between keys: LINEAR (the take's samples joined by straight lines; across a
+gap the value goes straight from the last key before it to the first after) or CONSTANT (each value held until
+the next key; a gap holds the last value before it). Blender clamps a value to the shape key's slider range
+(0..1 unless widened).
 """
 
 import json
@@ -243,6 +248,7 @@ import bpy
 
 WEIGHTS_JSON = __WEIGHTS_JSON__
 FIRST_FRAME = 1
+INTERPOLATION = "LINEAR"  # or "CONSTANT"
 
 
 def find_weights():
@@ -256,31 +262,52 @@ def find_weights():
     raise SystemExit(f"apply_weights: cannot find {name} beside the script, the .blend file or in {os.getcwd()}")
 
 
+def key_curve(action, block, frames, values):
+    """One shape key's F-curve from (frame, value) pairs, in one pass over Blender's arrays."""
+    path = block.path_from_id("value")
+    old = action.fcurves.find(path)
+    if old is not None:
+        action.fcurves.remove(old)
+    curve = action.fcurves.new(path, action_group="retarget_lab")
+    points = curve.keyframe_points
+    points.add(len(frames))
+    points.foreach_set("co", [c for pair in zip(frames, values) for c in pair])
+    mode = points[0].bl_rna.properties["interpolation"].enum_items[INTERPOLATION].value if len(points) else 0
+    points.foreach_set("interpolation", [mode] * len(points))
+    curve.update()  # sorts the keys and recomputes their handles
+
+
 def main():
     with open(find_weights()) as f:
         data = json.load(f)
     obj = bpy.context.active_object
     if obj is None or obj.type != "MESH" or obj.data.shape_keys is None:
         raise SystemExit("apply_weights: make a mesh with shape keys the active object first")
-    key_blocks = obj.data.shape_keys.key_blocks
+    if INTERPOLATION not in ("LINEAR", "CONSTANT"):
+        raise SystemExit(f"apply_weights: INTERPOLATION must be LINEAR or CONSTANT, not {INTERPOLATION!r}")
+    shape_keys = obj.data.shape_keys
+    key_blocks = shape_keys.key_blocks
     scene = bpy.context.scene
     scene.render.fps = max(1, round(data["rate"]))
     scene.render.fps_base = scene.render.fps / data["rate"]
     scene.frame_start = FIRST_FRAME
     scene.frame_end = FIRST_FRAME + data["frames"][-1]
+    if shape_keys.animation_data is None:
+        shape_keys.animation_data_create()
+    if shape_keys.animation_data.action is None:
+        shape_keys.animation_data.action = bpy.data.actions.new(f"{obj.name}_{data.get('take', 'take')}")
+    action = shape_keys.animation_data.action
 
     skipped = []
     for j, name in enumerate(data["shape_names"]):
         if name not in key_blocks:
             skipped.append(name)
             continue
-        block = key_blocks[name]
-        for frame, row in zip(data["frames"], data["weights"]):
-            if row[j] is not None:
-                block.value = row[j]
-                block.keyframe_insert("value", frame=FIRST_FRAME + frame)
+        pairs = [(FIRST_FRAME + f, row[j]) for f, row in zip(data["frames"], data["weights"]) if row[j] is not None]
+        key_curve(action, key_blocks[name], [p[0] for p in pairs], [p[1] for p in pairs])
     keyed = len(data["shape_names"]) - len(skipped)
-    print(f"apply_weights: keyed {keyed} shape keys over {len(data['frames'])} frames on {obj.name!r}")
+    frames = len(data["frames"])
+    print(f"apply_weights: keyed {keyed} shape keys over {frames} frames on {obj.name!r} ({INTERPOLATION})")
     if skipped:
         print(f"apply_weights: skipped {len(skipped)} names the mesh has no shape key for: {', '.join(skipped)}")
 
