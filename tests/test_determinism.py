@@ -41,6 +41,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path
 def _metrics(out: Path) -> dict:
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics.pop("fit_seconds") > 0
+    metrics.pop("provenance")  # what ran, not what it computed (its dirty flag follows edits made meanwhile)
     return metrics
 
 

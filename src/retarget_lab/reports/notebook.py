@@ -15,7 +15,6 @@ import os
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
 
+from retarget_lab.configs import sweeps_root
 from retarget_lab.experiment import ExperimentResult, run_experiment
 from retarget_lab.reports.paper import FINAL_TOPOLOGIES, REGIONS, plot_epoch_curves, plot_kernel_bars
 from retarget_lab.reports.tables import SweepTables
@@ -60,9 +60,8 @@ __all__ = [
 
 def project_root() -> Path:
     """The folder whose sweeps/ the sweeps come from: $RETARGET_LAB_ROOT, else the shipped sweeps' root (the
-    checkout in an editable install, retarget_lab/conf in a wheel; see retarget_lab.app.sweeps_root)."""
-    shipped = Path(str(resources.files("retarget_lab.conf.sweeps"))).parent
-    return Path(os.environ.get("RETARGET_LAB_ROOT") or shipped)
+    checkout in an editable install, retarget_lab/conf in a wheel; see retarget_lab.configs.sweeps_root)."""
+    return Path(os.environ.get("RETARGET_LAB_ROOT") or sweeps_root())
 
 
 def run_sweep(name: str, sweep_dir: str | Path, overrides: Sequence[str] = (), timeout: float = 1800) -> Path:
