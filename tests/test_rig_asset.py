@@ -76,9 +76,13 @@ def test_packed_take_reproduces_the_csv():
 
 @needs_shared
 def test_packing_is_reproducible(tmp_path):
-    """The committed asset is what the committed packer makes of the shared files, byte for byte."""
+    """The committed asset is what the committed packer makes of the shared files, array for array (the bytes too
+    where numpy and zlib are the versions that packed it)."""
     pack_rig(SHARED_DATA / "ict-facekit", tmp_path / RIG_FILE)
-    assert (tmp_path / RIG_FILE).read_bytes() == asset_path(RIG_FILE).read_bytes()
+    with np.load(tmp_path / RIG_FILE) as fresh, np.load(asset_path(RIG_FILE)) as committed:
+        assert sorted(fresh.files) == sorted(committed.files)
+        for key in committed.files:
+            assert fresh[key].dtype == committed[key].dtype and np.array_equal(fresh[key], committed[key]), key
 
 
 @needs_shared
