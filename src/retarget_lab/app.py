@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
+from retarget_lab.options import check_config
 from retarget_lab.results import save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
 
@@ -54,6 +55,7 @@ def experiment(cfg: DictConfig) -> float | dict:
         from retarget_lab.population_task import run_batch
 
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
+    check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
     session = load_data(cfg.data)
     from retarget_lab.population_task import run_trial
 

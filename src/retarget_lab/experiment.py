@@ -19,6 +19,7 @@ from sklearn.base import clone
 from retarget_lab.errors import RetargetError
 from retarget_lab.evaluate import mean_baseline, region_mse
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 
@@ -26,16 +27,6 @@ log = logging.getLogger(__name__)
 
 MODEL_NAMES = ("rbfn", "ann")
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
-PREPROCESS_KEYS = (
-    "regions",
-    "stabilise",
-    "refine_iterations",
-    "standardise",
-    "pca_variance",
-    "pca_components",
-    "whiten",
-    "scale",
-)
 
 
 @dataclass
@@ -66,8 +57,9 @@ def run_experiment(
     called with the objective split's MSE during ANN training and may return True to stop (pruning).
     """
     session.validate()
-    model = dict(model)
+    model = check_model(model)
     preprocess = _check_preprocess(dict(preprocess or {}))
+    check_top({"objective": objective, "region": region})
     if objective not in SPLITS:
         raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
     if not session.has_split(objective):
@@ -88,6 +80,8 @@ def run_experiment(
     rt.fit_preprocessing(splits["train"][0])
     encoded = {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
     inputs, targets = encoded["train"]
+    if model["name"] == "ann":
+        _check_ann_sizes(rt, encoded, fit_regions)
     metrics: dict = {"model": model["name"], "objective_split": objective}
 
     selection = pd.DataFrame()
@@ -118,6 +112,7 @@ def run_experiment(
 # ---------------------------------------------------------------------------- models
 def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     """Estimators from a `model.*` config: one for every region, or a mapping region -> estimator."""
+    spec = check_model(spec)
     name = spec.get("name")
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
@@ -155,6 +150,18 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     return {r: ANNRegressor(hidden=_topology(per_region.get(r, "huang")), **params) for r in region_names}
 
 
+def _check_ann_sizes(rt: Retargeter, encoded: dict, fit_regions: list[str]) -> None:
+    """Each region's network against the memory budget, with its real input, output and sample counts."""
+    models = _per_region(rt.models, rt.regions)
+    n_samples = sum(len(x[fit_regions[0]]) for x, _ in encoded.values())
+    for r in fit_regions:
+        x, y = encoded["train"][0][r], encoded["train"][1][r]
+        hidden = models[r].hidden
+        if not isinstance(hidden, str):
+            where = "model.hidden" if not isinstance(rt.models, Mapping) else f"model.region_hidden.{r}"
+            check_ann_memory(tuple(hidden), x.shape[1], y.shape[1], n_samples, where)
+
+
 def _topology(hidden):
     return hidden if isinstance(hidden, str) else tuple(int(h) for h in hidden)
 
@@ -190,6 +197,8 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
         grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
         if len(grid) == 0:
             raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
+        n_eval = max(len(encoded[s][0][region]) for s in encoded if s != "train")
+        check_grid_memory(len(grid), len(x), n_eval, y.shape[1])
         # The MSE curve over the grid on every labelled split (the paper's figure plots the test curve);
         # the choice itself looks at `select_on` only.
         for split in (s for s in encoded if s != "train"):
@@ -322,12 +331,5 @@ def _predictions(
 
 
 def _check_preprocess(options: dict) -> dict:
-    unknown = sorted(set(options) - set(PREPROCESS_KEYS))
-    if unknown:
-        raise RetargetError(f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})")
-    scale = options.get("scale", (0.0, 1.0))
-    if scale is not None:
-        if isinstance(scale, str) or len(scale) != 2 or not float(scale[0]) < float(scale[1]):
-            raise RetargetError("preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}")
-        options["scale"] = (float(scale[0]), float(scale[1]))
-    return options
+    """The `preprocess.*` options, typed and range-checked by retarget_lab.options (the one declaration)."""
+    return check_preprocess(options)

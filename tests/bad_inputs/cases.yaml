@@ -329,17 +329,17 @@
 - id: config-zero-learning-rate
   overrides: [model=ann, model.learning_rate=0]
   option: model.learning_rate
-  problem: must be > 0, got 0
+  problem: must be a number > 0, got 0
 
 - id: config-pca-variance-zero
   overrides: [preprocess.pca_variance=0]
   option: preprocess.pca_variance
-  problem: must be in (0, 1], got 0
+  problem: must be a number in (0, 1], got 0
 
 - id: config-pca-variance-above-one
   overrides: [preprocess.pca_variance=1.5]
   option: preprocess.pca_variance
-  problem: must be in (0, 1], got 1.5
+  problem: must be a number in (0, 1], got 1.5
 
 - id: config-pca-more-components-than-samples
   overrides: [preprocess.pca_components=40]
@@ -355,6 +355,47 @@
   overrides: [model=ann, model.activation=relu6]
   option: model.activation
   problem: unknown value 'relu6' (choose from sigmoid, tanh)
+
+# typed options (retarget_lab.options): checked by type and range before the data is loaded
+- id: config-boolean-as-text
+  overrides: [preprocess.regions=off]
+  option: preprocess.regions
+  problem: must be true or false, got 'off'
+
+- id: config-integer-as-boolean
+  overrides: [model=ann, model.epochs=true]
+  option: model.epochs
+  problem: must be an integer >= 1, got True
+
+- id: config-integer-as-fraction
+  overrides: [preprocess.pca_components=2.7]
+  option: preprocess.pca_components
+  problem: must be an integer >= 1, got 2.7
+
+- id: config-number-as-text
+  overrides: [model=ann, model.learning_rate=abc]
+  option: model.learning_rate
+  problem: must be a number > 0, got 'abc'
+
+- id: config-seed-as-text
+  overrides: [seed=abc]
+  option: seed
+  problem: must be an integer >= 0, got 'abc'
+
+- id: config-layer-size-as-text
+  overrides: [model=ann, "model.hidden=[10,x]"]
+  option: model.hidden[1]
+  problem: must be an integer layer size in [1, 100000], got 'x'
+
+- id: config-layers-over-memory
+  overrides: [model=ann, "model.hidden=[50000,50000]"]
+  option: model.hidden
+  problem: layers [50000, 50000] need about 74.5 GiB, more than the 8 GiB budget (RETARGET_LAB_MAX_MEMORY_GB)
+
+- id: config-shape-grid-too-fine
+  overrides: [model.shape_step=1e-7]
+  option: model.shape_step
+  problem: the shape grid would have 4e+07 values (2 * shape_width / shape_step + 1); at most 100000 (raise shape_step)
 
 - id: session-folder-missing
   recipe: remove
