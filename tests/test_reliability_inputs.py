@@ -197,13 +197,23 @@ def layout_set(path: Path, key: str, value: Any, name: str | list[str] | None = 
     path.write_text(yaml.safe_dump(layout, sort_keys=False))
 
 
+def occlude_split(path: Path, split: str, marker: str) -> None:
+    """Make `marker` missing in every labelled frame of `split` (path: the session folder)."""
+    rows = [r for r in csv.DictReader((path / "labels.csv").open(newline="")) if r["split"] == split]
+    for take in {r["take"] for r in rows}:
+        c3d = path / "takes" / f"{take}.c3d"
+        labels, positions, rate, _ = read_c3d(c3d)
+        positions[[int(r["frame"]) for r in rows if r["take"] == take], labels.index(marker)] = np.nan
+        _raw_c3d(c3d, labels, positions, rate)
+
+
 def remove(path: Path) -> None:
     shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 RECIPES: dict[str, Callable[..., None]] = {f.__name__: f for f in (
     write_bytes, truncate, set_byte, set_u16, replace_bytes, raw_c3d, drop_marker, trc_edit, labels_set,
-    labels_add_column, labels_drop_column, layout_set, remove)}
+    labels_add_column, labels_drop_column, layout_set, occlude_split, remove)}
 
 
 def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str]:
@@ -211,7 +221,8 @@ def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str
     folder = root / "session"
     shutil.copytree(valid, folder)
     if case.get("recipe"):
-        RECIPES[case["recipe"]](folder / case["file"], **(case.get("args") or {}))
+        target = folder / case.get("file", case.get("target", "."))  # option cases may break the folder too
+        RECIPES[case["recipe"]](target, **(case.get("args") or {}))
     where = str(folder / case["file"]) if "file" in case else case["option"]
     return folder, f"{where}: {case['problem']}"
 

@@ -123,6 +123,21 @@ def check_run_dir(argv: list[str]) -> None:
             raise RetargetError("hydra.run.dir", f"cannot create {value}: {problem}")
 
 
+def frame_counts(metrics: dict) -> str:
+    """'33 train, 9 val, 8 of 9 test frames; 1 test frame unstable: neutral:802' (frames with a missing marker
+    are left out of every metric, the baseline's included, and named)."""
+    from retarget_lab.experiment import few
+
+    counts, notes = [], []
+    for split, n in metrics["n_frames"].items():
+        total = metrics.get("n_labelled", {}).get(split, n)
+        counts.append(f"{n} {split}" if n == total else f"{n} of {total} {split}")
+        left_out = metrics.get("unstable_frames", {}).get(split) or []
+        if left_out:
+            notes.append(f"{len(left_out)} {split} frame{'s' * (len(left_out) > 1)} unstable: {few(left_out)}")
+    return "; ".join([", ".join(counts) + " frames", *notes])
+
+
 def summary(metrics: dict, session: CaptureSession) -> str:
     """A table a reader can check at a glance: the model's MSE beside the mean predictor's."""
     splits = [s for s in ("train", "val", "test") if s in metrics["mse"]]
@@ -132,12 +147,7 @@ def summary(metrics: dict, session: CaptureSession) -> str:
         + "".join(f"{s:>11}" for s in splits)
         + "".join(f"{'mean ' + s:>13}" for s in splits if s != "train")
     )
-    lines = [
-        f"{metrics['model']} on {session.name!r}: "
-        + ", ".join(f"{metrics['n_frames'][s]} {s}" for s in splits)
-        + " frames (MSE in weight units)",
-        head,
-    ]
+    lines = [f"{metrics['model']} on {session.name!r}: {frame_counts(metrics)} (MSE in weight units)", head]
     for r in regions:
         key = r if r in metrics["mse"][splits[0]] else "overall"
         lines.append(

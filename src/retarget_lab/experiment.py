@@ -65,7 +65,7 @@ def run_experiment(
     if not session.has_split(objective):
         raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
 
-    splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
+    splits, unstable = labelled_splits(session)
     started = time.perf_counter()
     layout = session.layout
     rt = Retargeter(
@@ -100,6 +100,7 @@ def run_experiment(
 
     predicted = _predicted(rt, encoded, splits)
     metrics.update(_evaluate(rt, splits, predicted, fit_regions))
+    metrics.update(exclusion_metrics(splits, unstable))
     metrics["pca_components"] = {r: int(inputs[r].shape[1]) for r in fit_regions}  # model inputs (PCA count)
     metrics["objective"] = metrics["mse"][objective][region or "overall"]
     curves = _curves(rt, fit_regions)
@@ -107,6 +108,38 @@ def run_experiment(
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
+
+
+# ---------------------------------------------------------------------------- labelled frames
+def labelled_splits(session: CaptureSession) -> tuple[dict, dict[str, list[str]]]:
+    """Every split's labelled frames with all markers visible, {split: (frames, weights)}, and the names
+    (`take:frame`) of those left out, {split: [...]}: one rule for both models, every split, every metric and
+    the mean baseline. A split left with no frame is an error that names it."""
+    splits, unstable = {}, {}
+    for split in (s for s in SPLITS if session.has_split(s)):
+        frames, weights, ok = session.complete_labelled(split)
+        unstable[split] = [n for n, good in zip(session.frame_names(split), ok) if not good]
+        if not ok.any():
+            raise RetargetError(
+                "data",
+                f"no {split!r} frame left: all {len(ok)} labelled {split} frames have missing markers "
+                f"({few(unstable[split])})",
+            )
+        splits[split] = frames[ok], weights[ok]
+    return splits, unstable
+
+
+def exclusion_metrics(splits: dict, unstable: dict[str, list[str]]) -> dict:
+    """n_labelled (frames labelled per split) and unstable_frames (the names of those left out)."""
+    return {
+        "n_labelled": {s: len(splits[s][0]) + len(unstable[s]) for s in splits},
+        "unstable_frames": {s: unstable[s] for s in splits},
+    }
+
+
+def few(names: list[str], k: int = 3) -> str:
+    """At most k names, then how many more: error lines and summaries stay one short line."""
+    return ", ".join(names[:k]) + (f" and {len(names) - k} more" if len(names) > k else "")
 
 
 # ---------------------------------------------------------------------------- models
@@ -203,8 +236,7 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
         # the choice itself looks at `select_on` only.
         for split in (s for s in encoded if s != "train"):
             xs, ys = encoded[split][0][region], encoded[split][1][region]
-            ok = np.isfinite(xs).all(axis=1)
-            eps, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
+            eps, mse = select_shape(x, y, xs, ys, kernel, grid, smooth=spec.get("smooth", 0.0))
             rows.append(
                 pd.DataFrame(
                     {"region": region, "epsilon": grid, "split": split, "mse": np.asarray(mse) / rt.target_gain**2}
@@ -282,21 +314,14 @@ def _predicted(rt: Retargeter, encoded: dict, splits: dict) -> dict[str, np.ndar
 def _evaluate(rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> dict:
     train_weights = splits["train"][1]
     layout = rt.layout
-    mse, base, counts, unstable = {}, {}, {}, {}
+    mse, base, counts = {}, {}, {}
     for split, (frames, weights) in splits.items():
         mse[split] = _restrict(region_mse(predicted[split], weights, layout), fit_regions, rt)
         base[split] = _restrict(
             region_mse(mean_baseline(train_weights, len(weights)), weights, layout), fit_regions, rt
         )
         counts[split] = len(frames)
-        unstable[split] = int(rt.unstable_frames(frames).sum())
-    return {
-        "mse": mse,
-        "baseline_mse": base,
-        "n_frames": counts,
-        "unstable_frames": unstable,
-        "regions": fit_regions,
-    }
+    return {"mse": mse, "baseline_mse": base, "n_frames": counts, "regions": fit_regions}
 
 
 def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
@@ -317,7 +342,7 @@ def _predictions(
     keys = ("split", "take", "frame", "shape", "region", "label", "prediction", "baseline")
     columns: dict[str, list] = {k: [] for k in keys}
     for split, (_, weights) in splits.items():
-        labels = session.labels[session.labels["split"] == split]
+        labels = session.labels[session.labels["split"] == split][session.complete_labelled(split)[2]]
         n = len(weights)
         columns["split"].append(np.full(n * len(cols), split, dtype=object))
         columns["take"].append(np.tile(labels["take"].to_numpy(dtype=object), len(cols)))

@@ -42,6 +42,8 @@ from retarget_lab.experiment import (
     _per_region,
     _predicted,
     _predictions,
+    exclusion_metrics,
+    labelled_splits,
     make_models,
     run_experiment,
 )
@@ -260,7 +262,7 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
     # The preprocessing is fitted once per (data, preprocess) and shared: it does not depend on the model.
     key = json.dumps([config["data"], preprocess], sort_keys=True, default=list)
     if key not in encodings:
-        splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
+        splits, _ = labelled_splits(session)
         rt.fit_preprocessing(splits["train"][0])
         encodings[key] = rt, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}, splits
     fitted, encoded, trial.splits = encodings[key]
@@ -359,6 +361,7 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         metrics["fit_seconds"] = trial.fit_seconds  # the trial's share of the batch's preprocessing + training
         predicted = _predicted(rt, trial.encoded, splits)
         metrics.update(_evaluate(rt, splits, predicted, fit_regions))
+        metrics.update(exclusion_metrics(splits, labelled_splits(session)[1]))
         metrics["pca_components"] = {r: int(trial.encoded["train"][0][r].shape[1]) for r in fit_regions}  # inputs
         metrics["objective"] = metrics["mse"][objective][region or "overall"]
         curves = _curves(rt, fit_regions)

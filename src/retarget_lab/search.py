@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.experiment import labelled_splits
 from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, huang_topology, shape_grid, shrink_topologies
 from retarget_lab.models.population import NetSpec, PopulationCallback, train_population
 from retarget_lab.models.rbfn_batched import rbf_grid_predict
@@ -40,22 +41,17 @@ def encode_session(
     session: CaptureSession, pca_variance: float, preprocess: Mapping | None = None
 ) -> tuple[Retargeter, dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]]:
     """The preprocessing fitted on the training frames for one PCA variance, and every labelled split encoded:
-    {split: {region: (inputs, targets)}}. Eval rows whose inputs are not finite (missing markers) are dropped."""
+    {split: {region: (inputs, targets)}}. Labelled frames with a missing marker are left out, as everywhere
+    (`experiment.labelled_splits`)."""
     session.validate()
     options = {**dict(preprocess or {}), "pca_variance": pca_variance}
     rt = Retargeter(session.layout, ANNRegressor(), **options)
-    frames, weights = session.labelled("train")
-    rt.fit_preprocessing(frames)
+    splits, _ = labelled_splits(session)  # frames with a missing marker left out, as in run_experiment
+    rt.fit_preprocessing(splits["train"][0])
     encoded = {}
-    for split in ("train", *EVAL_SPLITS):
-        if not session.has_split(split):
-            continue
-        frames, weights = session.labelled(split)
+    for split, (frames, weights) in splits.items():
         inputs, targets = rt.encode(frames), rt.encode_weights(weights)
-        encoded[split] = {}
-        for region in rt.regions:
-            ok = np.isfinite(inputs[region]).all(axis=1)
-            encoded[split][region] = inputs[region][ok], targets[region][ok]
+        encoded[split] = {region: (inputs[region], targets[region]) for region in rt.regions}
     return rt, encoded
 
 

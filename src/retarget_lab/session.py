@@ -120,6 +120,17 @@ class CaptureSession:
     def has_split(self, split: str) -> bool:
         return bool((self.labels["split"] == split).any())
 
+    def complete_labelled(self, split: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`labelled(split)` and a mask of its frames with every marker visible: the only labelled frames a
+        model is fitted on or measured on (a frame with a missing marker has no exact input to predict from)."""
+        frames, weights = self.labelled(split)
+        return frames, weights, np.isfinite(frames).all(axis=(1, 2))
+
+    def frame_names(self, split: str) -> list[str]:
+        """`take:frame` of each labelled frame of one split, in `labelled(split)` order."""
+        rows = self.labels[self.labels["split"] == split]
+        return [f"{t}:{f}" for t, f in zip(rows["take"], rows["frame"])]
+
     # ---------------------------------------------------------------- checks
     def validate(self) -> CaptureSession:
         """Raise RetargetError for anything the pipeline cannot work with; return self."""

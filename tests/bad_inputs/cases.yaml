@@ -397,6 +397,14 @@
   option: model.shape_step
   problem: the shape grid would have 4e+07 values (2 * shape_width / shape_step + 1); at most 100000 (raise shape_step)
 
+# labelled frames with missing markers: left out of every metric; a split left with none is an error
+- id: config-every-val-frame-unstable
+  recipe: occlude_split
+  target: .
+  args: {split: val, marker: Chin}
+  option: data
+  problem: "no 'val' frame left: all 9 labelled val frames have missing markers (monologue:3, sad:11, anger:8 and 6 more)"
+
 - id: session-folder-missing
   recipe: remove
   file: .
