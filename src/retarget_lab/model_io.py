@@ -82,6 +82,7 @@ def save_retargeter(rt: Retargeter, folder: str | Path, meta: dict | None = None
             for region, pipe in rt.transforms_.items()
         },
         "models": {region: _estimator_json(m, f"models/{region}", arrays) for region, m in rt.models_.items()},
+        "plausibility": _plausibility_json(rt, arrays),
         "arrays": {name: {"shape": list(a.shape), "dtype": a.dtype.str} for name, a in arrays.items()},
         "meta": {k: _encode(v, f"meta/{k}", arrays) for k, v in dict(meta or {}).items()},
     }
@@ -104,6 +105,13 @@ def _preprocess_json(rt: Retargeter) -> dict:
     options = dict(rt.transform_options)
     options["scale"] = None if options["scale"] is None else [float(v) for v in options["scale"]]
     return {"stabilise": bool(rt.stabilise), "refine_iterations": int(rt.refine_iterations), **options}
+
+
+def _plausibility_json(rt: Retargeter, arrays: dict) -> dict | None:
+    """The training distribution retarget_lab.plausibility checks takes against (absent in older models)."""
+    if getattr(rt, "marker_mean_", None) is None:
+        return None
+    return {k: _encode(getattr(rt, k), f"plausibility/{k}", arrays) for k in ("marker_mean_", "marker_spread_")}
 
 
 def _estimator_json(est, owner: str, arrays: dict) -> dict:
@@ -267,7 +275,21 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
         for region, steps in transforms.items()
     }
     rt.models_ = models_
+    _load_plausibility(rt, manifest.get("plausibility"), arrays)
     return rt
+
+
+def _load_plausibility(rt: Retargeter, spec, arrays: dict) -> None:
+    if spec is None:  # saved before the checks existed: takes are retargeted unchecked
+        return
+    mean, spread = (_decode(spec[k], arrays) for k in ("marker_mean_", "marker_spread_"))
+    m = len(rt.layout.marker_names)
+    for key, a, shape in (("marker_mean_", mean, (m, 3)), ("marker_spread_", spread, (m,))):
+        if not isinstance(a, np.ndarray) or a.shape != shape or a.dtype.kind != "f" or not np.isfinite(a).all():
+            raise RetargetError(f"plausibility.{key}", f"must be a finite float array of shape {list(shape)}")
+    if (spread < 0).any():
+        raise RetargetError("plausibility.marker_spread_", "must be >= 0")
+    rt.marker_mean_, rt.marker_spread_ = mean, spread
 
 
 def _rebuild(spec: dict, arrays: dict, where: str):

@@ -22,6 +22,7 @@ import numpy as np
 from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.plausibility import fit_plausibility
 from retarget_lab.preprocess import make_region_transform
 from retarget_lab.session import Layout
 from retarget_lab.stabilise import Stabiliser
@@ -107,6 +108,8 @@ class Retargeter:
                 min_rigid=MIN_RIGID,
             ).fit(frames)
         aligned = self.align(frames)
+        # What the training frames make plausible (retarget_lab.plausibility): checked on every retargeted take.
+        self.marker_mean_, self.marker_spread_ = fit_plausibility(aligned)
         self.transforms_ = {}
         for region, idx in self.region_markers_.items():
             x = aligned[:, idx].reshape(len(aligned), -1)

@@ -18,7 +18,7 @@ import pandas as pd
 
 from retarget_lab.errors import RetargetError, exit_on_error
 
-FLAG_PREFIXES = ("unstable", "missing_")
+FLAG_PREFIXES = ("unstable", "missing_", "implausible_")
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:

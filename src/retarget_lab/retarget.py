@@ -7,7 +7,10 @@
 Nothing is invented: a frame with fewer than 3 visible rigid markers (after gap filling) is flagged
 `unstable` and all its weights are NaN; a frame where a region misses a marker is flagged `missing_<region>`
 and that region's weights are NaN. A weight is NaN exactly where its frame is `unstable` or its region is
-flagged missing in that frame.
+flagged missing in that frame. Marker samples unlike anything in the training frames (retarget_lab.plausibility:
+far from the stabilised training distribution) are made missing first, so a short run of them is gap-filled;
+a region left without them is flagged `implausible_<region>` (and `missing_<region>`). A take in other units
+than declared, or with swapped labels, is refused with one line.
 
 Temporal filter (off by default, as in the paper): a zero-phase Butterworth low-pass (order 2, run forwards
 and backwards with `scipy.signal.sosfiltfilt`, so order 4 in effect and no delay) with the cutoff in Hz,
@@ -31,6 +34,14 @@ from scipy.signal import butter, sosfiltfilt
 from retarget_lab.errors import RetargetError
 from retarget_lab.gaps import DEFAULT_MAX_GAP_S, fill_gaps, max_gap_frames
 from retarget_lab.pipeline import Retargeter
+from retarget_lab.plausibility import (
+    DEFAULT_THRESHOLD,
+    check_labels,
+    check_units,
+    far_samples,
+    implausible_samples,
+    zero_samples,
+)
 from retarget_lab.results import atomic_write
 
 WEIGHTS_FORMAT = "retarget_lab.weights"
@@ -72,11 +83,15 @@ def retarget_take(
     clip: bool = True,
     fill_method: str = "cubic",
     name: str = "take",
+    plausibility: float | None = DEFAULT_THRESHOLD,
+    units: str = "mm",
 ) -> TakeResult:
     """Weight curves for a take: positions (T, M_take, 3) with NaN gaps, `labels` its M_take marker names.
 
     Markers are matched to the model by label (any order; extra markers are ignored). `name` (the take file)
-    is what errors name. smooth: low-pass cutoff in Hz, or None for no filter.
+    is what errors name. smooth: low-pass cutoff in Hz, or None for no filter. plausibility: the threshold of
+    retarget_lab.plausibility (None: no check of the marker data against the training frames); `units` is
+    what the take declares, for the message when its size is not the model's.
     """
     started = time.perf_counter()
     positions = np.asarray(positions, dtype=float)
@@ -88,8 +103,13 @@ def retarget_take(
     if smooth is not None and not 0 < smooth < rate / 2:
         raise RetargetError("smooth", f"cutoff must be between 0 and {rate / 2:g} Hz (half the rate), got {smooth}")
 
+    if plausibility is not None and not (np.isfinite(plausibility) and plausibility > 0):
+        raise RetargetError("plausibility", f"must be a number > 0 (or None: no check), got {plausibility}")
+
     frames = positions[:, match_markers(labels, rt.layout.marker_names, name)]
-    frames, filled = fill_gaps(frames, max_gap_frames(fill_max_gap_s, rate), fill_method)
+    max_gap = max_gap_frames(fill_max_gap_s, rate)
+    frames, implausible = screen_take(rt, frames, max_gap, fill_method, plausibility, name, units)
+    frames, filled = fill_gaps(frames, max_gap, fill_method)
 
     n = len(frames)
     encoded = rt.encode(frames)
@@ -104,6 +124,8 @@ def retarget_take(
         lost = ~np.isfinite(frames[:, rt.region_markers_[r]]).all(axis=(1, 2))
         no_output = np.isnan(weights[:, rt.region_shapes_[r]]).any(axis=1)
         flags[f"missing_{r}"] = lost | (no_output & ~unstable)
+    for r in rt.regions:  # a subset of missing_<region>: the marker was there but implausible, and not filled
+        flags[f"implausible_{r}"] = implausible[:, rt.region_markers_[r]].any(axis=1) & flags[f"missing_{r}"]
 
     if smooth is not None:
         weights = lowpass(weights, rate, smooth, [rt.region_shapes_[r] for r in rt.regions])
@@ -121,6 +143,30 @@ def retarget_take(
         options=options,
         seconds=time.perf_counter() - started,
     )
+
+
+def screen_take(
+    rt: Retargeter, frames: np.ndarray, max_gap: int, fill_method: str, threshold: float | None, name: str, units: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The take's marker samples with the implausible ones made missing (retarget_lab.plausibility), and the
+    (T, M) mask of those; refuses a take whose size or labels are not the model's. Exact (0, 0, 0) samples are
+    missing (the lost-marker convention of many exporters), not implausible."""
+    frames = frames.copy()
+    frames[zero_samples(frames)] = np.nan
+    implausible = np.zeros(frames.shape[:2], dtype=bool)
+    mean, spread = getattr(rt, "marker_mean_", None), getattr(rt, "marker_spread_", None)
+    if threshold is None or mean is None or spread is None:  # a model saved before these checks existed
+        return frames, implausible
+    implausible = far_samples(frames, mean)
+    frames[implausible] = np.nan
+    check_units(frames, mean, rt.rigid_index_, name, units)
+    # Stabilise with short gaps filled (as the retargeting will), then compare every visible sample.
+    aligned = rt.align(fill_gaps(frames, max_gap, fill_method)[0])
+    far = implausible_samples(aligned, mean, spread, threshold) & np.isfinite(frames).all(axis=-1)
+    check_labels(far, np.isfinite(aligned).all(axis=-1), rt.layout.marker_names, name)
+    implausible |= far
+    frames[far] = np.nan
+    return frames, implausible
 
 
 def match_markers(labels: list[str], needed: tuple[str, ...] | list[str], name: str) -> np.ndarray:

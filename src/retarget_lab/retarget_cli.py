@@ -16,6 +16,7 @@ import numpy as np
 
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.gaps import DEFAULT_MAX_GAP_S
+from retarget_lab.plausibility import DEFAULT_THRESHOLD
 
 UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 
@@ -69,7 +70,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-clip", action="store_true", help="keep weights outside [0, 1] (default: clip)")
     parser.add_argument("--max-gap", type=float, metavar="SECONDS", default=DEFAULT_MAX_GAP_S,
                         help=f"fill occlusion gaps up to this long (default {DEFAULT_MAX_GAP_S} s; 0: no filling)")
+    parser.add_argument("--plausibility", type=float, metavar="K", default=DEFAULT_THRESHOLD,
+                        help="a marker sample farther than K times the training frames' range of motion from "
+                        f"its training mean is missing (default {DEFAULT_THRESHOLD}; see retarget_lab.plausibility)")
     args = parser.parse_args(argv)
+    if not (np.isfinite(args.plausibility) and args.plausibility > 0):
+        raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
     if not args.max_gap >= 0:
         raise RetargetError("--max-gap", f"must be a number of seconds >= 0, got {args.max_gap}")
     if args.smooth is not None and not args.smooth > 0:
@@ -94,6 +100,8 @@ def main(argv: list[str] | None = None) -> None:
             smooth=args.smooth,
             clip=not args.no_clip,
             name=str(take),
+            plausibility=args.plausibility,
+            units=units,
         )
         seconds = time.perf_counter() - started
         write_take(result, csv_path, script=False)
