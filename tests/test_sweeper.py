@@ -65,7 +65,7 @@ def test_int_range_choice_interval() -> None:
         "fixed=3",
     )
     n, layers, opt = s.params["n"], s.params["layers"], s.params["opt"]
-    assert n.points == (5, 10, 15, 20, 25) and n.distribution == IntDistribution(5, 25, step=5)
+    assert tuple(n.points) == (5, 10, 15, 20, 25) and n.distribution == IntDistribution(5, 25, step=5)
     assert layers.points == ("[10,10]", "[15,10]", "[25]")
     assert layers.to_override("[15,10]") == "layers=[15,10]"
     assert opt.to_override("sgd") == "opt='sgd'"
@@ -80,7 +80,7 @@ def test_params_config_and_command_line() -> None:
     s = space("y=5,6", params={"x": [1, 2, "a"], "y": "choice(1, 2)"})
     assert s.params["x"].distribution == CategoricalDistribution([1, 2, "a"])
     assert s.params["x"].where == "hydra.sweeper.params.x"
-    assert s.params["y"].points == (5, 6)  # the command line wins
+    assert tuple(s.params["y"].points) == (5, 6)  # the command line wins
 
 
 @pytest.mark.parametrize(
@@ -427,3 +427,25 @@ def test_bad_input_is_one_line_exit_2_and_leaves_the_storage(stored: Path, case:
     assert len(lines) == 1 and lines[0].startswith(message), result.stderr
     assert "Traceback" not in result.stdout + result.stderr
     assert hashlib.sha256(db.read_bytes()).hexdigest() == digest
+
+
+def test_a_long_range_is_never_materialised() -> None:
+    """range(1, 20000000) once became a 4.9 GB tuple; an int range stays a lazy range, a float range is capped
+    (a fresh process under a 1 GiB memory cap and a 60 s time cap)."""
+    from capped import run_capped
+
+    proc = run_capped(
+        "from test_sweeper import space\n"
+        "x = space('x=range(1, 20000000)').params['x']\n"
+        "print(type(x.points).__name__, len(x.points), x.distribution.low, x.distribution.high)\n"
+        "try:\n"
+        "    space('x=range(1, 2e7)')\n"
+        "except Exception as err:\n"
+        "    print(err)\n",
+        memory_gb=1.0,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.splitlines() == [
+        "range 19999999 1 19999999",
+        "x: range(1, 20000000.0, 1) has 19999999 points, at most 100000; use interval()",
+    ]

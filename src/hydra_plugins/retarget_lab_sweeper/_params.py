@@ -39,7 +39,7 @@ class Param:
     where: str  # where the user wrote it, for error messages
     override: Override
     distribution: BaseDistribution
-    points: tuple[Any, ...] | None  # the values as Optuna stores them; None for an interval
+    points: Sequence[Any] | None  # the values as Optuna stores them (an int range: a lazy range); None: interval
     texts: tuple[str, ...] = ()  # a categorical's choices in override syntax
 
     def to_override(self, value: Any) -> str:
@@ -116,11 +116,11 @@ def _distribution(override: Override, where: str) -> tuple[Any, ...]:
     if isinstance(value, RangeSweep):
         _check_tags(tags, {"log"}, where)
         points = range_points(value.start, value.stop, value.step, where)
-        if all(isinstance(p, int) for p in points):
-            step = abs(points[1] - points[0]) if len(points) > 1 else 1
+        if isinstance(points, range):  # an int range stays lazy: O(1) however long
+            step = abs(points.step) if len(points) > 1 else 1
             if "log" in tags and step != 1:
                 raise RetargetError(where, "tag(log, range(...)) needs step 1 (Optuna cannot combine log and step)")
-            low, high = min(points), max(points)
+            low, high = min(points[0], points[-1]), max(points[0], points[-1])
             return IntDistribution(low, high, step=1 if "log" in tags else step, log="log" in tags), points
         if "log" in tags:
             raise RetargetError(where, "tag(log, ...) of a float range: use tag(log, interval(low, high))")
@@ -140,19 +140,28 @@ def _distribution(override: Override, where: str) -> tuple[Any, ...]:
     raise RetargetError(where, f"unsupported sweep '{override.input_line}'")  # glob() and future Hydra sweeps
 
 
-def range_points(start: float, stop: float, step: float, where: str) -> tuple[Any, ...]:
-    """The points of Hydra's range(start, stop, step), stop exclusive, computed in decimal: no float drift."""
+MAX_FLOAT_RANGE = 100_000  # a float range is a categorical: every point is stored in the study
+
+
+def range_points(start: float, stop: float, step: float, where: str) -> Sequence[Any]:
+    """The points of Hydra's range(start, stop, step), stop exclusive, computed in decimal: no float drift.
+    An int range is a lazy `range` (never materialised); a float range a tuple of at most MAX_FLOAT_RANGE."""
     if step == 0:
         raise RetargetError(where, "range() step must not be 0")
+    if all(isinstance(x, int) and not isinstance(x, bool) for x in (start, stop, step)):
+        if not range(start, stop, step):
+            raise RetargetError(where, f"range({start}, {stop}, {step}) is empty")
+        return range(start, stop, step)
     # Python's repr of a float is the shortest text that reads back as it, i.e. the literal the user wrote.
     d_start, d_stop, d_step = (Decimal(repr(x)) for x in (start, stop, step))
     count = int(((d_stop - d_start) / d_step).to_integral_value(rounding=ROUND_CEILING))
     if count <= 0:
         raise RetargetError(where, f"range({start}, {stop}, {step}) is empty")
-    exact = [d_start + i * d_step for i in range(count)]
-    if all(isinstance(x, int) and not isinstance(x, bool) for x in (start, stop, step)):
-        return tuple(int(x) for x in exact)
-    return tuple(float(x) for x in exact)
+    if count > MAX_FLOAT_RANGE:
+        raise RetargetError(
+            where, f"range({start}, {stop}, {step}) has {count} points, at most {MAX_FLOAT_RANGE}; use interval()"
+        )
+    return tuple(float(d_start + i * d_step) for i in range(count))
 
 
 def _check_tags(tags: set[str], known: set[str], where: str) -> None:
