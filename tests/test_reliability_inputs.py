@@ -207,13 +207,23 @@ def occlude_split(path: Path, split: str, marker: str) -> None:
         _raw_c3d(c3d, labels, positions, rate)
 
 
+def append_text(path: Path, text: str) -> None:
+    path.write_text(path.read_text() + text)
+
+
+def make_fifo(path: Path) -> None:
+    """Replace the file by a FIFO (a reader that opened it would block forever)."""
+    path.unlink()
+    os.mkfifo(path)
+
+
 def remove(path: Path) -> None:
     shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 RECIPES: dict[str, Callable[..., None]] = {f.__name__: f for f in (
     write_bytes, truncate, set_byte, set_u16, replace_bytes, raw_c3d, drop_marker, trc_edit, labels_set,
-    labels_add_column, labels_drop_column, layout_set, occlude_split, remove)}
+    labels_add_column, labels_drop_column, layout_set, occlude_split, append_text, make_fifo, remove)}
 
 
 def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str]:

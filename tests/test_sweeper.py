@@ -431,11 +431,10 @@ def test_bad_input_is_one_line_exit_2_and_leaves_the_storage(stored: Path, case:
 
 def test_a_long_range_is_never_materialised() -> None:
     """range(1, 20000000) once became a 4.9 GB tuple; an int range stays a lazy range, a float range is capped
-    (a fresh process under a 1 GiB memory cap and a 60 s time cap)."""
+    (a fresh process with 1 GiB more memory than its imports and a 60 s time cap)."""
     from capped import run_capped
 
     proc = run_capped(
-        "from test_sweeper import space\n"
         "x = space('x=range(1, 20000000)').params['x']\n"
         "print(type(x.points).__name__, len(x.points), x.distribution.low, x.distribution.high)\n"
         "try:\n"
@@ -443,6 +442,7 @@ def test_a_long_range_is_never_materialised() -> None:
         "except Exception as err:\n"
         "    print(err)\n",
         memory_gb=1.0,
+        setup="from test_sweeper import space\n",
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.splitlines() == [

@@ -19,7 +19,7 @@ from hydra.utils import get_method
 from omegaconf import DictConfig, OmegaConf
 
 from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
-from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error
+from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.options import check_config
 from retarget_lab.results import save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
@@ -126,8 +126,6 @@ def check_run_dir(argv: list[str]) -> None:
 def frame_counts(metrics: dict) -> str:
     """'33 train, 9 val, 8 of 9 test frames; 1 test frame unstable: neutral:802' (frames with a missing marker
     are left out of every metric, the baseline's included, and named)."""
-    from retarget_lab.experiment import few
-
     counts, notes = [], []
     for split, n in metrics["n_frames"].items():
         total = metrics.get("n_labelled", {}).get(split, n)

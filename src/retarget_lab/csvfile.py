@@ -6,11 +6,13 @@ import csv
 from pathlib import Path
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.safefile import MAX_TEXT_BYTES, regular_file
 
 
 def read_csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
     """(header with stripped names, data rows) of `path`; a missing, unreadable or empty file is a RetargetError."""
     where = str(path)
+    regular_file(path, where, MAX_TEXT_BYTES)  # a FIFO or /dev/zero would block or read forever
     try:
         with Path(path).open(newline="", encoding="utf-8-sig") as f:
             rows = list(csv.reader(f))

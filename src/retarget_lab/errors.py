@@ -26,6 +26,12 @@ class RetargetError(ValueError):
         super().__init__(f"{where}: {problem}")
 
 
+def few(items, k: int = 3) -> str:
+    """At most k items, then how many more: an error line names a few offenders, never thousands."""
+    items = [str(i) for i in items]
+    return ", ".join(items[:k]) + (f" and {len(items) - k} more" if len(items) > k else "")
+
+
 def exit_on_error(func: F) -> F:
     """Decorator for console entry points: a RetargetError becomes one line on stderr and exit status 2."""
 

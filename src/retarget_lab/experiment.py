@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from sklearn.base import clone
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluate import mean_baseline, region_mse
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
@@ -135,11 +135,6 @@ def exclusion_metrics(splits: dict, unstable: dict[str, list[str]]) -> dict:
         "n_labelled": {s: len(splits[s][0]) + len(unstable[s]) for s in splits},
         "unstable_frames": {s: unstable[s] for s in splits},
     }
-
-
-def few(names: list[str], k: int = 3) -> str:
-    """At most k names, then how many more: error lines and summaries stay one short line."""
-    return ", ".join(names[:k]) + (f" and {len(names) - k} more" if len(names) > k else "")
 
 
 # ---------------------------------------------------------------------------- models

@@ -30,10 +30,12 @@ import numpy as np
 from sklearn.pipeline import Pipeline
 
 import retarget_lab
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.models import ANNRegressor, RBFNRegressor
+from retarget_lab.options import memory_budget
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.preprocess import PCAReducer, RangeScaler, Standardizer
+from retarget_lab.safefile import read_text, regular_file
 from retarget_lab.session import Layout
 from retarget_lab.stabilise import Stabiliser
 
@@ -41,6 +43,8 @@ FORMAT = "retarget_lab.model"
 FORMAT_VERSION = 1
 MODEL_JSON = "model.json"
 ARRAYS = "arrays.npz"
+MAX_MANIFEST_BYTES = 64 << 20
+NPY_HEADER_BYTES = 64 * 1024  # an .npy member's header (numpy pads it to 64 bytes; large shapes write more)
 
 # The only classes a model file can name. Adding one here is a deliberate code change, never a file's choice.
 CLASSES: dict[str, type] = {
@@ -200,14 +204,16 @@ def load_retargeter(folder: str | Path) -> Retargeter:
 def read_manifest(folder: str | Path) -> dict:
     """The parsed, version-checked model.json of a model folder (no arrays are read)."""
     path = Path(folder) / MODEL_JSON
-    if not path.is_file():
+    if not path.exists():
         raise RetargetError(str(path), "not found (not a retarget_lab model folder)")
     try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
+        manifest = json.loads(read_text(path, limit=MAX_MANIFEST_BYTES))
     except UnicodeDecodeError:
         raise RetargetError(str(path), "not a model file (not UTF-8 text)") from None
     except json.JSONDecodeError as err:
         raise RetargetError(str(path), f"not valid JSON (line {err.lineno}: {err.msg})") from None
+    except RecursionError:
+        raise RetargetError(str(path), "not a model file (JSON nested too deeply)") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         found = manifest.get("format") if isinstance(manifest, dict) else None
         raise RetargetError(str(path), f"not a {FORMAT} file (format is {found!r})")
@@ -220,23 +226,25 @@ def read_manifest(folder: str | Path) -> dict:
 
 
 def _read_arrays(path: Path, manifest: dict) -> dict[str, np.ndarray]:
-    if not path.is_file():
+    if not path.exists():
         raise RetargetError(str(path), "not found (the model's fitted arrays)")
+    regular_file(path)
+    declared = manifest.get("arrays")
+    if not isinstance(declared, dict):
+        raise RetargetError(str(path.parent / MODEL_JSON), "the 'arrays' table is missing")
     try:
         with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
+            _check_members(npz, declared, path)
+            arrays = {k: npz[k] for k in declared}  # only the declared members, each of its declared size
+    except RetargetError:
+        raise
     except ValueError as err:
         if "allow_pickle" in str(err):
             raise RetargetError(str(path), "contains pickled objects; refused") from None
         raise RetargetError(str(path), f"not a readable .npz archive ({err})") from None
     except Exception as err:  # zipfile.BadZipFile, EOFError, zlib.error, OSError: truncated or not a zip
         raise RetargetError(str(path), f"not a readable .npz archive ({type(err).__name__}: {err})") from None
-    declared = manifest.get("arrays")
-    if not isinstance(declared, dict):
-        raise RetargetError(str(path.parent / MODEL_JSON), "the 'arrays' table is missing")
     for name, spec in declared.items():
-        if name not in arrays:
-            raise RetargetError(str(path), f"array {name!r} named in model.json is missing")
         a = arrays[name]
         if list(a.shape) != spec.get("shape") or a.dtype.str != spec.get("dtype"):
             raise RetargetError(
@@ -245,6 +253,45 @@ def _read_arrays(path: Path, manifest: dict) -> dict[str, np.ndarray]:
                 f"{spec.get('dtype')} {spec.get('shape')}",
             )
     return arrays
+
+
+def _check_members(npz, declared: dict, path: Path) -> None:
+    """Before anything is decompressed: the archive holds exactly the declared arrays, each no larger (in the
+    zip's own record of its uncompressed size) than its declared shape and dtype make it, and all of them
+    within the memory budget. A small archive cannot expand into gigabytes."""
+    members = set(npz.files)
+    missing = [n for n in declared if n not in members]
+    if missing:
+        raise RetargetError(str(path), f"array {missing[0]!r} named in model.json is missing")
+    extra = sorted(members - set(declared))
+    if extra:
+        raise RetargetError(str(path), f"holds arrays model.json does not declare: {few(extra)}")
+    total = 0
+    for name, spec in declared.items():
+        try:
+            shape, dtype = [int(n) for n in spec["shape"]], np.dtype(spec["dtype"])
+        except (TypeError, KeyError, ValueError):
+            raise RetargetError(str(path.parent / MODEL_JSON), f"array {name!r}: shape or dtype invalid") from None
+        if dtype.kind == "O":
+            raise RetargetError(str(path), "contains pickled objects; refused")
+        if min(shape, default=1) < 0 or dtype.kind not in "biufU":
+            raise RetargetError(str(path.parent / MODEL_JSON), f"array {name!r}: shape or dtype invalid")
+        expected = math.prod(shape) * dtype.itemsize
+        total += expected
+        stored = npz.zip.getinfo(f"{name}.npy").file_size
+        if stored > expected + NPY_HEADER_BYTES:
+            raise RetargetError(str(path), f"array {name!r} is {stored} bytes, more than its declared size")
+        with npz.zip.open(f"{name}.npy") as member:  # the .npy header: what np.load would allocate
+            version = np.lib.format.read_magic(member)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            header = read(member)  # (shape, fortran_order, dtype)
+        if list(header[0]) != shape or header[2] != dtype:
+            raise RetargetError(
+                str(path), f"array {name!r} is {header[2].str} {list(header[0])}, model.json says {dtype.str} {shape}"
+            )
+    budget = memory_budget()
+    if total > budget:
+        raise RetargetError(str(path), f"the arrays need {total / 2**30:.3g} GiB, more than the memory budget")
 
 
 def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:

@@ -314,6 +314,32 @@
   loader: load_session
   problem: file not found
 
+- id: yaml-duplicate-key
+  recipe: append_text
+  file: session.yaml
+  args: {text: "rate: 60.0\n"}
+  loader: load_session
+  problem: duplicate key 'rate' (line 125)
+
+- id: yaml-alias
+  recipe: append_text
+  file: session.yaml
+  args: {text: "meta:\n  a: &a [1, 2]\n  b: *a\n"}
+  loader: load_session
+  problem: anchors and aliases (&name, *name) are not allowed (line 126)
+
+- id: yaml-fifo
+  recipe: make_fifo
+  file: session.yaml
+  loader: load_session
+  problem: not a regular file (a FIFO, socket or device); refused
+
+- id: labels-fifo
+  recipe: make_fifo
+  file: labels.csv
+  loader: read_labels
+  problem: not a regular file (a FIFO, socket or device); refused
+
 - id: takes-none
   recipe: remove
   file: takes

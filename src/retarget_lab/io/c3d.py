@@ -13,6 +13,7 @@ and only hands a file that is well-formed in those respects to ezc3d.
 from __future__ import annotations
 
 import os
+import stat
 import struct
 from pathlib import Path
 
@@ -125,7 +126,10 @@ def check_markers(labels: list[str], positions: np.ndarray) -> str:
 def _check_structure(path: Path) -> str:
     """The problem that makes `path` unsafe to hand to ezc3d ("" when none): header, parameter records, size."""
     try:
-        size = path.stat().st_size
+        info = path.stat()
+        size = info.st_size
+        if not (stat.S_ISREG(info.st_mode) or stat.S_ISDIR(info.st_mode)):  # a FIFO would block in open()
+            return "not a regular file (a FIFO, socket or device); refused"
         with path.open("rb") as f:
             head = f.read(BLOCK * 256)  # the header and the largest possible parameter section
     except FileNotFoundError:

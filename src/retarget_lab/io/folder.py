@@ -25,6 +25,7 @@ from retarget_lab.io.c3d import read_c3d, write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
 from retarget_lab.io.trc import read_trc
 from retarget_lab.results import atomic_write
+from retarget_lab.safefile import load_yaml, read_text
 from retarget_lab.session import RIGID, CaptureSession
 
 LAYOUT = "session.yaml"
@@ -48,7 +49,7 @@ def load_session(path: str | Path) -> CaptureSession:
     markers, shapes = layout["markers"], layout["shapes"]
     where = str(layout_path)
 
-    files = sorted(p for p in (root / TAKES).glob("*") if p.suffix.lower() in READERS and p.is_file())
+    files = sorted(p for p in (root / TAKES).glob("*") if p.suffix.lower() in READERS and not p.is_dir())
     if not files:
         raise RetargetError(str(root / TAKES), "no takes (*.c3d or *.trc files)")
     stems = [p.stem for p in files]
@@ -137,20 +138,17 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
     return root
 
 
+MAX_LAYOUT_BYTES = 16 << 20  # session.yaml names markers and shapes: kilobytes
 HEADER = "# Capture-session layout (docs/session_format.md). Region 'rigid': stabilisation markers.\n"
 
 
 def _read_layout(path: Path) -> dict:
     where = str(path)
     try:
-        layout = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RetargetError(where, "file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
+        text = read_text(path, where, limit=MAX_LAYOUT_BYTES)
+    except UnicodeDecodeError as err:
         raise RetargetError(where, f"cannot read ({type(err).__name__})") from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        raise RetargetError(where, "not valid YAML" + (f" (line {mark.line + 1})" if mark else "")) from None
+    layout = load_yaml(text, where)  # no aliases (an alias bomb), no duplicate keys (the last would win)
     if not isinstance(layout, dict):
         raise RetargetError(where, "must be a mapping with markers and shapes")
     unknown = [k for k in layout if k not in KEYS]

@@ -8,12 +8,13 @@ further out is an error, as is a missing, text or NaN weight.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
 
 import pandas as pd
 
 from retarget_lab.csvfile import read_csv_rows
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.results import write_csv
 from retarget_lab.session import SPLITS
 
@@ -29,16 +30,19 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
     path = Path(path)
     where = str(path)
     header, rows = read_csv_rows(path)
-    dup = sorted({h for h in header if header.count(h) > 1})
+    # Linear in the number of columns (sets and a Counter), and each error names a few columns, not all.
+    counts = Counter(header)
+    dup = sorted(h for h, n in counts.items() if n > 1)
     if dup:
-        raise RetargetError(where, f"duplicate columns: {', '.join(dup)}")
-    missing = [k for k in KEYS if k not in header]
+        raise RetargetError(where, f"duplicate columns: {few(dup)}")
+    missing = [k for k in KEYS if k not in counts]
     if missing:
         raise RetargetError(where, f"missing columns: {', '.join(missing)} (needs take, frame, split, then shapes)")
-    unknown = [h for h in header if h not in KEYS and h not in shape_names]
+    known = set(KEYS) | set(shape_names)
+    unknown = [h for h in header if h not in known]
     if unknown:
-        raise RetargetError(where, f"unknown blendshapes: {', '.join(unknown)}")
-    missing = [s for s in shape_names if s not in header]
+        raise RetargetError(where, f"unknown blendshapes: {few(unknown)}")
+    missing = [s for s in shape_names if s not in counts]
     if missing:
         raise RetargetError(where, f"missing blendshape columns: {', '.join(missing[:8])}"
                                    + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""))

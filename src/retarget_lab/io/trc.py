@@ -21,6 +21,7 @@ import numpy as np
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import check_markers
 from retarget_lab.results import atomic_write
+from retarget_lab.safefile import read_text
 
 
 def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
@@ -28,9 +29,7 @@ def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
     path = Path(path)
     where = str(path)
     try:
-        lines = path.read_text(encoding="utf-8-sig").splitlines()
-    except FileNotFoundError:
-        raise RetargetError(where, "file not found") from None
+        lines = read_text(path, where, encoding="utf-8-sig").splitlines()
     except UnicodeDecodeError:
         raise RetargetError(where, "not a TRC file (not UTF-8 text)") from None
     except OSError as err:
