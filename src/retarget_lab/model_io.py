@@ -24,6 +24,7 @@ import os
 import re
 import shutil
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ from sklearn.pipeline import Pipeline
 import retarget_lab
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.models import ANNRegressor, RBFNRegressor
-from retarget_lab.options import memory_budget
+from retarget_lab.options import check_model, check_preprocess, memory_budget, nullable, scale_range
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.preprocess import PCAReducer, RangeScaler, Standardizer
 from retarget_lab.safefile import read_text, regular_file
@@ -48,8 +49,7 @@ NPY_HEADER_BYTES = 64 * 1024  # an .npy member's header (numpy pads it to 64 byt
 
 # The only classes a model file can name. Adding one here is a deliberate code change, never a file's choice.
 CLASSES: dict[str, type] = {
-    cls.__name__: cls
-    for cls in (Standardizer, PCAReducer, RangeScaler, Stabiliser, RBFNRegressor, ANNRegressor)
+    cls.__name__: cls for cls in (Standardizer, PCAReducer, RangeScaler, Stabiliser, RBFNRegressor, ANNRegressor)
 }
 # Private fitted attributes that are part of the state (get_feature_names_out of the PCA step needs it).
 PRIVATE_STATE: dict[str, tuple[str, ...]] = {"PCAReducer": ("_n_features_out",)}
@@ -194,11 +194,37 @@ def load_retargeter(folder: str | Path) -> Retargeter:
     arrays = _read_arrays(folder / ARRAYS, manifest)
     json_path = str(folder / MODEL_JSON)
     try:
-        return _build(manifest, arrays)
+        rt = _build(manifest, arrays)
+        _probe(rt)
+        return rt
     except RetargetError as err:
         raise RetargetError(json_path, f"invalid model: {err}") from None
-    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
-        raise RetargetError(json_path, f"invalid model: {type(err).__name__} {err}") from None
+    except RecursionError:
+        raise RetargetError(json_path, "invalid model: nested too deeply") from None
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, RuntimeError) as err:  # torch: RuntimeError
+        raise RetargetError(json_path, f"invalid model: {type(err).__name__} {_short(err)}") from None
+
+
+def _short(err: Exception) -> str:
+    text = " ".join(str(err).split())
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _probe(rt: Retargeter) -> None:
+    """The rebuilt model must turn its own mean training pose into finite weights, one per blendshape: wrong
+    array shapes, a zero scale or NaN weights anywhere in the chain show up here, not in a user's take."""
+    mean = getattr(rt, "marker_mean_", None)
+    if mean is None:
+        return  # saved before the plausibility statistics: nothing to probe with
+    weights = rt.predict(mean[None])
+    if weights.shape != (1, len(rt.layout.shape_names)):
+        raise RetargetError(
+            "models", f"predicts {weights.shape[1:]} weights, the layout has {len(rt.layout.shape_names)}"
+        )
+    fitted = [r for r in rt.regions if r in rt.models_]
+    cols = np.concatenate([rt.region_shapes_[r] for r in fitted]) if fitted else np.array([], dtype=int)
+    if not np.isfinite(weights[0, cols]).all():
+        raise RetargetError("models", "the model does not give finite weights for its own mean training pose")
 
 
 def read_manifest(folder: str | Path) -> dict:
@@ -275,7 +301,9 @@ def _check_members(npz, declared: dict, path: Path) -> None:
         if dtype.kind == "O":
             raise RetargetError(str(path), "contains pickled objects; refused")
         if min(shape, default=1) < 0 or dtype.kind not in "biufU":
-            raise RetargetError(str(path.parent / MODEL_JSON), f"array {name!r}: shape or dtype invalid")
+            raise RetargetError(
+                str(path.parent / MODEL_JSON), f"array {name!r}: {dtype.str} {shape} is not an array of real numbers"
+            )
         expected = math.prod(shape) * dtype.itemsize
         total += expected
         stored = npz.zip.getinfo(f"{name}.npy").file_size
@@ -297,14 +325,22 @@ def _check_members(npz, declared: dict, path: Path) -> None:
 def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
     lay = manifest["layout"]
     layout = Layout(
-        tuple(lay["marker_names"]),
-        tuple(lay["rigid_markers"]),
-        dict(lay["marker_regions"]),
-        tuple(lay["shape_names"]),
-        dict(lay["shape_regions"]),
+        _names(lay["marker_names"], "layout.marker_names"),
+        _names(lay["rigid_markers"], "layout.rigid_markers"),
+        _regions(lay["marker_regions"], "layout.marker_regions"),
+        _names(lay["shape_names"], "layout.shape_names"),
+        _regions(lay["shape_regions"], "layout.shape_regions"),
     )
-    pre = dict(manifest["preprocess"])
+    unknown = [m for m in layout.rigid_markers if m not in set(layout.marker_names)]
+    if unknown:
+        raise RetargetError("layout.rigid_markers", f"not in marker_names: {few(unknown)}")
+    pre = _checked("preprocess", lambda: check_preprocess(dict(manifest["preprocess"])))
     models_ = {r: _rebuild(spec, arrays, f"models.{r}") for r, spec in manifest["models"].items()}
+    for r, m in models_.items():
+        name = {"RBFNRegressor": "rbfn", "ANNRegressor": "ann"}.get(type(m).__name__)
+        if name is None:
+            raise RetargetError(f"models.{r}", f"a {type(m).__name__} is not a model")
+        _checked(f"models.{r}.params", lambda m=m, name=name: check_model({"name": name, **m.get_params()}))
     unknown = sorted(set(models_) - set(layout.regions))
     if unknown:
         raise RetargetError("models", f"region {unknown[0]!r} is not in the layout")
@@ -321,6 +357,16 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
         region: Pipeline([(s["step"], _rebuild(s, arrays, f"transforms.{region}")) for s in steps])
         for region, steps in transforms.items()
     }
+    for region, pipe in rt.transforms_.items():
+        for step, est in pipe.steps:
+            if isinstance(est, RangeScaler):
+                _checked(
+                    f"transforms.{region}.{step}",
+                    lambda e=est: nullable(scale_range)("x.feature_range", e.feature_range),
+                )
+            if isinstance(est, PCAReducer):
+                pca = {"pca_variance": est.variance, "pca_components": est.n_components}
+                _checked(f"transforms.{region}.{step}", lambda pca=pca: check_preprocess(pca))
     rt.models_ = models_
     _load_plausibility(rt, manifest.get("plausibility"), arrays)
     return rt
@@ -337,6 +383,30 @@ def _load_plausibility(rt: Retargeter, spec, arrays: dict) -> None:
     if (spread < 0).any():
         raise RetargetError("plausibility.marker_spread_", "must be >= 0")
     rt.marker_mean_, rt.marker_spread_ = mean, spread
+
+
+def _names(value, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+        raise RetargetError(where, "must be a list of non-empty names")
+    dup = sorted(v for v, n in Counter(value).items() if n > 1)
+    if dup:
+        raise RetargetError(where, f"duplicate names: {few(dup)}")
+    return tuple(value)
+
+
+def _regions(value, where: str) -> dict[str, str]:
+    if not isinstance(value, dict) or not all(isinstance(v, str) and v for v in value.values()):
+        raise RetargetError(where, "must map names to region names")
+    return dict(value)
+
+
+def _checked(where: str, check):
+    """A retarget_lab.options check, its message re-anchored at the model file's key."""
+    try:
+        return check()
+    except RetargetError as err:
+        key = err.where.split(".", 1)[-1]
+        raise RetargetError(f"{where}.{key}", err.problem) from None
 
 
 def _rebuild(spec: dict, arrays: dict, where: str):
@@ -369,11 +439,13 @@ def _decode(value, arrays: dict):
         return value
     if "array" in value:
         a = arrays[value["array"]]
+        if a.dtype.kind not in ("U" if value.get("object") else "biuf"):  # no complex, no bytes, no objects
+            raise ValueError(f"array {value['array']!r} has dtype {a.dtype.str}, not a real number type")
         return a.astype(object) if value.get("object") else a
     if "scalar" in value:
         dtype = np.dtype(value["dtype"])
-        if dtype.kind not in "biufc":
-            raise ValueError(f"scalar dtype {value['dtype']!r} is not a number type")
+        if dtype.kind not in "biuf":
+            raise ValueError(f"scalar dtype {value['dtype']!r} is not a real number type")
         return dtype.type(_decode(value["scalar"], arrays))
     if "float" in value:
         return float(value["float"])
