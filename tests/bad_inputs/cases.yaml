@@ -131,6 +131,20 @@
   loader: read_trc
   problem: "line 8: 'n/a' is not a number"
 
+- id: trc-frame-number-text
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "2a"}
+  loader: read_trc
+  problem: "line 8: Frame# '2a' is not a whole number"
+
+- id: trc-frame-numbers-repeat
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "1"}
+  loader: read_trc
+  problem: "line 8: Frame# 1 does not follow 1 (must increase)"
+
 - id: trc-not-trc
   recipe: trc_edit
   file: takes/neutral.trc

@@ -9,6 +9,8 @@
     1  0.000  x  y  z  ...
 
 Tab-separated; the header values are matched to their names on line 2; an empty cell is an occluded sample.
+Frame# is honoured: frame k of the take is the line with Frame# first + k, and a frame number the file skips
+(an exporter that drops fully occluded frames) is an occluded frame, so later frames keep their place.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import check_markers
+from retarget_lab.options import memory_budget
 from retarget_lab.results import atomic_write
 from retarget_lab.safefile import read_text
 
@@ -48,7 +51,7 @@ def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
     units = header.get("Units", "mm").strip() or "mm"
     labels = [s.strip() for s in lines[3].split("\t")[2:] if s.strip()]
     width = 2 + 3 * len(labels)
-    rows = []
+    rows, frames = [], []
     for number, line in enumerate(lines[5:], start=6):
         if not line.strip():
             continue
@@ -56,12 +59,13 @@ def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
         if len(cells) != width:
             raise RetargetError(where, f"line {number}: {len(cells)} cells, expected {width} "
                                        f"(Frame#, Time and 3 per marker for {len(labels)} markers)")
+        frames.append(_frame_number(cells[0], frames[-1] if frames else None, where, number))
         try:
             rows.append([float(c) if c.strip() else math.nan for c in cells[2:]])
         except ValueError:
             bad = next(c for c in cells[2:] if c.strip() and not _is_float(c))
             raise RetargetError(where, f"line {number}: {bad.strip()!r} is not a number") from None
-    positions = np.array(rows, dtype=float).reshape(len(rows), len(labels), 3)
+    positions = _place(np.array(rows, dtype=float).reshape(len(rows), len(labels), 3), frames, where)
     positions[~np.isfinite(positions).all(axis=2)] = np.nan
     problem = check_markers(labels, positions)
     if problem:
@@ -89,6 +93,30 @@ def write_trc(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
         cells = ["" if math.isnan(v) else repr(float(v)) for v in frame.reshape(-1)]
         lines.append("\t".join([str(f + 1), f"{f / rate:.6f}", *cells]))
     atomic_write(path, lambda tmp: tmp.write_text("\n".join(lines) + "\n", encoding="utf-8"))
+
+
+def _frame_number(text: str, previous: int | None, where: str, line: int) -> int:
+    """Frame# of a data line: an integer above the previous line's (frames missing between them are occluded)."""
+    try:
+        frame = int(text.strip())
+    except ValueError:
+        raise RetargetError(where, f"line {line}: Frame# {text.strip()!r} is not a whole number") from None
+    if previous is not None and frame <= previous:
+        raise RetargetError(where, f"line {line}: Frame# {frame} does not follow {previous} (must increase)")
+    return frame
+
+
+def _place(rows: np.ndarray, frames: list[int], where: str) -> np.ndarray:
+    """The rows at their frame numbers, counted from the file's first frame: a frame number the file skips
+    is an occluded frame (all NaN), never a shift of every later frame."""
+    if not frames or frames[-1] - frames[0] + 1 == len(frames):
+        return rows
+    n = frames[-1] - frames[0] + 1
+    if n * rows.shape[1] * 3 * 8 > memory_budget():
+        raise RetargetError(where, f"frame numbers {frames[0]}..{frames[-1]} span {n} frames, too many to hold")
+    out = np.full((n, *rows.shape[1:]), np.nan)
+    out[np.asarray(frames) - frames[0]] = rows
+    return out
 
 
 def _is_float(text: str) -> bool:
