@@ -12,6 +12,7 @@ and only hands a file that is well-formed in those respects to ezc3d.
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 import struct
@@ -94,6 +95,11 @@ def write_c3d(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
         out = Path(f"{tmp}.c3d")  # ezc3d appends .c3d to any other name
         try:
             c3d.write(str(out))
+            # ezc3d reports no write error (a full disk leaves a short file): check what is on disk, as the
+            # reader would, before anything is renamed into place.
+            problem = _check_structure(out) if out.exists() else "nothing was written"
+            if problem:
+                raise OSError(errno.EIO, f"the written C3D file is incomplete ({problem})")
             os.replace(out, tmp)
         finally:
             out.unlink(missing_ok=True)

@@ -13,8 +13,10 @@ without session.yaml is an interrupted save).
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -104,14 +106,8 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
     root = Path(path)
     if root.exists() and not root.is_dir():
         raise RetargetError(str(root), "exists and is not a folder")
-    if root.is_dir() and any(root.iterdir()):
-        if not overwrite:
-            raise RetargetError(str(root), "folder is not empty (pass overwrite=True / --overwrite to replace it)")
-        for stale in [root / LAYOUT, root / LABELS, root / TAKES]:
-            if stale.is_dir():
-                shutil.rmtree(stale)
-            elif stale.exists():
-                stale.unlink()
+    if root.is_dir() and any(root.iterdir()) and not overwrite:
+        raise RetargetError(str(root), "folder is not empty (pass overwrite=True / --overwrite to replace it)")
     session.validate()
     bad = [t for t in session.takes if not TAKE_NAME.match(t)]
     if bad:
@@ -119,6 +115,37 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
     rigid = set(session.rigid_markers)
     if {m for m, r in session.marker_regions.items() if r == RIGID} != rigid:
         raise RetargetError(f"session {session.name!r}", f"the rigid markers must be exactly those of region {RIGID!r}")
+    # Everything is written into a staging folder beside `root` first; only when every file is complete are the
+    # session's entries swapped in (renames), so a failure (a full disk) leaves `root` exactly as it was.
+    try:
+        root.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{root.name}.", suffix=".tmp", dir=root.parent))
+    except OSError as err:
+        raise RetargetError(str(root.parent), f"cannot write here: {err.strerror}") from None
+    try:
+        _write_session_files(session, stage)
+        _swap_in(stage, root)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return root
+
+
+def _swap_in(stage: Path, root: Path) -> None:
+    """Move the staged session entries into `root`, the old ones aside first (and removed at the end)."""
+    try:
+        root.mkdir(exist_ok=True)
+        old = stage / ".old"
+        old.mkdir()
+        for name in (TAKES, LABELS, LAYOUT):  # session.yaml last: it marks the folder complete
+            if (root / name).exists() or (root / name).is_symlink():
+                os.rename(root / name, old / name)
+        for name in (TAKES, LABELS, LAYOUT):
+            os.rename(stage / name, root / name)
+    except OSError as err:
+        raise RetargetError(str(root), f"cannot write: {err.strerror}") from None
+
+
+def _write_session_files(session: CaptureSession, root: Path) -> None:
     for name, positions in session.takes.items():
         write_c3d(root / TAKES / f"{name}.c3d", session.marker_names, positions, session.rate, session.units)
     write_labels(root / LABELS, session.labels, session.shape_names)
@@ -135,7 +162,6 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
         layout["meta"] = meta
     text = yaml.safe_dump(layout, sort_keys=False, default_flow_style=False, width=110)
     atomic_write(root / LAYOUT, lambda tmp: tmp.write_text(HEADER + text, encoding="utf-8"))
-    return root
 
 
 MAX_LAYOUT_BYTES = 16 << 20  # session.yaml names markers and shapes: kilobytes
