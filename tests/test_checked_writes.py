@@ -40,14 +40,17 @@ def exported(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.mark.parametrize("limit", [20_000, 400_000])  # inside the first take; inside a later take
+@pytest.mark.parametrize("limit", [20_000, 5_000_000])  # inside the first take (4.5 MB); inside a later one
 def test_a_full_disk_leaves_nothing_behind(tmp_path, limit: int) -> None:
     out = tmp_path / "session"
     proc = export(out, limit=limit)
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in proc.stderr
-    assert "cannot write" in lines[0]
+    assert (
+        lines[0].startswith(f"error: {out / 'takes'}/")
+        and ": cannot write: the written C3D file is incomplete" in lines[0]
+    )
     assert not out.exists() or not any(out.iterdir())
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging folder left
 

@@ -125,6 +125,8 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
     try:
         _write_session_files(session, stage)
         _swap_in(stage, root)
+    except RetargetError as err:  # name the file the user asked for, not its staging copy
+        raise RetargetError(err.where.replace(str(stage), str(root)), err.problem) from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return root
