@@ -40,7 +40,7 @@ def exported(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.mark.parametrize("limit", [20_000, 5_000_000])  # inside the first take (4.5 MB); inside a later one
+@pytest.mark.parametrize("limit", [20_000, 1_000_000])  # RLIMIT_FSIZE is per file: the largest take fails
 def test_a_full_disk_leaves_nothing_behind(tmp_path, limit: int) -> None:
     out = tmp_path / "session"
     proc = export(out, limit=limit)
