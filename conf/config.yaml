@@ -8,6 +8,7 @@ defaults:
 seed: 0             # the ANN's initialisation seed (the data has its own: data.seed)
 objective: val      # split whose overall MSE the run returns and sweeps optimise: val | test | train
 region: null        # fit and evaluate one region only (upper | eyes | lower), as in the paper's ANN search
+overwrite: false    # true: a run may replace a finished run in its hydra.run.dir (a running one always stops it)
 
 # Filled in per job by the sweeper (hydra/sweeper=retarget_optuna); plain runs leave them null.
 trial:

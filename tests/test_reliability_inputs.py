@@ -290,6 +290,10 @@ def cli_results(valid_folder: Path, tmp_path_factory: pytest.TempPathFactory) ->
     for case in [*CASES, {"id": "valid", "file": ".", "problem": ""}]:
         root = tmp_path_factory.mktemp(case["id"])
         folder, expected = build_case(case, valid_folder, root)
+        if case.get("out") == "finished":  # the run dir already holds a finished run
+            (root / "out").mkdir()
+            (root / "out" / METRICS).write_text('{"objective": 0.1}\n')
+        expected = expected.replace("{out}", str(root / "out"))
         jobs[case["id"]] = (folder, root / "out", expected, case.get("overrides") or [])
 
     def run(job: tuple) -> tuple:
@@ -314,7 +318,9 @@ def test_cli_one_line_exit_2_nothing_complete(case: dict[str, Any], cli_results:
     assert proc.returncode == 2, (proc.returncode, proc.stderr[-3000:])
     assert proc.stderr.splitlines() == [f"error: {expected}"]
     assert "Traceback" not in proc.stdout + proc.stderr
-    assert not (out / METRICS).exists()
+    assert not (out / METRICS).exists() or case.get("out") == "finished"
+    if case.get("out") == "finished":
+        assert (out / METRICS).read_text() == '{"objective": 0.1}\n'  # the finished run is left alone
     leftovers = [p.name for p in out.glob(".*.*") if p.is_file()] if out.is_dir() else []
     assert not leftovers  # no temporary file of an atomic write
 

@@ -6,10 +6,13 @@ work happens in plain functions that a notebook can call without Hydra.
 
 from __future__ import annotations
 
+import fcntl
 import inspect
 import logging
 import os
+import shutil
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import hydra
@@ -21,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.options import check_config
-from retarget_lab.results import save_result, unwritable_dir, write_json
+from retarget_lab.results import CURVES, METRICS, PREDICTIONS, SHAPE_SEARCH, save_result, unwritable_dir, write_json
 from retarget_lab.session import CaptureSession
 
 log = logging.getLogger("retarget_lab")
@@ -56,10 +59,40 @@ def experiment(cfg: DictConfig) -> float | dict:
 
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
     check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
-    session = load_data(cfg.data)
-    from retarget_lab.population_task import run_trial
+    with claim_run_dir(out_dir, bool(cfg.get("overwrite", False)), HydraConfig.get().mode == RunMode.RUN):
+        session = load_data(cfg.data)
+        from retarget_lab.population_task import run_trial
 
-    return run_trial(OmegaConf.to_container(cfg, resolve=True), session, out_dir, save_run)
+        return run_trial(OmegaConf.to_container(cfg, resolve=True), session, out_dir, save_run)
+
+
+RUN_FILES = ("config.json", METRICS, CURVES, PREDICTIONS, SHAPE_SEARCH)
+LOCK = ".runlock"  # not ".*.*": the temporary names of atomic writes
+
+
+@contextmanager
+def claim_run_dir(out_dir: Path, overwrite: bool, plain_run: bool = True):
+    """One run per run dir: a run still going (it holds an flock on LOCK) always stops this one; a finished one
+    (metrics.json) does unless `overwrite=true`, which first removes its results so no file of it is left
+    beside the new run's. Sweep jobs have their own dirs (the sweeper's), and are not checked."""
+    if not plain_run:
+        yield
+        return
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / LOCK, "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RetargetError("hydra.run.dir", f"{out_dir} is in use by a run still going") from None
+        if (out_dir / METRICS).exists():
+            if not overwrite:
+                raise RetargetError(
+                    "hydra.run.dir", f"{out_dir} holds a finished run; choose another folder or pass overwrite=true"
+                )
+            for name in RUN_FILES:  # metrics.json first: the folder no longer looks complete
+                (out_dir / name).unlink(missing_ok=True)
+            shutil.rmtree(out_dir / "model", ignore_errors=True)
+        yield
 
 
 def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> dict:
@@ -121,6 +154,11 @@ def check_run_dir(argv: list[str]) -> None:
         problem = unwritable_dir(path)
         if problem:
             raise RetargetError("hydra.run.dir", f"cannot create {value}: {problem}")
+        # Before Hydra writes .hydra/ into it: a finished run there stops here (claim_run_dir checks again).
+        if "${" not in value and (path / METRICS).exists() and "overwrite=true" not in argv:
+            raise RetargetError(
+                "hydra.run.dir", f"{path} holds a finished run; choose another folder or pass overwrite=true"
+            )
 
 
 def frame_counts(metrics: dict) -> str:

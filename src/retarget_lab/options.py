@@ -195,6 +195,7 @@ TOP: dict[str, Check] = {
     "seed": integer(0),
     "objective": choice(("train", "val", "test")),
     "region": nullable(text),
+    "overwrite": boolean,
 }
 
 

@@ -8,7 +8,9 @@
 #   - the direct `loader` call (if any) raises RetargetError with the same `<where>: <problem>`.
 # `file` is relative to the session folder (the message names it as DIR/file); `option` is a config option.
 #
-# Keys: id, recipe (a function in test_reliability_inputs.RECIPES), args, file | option, loader, overrides, problem.
+# Keys: id, recipe (a function in test_reliability_inputs.RECIPES), args, file | option, loader, overrides, problem;
+# target (what an option case's recipe breaks, relative to the session folder); out: finished (OUT already holds a
+# finished run; {out} in problem is OUT).
 
 # ---------------------------------------------------------------------------------------------- C3D takes
 - id: c3d-empty
@@ -444,6 +446,17 @@
   args: {split: val, marker: Chin}
   option: data
   problem: "no 'val' frame left: all 9 labelled val frames have missing markers (monologue:3, sad:11, anger:8 and 6 more)"
+
+# one run per run dir
+- id: config-run-dir-holds-a-finished-run
+  out: finished
+  option: hydra.run.dir
+  problem: "{out} holds a finished run; choose another folder or pass overwrite=true"
+
+- id: config-overwrite-as-text
+  overrides: [overwrite=yes]
+  option: overwrite
+  problem: must be true or false, got 'yes'
 
 - id: session-folder-missing
   recipe: remove
