@@ -30,6 +30,8 @@ from hypothesis import strategies as st
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
+from retarget_lab.model_io import load_retargeter
+from retarget_lab.preview_cli import read_weights_csv
 from retarget_lab.results import METRICS, atomic_write, save_result, write_csv, write_json
 from retarget_lab.session import CaptureSession
 from retarget_lab.synthetic import make_session
@@ -68,7 +70,19 @@ def compact_session() -> CaptureSession:
 
 @pytest.fixture(scope="session")
 def valid_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return save_session(compact_session(), tmp_path_factory.mktemp("valid") / "session")
+    """The session folder, plus what the other commands take: a model trained on it (model/, RBFN) and the
+    weights it gives for the neutral take (weights.csv). load_session ignores both."""
+    from retarget_lab.experiment import run_experiment
+    from retarget_lab.model_io import save_retargeter
+    from retarget_lab.retarget import retarget_take, write_weights_csv
+
+    session = compact_session()
+    folder = save_session(session, tmp_path_factory.mktemp("valid") / "session")
+    rt = run_experiment(session, model={"name": "rbfn", "shape_search": False}).retargeter
+    save_retargeter(rt, folder / "model", meta={"units": "mm"})
+    take = retarget_take(rt, session.takes["neutral"], list(session.marker_names), session.rate)
+    write_weights_csv(take, folder / "weights.csv")
+    return folder
 
 
 # ---------------------------------------------------------------------------------------------- recipes
@@ -217,13 +231,38 @@ def make_fifo(path: Path) -> None:
     os.mkfifo(path)
 
 
+def scale_take(path: Path, factor: float) -> None:
+    """The take's coordinates times `factor`, its declared units unchanged (a take in cm that says mm)."""
+    labels, positions, rate, units = read_c3d(path)
+    write_c3d(path, labels, positions * factor, rate, units)
+
+
+def model_edit(path: Path, key: list, value: Any) -> None:
+    """Set one value of model.json (path: the model folder's model.json), by its key path."""
+    manifest = json.loads(path.read_text())
+    node = manifest
+    for k in key[:-1]:
+        node = node[k]
+    node[key[-1]] = value
+    path.write_text(json.dumps(manifest))
+
+
+def weights_nan(path: Path) -> None:
+    """Every weight of the weights CSV empty (NaN), as for a take flagged in every frame."""
+    rows = _labels_rows(path)
+    flags = ("frame", "time", "unstable", "missing_", "implausible_")
+    keep = [i for i, h in enumerate(rows[0]) if h.startswith(flags)]
+    _write_rows(path, [rows[0], *([c if i in keep else "" for i, c in enumerate(r)] for r in rows[1:])])
+
+
 def remove(path: Path) -> None:
     shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 RECIPES: dict[str, Callable[..., None]] = {f.__name__: f for f in (
     write_bytes, truncate, set_byte, set_u16, replace_bytes, raw_c3d, drop_marker, trc_edit, labels_set,
-    labels_add_column, labels_drop_column, layout_set, occlude_split, append_text, make_fifo, remove)}
+    labels_add_column, labels_drop_column, layout_set, occlude_split, append_text, make_fifo, scale_take,
+    model_edit, weights_nan, remove)}
 
 
 def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str]:
@@ -234,7 +273,7 @@ def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str
         target = folder / case.get("file", case.get("target", "."))  # option cases may break the folder too
         RECIPES[case["recipe"]](target, **(case.get("args") or {}))
     where = str(folder / case["file"]) if "file" in case else case["option"]
-    return folder, f"{where}: {case['problem']}"
+    return folder, f"{where}: {case['problem']}".replace("{dir}", str(folder))
 
 
 def loader_call(case: dict[str, Any], folder: Path, valid: CaptureSession) -> Callable[[], object]:
@@ -244,6 +283,8 @@ def loader_call(case: dict[str, Any], folder: Path, valid: CaptureSession) -> Ca
         "read_trc": lambda: read_trc(path),
         "read_labels": lambda: read_labels(path, {t: len(a) for t, a in valid.takes.items()}, valid.shape_names),
         "load_session": lambda: load_session(folder),
+        "load_retargeter": lambda: load_retargeter(folder / "model"),
+        "read_weights": lambda: read_weights_csv(folder / "weights.csv"),
     }[case["loader"]]
 
 
@@ -256,7 +297,7 @@ def test_corpus_is_well_formed() -> None:
         assert case.get("recipe") is None or case["recipe"] in RECIPES, case["id"]
         assert "\n" not in case["problem"]
     kinds = {c["id"].split("-")[0] for c in CASES}
-    assert {"c3d", "trc", "labels", "yaml", "config"} <= kinds
+    assert {"c3d", "trc", "labels", "yaml", "config", "retarget", "model", "report", "preview"} <= kinds
     reliability_counts(corpus_cases=len(CASES), corpus_file_cases=sum("file" in c for c in CASES),
                        corpus_config_cases=sum("option" in c for c in CASES),
                        corpus_loader_checks=sum(bool(c.get("loader")) for c in CASES))
@@ -268,7 +309,7 @@ def test_loader_gives_the_corpus_message(case: dict[str, Any], valid_folder: Pat
     with pytest.raises(RetargetError) as err:
         loader_call(case, folder, compact_session_cached())()
     assert str(err.value) == expected
-    if case["loader"] != "load_session":  # the folder loader names the same file with the same words
+    if case["loader"] in ("read_c3d", "read_trc", "read_labels"):  # the folder loader: the same file, same words
         with pytest.raises(RetargetError) as err:
             load_session(folder)
         assert str(err.value) == expected
@@ -294,11 +335,15 @@ def cli_results(valid_folder: Path, tmp_path_factory: pytest.TempPathFactory) ->
             (root / "out").mkdir()
             (root / "out" / METRICS).write_text('{"objective": 0.1}\n')
         expected = expected.replace("{out}", str(root / "out"))
-        jobs[case["id"]] = (folder, root / "out", expected, case.get("overrides") or [])
+        jobs[case["id"]] = (folder, root / "out", expected, case.get("overrides") or [], case.get("command"))
 
     def run(job: tuple) -> tuple:
-        folder, out, expected, overrides = job
-        proc = run_cli("retarget-lab", "data=session", f"data.path={folder}", f"hydra.run.dir={out}", *overrides)
+        folder, out, expected, overrides, command = job
+        if command:  # another command: its argv, with {dir} the case's folder and {out} its output folder
+            out.mkdir()
+            proc = run_cli(command, *(a.replace("{dir}", str(folder)).replace("{out}", str(out)) for a in overrides))
+        else:
+            proc = run_cli("retarget-lab", "data=session", f"data.path={folder}", f"hydra.run.dir={out}", *overrides)
         return proc, out, expected
 
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:

@@ -17,16 +17,19 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.errors import RetargetError, exit_on_error
+from retarget_lab.results import unwritable_dir
+from retarget_lab.safefile import regular_file
 
 FLAG_PREFIXES = ("unstable", "missing_", "implausible_")
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
     """(times, weights by shape name) from a weights CSV; flag columns are dropped."""
+    regular_file(path)  # a FIFO would block the CSV reader
     try:
         table = pd.read_csv(path)
     except (OSError, ValueError) as err:
-        raise RetargetError(str(path), f"cannot read weights CSV: {err}") from None
+        raise RetargetError(str(path), f"cannot read weights CSV: {' '.join(str(err).split())[:160]}") from None
     if "time" not in table.columns:
         raise RetargetError(str(path), "no 'time' column (expected the output of retarget-lab-retarget)")
     shapes = [c for c in table.columns if c not in ("frame", "time") and not c.startswith(FLAG_PREFIXES)]
@@ -34,7 +37,13 @@ def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
         weights = table[shapes].astype(float)
     except ValueError:
         raise RetargetError(str(path), "non-numeric weights") from None
-    return table["time"].to_numpy(dtype=float), weights
+    if not shapes or not len(table):
+        raise RetargetError(str(path), "no weights (expected the output of retarget-lab-retarget)")
+    try:
+        times = table["time"].to_numpy(dtype=float)
+    except ValueError:
+        raise RetargetError(str(path), "non-numeric times") from None
+    return times, weights
 
 
 def load_rig(spec: str, shape_names: list[str]):
@@ -61,11 +70,27 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--truth", type=Path, default=None, help="a second weights CSV to draw as reference")
     args = parser.parse_args(argv)
 
-    from retarget_lab.preview import plot_weight_curves, render_animation, render_frame
-
+    for flag, path in (("--out", args.out if args.frame is not None else None), ("--gif", args.gif),
+                       ("--curves", args.curves)):  # fmt: skip
+        problem = unwritable_dir(path.parent) if path is not None else ""
+        if problem:
+            raise RetargetError(flag, f"cannot write {path}: {problem}")
+    if args.every < 1:
+        raise RetargetError("--every", f"must be >= 1, got {args.every}")
     times, weights = read_weights_csv(args.weights)
     truth = read_weights_csv(args.truth)[1] if args.truth else None
+    if truth is not None and len(truth) != len(weights):
+        raise RetargetError("--truth", f"has {len(truth)} frames, the weights {len(weights)}")
     names = list(weights.columns)
+    try:
+        _preview(args, times, weights, truth, names)
+    except OSError as err:  # matplotlib's and imageio's writers
+        raise RetargetError(str(err.filename or args.out), f"cannot write: {err.strerror or err}") from None
+
+
+def _preview(args, times, weights, truth, names) -> None:
+    from retarget_lab.preview import plot_weight_curves, render_animation, render_frame
+
     if args.curves:
         plot_weight_curves(times, weights, truth=truth, path=args.curves, title=args.weights.name)
         print(f"wrote {args.curves}")
@@ -80,6 +105,8 @@ def main(argv: list[str] | None = None) -> None:
         from retarget_lab.io import read_take
 
         markers = read_take(args.take)[1]
+        if len(markers) != len(weights):
+            raise RetargetError("--take", f"has {len(markers)} frames, the weights {len(weights)}: not the same take")
     if args.frame is not None:
         if not 0 <= args.frame < len(weights):
             raise RetargetError("--frame", f"{args.frame} is out of range (0..{len(weights) - 1})")
@@ -96,6 +123,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"wrote {args.out}")
     if args.gif:
         keep = np.flatnonzero(valid)[:: max(1, args.every)]
+        if not len(keep):
+            raise RetargetError("--gif", f"every frame of {args.weights} is flagged (NaN weights): nothing to animate")
         rate = 1.0 / np.median(np.diff(times)) if len(times) > 1 else 30.0
         render_animation(
             rig,

@@ -463,3 +463,99 @@
   file: .
   loader: load_session
   problem: session folder not found
+
+# ---------------------------------------------------------------------------------------------- other commands
+# `command` runs that console script with `overrides` as its argv ({dir}: the case's folder, which also holds
+# model/ (an RBFN trained on it) and weights.csv (that model's weights for the neutral take); {out}: a fresh
+# output folder). The one-line contract is the same: exit 2, one stderr line, no traceback.
+- id: retarget-take-in-other-units
+  recipe: scale_take
+  file: takes/happy.c3d
+  args: {factor: 0.1}
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "the rigid markers are 0.1 times as far apart as in the model's training data: the take is not in the declared units ('mm') or not this marker set"
+
+- id: retarget-swapped-labels
+  recipe: raw_c3d
+  file: takes/happy.c3d
+  args: {rename: {Chin: LBrowInner, LBrowInner: Chin}}
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "markers far from where the model puts them in most frames: LBrowInner (100%), Chin (100%); are the labels swapped or wrong?"
+
+- id: retarget-plausibility-not-positive
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--plausibility", "0"]
+  option: --plausibility
+  problem: must be a number > 0, got 0.0
+
+- id: model-unknown-kernel
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [models, upper, params, kernel], value: sinc}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: models.upper.params.kernel: unknown kernel 'sinc' (choose from multiquadric, inverse, gaussian, linear, cubic, quintic, thin_plate)"
+
+- id: model-duplicate-marker
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [layout, marker_names, 9], value: LTemple}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.marker_names: duplicate names: LTemple"
+
+- id: model-zero-scale
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [preprocess, scale], value: [0, 0]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: preprocess.scale: must be [low, high] with low < high, or null; got [0, 0]"
+
+- id: model-complex-epsilon
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [models, upper, params, epsilon], value: {scalar: 0.5, dtype: "<c16"}}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: ValueError scalar dtype '<c16' is not a real number type"
+
+- id: report-out-not-a-folder
+  command: retarget-lab-report
+  overrides: ["{dir}", "--out", "{dir}/labels.csv"]
+  option: --out
+  problem: "cannot write to {dir}/labels.csv: {dir}/labels.csv is not a folder"
+
+- id: report-not-a-sweep
+  command: retarget-lab-report
+  overrides: ["{dir}", "--out", "{out}/report"]
+  file: .
+  problem: "no optuna.db here: not a retarget_optuna sweep directory (or not started)"
+
+- id: preview-take-of-another-length
+  command: retarget-lab-preview
+  overrides: ["{dir}/weights.csv", "--take", "{dir}/takes/happy.c3d", "--frame", "0", "--out", "{out}/f.png"]
+  option: --take
+  problem: "has 32 frames, the weights 27: not the same take"
+
+- id: preview-all-weights-nan
+  recipe: weights_nan
+  target: weights.csv
+  command: retarget-lab-preview
+  overrides: ["{dir}/weights.csv", "--gif", "{out}/a.gif"]
+  option: --gif
+  problem: "every frame of {dir}/weights.csv is flagged (NaN weights): nothing to animate"
+
+- id: preview-weights-fifo
+  recipe: make_fifo
+  file: weights.csv
+  loader: read_weights
+  command: retarget-lab-preview
+  overrides: ["{dir}/weights.csv", "--curves", "{out}/c.png"]
+  problem: not a regular file (a FIFO, socket or device); refused

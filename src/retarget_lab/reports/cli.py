@@ -21,6 +21,7 @@ from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.reports.figures import write_figures
 from retarget_lab.reports.summary import write_summary
 from retarget_lab.reports.tables import load_sweeps
+from retarget_lab.results import unwritable_dir
 
 
 def parser() -> argparse.ArgumentParser:
@@ -39,12 +40,23 @@ def parser() -> argparse.ArgumentParser:
 
 def report(sources: Sequence[str], studies: Sequence[str], out: Path) -> list[Path]:
     """Load, write the tables, the figures and summary.md; returns every path written."""
+    check_out(out)
     tables = load_sweeps(sources, studies or None)
-    written = tables.write(out)
-    figures = write_figures(tables, out / "figures")
-    written += figures
-    written.append(write_summary(tables, figures, out / "summary.md"))
+    try:
+        written = tables.write(out)
+        figures = write_figures(tables, out / "figures")
+        written += figures
+        written.append(write_summary(tables, figures, out / "summary.md"))
+    except OSError as err:  # matplotlib's and pyarrow's writers: a full disk, a folder removed meanwhile
+        raise RetargetError(str(err.filename or out), f"cannot write: {err.strerror or err}") from None
     return written
+
+
+def check_out(out: Path) -> None:
+    """--out must be a folder this process can create and write, checked before any work."""
+    problem = unwritable_dir(out) or ("" if not out.exists() or out.is_dir() else f"{out} is not a folder")
+    if problem:
+        raise RetargetError("--out", f"cannot write to {out}: {problem}")
 
 
 @exit_on_error
@@ -72,6 +84,7 @@ def paper_main(args: argparse.Namespace) -> None:
     if args.sweeps or args.storage or args.study:
         raise RetargetError("--paper", "runs its own experiments; give no SWEEP_DIR, --storage or --study with it")
     out = args.out or Path("paper_report")
+    check_out(out)
     written = paper_report(out, quick=args.quick, rig=not args.no_rig)
     print(f"wrote {len(written)} files to {out}; the report is {out / 'report.md'}", file=sys.stderr)
 

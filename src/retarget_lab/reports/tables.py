@@ -20,7 +20,7 @@ from omegaconf import OmegaConf
 from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv
 from retarget_lab.trial import JOURNAL_PREFIX, open_storage
 
@@ -206,6 +206,7 @@ def trial_curves(study: str, trial: FrozenTrial, job: JobDir) -> pd.DataFrame:
     """The job's curves.csv, or else the trial's intermediate values mapped back to (region, epoch)."""
     curves = job.csv(CURVES)
     if curves is not None and len(curves):
+        _need_columns(curves, CURVE_COLUMNS, job.path / CURVES, added=("study", "trial", "source"))
         curves = curves.assign(study=study, trial=trial.number, source="job")
         return curves[CURVE_COLUMNS]
     if not trial.intermediate_values:
@@ -228,10 +229,18 @@ def trial_shapes(study: str, trial: FrozenTrial, job: JobDir, kernel: Any) -> pd
     search = job.csv(SHAPE_SEARCH)
     if search is None or not len(search):
         return pd.DataFrame(columns=SHAPE_COLUMNS)
+    _need_columns(search, SHAPE_COLUMNS, job.path / SHAPE_SEARCH, added=("study", "trial", "kernel"))
     return search.assign(study=study, trial=trial.number, kernel=kernel)[SHAPE_COLUMNS]
 
 
 # ---------------------------------------------------------------------------- helpers
+
+
+def _need_columns(frame: pd.DataFrame, columns: Sequence[str], path: Path, added: Sequence[str]) -> None:
+    """A job's CSV must have the columns the report reads (other than those it adds itself)."""
+    missing = [c for c in columns if c not in frame.columns and c not in added]
+    if missing:
+        raise RetargetError(str(path), f"missing columns: {few(missing)} (has {few(list(frame.columns))})")
 
 
 def _job_config(path: Path) -> dict[str, Any] | None:
