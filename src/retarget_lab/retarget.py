@@ -108,8 +108,8 @@ def retarget_take(
 
     frames = positions[:, match_markers(labels, rt.layout.marker_names, name)]
     max_gap = max_gap_frames(fill_max_gap_s, rate)
-    frames, implausible = screen_take(rt, frames, max_gap, fill_method, plausibility, name, units)
-    frames, filled = fill_gaps(frames, max_gap, fill_method)
+    frames, implausible, filled_pair = screen_take(rt, frames, max_gap, fill_method, plausibility, name, units)
+    frames, filled = filled_pair if filled_pair is not None else fill_gaps(frames, max_gap, fill_method)
 
     n = len(frames)
     encoded = rt.encode(frames)
@@ -147,26 +147,30 @@ def retarget_take(
 
 def screen_take(
     rt: Retargeter, frames: np.ndarray, max_gap: int, fill_method: str, threshold: float | None, name: str, units: str
-) -> tuple[np.ndarray, np.ndarray]:
-    """The take's marker samples with the implausible ones made missing (retarget_lab.plausibility), and the
-    (T, M) mask of those; refuses a take whose size or labels are not the model's. Exact (0, 0, 0) samples are
-    missing (the lost-marker convention of many exporters), not implausible."""
+) -> tuple[np.ndarray, np.ndarray, tuple | None]:
+    """The take's marker samples with the implausible ones made missing (retarget_lab.plausibility), the
+    (T, M) mask of those, and fill_gaps' result for the samples returned when it is already known (None);
+    refuses a take whose size or labels are not the model's. Exact (0, 0, 0) samples are missing (the
+    lost-marker convention of many exporters), not implausible."""
     frames = frames.copy()
     frames[zero_samples(frames)] = np.nan
     implausible = np.zeros(frames.shape[:2], dtype=bool)
     mean, spread = getattr(rt, "marker_mean_", None), getattr(rt, "marker_spread_", None)
     if threshold is None or mean is None or spread is None:  # a model saved before these checks existed
-        return frames, implausible
+        return frames, implausible, None
     implausible = far_samples(frames, mean)
     frames[implausible] = np.nan
     check_units(frames, mean, rt.rigid_index_, name, units)
     # Stabilise with short gaps filled (as the retargeting will), then compare every visible sample.
-    aligned = rt.align(fill_gaps(frames, max_gap, fill_method)[0])
+    filled_pair = fill_gaps(frames, max_gap, fill_method)
+    aligned = rt.align(filled_pair[0])
     far = implausible_samples(aligned, mean, spread, threshold) & np.isfinite(frames).all(axis=-1)
     check_labels(far, np.isfinite(aligned).all(axis=-1), rt.layout.marker_names, name)
+    if not far.any():  # the usual case: the filled frames are final
+        return frames, implausible, filled_pair
     implausible |= far
     frames[far] = np.nan
-    return frames, implausible
+    return frames, implausible, None
 
 
 def match_markers(labels: list[str], needed: tuple[str, ...] | list[str], name: str) -> np.ndarray:
