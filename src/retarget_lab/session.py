@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 
 SPLITS = ("train", "val", "test")
 RIGID = "rigid"  # region name of the markers used for stabilisation only
@@ -139,18 +139,19 @@ class CaptureSession:
             raise RetargetError(where, "the marker set is empty")
         dup = _duplicates(self.marker_names)
         if dup:
-            raise RetargetError(where, f"duplicate marker labels: {', '.join(dup)}")
+            raise RetargetError(where, f"duplicate marker labels: {few(dup)}")
         dup = _duplicates(self.shape_names)
         if dup:
-            raise RetargetError(where, f"duplicate blendshape names: {', '.join(dup)}")
+            raise RetargetError(where, f"duplicate blendshape names: {few(dup)}")
         if not self.shape_names:
             raise RetargetError(where, "the blendshape set is empty")
         missing = [m for m in self.marker_names if m not in self.marker_regions]
         if missing:
             raise RetargetError(where, f"markers without a region: {', '.join(missing[:5])}")
-        unknown = [m for m in self.rigid_markers if m not in self.marker_names]
+        markers = set(self.marker_names)
+        unknown = [m for m in self.rigid_markers if m not in markers]
         if unknown:
-            raise RetargetError(where, f"rigid markers not in the marker set: {', '.join(unknown)}")
+            raise RetargetError(where, f"rigid markers not in the marker set: {few(unknown)}")
         if len(self.rigid_markers) < 3:
             raise RetargetError(
                 where, f"needs at least 3 rigid markers for stabilisation, has {len(self.rigid_markers)}"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.results import atomic_write
 
 BLOCK = 512
@@ -120,7 +120,7 @@ def check_markers(labels: list[str], positions: np.ndarray) -> str:
     seen: set[str] = set()
     dup = sorted({s for s in labels if s in seen or seen.add(s)})
     if dup:
-        return f"duplicate point labels: {', '.join(dup)}"
+        return f"duplicate point labels: {few(dup)}"
     if len(positions) == 0:
         return "has no frames"
     lost = [s for s, gone in zip(labels, np.isnan(positions).any(axis=2).all(axis=0)) if gone]
