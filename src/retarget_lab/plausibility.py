@@ -24,6 +24,8 @@ The default threshold (DEFAULT_THRESHOLD) never trips on the embedded clips or t
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from retarget_lab.errors import RetargetError
@@ -55,7 +57,9 @@ def zero_samples(frames: np.ndarray) -> np.ndarray:
 def far_samples(frames: np.ndarray, mean: np.ndarray) -> np.ndarray:
     """(T, M) bool: samples farther than FAR face radii from the median of the frame's visible markers (1e30,
     a marker of another object); found before stabilisation, which such a sample would wreck."""
-    centre = np.nanmedian(frames, axis=1, keepdims=True) if frames.size else frames
+    with warnings.catch_warnings():  # a fully occluded frame: its centre is NaN, and so are its distances
+        warnings.simplefilter("ignore", RuntimeWarning)
+        centre = np.nanmedian(frames, axis=1, keepdims=True) if frames.size else frames
     with np.errstate(invalid="ignore", over="ignore"):
         dist = np.linalg.norm(frames - centre, axis=-1)
         return dist > FAR * face_radius(mean)
