@@ -59,7 +59,7 @@ def test_paper_selection_on_test_is_marked_optimistic(tmp_path):
         (["model=ann", "model.learning_rate=0"], "model.learning_rate"),
         (["model=ann", "model.activation=relu6"], "model.activation"),
         (["preprocess.scale=[1,0]"], "preprocess.scale"),
-        (["data._target_=broken_sessions.nan_in_training"], "data"),
+        (["data._target_=broken_sessions.nan_in_every_training_frame"], "data: no 'train' frame left"),
         (["data._target_=broken_sessions.region_without_markers"], "region 'chin_only'"),
         (["data._target_=broken_sessions.empty_marker_set"], "marker set is empty"),
         (["data.noise_mm=-1"], "data.noise_mm"),
