@@ -111,3 +111,17 @@ def test_the_threshold_is_configurable_and_saved_with_the_model(rt, embedded_ses
     np.testing.assert_array_equal(loaded.marker_spread_, rt.marker_spread_)
     again = retarget_take(loaded, positions, labels, embedded_session.rate, plausibility=DEFAULT_THRESHOLD)
     assert again.flags["implausible_lower"][200:300].all()
+
+
+@pytest.mark.parametrize("value", [1e30, 0.0])
+def test_an_implausible_labelled_frame_is_left_out_of_every_metric(value) -> None:
+    """A val frame with the Chin at 1e30 (or an exporter's (0, 0, 0)) used to count in the MSE as a confident
+    wrong prediction; now it is left out of every metric and the baseline, and named, like a missing marker."""
+    session = make_session(seed=0)
+    row = session.labels[session.labels["split"] == "val"].iloc[2]
+    session.takes[row["take"]][row["frame"], session.marker_names.index("Chin")] = value
+    m = run_experiment(session, model={"name": "rbfn", "shape_search": False}).metrics
+    assert m["n_frames"]["val"] == 8 and m["n_labelled"]["val"] == 9
+    assert m["unstable_frames"]["val"] == [f"{row['take']}:{row['frame']}"]
+    clean = run_experiment(make_session(seed=0), model={"name": "rbfn", "shape_search": False}).metrics
+    assert m["mse"]["val"]["overall"] < 2 * clean["mse"]["val"]["overall"]  # no garbage frame in the mean

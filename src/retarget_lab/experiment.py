@@ -21,6 +21,7 @@ from retarget_lab.evaluate import mean_baseline, region_mse
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
+from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
@@ -65,7 +66,7 @@ def run_experiment(
     if not session.has_split(objective):
         raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
 
-    splits, unstable = labelled_splits(session)
+    splits = labelled_splits(session)
     started = time.perf_counter()
     layout = session.layout
     rt = Retargeter(
@@ -78,6 +79,7 @@ def run_experiment(
     fit_regions = [region] if region else rt.regions
 
     rt.fit_preprocessing(splits["train"][0])
+    splits = drop_implausible(rt, splits)
     encoded = {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
     inputs, targets = encoded["train"]
     if model["name"] == "ann":
@@ -100,7 +102,7 @@ def run_experiment(
 
     predicted = _predicted(rt, encoded, splits)
     metrics.update(_evaluate(rt, splits, predicted, fit_regions))
-    metrics.update(exclusion_metrics(splits, unstable))
+    metrics.update(exclusion_metrics(splits))
     metrics["pca_components"] = {r: int(inputs[r].shape[1]) for r in fit_regions}  # model inputs (PCA count)
     metrics["objective"] = metrics["mse"][objective][region or "overall"]
     curves = _curves(rt, fit_regions)
@@ -111,29 +113,59 @@ def run_experiment(
 
 
 # ---------------------------------------------------------------------------- labelled frames
-def labelled_splits(session: CaptureSession) -> tuple[dict, dict[str, list[str]]]:
-    """Every split's labelled frames with all markers visible, {split: (frames, weights)}, and the names
-    (`take:frame`) of those left out, {split: [...]}: one rule for both models, every split, every metric and
-    the mean baseline. A split left with no frame is an error that names it."""
-    splits, unstable = {}, {}
+class Labelled(tuple):
+    """One split's usable labelled frames: unpacks as (frames, weights); `.index` their positions among the
+    split's label rows, `.names` their `take:frame`, `.left_out` the names of the labelled frames left out."""
+
+    def __new__(cls, frames: np.ndarray, weights: np.ndarray, index: np.ndarray, names: list, left_out: list):
+        self = super().__new__(cls, (frames, weights))
+        self.index, self.names, self.left_out = index, names, left_out
+        return self
+
+
+def labelled_splits(session: CaptureSession) -> dict[str, Labelled]:
+    """Every split's labelled frames with all markers visible: one rule for both models, every split, every
+    metric and the mean baseline. A split left with no frame is an error that names it."""
+    splits = {}
     for split in (s for s in SPLITS if session.has_split(s)):
         frames, weights, ok = session.complete_labelled(split)
-        unstable[split] = [n for n, good in zip(session.frame_names(split), ok) if not good]
-        if not ok.any():
-            raise RetargetError(
-                "data",
-                f"no {split!r} frame left: all {len(ok)} labelled {split} frames have missing markers "
-                f"({few(unstable[split])})",
-            )
-        splits[split] = frames[ok], weights[ok]
-    return splits, unstable
+        every = Labelled(frames, weights, np.arange(len(ok)), session.frame_names(split), [])
+        splits[split] = _keep(split, every, ok, "missing markers")
+    return splits
 
 
-def exclusion_metrics(splits: dict, unstable: dict[str, list[str]]) -> dict:
+def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: float = DEFAULT_THRESHOLD) -> dict:
+    """The splits with the val and test frames that have a marker sample the training frames make implausible
+    also left out (retarget_lab.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
+    out = dict(splits)
+    for split, part in splits.items():
+        if split == "train":  # the training frames are what defines plausible
+            continue
+        frames = part[0]
+        bad = zero_samples(frames) | far_samples(frames, rt.marker_mean_)
+        aligned = rt.align(np.where(bad[..., None], np.nan, frames))
+        bad |= implausible_samples(aligned, rt.marker_mean_, rt.marker_spread_, threshold)
+        out[split] = _keep(split, part, ~bad.any(axis=1), "missing or implausible markers")
+    return out
+
+
+def _keep(split: str, part: Labelled, ok: np.ndarray, why: str) -> Labelled:
+    left_out = part.left_out + [n for n, good in zip(part.names, ok) if not good]
+    if not ok.any():
+        raise RetargetError(
+            "data", f"no {split!r} frame left: all {len(left_out)} labelled {split} frames have {why} ({few(left_out)})"
+        )
+    if ok.all():
+        return part
+    names = [n for n, good in zip(part.names, ok) if good]
+    return Labelled(part[0][ok], part[1][ok], part.index[ok], names, left_out)
+
+
+def exclusion_metrics(splits: dict[str, Labelled]) -> dict:
     """n_labelled (frames labelled per split) and unstable_frames (the names of those left out)."""
     return {
-        "n_labelled": {s: len(splits[s][0]) + len(unstable[s]) for s in splits},
-        "unstable_frames": {s: unstable[s] for s in splits},
+        "n_labelled": {s: len(p[0]) + len(p.left_out) for s, p in splits.items()},
+        "unstable_frames": {s: list(p.left_out) for s, p in splits.items()},
     }
 
 
@@ -337,7 +369,7 @@ def _predictions(
     keys = ("split", "take", "frame", "shape", "region", "label", "prediction", "baseline")
     columns: dict[str, list] = {k: [] for k in keys}
     for split, (_, weights) in splits.items():
-        labels = session.labels[session.labels["split"] == split][session.complete_labelled(split)[2]]
+        labels = session.labels[session.labels["split"] == split].iloc[splits[split].index]
         n = len(weights)
         columns["split"].append(np.full(n * len(cols), split, dtype=object))
         columns["take"].append(np.tile(labels["take"].to_numpy(dtype=object), len(cols)))

@@ -42,6 +42,7 @@ from retarget_lab.experiment import (
     _per_region,
     _predicted,
     _predictions,
+    drop_implausible,
     exclusion_metrics,
     labelled_splits,
     make_models,
@@ -262,11 +263,13 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
     # The preprocessing is fitted once per (data, preprocess) and shared: it does not depend on the model.
     key = json.dumps([config["data"], preprocess], sort_keys=True, default=list)
     if key not in encodings:
-        splits, _ = labelled_splits(session)
+        splits = labelled_splits(session)
         rt.fit_preprocessing(splits["train"][0])
+        splits = drop_implausible(rt, splits)
         encodings[key] = rt, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}, splits
     fitted, encoded, trial.splits = encodings[key]
     rt.stabiliser_, rt.transforms_ = fitted.stabiliser_, fitted.transforms_
+    rt.marker_mean_, rt.marker_spread_ = fitted.marker_mean_, fitted.marker_spread_  # saved with the model
     trial.encoded = encoded
 
     nets, offset = [], 0
@@ -361,7 +364,7 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         metrics["fit_seconds"] = trial.fit_seconds  # the trial's share of the batch's preprocessing + training
         predicted = _predicted(rt, trial.encoded, splits)
         metrics.update(_evaluate(rt, splits, predicted, fit_regions))
-        metrics.update(exclusion_metrics(splits, labelled_splits(session)[1]))
+        metrics.update(exclusion_metrics(splits))
         metrics["pca_components"] = {r: int(trial.encoded["train"][0][r].shape[1]) for r in fit_regions}  # inputs
         metrics["objective"] = metrics["mse"][objective][region or "overall"]
         curves = _curves(rt, fit_regions)

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiment import labelled_splits
+from retarget_lab.experiment import drop_implausible, labelled_splits
 from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, huang_topology, shape_grid, shrink_topologies
 from retarget_lab.models.population import NetSpec, PopulationCallback, train_population
 from retarget_lab.models.rbfn_batched import rbf_grid_predict
@@ -46,8 +46,9 @@ def encode_session(
     session.validate()
     options = {**dict(preprocess or {}), "pca_variance": pca_variance}
     rt = Retargeter(session.layout, ANNRegressor(), **options)
-    splits, _ = labelled_splits(session)  # frames with a missing marker left out, as in run_experiment
+    splits = labelled_splits(session)  # frames with a missing or implausible marker left out, as in run_experiment
     rt.fit_preprocessing(splits["train"][0])
+    splits = drop_implausible(rt, splits)
     encoded = {}
     for split, (frames, weights) in splits.items():
         inputs, targets = rt.encode(frames), rt.encode_weights(weights)
