@@ -30,7 +30,9 @@ from hypothesis import strategies as st
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
-from retarget_lab.results import METRICS, atomic_write, save_result, write_json
+from retarget_lab.model_io import load_retargeter
+from retarget_lab.preview_cli import read_weights_csv
+from retarget_lab.results import METRICS, atomic_write, save_result, write_csv, write_json
 from retarget_lab.session import CaptureSession
 from retarget_lab.synthetic import make_session
 
@@ -68,7 +70,19 @@ def compact_session() -> CaptureSession:
 
 @pytest.fixture(scope="session")
 def valid_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return save_session(compact_session(), tmp_path_factory.mktemp("valid") / "session")
+    """The session folder, plus what the other commands take: a model trained on it (model/, RBFN) and the
+    weights it gives for the neutral take (weights.csv). load_session ignores both."""
+    from retarget_lab.experiment import run_experiment
+    from retarget_lab.model_io import save_retargeter
+    from retarget_lab.retarget import retarget_take, write_weights_csv
+
+    session = compact_session()
+    folder = save_session(session, tmp_path_factory.mktemp("valid") / "session")
+    rt = run_experiment(session, model={"name": "rbfn", "shape_search": False}).retargeter
+    save_retargeter(rt, folder / "model", meta={"units": "mm"})
+    take = retarget_take(rt, session.takes["neutral"], list(session.marker_names), session.rate)
+    write_weights_csv(take, folder / "weights.csv")
+    return folder
 
 
 # ---------------------------------------------------------------------------------------------- recipes
@@ -197,13 +211,58 @@ def layout_set(path: Path, key: str, value: Any, name: str | list[str] | None = 
     path.write_text(yaml.safe_dump(layout, sort_keys=False))
 
 
+def occlude_split(path: Path, split: str, marker: str) -> None:
+    """Make `marker` missing in every labelled frame of `split` (path: the session folder)."""
+    rows = [r for r in csv.DictReader((path / "labels.csv").open(newline="")) if r["split"] == split]
+    for take in {r["take"] for r in rows}:
+        c3d = path / "takes" / f"{take}.c3d"
+        labels, positions, rate, _ = read_c3d(c3d)
+        positions[[int(r["frame"]) for r in rows if r["take"] == take], labels.index(marker)] = np.nan
+        _raw_c3d(c3d, labels, positions, rate)
+
+
+def append_text(path: Path, text: str) -> None:
+    path.write_text(path.read_text() + text)
+
+
+def make_fifo(path: Path) -> None:
+    """Replace the file by a FIFO (a reader that opened it would block forever)."""
+    path.unlink()
+    os.mkfifo(path)
+
+
+def scale_take(path: Path, factor: float) -> None:
+    """The take's coordinates times `factor`, its declared units unchanged (a take in cm that says mm)."""
+    labels, positions, rate, units = read_c3d(path)
+    write_c3d(path, labels, positions * factor, rate, units)
+
+
+def model_edit(path: Path, key: list, value: Any) -> None:
+    """Set one value of model.json (path: the model folder's model.json), by its key path."""
+    manifest = json.loads(path.read_text())
+    node = manifest
+    for k in key[:-1]:
+        node = node[k]
+    node[key[-1]] = value
+    path.write_text(json.dumps(manifest))
+
+
+def weights_nan(path: Path) -> None:
+    """Every weight of the weights CSV empty (NaN), as for a take flagged in every frame."""
+    rows = _labels_rows(path)
+    flags = ("frame", "time", "unstable", "missing_", "implausible_")
+    keep = [i for i, h in enumerate(rows[0]) if h.startswith(flags)]
+    _write_rows(path, [rows[0], *([c if i in keep else "" for i, c in enumerate(r)] for r in rows[1:])])
+
+
 def remove(path: Path) -> None:
     shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 RECIPES: dict[str, Callable[..., None]] = {f.__name__: f for f in (
     write_bytes, truncate, set_byte, set_u16, replace_bytes, raw_c3d, drop_marker, trc_edit, labels_set,
-    labels_add_column, labels_drop_column, layout_set, remove)}
+    labels_add_column, labels_drop_column, layout_set, occlude_split, append_text, make_fifo, scale_take,
+    model_edit, weights_nan, remove)}
 
 
 def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str]:
@@ -211,9 +270,10 @@ def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str
     folder = root / "session"
     shutil.copytree(valid, folder)
     if case.get("recipe"):
-        RECIPES[case["recipe"]](folder / case["file"], **(case.get("args") or {}))
+        target = folder / case.get("file", case.get("target", "."))  # option cases may break the folder too
+        RECIPES[case["recipe"]](target, **(case.get("args") or {}))
     where = str(folder / case["file"]) if "file" in case else case["option"]
-    return folder, f"{where}: {case['problem']}"
+    return folder, f"{where}: {case['problem']}".replace("{dir}", str(folder))
 
 
 def loader_call(case: dict[str, Any], folder: Path, valid: CaptureSession) -> Callable[[], object]:
@@ -223,6 +283,8 @@ def loader_call(case: dict[str, Any], folder: Path, valid: CaptureSession) -> Ca
         "read_trc": lambda: read_trc(path),
         "read_labels": lambda: read_labels(path, {t: len(a) for t, a in valid.takes.items()}, valid.shape_names),
         "load_session": lambda: load_session(folder),
+        "load_retargeter": lambda: load_retargeter(folder / "model"),
+        "read_weights": lambda: read_weights_csv(folder / "weights.csv"),
     }[case["loader"]]
 
 
@@ -235,7 +297,7 @@ def test_corpus_is_well_formed() -> None:
         assert case.get("recipe") is None or case["recipe"] in RECIPES, case["id"]
         assert "\n" not in case["problem"]
     kinds = {c["id"].split("-")[0] for c in CASES}
-    assert {"c3d", "trc", "labels", "yaml", "config"} <= kinds
+    assert {"c3d", "trc", "labels", "yaml", "config", "retarget", "model", "report", "preview"} <= kinds
     reliability_counts(corpus_cases=len(CASES), corpus_file_cases=sum("file" in c for c in CASES),
                        corpus_config_cases=sum("option" in c for c in CASES),
                        corpus_loader_checks=sum(bool(c.get("loader")) for c in CASES))
@@ -247,7 +309,7 @@ def test_loader_gives_the_corpus_message(case: dict[str, Any], valid_folder: Pat
     with pytest.raises(RetargetError) as err:
         loader_call(case, folder, compact_session_cached())()
     assert str(err.value) == expected
-    if case["loader"] != "load_session":  # the folder loader names the same file with the same words
+    if case["loader"] in ("read_c3d", "read_trc", "read_labels"):  # the folder loader: the same file, same words
         with pytest.raises(RetargetError) as err:
             load_session(folder)
         assert str(err.value) == expected
@@ -269,11 +331,19 @@ def cli_results(valid_folder: Path, tmp_path_factory: pytest.TempPathFactory) ->
     for case in [*CASES, {"id": "valid", "file": ".", "problem": ""}]:
         root = tmp_path_factory.mktemp(case["id"])
         folder, expected = build_case(case, valid_folder, root)
-        jobs[case["id"]] = (folder, root / "out", expected, case.get("overrides") or [])
+        if case.get("out") == "finished":  # the run dir already holds a finished run
+            (root / "out").mkdir()
+            (root / "out" / METRICS).write_text('{"objective": 0.1}\n')
+        expected = expected.replace("{out}", str(root / "out"))
+        jobs[case["id"]] = (folder, root / "out", expected, case.get("overrides") or [], case.get("command"))
 
     def run(job: tuple) -> tuple:
-        folder, out, expected, overrides = job
-        proc = run_cli("retarget-lab", "data=session", f"data.path={folder}", f"hydra.run.dir={out}", *overrides)
+        folder, out, expected, overrides, command = job
+        if command:  # another command: its argv, with {dir} the case's folder and {out} its output folder
+            out.mkdir()
+            proc = run_cli(command, *(a.replace("{dir}", str(folder)).replace("{out}", str(out)) for a in overrides))
+        else:
+            proc = run_cli("retarget-lab", "data=session", f"data.path={folder}", f"hydra.run.dir={out}", *overrides)
         return proc, out, expected
 
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
@@ -293,7 +363,9 @@ def test_cli_one_line_exit_2_nothing_complete(case: dict[str, Any], cli_results:
     assert proc.returncode == 2, (proc.returncode, proc.stderr[-3000:])
     assert proc.stderr.splitlines() == [f"error: {expected}"]
     assert "Traceback" not in proc.stdout + proc.stderr
-    assert not (out / METRICS).exists()
+    assert not (out / METRICS).exists() or case.get("out") == "finished"
+    if case.get("out") == "finished":
+        assert (out / METRICS).read_text() == '{"objective": 0.1}\n'  # the finished run is left alone
     leftovers = [p.name for p in out.glob(".*.*") if p.is_file()] if out.is_dir() else []
     assert not leftovers  # no temporary file of an atomic write
 

@@ -16,26 +16,18 @@ import numpy as np
 import pandas as pd
 from sklearn.base import clone
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluate import mean_baseline, region_mse
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
+from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
 
 MODEL_NAMES = ("rbfn", "ann")
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
-PREPROCESS_KEYS = (
-    "regions",
-    "stabilise",
-    "refine_iterations",
-    "standardise",
-    "pca_variance",
-    "pca_components",
-    "whiten",
-    "scale",
-)
 
 
 @dataclass
@@ -66,14 +58,15 @@ def run_experiment(
     called with the objective split's MSE during ANN training and may return True to stop (pruning).
     """
     session.validate()
-    model = dict(model)
+    model = check_model(model)
     preprocess = _check_preprocess(dict(preprocess or {}))
+    check_top({"objective": objective, "region": region})
     if objective not in SPLITS:
         raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
     if not session.has_split(objective):
         raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
 
-    splits = {s: session.labelled(s) for s in SPLITS if session.has_split(s)}
+    splits = labelled_splits(session)
     started = time.perf_counter()
     layout = session.layout
     rt = Retargeter(
@@ -86,8 +79,11 @@ def run_experiment(
     fit_regions = [region] if region else rt.regions
 
     rt.fit_preprocessing(splits["train"][0])
+    splits = drop_implausible(rt, splits)
     encoded = {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
     inputs, targets = encoded["train"]
+    if model["name"] == "ann":
+        _check_ann_sizes(rt, encoded, fit_regions)
     metrics: dict = {"model": model["name"], "objective_split": objective}
 
     selection = pd.DataFrame()
@@ -106,6 +102,7 @@ def run_experiment(
 
     predicted = _predicted(rt, encoded, splits)
     metrics.update(_evaluate(rt, splits, predicted, fit_regions))
+    metrics.update(exclusion_metrics(splits))
     metrics["pca_components"] = {r: int(inputs[r].shape[1]) for r in fit_regions}  # model inputs (PCA count)
     metrics["objective"] = metrics["mse"][objective][region or "overall"]
     curves = _curves(rt, fit_regions)
@@ -115,9 +112,67 @@ def run_experiment(
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
 
+# ---------------------------------------------------------------------------- labelled frames
+class Labelled(tuple):
+    """One split's usable labelled frames: unpacks as (frames, weights); `.index` their positions among the
+    split's label rows, `.names` their `take:frame`, `.left_out` the names of the labelled frames left out."""
+
+    def __new__(cls, frames: np.ndarray, weights: np.ndarray, index: np.ndarray, names: list, left_out: list):
+        self = super().__new__(cls, (frames, weights))
+        self.index, self.names, self.left_out = index, names, left_out
+        return self
+
+
+def labelled_splits(session: CaptureSession) -> dict[str, Labelled]:
+    """Every split's labelled frames with all markers visible: one rule for both models, every split, every
+    metric and the mean baseline. A split left with no frame is an error that names it."""
+    splits = {}
+    for split in (s for s in SPLITS if session.has_split(s)):
+        frames, weights, ok = session.complete_labelled(split)
+        every = Labelled(frames, weights, np.arange(len(ok)), session.frame_names(split), [])
+        splits[split] = _keep(split, every, ok, "missing markers")
+    return splits
+
+
+def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: float = DEFAULT_THRESHOLD) -> dict:
+    """The splits with the val and test frames that have a marker sample the training frames make implausible
+    also left out (retarget_lab.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
+    out = dict(splits)
+    for split, part in splits.items():
+        if split == "train":  # the training frames are what defines plausible
+            continue
+        frames = part[0]
+        bad = zero_samples(frames) | far_samples(frames, rt.marker_mean_)
+        aligned = rt.align(np.where(bad[..., None], np.nan, frames))
+        bad |= implausible_samples(aligned, rt.marker_mean_, rt.marker_spread_, threshold)
+        out[split] = _keep(split, part, ~bad.any(axis=1), "missing or implausible markers")
+    return out
+
+
+def _keep(split: str, part: Labelled, ok: np.ndarray, why: str) -> Labelled:
+    left_out = part.left_out + [n for n, good in zip(part.names, ok) if not good]
+    if not ok.any():
+        raise RetargetError(
+            "data", f"no {split!r} frame left: all {len(left_out)} labelled {split} frames have {why} ({few(left_out)})"
+        )
+    if ok.all():
+        return part
+    names = [n for n, good in zip(part.names, ok) if good]
+    return Labelled(part[0][ok], part[1][ok], part.index[ok], names, left_out)
+
+
+def exclusion_metrics(splits: dict[str, Labelled]) -> dict:
+    """n_labelled (frames labelled per split) and unstable_frames (the names of those left out)."""
+    return {
+        "n_labelled": {s: len(p[0]) + len(p.left_out) for s, p in splits.items()},
+        "unstable_frames": {s: list(p.left_out) for s, p in splits.items()},
+    }
+
+
 # ---------------------------------------------------------------------------- models
 def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     """Estimators from a `model.*` config: one for every region, or a mapping region -> estimator."""
+    spec = check_model(spec)
     name = spec.get("name")
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
@@ -155,6 +210,18 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     return {r: ANNRegressor(hidden=_topology(per_region.get(r, "huang")), **params) for r in region_names}
 
 
+def _check_ann_sizes(rt: Retargeter, encoded: dict, fit_regions: list[str]) -> None:
+    """Each region's network against the memory budget, with its real input, output and sample counts."""
+    models = _per_region(rt.models, rt.regions)
+    n_samples = sum(len(x[fit_regions[0]]) for x, _ in encoded.values())
+    for r in fit_regions:
+        x, y = encoded["train"][0][r], encoded["train"][1][r]
+        hidden = models[r].hidden
+        if not isinstance(hidden, str):
+            where = "model.hidden" if not isinstance(rt.models, Mapping) else f"model.region_hidden.{r}"
+            check_ann_memory(tuple(hidden), x.shape[1], y.shape[1], n_samples, where)
+
+
 def _topology(hidden):
     return hidden if isinstance(hidden, str) else tuple(int(h) for h in hidden)
 
@@ -190,12 +257,13 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
         grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
         if len(grid) == 0:
             raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
+        n_eval = max(len(encoded[s][0][region]) for s in encoded if s != "train")
+        check_grid_memory(len(grid), len(x), n_eval, y.shape[1])
         # The MSE curve over the grid on every labelled split (the paper's figure plots the test curve);
         # the choice itself looks at `select_on` only.
         for split in (s for s in encoded if s != "train"):
             xs, ys = encoded[split][0][region], encoded[split][1][region]
-            ok = np.isfinite(xs).all(axis=1)
-            eps, mse = select_shape(x, y, xs[ok], ys[ok], kernel, grid, smooth=spec.get("smooth", 0.0))
+            eps, mse = select_shape(x, y, xs, ys, kernel, grid, smooth=spec.get("smooth", 0.0))
             rows.append(
                 pd.DataFrame(
                     {"region": region, "epsilon": grid, "split": split, "mse": np.asarray(mse) / rt.target_gain**2}
@@ -273,21 +341,14 @@ def _predicted(rt: Retargeter, encoded: dict, splits: dict) -> dict[str, np.ndar
 def _evaluate(rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> dict:
     train_weights = splits["train"][1]
     layout = rt.layout
-    mse, base, counts, unstable = {}, {}, {}, {}
+    mse, base, counts = {}, {}, {}
     for split, (frames, weights) in splits.items():
         mse[split] = _restrict(region_mse(predicted[split], weights, layout), fit_regions, rt)
         base[split] = _restrict(
             region_mse(mean_baseline(train_weights, len(weights)), weights, layout), fit_regions, rt
         )
         counts[split] = len(frames)
-        unstable[split] = int(rt.unstable_frames(frames).sum())
-    return {
-        "mse": mse,
-        "baseline_mse": base,
-        "n_frames": counts,
-        "unstable_frames": unstable,
-        "regions": fit_regions,
-    }
+    return {"mse": mse, "baseline_mse": base, "n_frames": counts, "regions": fit_regions}
 
 
 def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
@@ -308,7 +369,7 @@ def _predictions(
     keys = ("split", "take", "frame", "shape", "region", "label", "prediction", "baseline")
     columns: dict[str, list] = {k: [] for k in keys}
     for split, (_, weights) in splits.items():
-        labels = session.labels[session.labels["split"] == split]
+        labels = session.labels[session.labels["split"] == split].iloc[splits[split].index]
         n = len(weights)
         columns["split"].append(np.full(n * len(cols), split, dtype=object))
         columns["take"].append(np.tile(labels["take"].to_numpy(dtype=object), len(cols)))
@@ -322,12 +383,5 @@ def _predictions(
 
 
 def _check_preprocess(options: dict) -> dict:
-    unknown = sorted(set(options) - set(PREPROCESS_KEYS))
-    if unknown:
-        raise RetargetError(f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS_KEYS)})")
-    scale = options.get("scale", (0.0, 1.0))
-    if scale is not None:
-        if isinstance(scale, str) or len(scale) != 2 or not float(scale[0]) < float(scale[1]):
-            raise RetargetError("preprocess.scale", f"must be [low, high] with low < high, or null; got {scale!r}")
-        options["scale"] = (float(scale[0]), float(scale[1]))
-    return options
+    """The `preprocess.*` options, typed and range-checked by retarget_lab.options (the one declaration)."""
+    return check_preprocess(options)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 
 SPLITS = ("train", "val", "test")
 RIGID = "rigid"  # region name of the markers used for stabilisation only
@@ -120,6 +120,17 @@ class CaptureSession:
     def has_split(self, split: str) -> bool:
         return bool((self.labels["split"] == split).any())
 
+    def complete_labelled(self, split: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`labelled(split)` and a mask of its frames with every marker visible: the only labelled frames a
+        model is fitted on or measured on (a frame with a missing marker has no exact input to predict from)."""
+        frames, weights = self.labelled(split)
+        return frames, weights, np.isfinite(frames).all(axis=(1, 2))
+
+    def frame_names(self, split: str) -> list[str]:
+        """`take:frame` of each labelled frame of one split, in `labelled(split)` order."""
+        rows = self.labels[self.labels["split"] == split]
+        return [f"{t}:{f}" for t, f in zip(rows["take"], rows["frame"])]
+
     # ---------------------------------------------------------------- checks
     def validate(self) -> CaptureSession:
         """Raise RetargetError for anything the pipeline cannot work with; return self."""
@@ -128,18 +139,19 @@ class CaptureSession:
             raise RetargetError(where, "the marker set is empty")
         dup = _duplicates(self.marker_names)
         if dup:
-            raise RetargetError(where, f"duplicate marker labels: {', '.join(dup)}")
+            raise RetargetError(where, f"duplicate marker labels: {few(dup)}")
         dup = _duplicates(self.shape_names)
         if dup:
-            raise RetargetError(where, f"duplicate blendshape names: {', '.join(dup)}")
+            raise RetargetError(where, f"duplicate blendshape names: {few(dup)}")
         if not self.shape_names:
             raise RetargetError(where, "the blendshape set is empty")
         missing = [m for m in self.marker_names if m not in self.marker_regions]
         if missing:
             raise RetargetError(where, f"markers without a region: {', '.join(missing[:5])}")
-        unknown = [m for m in self.rigid_markers if m not in self.marker_names]
+        markers = set(self.marker_names)
+        unknown = [m for m in self.rigid_markers if m not in markers]
         if unknown:
-            raise RetargetError(where, f"rigid markers not in the marker set: {', '.join(unknown)}")
+            raise RetargetError(where, f"rigid markers not in the marker set: {few(unknown)}")
         if len(self.rigid_markers) < 3:
             raise RetargetError(
                 where, f"needs at least 3 rigid markers for stabilisation, has {len(self.rigid_markers)}"

@@ -8,7 +8,9 @@
 #   - the direct `loader` call (if any) raises RetargetError with the same `<where>: <problem>`.
 # `file` is relative to the session folder (the message names it as DIR/file); `option` is a config option.
 #
-# Keys: id, recipe (a function in test_reliability_inputs.RECIPES), args, file | option, loader, overrides, problem.
+# Keys: id, recipe (a function in test_reliability_inputs.RECIPES), args, file | option, loader, overrides, problem;
+# target (what an option case's recipe breaks, relative to the session folder); out: finished (OUT already holds a
+# finished run; {out} in problem is OUT).
 
 # ---------------------------------------------------------------------------------------------- C3D takes
 - id: c3d-empty
@@ -130,6 +132,20 @@
   args: {line: 8, cell: 5, value: "n/a"}
   loader: read_trc
   problem: "line 8: 'n/a' is not a number"
+
+- id: trc-frame-number-text
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "2a"}
+  loader: read_trc
+  problem: "line 8: Frame# '2a' is not a whole number"
+
+- id: trc-frame-numbers-repeat
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "1"}
+  loader: read_trc
+  problem: "line 8: Frame# 1 does not follow 1 (must increase)"
 
 - id: trc-not-trc
   recipe: trc_edit
@@ -314,6 +330,32 @@
   loader: load_session
   problem: file not found
 
+- id: yaml-duplicate-key
+  recipe: append_text
+  file: session.yaml
+  args: {text: "rate: 60.0\n"}
+  loader: load_session
+  problem: duplicate key 'rate' (line 125)
+
+- id: yaml-alias
+  recipe: append_text
+  file: session.yaml
+  args: {text: "meta:\n  a: &a [1, 2]\n  b: *a\n"}
+  loader: load_session
+  problem: anchors and aliases (&name, *name) are not allowed (line 126)
+
+- id: yaml-fifo
+  recipe: make_fifo
+  file: session.yaml
+  loader: load_session
+  problem: not a regular file (a FIFO, socket or device); refused
+
+- id: labels-fifo
+  recipe: make_fifo
+  file: labels.csv
+  loader: read_labels
+  problem: not a regular file (a FIFO, socket or device); refused
+
 - id: takes-none
   recipe: remove
   file: takes
@@ -329,17 +371,17 @@
 - id: config-zero-learning-rate
   overrides: [model=ann, model.learning_rate=0]
   option: model.learning_rate
-  problem: must be > 0, got 0
+  problem: must be a number > 0, got 0
 
 - id: config-pca-variance-zero
   overrides: [preprocess.pca_variance=0]
   option: preprocess.pca_variance
-  problem: must be in (0, 1], got 0
+  problem: must be a number in (0, 1], got 0
 
 - id: config-pca-variance-above-one
   overrides: [preprocess.pca_variance=1.5]
   option: preprocess.pca_variance
-  problem: must be in (0, 1], got 1.5
+  problem: must be a number in (0, 1], got 1.5
 
 - id: config-pca-more-components-than-samples
   overrides: [preprocess.pca_components=40]
@@ -356,8 +398,164 @@
   option: model.activation
   problem: unknown value 'relu6' (choose from sigmoid, tanh)
 
+# typed options (retarget_lab.options): checked by type and range before the data is loaded
+- id: config-boolean-as-text
+  overrides: [preprocess.regions=off]
+  option: preprocess.regions
+  problem: must be true or false, got 'off'
+
+- id: config-integer-as-boolean
+  overrides: [model=ann, model.epochs=true]
+  option: model.epochs
+  problem: must be an integer >= 1, got True
+
+- id: config-integer-as-fraction
+  overrides: [preprocess.pca_components=2.7]
+  option: preprocess.pca_components
+  problem: must be an integer >= 1, got 2.7
+
+- id: config-number-as-text
+  overrides: [model=ann, model.learning_rate=abc]
+  option: model.learning_rate
+  problem: must be a number > 0, got 'abc'
+
+- id: config-seed-as-text
+  overrides: [seed=abc]
+  option: seed
+  problem: must be an integer >= 0, got 'abc'
+
+- id: config-layer-size-as-text
+  overrides: [model=ann, "model.hidden=[10,x]"]
+  option: model.hidden[1]
+  problem: must be an integer layer size in [1, 100000], got 'x'
+
+- id: config-layers-over-memory
+  overrides: [model=ann, "model.hidden=[50000,50000]"]
+  option: model.hidden
+  problem: layers [50000, 50000] need about 74.5 GiB, more than the 8 GiB budget (RETARGET_LAB_MAX_MEMORY_GB)
+
+- id: config-shape-grid-too-fine
+  overrides: [model.shape_step=1e-7]
+  option: model.shape_step
+  problem: the shape grid would have 4e+07 values (2 * shape_width / shape_step + 1); at most 100000 (raise shape_step)
+
+# labelled frames with missing markers: left out of every metric; a split left with none is an error
+- id: config-every-val-frame-unstable
+  recipe: occlude_split
+  target: .
+  args: {split: val, marker: Chin}
+  option: data
+  problem: "no 'val' frame left: all 9 labelled val frames have missing markers (monologue:3, sad:11, anger:8 and 6 more)"
+
+# one run per run dir
+- id: config-run-dir-holds-a-finished-run
+  out: finished
+  option: hydra.run.dir
+  problem: "{out} holds a finished run; choose another folder or pass overwrite=true"
+
+- id: config-overwrite-as-text
+  overrides: [overwrite=yes]
+  option: overwrite
+  problem: must be true or false, got 'yes'
+
 - id: session-folder-missing
   recipe: remove
   file: .
   loader: load_session
   problem: session folder not found
+
+# ---------------------------------------------------------------------------------------------- other commands
+# `command` runs that console script with `overrides` as its argv ({dir}: the case's folder, which also holds
+# model/ (an RBFN trained on it) and weights.csv (that model's weights for the neutral take); {out}: a fresh
+# output folder). The one-line contract is the same: exit 2, one stderr line, no traceback.
+- id: retarget-take-in-other-units
+  recipe: scale_take
+  file: takes/happy.c3d
+  args: {factor: 0.1}
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "the rigid markers are 0.1 times as far apart as in the model's training data: the take is not in the declared units ('mm') or not this marker set"
+
+- id: retarget-swapped-labels
+  recipe: raw_c3d
+  file: takes/happy.c3d
+  args: {rename: {Chin: LBrowInner, LBrowInner: Chin}}
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "markers far from where the model puts them in most frames: LBrowInner (100%), Chin (100%); are the labels swapped or wrong?"
+
+- id: retarget-plausibility-not-positive
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--plausibility", "0"]
+  option: --plausibility
+  problem: must be a number > 0, got 0.0
+
+- id: model-unknown-kernel
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [models, upper, params, kernel], value: sinc}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: models.upper.params.kernel: unknown kernel 'sinc' (choose from multiquadric, inverse, gaussian, linear, cubic, quintic, thin_plate)"
+
+- id: model-duplicate-marker
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [layout, marker_names, 9], value: LTemple}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.marker_names: duplicate names: LTemple"
+
+- id: model-zero-scale
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [preprocess, scale], value: [0, 0]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: preprocess.scale: must be [low, high] with low < high, or null; got [0, 0]"
+
+- id: model-complex-epsilon
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [models, upper, params, epsilon], value: {scalar: 0.5, dtype: "<c16"}}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: ValueError scalar dtype '<c16' is not a real number type"
+
+- id: report-out-not-a-folder
+  command: retarget-lab-report
+  overrides: ["{dir}", "--out", "{dir}/labels.csv"]
+  option: --out
+  problem: "cannot write to {dir}/labels.csv: {dir}/labels.csv is not a folder"
+
+- id: report-not-a-sweep
+  command: retarget-lab-report
+  overrides: ["{dir}", "--out", "{out}/report"]
+  file: .
+  problem: "no optuna.db here: not a retarget_optuna sweep directory (or not started)"
+
+- id: preview-take-of-another-length
+  command: retarget-lab-preview
+  overrides: ["{dir}/weights.csv", "--take", "{dir}/takes/happy.c3d", "--frame", "0", "--out", "{out}/f.png"]
+  option: --take
+  problem: "has 32 frames, the weights 27: not the same take"
+
+- id: preview-all-weights-nan
+  recipe: weights_nan
+  target: weights.csv
+  command: retarget-lab-preview
+  overrides: ["{dir}/weights.csv", "--gif", "{out}/a.gif"]
+  option: --gif
+  problem: "every frame of {dir}/weights.csv is flagged (NaN weights): nothing to animate"
+
+- id: preview-weights-fifo
+  recipe: make_fifo
+  file: weights.csv
+  loader: read_weights
+  command: retarget-lab-preview
+  overrides: ["{dir}/weights.csv", "--curves", "{out}/c.png"]
+  problem: not a regular file (a FIFO, socket or device); refused

@@ -12,13 +12,15 @@ and only hands a file that is well-formed in those respects to ezc3d.
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 import struct
 from pathlib import Path
 
 import numpy as np
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.results import atomic_write
 
 BLOCK = 512
@@ -93,6 +95,11 @@ def write_c3d(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
         out = Path(f"{tmp}.c3d")  # ezc3d appends .c3d to any other name
         try:
             c3d.write(str(out))
+            # ezc3d reports no write error (a full disk leaves a short file): check what is on disk, as the
+            # reader would, before anything is renamed into place.
+            problem = _check_structure(out) if out.exists() else "nothing was written"
+            if problem:
+                raise OSError(errno.EIO, f"the written C3D file is incomplete ({problem})")
             os.replace(out, tmp)
         finally:
             out.unlink(missing_ok=True)
@@ -113,7 +120,7 @@ def check_markers(labels: list[str], positions: np.ndarray) -> str:
     seen: set[str] = set()
     dup = sorted({s for s in labels if s in seen or seen.add(s)})
     if dup:
-        return f"duplicate point labels: {', '.join(dup)}"
+        return f"duplicate point labels: {few(dup)}"
     if len(positions) == 0:
         return "has no frames"
     lost = [s for s, gone in zip(labels, np.isnan(positions).any(axis=2).all(axis=0)) if gone]
@@ -125,7 +132,10 @@ def check_markers(labels: list[str], positions: np.ndarray) -> str:
 def _check_structure(path: Path) -> str:
     """The problem that makes `path` unsafe to hand to ezc3d ("" when none): header, parameter records, size."""
     try:
-        size = path.stat().st_size
+        info = path.stat()
+        size = info.st_size
+        if not (stat.S_ISREG(info.st_mode) or stat.S_ISDIR(info.st_mode)):  # a FIFO would block in open()
+            return "not a regular file (a FIFO, socket or device); refused"
         with path.open("rb") as f:
             head = f.read(BLOCK * 256)  # the header and the largest possible parameter section
     except FileNotFoundError:

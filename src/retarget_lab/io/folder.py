@@ -13,8 +13,10 @@ without session.yaml is an interrupted save).
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,7 @@ from retarget_lab.io.c3d import read_c3d, write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
 from retarget_lab.io.trc import read_trc
 from retarget_lab.results import atomic_write
+from retarget_lab.safefile import load_yaml, read_text
 from retarget_lab.session import RIGID, CaptureSession
 
 LAYOUT = "session.yaml"
@@ -48,7 +51,7 @@ def load_session(path: str | Path) -> CaptureSession:
     markers, shapes = layout["markers"], layout["shapes"]
     where = str(layout_path)
 
-    files = sorted(p for p in (root / TAKES).glob("*") if p.suffix.lower() in READERS and p.is_file())
+    files = sorted(p for p in (root / TAKES).glob("*") if p.suffix.lower() in READERS and not p.is_dir())
     if not files:
         raise RetargetError(str(root / TAKES), "no takes (*.c3d or *.trc files)")
     stems = [p.stem for p in files]
@@ -103,14 +106,8 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
     root = Path(path)
     if root.exists() and not root.is_dir():
         raise RetargetError(str(root), "exists and is not a folder")
-    if root.is_dir() and any(root.iterdir()):
-        if not overwrite:
-            raise RetargetError(str(root), "folder is not empty (pass overwrite=True / --overwrite to replace it)")
-        for stale in [root / LAYOUT, root / LABELS, root / TAKES]:
-            if stale.is_dir():
-                shutil.rmtree(stale)
-            elif stale.exists():
-                stale.unlink()
+    if root.is_dir() and any(root.iterdir()) and not overwrite:
+        raise RetargetError(str(root), "folder is not empty (pass overwrite=True / --overwrite to replace it)")
     session.validate()
     bad = [t for t in session.takes if not TAKE_NAME.match(t)]
     if bad:
@@ -118,6 +115,39 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
     rigid = set(session.rigid_markers)
     if {m for m, r in session.marker_regions.items() if r == RIGID} != rigid:
         raise RetargetError(f"session {session.name!r}", f"the rigid markers must be exactly those of region {RIGID!r}")
+    # Everything is written into a staging folder beside `root` first; only when every file is complete are the
+    # session's entries swapped in (renames), so a failure (a full disk) leaves `root` exactly as it was.
+    try:
+        root.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{root.name}.", suffix=".tmp", dir=root.parent))
+    except OSError as err:
+        raise RetargetError(str(root.parent), f"cannot write here: {err.strerror}") from None
+    try:
+        _write_session_files(session, stage)
+        _swap_in(stage, root)
+    except RetargetError as err:  # name the file the user asked for, not its staging copy
+        raise RetargetError(err.where.replace(str(stage), str(root)), err.problem) from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return root
+
+
+def _swap_in(stage: Path, root: Path) -> None:
+    """Move the staged session entries into `root`, the old ones aside first (and removed at the end)."""
+    try:
+        root.mkdir(exist_ok=True)
+        old = stage / ".old"
+        old.mkdir()
+        for name in (TAKES, LABELS, LAYOUT):  # session.yaml last: it marks the folder complete
+            if (root / name).exists() or (root / name).is_symlink():
+                os.rename(root / name, old / name)
+        for name in (TAKES, LABELS, LAYOUT):
+            os.rename(stage / name, root / name)
+    except OSError as err:
+        raise RetargetError(str(root), f"cannot write: {err.strerror}") from None
+
+
+def _write_session_files(session: CaptureSession, root: Path) -> None:
     for name, positions in session.takes.items():
         write_c3d(root / TAKES / f"{name}.c3d", session.marker_names, positions, session.rate, session.units)
     write_labels(root / LABELS, session.labels, session.shape_names)
@@ -134,23 +164,19 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
         layout["meta"] = meta
     text = yaml.safe_dump(layout, sort_keys=False, default_flow_style=False, width=110)
     atomic_write(root / LAYOUT, lambda tmp: tmp.write_text(HEADER + text, encoding="utf-8"))
-    return root
 
 
+MAX_LAYOUT_BYTES = 16 << 20  # session.yaml names markers and shapes: kilobytes
 HEADER = "# Capture-session layout (docs/session_format.md). Region 'rigid': stabilisation markers.\n"
 
 
 def _read_layout(path: Path) -> dict:
     where = str(path)
     try:
-        layout = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RetargetError(where, "file not found") from None
-    except (OSError, UnicodeDecodeError) as err:
+        text = read_text(path, where, limit=MAX_LAYOUT_BYTES)
+    except UnicodeDecodeError as err:
         raise RetargetError(where, f"cannot read ({type(err).__name__})") from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        raise RetargetError(where, "not valid YAML" + (f" (line {mark.line + 1})" if mark else "")) from None
+    layout = load_yaml(text, where)  # no aliases (an alias bomb), no duplicate keys (the last would win)
     if not isinstance(layout, dict):
         raise RetargetError(where, "must be a mapping with markers and shapes")
     unknown = [k for k in layout if k not in KEYS]
