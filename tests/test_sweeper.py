@@ -437,10 +437,11 @@ def test_a_long_range_is_never_materialised() -> None:
     proc = run_capped(
         "x = space('x=range(1, 20000000)').params['x']\n"
         "print(type(x.points).__name__, len(x.points), x.distribution.low, x.distribution.high)\n"
-        "try:\n"
-        "    space('x=range(1, 2e7)')\n"
-        "except Exception as err:\n"
-        "    print(err)\n",
+        "for call in (lambda: space('x=range(1, 2e7)'), lambda: space('x=range(1, 20000000)').grid()):\n"
+        "    try:\n"
+        "        call()\n"
+        "    except Exception as err:\n"
+        "        print(err)\n",
         memory_gb=1.0,
         setup="from test_sweeper import space\n",
     )
@@ -448,4 +449,5 @@ def test_a_long_range_is_never_materialised() -> None:
     assert proc.stdout.splitlines() == [
         "range 19999999 1 19999999",
         "x: range(1, 20000000.0, 1) has 19999999 points, at most 100000; use interval()",
+        "hydra.sweeper.params: the grid has 19999999 points, at most 1000000; sample it instead",
     ]

@@ -18,6 +18,7 @@ Anything else (`x=5`) is not swept: it is passed to every job unchanged.
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -61,6 +62,11 @@ class SearchSpace:
     def grid(self) -> list[dict[str, Any]]:
         """Every combination of the params' points, in order (the params must all be discrete)."""
         names = list(self.params)
+        size = math.prod(len(self.params[n].points or ()) for n in names)
+        if size > MAX_GRID:  # the list below holds every point: bound it before building it
+            raise RetargetError(
+                "hydra.sweeper.params", f"the grid has {size} points, at most {MAX_GRID}; sample it instead"
+            )
         return [
             dict(zip(names, combo, strict=True)) for combo in itertools.product(*(self.params[n].points for n in names))
         ]
@@ -141,6 +147,7 @@ def _distribution(override: Override, where: str) -> tuple[Any, ...]:
 
 
 MAX_FLOAT_RANGE = 100_000  # a float range is a categorical: every point is stored in the study
+MAX_GRID = 1_000_000  # grid points a grid sampler's sweep lists
 
 
 def range_points(start: float, stop: float, step: float, where: str) -> Sequence[Any]:
