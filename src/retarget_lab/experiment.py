@@ -143,8 +143,9 @@ def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: flo
             continue
         frames = part[0]
         bad = zero_samples(frames) | far_samples(frames, rt.marker_mean_)
-        aligned = rt.align(np.where(bad[..., None], np.nan, frames))
-        bad |= implausible_samples(aligned, rt.marker_mean_, rt.marker_spread_, threshold)
+        if rt.stabilise:  # unstabilised coordinates carry each take's head pose: no distribution to compare to
+            aligned = rt.align(np.where(bad[..., None], np.nan, frames))
+            bad |= implausible_samples(aligned, rt.marker_mean_, rt.marker_spread_, threshold)
         out[split] = _keep(split, part, ~bad.any(axis=1), "missing or implausible markers")
     return out
 

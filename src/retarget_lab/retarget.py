@@ -161,6 +161,8 @@ def screen_take(
     implausible = far_samples(frames, mean)
     frames[implausible] = np.nan
     check_units(frames, mean, rt.rigid_index_, name, units)
+    if not rt.stabilise:  # unstabilised coordinates carry the take's head pose: the training spread says nothing
+        return frames, implausible, None
     # Stabilise with short gaps filled (as the retargeting will), then compare every visible sample.
     filled_pair = fill_gaps(frames, max_gap, fill_method)
     aligned = rt.align(filled_pair[0])
