@@ -64,5 +64,5 @@ def test_a_run_still_going_stops_the_second_even_with_overwrite(tmp_path) -> Non
     finally:
         running.kill()
     config = json.loads((out / "config.json").read_text())
-    assert config["model"]["name"] == "ann" and (out / "curves.csv").is_file()  # the first run's files only
+    assert config["model"]["name"] == "ann" and (out / "curves.parquet").is_file()  # the first run's files only
     assert not (out / "shape_search.csv").exists()

@@ -20,6 +20,7 @@ import numpy as np
 import optuna
 import pandas as pd
 import pyarrow as pa
+import pyarrow.parquet as pq
 from omegaconf import OmegaConf
 from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial
@@ -189,18 +190,26 @@ class JobDir:
             return None
 
     def curves(self) -> pd.DataFrame | None:
-        """The job's curves (curves.parquet, else curves.csv): only the columns the tables use."""
+        """The job's curves (curves.parquet, else curves.csv): only the columns the tables use. A file without
+        them is an error naming it; one that cannot be read yet (half-written by a job still running
+        elsewhere) is None, and the trial's reported values stand in."""
         if self.path is None:
             return None
         parquet, csv = self.path / CURVES, self.path / "curves.csv"
-        try:
-            if parquet.is_file():
-                return pd.read_parquet(parquet, columns=JOB_CURVE_COLUMNS)
-            if csv.is_file():
-                return pd.read_csv(csv, usecols=JOB_CURVE_COLUMNS)
-        except (OSError, ValueError, pa.ArrowException):  # half-written by a job that is still running elsewhere
+        path = parquet if parquet.is_file() else csv if csv.is_file() else None
+        if path is None:
             return None
-        return None
+        try:
+            columns = pq.read_schema(path).names if path == parquet else list(pd.read_csv(path, nrows=0).columns)
+        except (OSError, ValueError, pa.ArrowException):
+            return None
+        _need_columns(columns, JOB_CURVE_COLUMNS, path, added=())
+        try:
+            if path == parquet:
+                return pd.read_parquet(parquet, columns=JOB_CURVE_COLUMNS)
+            return pd.read_csv(csv, usecols=JOB_CURVE_COLUMNS)
+        except (OSError, ValueError, pa.ArrowException):
+            return None
 
 
 def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
@@ -227,7 +236,6 @@ def trial_curves(study: str, trial: FrozenTrial, job: JobDir) -> pd.DataFrame:
     """The job's curves file, or else the trial's intermediate values mapped back to (region, epoch)."""
     curves = job.curves()
     if curves is not None and len(curves):
-        _need_columns(curves, CURVE_COLUMNS, job.path / CURVES, added=("study", "trial", "source"))
         curves = curves.assign(study=study, trial=trial.number, source="job")
         return curves[CURVE_COLUMNS]
     if not trial.intermediate_values:
@@ -257,11 +265,12 @@ def trial_shapes(study: str, trial: FrozenTrial, job: JobDir, kernel: Any) -> pd
 # ---------------------------------------------------------------------------- helpers
 
 
-def _need_columns(frame: pd.DataFrame, columns: Sequence[str], path: Path, added: Sequence[str]) -> None:
-    """A job's CSV must have the columns the report reads (other than those it adds itself)."""
-    missing = [c for c in columns if c not in frame.columns and c not in added]
+def _need_columns(frame: pd.DataFrame | list[str], columns: Sequence[str], path: Path, added: Sequence[str]) -> None:
+    """A job's file must have the columns the report reads (other than those it adds itself)."""
+    present = list(frame.columns) if isinstance(frame, pd.DataFrame) else list(frame)
+    missing = [c for c in columns if c not in present and c not in added]
     if missing:
-        raise RetargetError(str(path), f"missing columns: {few(missing)} (has {few(list(frame.columns))})")
+        raise RetargetError(str(path), f"missing columns: {few(missing)} (has {few(present)})")
 
 
 def _job_config(path: Path) -> dict[str, Any] | None:
