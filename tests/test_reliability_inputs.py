@@ -32,7 +32,7 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
 from retarget_lab.model_io import load_retargeter
 from retarget_lab.preview_cli import read_weights_csv
-from retarget_lab.results import METRICS, atomic_write, save_result, write_csv, write_json
+from retarget_lab.results import METRICS, atomic_write, save_result, write_json
 from retarget_lab.session import CaptureSession
 from retarget_lab.synthetic import make_session
 
