@@ -28,6 +28,7 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.results import unwritable_dir
 from retarget_lab.trial import PRUNER_ATTR, make_pruner, write_trials
 
+from ._identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
 from ._ledger import FAIL_REASON, OWNER, counts, discard, holds_place, is_stale, me, surplus
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
@@ -95,6 +96,7 @@ class OptunaSweep:
         self.storage = connect(self.url)
         self.study = open_study(self.storage, self.url, conf.study_name, conf.direction, sampler, pruner)
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
+        self._check_identity()
         self._check_stored_space()
         self.study.set_user_attr(PRUNER_ATTR, pruner_spec)  # the jobs build their pruner from it
         try:
@@ -125,6 +127,8 @@ class OptunaSweep:
             raise RetargetError("hydra.sweeper.max_failure_rate", f"must lie in [0, 1], got {conf.max_failure_rate}")
         if not conf.study_name:
             raise RetargetError("hydra.sweeper.study_name", "must not be empty")
+        if conf.resume not in ("auto", "force"):
+            raise RetargetError("hydra.sweeper.resume", f"must be auto or force, got '{conf.resume}'")
 
     def _n_trials(self, space: SearchSpace) -> int:
         if not self.exhaustive:
@@ -171,6 +175,49 @@ class OptunaSweep:
             raise RetargetError(
                 param.where, f"'{key}' is not in the job config (see --cfg job); write +{key} to add it"
             )
+
+    def _identity(self) -> dict[str, Any]:
+        """What every trial of this sweep shares (see _identity): the resolved job config less the swept keys."""
+        raw = OmegaConf.to_container(self.config, resolve=False)
+        config = {}
+        for key in raw:
+            if key != "hydra":
+                try:
+                    node = self.config[key]
+                    config[key] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+                except Exception:  # e.g. an interpolation that only a job can resolve: compare its text
+                    config[key] = raw[key]
+        swept = [
+            p.override.key_or_group
+            for p in self.space.params.values()
+            if p.override.package is None and not self.config_loader.get_group_options(p.override.key_or_group)
+        ]
+        return identity(config, swept, self.conf.trial_key)
+
+    def _check_identity(self) -> None:
+        """A study that holds trials of another configuration is never reused silently (docs/sweeps.md)."""
+        now = self._identity()
+        attrs = self.study.user_attrs
+        stored = attrs.get(IDENTITY_ATTR)
+        if attrs.get(FINGERPRINT_ATTR) == fingerprint(now):
+            return
+        if stored is not None and self.study.get_trials(deepcopy=False):
+            diffs = differences(stored, now)
+            if self.conf.resume != "force":
+                keys = [d.split(" ", 1)[0] for d in diffs]
+                where = ", ".join(keys[:3]) + (", ..." if len(keys) > 3 else "")
+                raise RetargetError(
+                    where,
+                    f"{'differs' if len(keys) == 1 else 'differ'} from the configuration of study "
+                    f"'{self.conf.study_name}' in {self.url} ({summary(diffs)}); for a new sweep give another "
+                    "hydra.sweep.dir or hydra.sweeper.study_name, to add to this one anyway "
+                    "hydra.sweeper.resume=force",
+                )
+            say(f"hydra.sweeper.resume=force: adding to study '{self.conf.study_name}' run with {summary(diffs)}")
+        elif stored is None and self.study.get_trials(deepcopy=False):
+            say(f"study '{self.conf.study_name}' holds trials but no configuration (older sweeper): storing this one")
+        self.study.set_user_attr(IDENTITY_ATTR, now)
+        self.study.set_user_attr(FINGERPRINT_ATTR, fingerprint(now))
 
     def _check_stored_space(self) -> None:
         """A param's distribution may not change within a study (Optuna refuses, e.g. other choices)."""
@@ -427,6 +474,11 @@ class OptunaSweep:
             file=sys.stderr,
             flush=True,
         )
+
+
+def say(message: str) -> None:
+    """A line for the user on stderr, where the progress is (Hydra's log goes to stdout)."""
+    print(message, file=sys.stderr, flush=True)
 
 
 def _bad_objective(value: Any) -> str | None:

@@ -62,6 +62,9 @@ class RetargetOptunaSweeperConf:
     # returns each trial's outcome; Hydra's per-job overhead is paid per batch. Config-group params (model=...,
     # +group@pkg=...) cannot be applied inside a job: trials that differ in them go to separate jobs.
     population: bool = False
+    # A re-run of a sweep whose stored configuration (everything but the swept params and `hydra`) differs
+    # stops with exit 2 naming the keys (docs/sweeps.md): auto. force: add to the stored study anyway.
+    resume: str = "auto"
 
 
 ConfigStore.instance().store(
