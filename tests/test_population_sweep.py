@@ -142,7 +142,8 @@ def test_median_pruner_stops_networks_of_bad_trials(tmp_path: Path) -> None:
         "hydra.sweeper.pruner.n_startup_trials=2", "hydra.sweeper.n_jobs=4",
     )  # fmt: skip
     sweep(out, *common, "hydra.sweeper.n_trials=2")
-    study = sweep(out, *common, "hydra.sweeper.n_trials=4", "model.learning_rate=1e-7")
+    # another learning rate in the same study: refused unless forced (the sweep identity)
+    study = sweep(out, *common, "hydra.sweeper.n_trials=4", "model.learning_rate=1e-7", "hydra.sweeper.resume=force")
     trials = sorted(study.get_trials(), key=lambda t: t.number)
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2 + [TrialState.PRUNED] * 2
     for t in trials[2:]:

@@ -189,7 +189,8 @@ def test_tpe_sweep_into_sqlite(tmp_path: Path) -> None:
         assert trial.params["layers"] in ("[10,10]", "[15,10]", "[25]")
         assert trial.user_attrs["epochs_trained"] == 10 and trial.user_attrs["final_loss"] == trial.value
         assert Path(trial.user_attrs["job_dir"]) == tmp_path / "sweep" / str(trial.number)
-    assert "trials 6/6 | best " in result.stderr and "| remaining ~" in result.stderr
+    assert "trials 6/6 done, 0 running, 0 failed, 0 pruned | best " in result.stderr
+    assert result.stdout == ""  # the jobs log to their files; Hydra's launcher lines are dropped
 
 
 @pytest.mark.slow
@@ -373,7 +374,7 @@ def test_journal_storage(tmp_path: Path) -> None:
 def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A sweep dir holding a small finished study (minimize; x an interval, opt a choice)."""
     tmp_path = tmp_path_factory.mktemp("stored")
-    ok(run_app(tmp_path, "x=interval(0, 4)", "opt=adam,sgd", "epochs=2", "hydra.sweeper.n_trials=2"))
+    ok(run_app(tmp_path, "x=interval(0, 4)", "opt=adam,sgd", "hydra.sweeper.n_trials=2"))
     return tmp_path
 
 
@@ -399,6 +400,10 @@ BAD_INPUT = {
     "changed choices": (
         ["x=interval(0, 4)", "opt=adam,rmsprop"],
         "error: opt: differs from its distribution",
+    ),
+    "another configuration": (
+        ["x=interval(0, 4)", "opt=adam,sgd", "epochs=3"],
+        "error: epochs: differs from the configuration of study 'app' in sqlite:///",
     ),
     "unknown sampler": (
         ["hydra.sweeper.sampler.type=tpee"],

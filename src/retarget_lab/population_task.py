@@ -56,6 +56,7 @@ log = logging.getLogger("retarget_lab")
 
 LoadData = Callable[[Mapping], CaptureSession]  # the data.* config -> the session
 SaveRun = Callable[[ExperimentResult, dict, Path, CaptureSession], dict]  # writes a run's files; its trial attrs
+STEPS_ATTR = "steps_total"  # trial user attr read by the sweeper's progress display
 LEARNED = ("hidden_layers_", "coefs_", "intercepts_", "train_curve_", "eval_curves_", "eval_curve_",
            "n_epochs_trained_", "n_features_in_", "y_ndim_")  # fmt: skip
 
@@ -212,6 +213,11 @@ def _train_ann_trials(trials: list[_Trial], workers: int = 1) -> None:
         except Exception as err:
             trial.fail(err)
     nets = [n for n in nets if n.trial.outcome is None]
+    totals: dict[int, tuple[_Trial, int]] = {}  # the steps each trial will report: the sweep's progress display
+    for net in nets:
+        totals[id(net.trial)] = (net.trial, net.offset + net.spec.epochs)
+    for trial, steps in totals.values():
+        trial.reporter.set_user_attrs({STEPS_ATTR: steps})  # deferred: written with the first reported epoch
     # One population per device and set of eval splits (every network of a population has the same evals).
     populations: dict[tuple[str, tuple[str, ...]], list[int]] = {}
     for i, net in enumerate(nets):

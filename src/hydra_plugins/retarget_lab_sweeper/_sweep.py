@@ -7,9 +7,7 @@ import logging
 import math
 import random
 import sys
-import time
 from dataclasses import asdict, dataclass
-from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +17,7 @@ from hydra.core.override_parser.types import OverrideType
 from hydra.core.plugins import Plugins
 from hydra.core.utils import JobReturn
 from hydra.types import HydraContext, TaskFunction
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from optuna.distributions import check_distribution_compatibility
 from optuna.trial import TrialState
 from sqlalchemy.exc import SQLAlchemyError
@@ -28,8 +26,9 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.results import unwritable_dir
 from retarget_lab.trial import PRUNER_ATTR, make_pruner, write_trials
 
+from ._console import MODES, Console
 from ._identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
-from ._ledger import FAIL_REASON, OWNER, counts, discard, holds_place, is_stale, me, surplus
+from ._ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, surplus
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
 from .config import RetargetOptunaSweeperConf
@@ -62,6 +61,7 @@ class OptunaSweep:
     ) -> None:
         merged = OmegaConf.merge(OmegaConf.structured(RetargetOptunaSweeperConf), conf)
         self.conf: RetargetOptunaSweeperConf = OmegaConf.to_object(merged)  # type: ignore[assignment]
+        self.capped = ""  # what the start line says when n_trials exceeds the grid
         self.config = config
         self.config_loader = hydra_context.config_loader
         self.launcher = Plugins.instance().instantiate_launcher(
@@ -93,6 +93,8 @@ class OptunaSweep:
         self.url = absolute_storage_url(conf.storage)
         self._check_job_config(space)
 
+        if not (conf.console == "verbose" or self.config.hydra.get("verbose")):
+            optuna.logging.set_verbosity(optuna.logging.WARNING)  # "A new study created ..." and the like
         self.storage = connect(self.url)
         self.study = open_study(self.storage, self.url, conf.study_name, conf.direction, sampler, pruner)
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
@@ -104,6 +106,15 @@ class OptunaSweep:
             OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
         except OSError as err:
             raise RetargetError("hydra.sweep.dir", f"cannot write {sweep_dir}: {one_line(err)}") from None
+        self._quiet_jobs()
+        mode = "verbose" if self.config.hydra.get("verbose") else conf.console
+        self.console = Console(
+            lambda: self.study.get_trials(deepcopy=False),
+            self.n_trials,
+            mode=mode,
+            every=conf.progress_every,
+            maximize=conf.direction == "maximize",
+        )
         try:
             self._loop()
         except (OSError, optuna.exceptions.StorageInternalError, SQLAlchemyError) as err:
@@ -114,6 +125,15 @@ class OptunaSweep:
                 f"lost {self.url} during the sweep ({type(err).__name__}: {one_line(err)}); "
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
+
+    def _quiet_jobs(self) -> None:
+        """Unless verbose, every job logs to its log file only: its console handler is set to WARNING (through
+        the master config's Hydra overrides, from which Hydra composes each job)."""
+        verbose = self.conf.console == "verbose" or self.config.hydra.get("verbose")
+        if verbose or OmegaConf.select(self.config, "hydra.job_logging.handlers.console") is None:
+            return
+        with open_dict(self.config.hydra):
+            self.config.hydra.overrides.hydra.append("++hydra.job_logging.handlers.console.level=WARNING")
 
     def _check_options(self) -> None:
         conf = self.conf
@@ -127,6 +147,10 @@ class OptunaSweep:
             raise RetargetError("hydra.sweeper.max_failure_rate", f"must lie in [0, 1], got {conf.max_failure_rate}")
         if not conf.study_name:
             raise RetargetError("hydra.sweeper.study_name", "must not be empty")
+        if conf.console not in MODES:
+            raise RetargetError("hydra.sweeper.console", f"must be one of {', '.join(MODES)}, got '{conf.console}'")
+        if not conf.progress_every > 0:
+            raise RetargetError("hydra.sweeper.progress_every", f"must be > 0 seconds, got {conf.progress_every}")
         if conf.resume not in ("auto", "force"):
             raise RetargetError("hydra.sweeper.resume", f"must be auto or force, got '{conf.resume}'")
 
@@ -142,7 +166,7 @@ class OptunaSweep:
                 )
         size = math.prod(len(p.points or ()) for p in space.params.values())
         if self.conf.n_trials > size:
-            log.info("n_trials %d exceeds the grid: the sweep stops at its %d points", self.conf.n_trials, size)
+            self.capped = f" (n_trials {self.conf.n_trials} capped at the grid's {size} points)"
         return min(self.conf.n_trials, size)
 
     def _check_job_config(self, space: SearchSpace) -> None:
@@ -242,37 +266,40 @@ class OptunaSweep:
             if is_stale(trial):
                 self._discard(trial.number, f"interrupted: its sweeper ({trial.user_attrs.get(OWNER)}) died")
         self.rng = random.Random()
-        start, told, failures = time.monotonic(), 0, 0
-        budget = max(self.n_trials - sum(map(holds_place, self.study.get_trials(deepcopy=False))), 0)
-        print(
+        told, failures = 0, 0
+        trials = self.study.get_trials(deepcopy=False)
+        budget = max(self.n_trials - sum(map(holds_place, trials)), 0)
+        say(
             f"study '{self.conf.study_name}' in {self.url}: {self.n_trials - budget}/{self.n_trials} trials "
-            f"done or running, {budget} to go",
-            file=sys.stderr,
-            flush=True,
+            f"done or running, {budget} to go{self.capped}"
         )
-        while True:
-            trials = self.study.get_trials(deepcopy=False)
-            missing = self.n_trials - sum(map(holds_place, trials))
-            if missing <= 0:
-                break
-            size = min(self.conf.n_jobs, missing)
-            is_grid = self.conf.sampler.type == "grid"
-            batch = self._ask_grid(size, trials) if is_grid else [self._ask() for _ in range(size)]
-            if not batch:
-                log.warning("no grid point is left for the %d missing trials (the study holds others)", missing)
-                break
-            batch = self._drop_surplus(batch)
-            if not batch:
-                continue
-            failed = [reason for reason in self._launch(batch) if reason is not None]
-            told += len(batch)
-            failures += len(failed)
-            self._progress(time.monotonic() - start, told)
-            if failures > self.conf.max_failure_rate * budget:
-                raise RetargetError(
-                    "hydra.sweeper.max_failure_rate",
-                    f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
-                )
+        self.console.start(trials)
+        try:
+            while True:
+                trials = self.study.get_trials(deepcopy=False)
+                missing = self.n_trials - sum(map(holds_place, trials))
+                if missing <= 0:
+                    break
+                size = min(self.conf.n_jobs, missing)
+                is_grid = self.conf.sampler.type == "grid"
+                batch = self._ask_grid(size, trials) if is_grid else [self._ask() for _ in range(size)]
+                if not batch:
+                    self.console.say(f"no grid point is left for the {missing} missing trials (the study holds others)")
+                    break
+                batch = self._drop_surplus(batch)
+                if not batch:
+                    continue
+                failed = [reason for reason in self._launch(batch) if reason is not None]
+                told += len(batch)
+                failures += len(failed)
+                self.console.update()
+                if failures > self.conf.max_failure_rate * budget:
+                    raise RetargetError(
+                        "hydra.sweeper.max_failure_rate",
+                        f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
+                    )
+        finally:
+            self.console.close()
 
     def _ask(self) -> Asked:
         trial = self.study.ask(self.space.distributions)
@@ -314,6 +341,7 @@ class OptunaSweep:
     def _launch(self, batch: list[Asked]) -> list[str | None]:
         """Run the batch as one launcher call and tell Optuna each outcome; returns the failure reasons."""
         jobs = self._population_jobs(batch) if self.conf.population else [(self._job_overrides(a), [a]) for a in batch]
+        self.console.quiet_loggers(self.launcher)
         try:
             returns = self.launcher.launch([overrides for overrides, _ in jobs], initial_job_idx=batch[0].number)
         except BaseException as err:  # Ctrl-C or a launcher error: free the places for the next run
@@ -428,7 +456,7 @@ class OptunaSweep:
         for asked, outcome, reason in tells:
             self._finish(asked, **outcome)
             if reason is not None:
-                log.warning("trial #%d failed: %s", asked.number, reason)
+                self.console.say(f"trial #{asked.number} failed: {reason}")
         return [reason for _, _, reason in tells]
 
     def _tell(self, asked: Asked, ret: JobReturn) -> str | None:
@@ -448,7 +476,7 @@ class OptunaSweep:
                 return None
         self.storage.set_trial_user_attr(asked.trial_id, FAIL_REASON, reason)
         self._finish(asked, state=TrialState.FAIL)
-        log.warning("trial #%d failed: %s", asked.number, reason)
+        self.console.say(f"trial #{asked.number} failed: {reason}")
         return reason
 
     def _finish(self, asked: Asked, **outcome: Any) -> None:
@@ -459,21 +487,6 @@ class OptunaSweep:
             # study.optimize() after the trial is stored; nothing is lost.
             if "Study.stop" not in str(err):
                 raise
-
-    def _progress(self, elapsed: float, told: int) -> None:
-        trials = self.study.get_trials(deepcopy=False)
-        done = sum(map(counts, trials))
-        complete = [t for t in trials if t.state == TrialState.COMPLETE]
-        best = "-"
-        if complete:
-            trial = self.study.best_trial
-            best = f"{trial.value:.4g} (#{trial.number})"
-        remaining = elapsed / told * max(self.n_trials - done, 0)
-        print(
-            f"trials {done}/{self.n_trials} | best {best} | elapsed {_clock(elapsed)} | remaining ~{_clock(remaining)}",
-            file=sys.stderr,
-            flush=True,
-        )
 
 
 def say(message: str) -> None:
@@ -488,7 +501,3 @@ def _bad_objective(value: Any) -> str | None:
     except (TypeError, ValueError):
         return f"the job returned {value!r}, not a float"
     return "the job returned NaN" if math.isnan(number) else None
-
-
-def _clock(seconds: float) -> str:
-    return str(timedelta(seconds=round(seconds)))

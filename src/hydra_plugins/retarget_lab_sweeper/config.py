@@ -65,6 +65,11 @@ class RetargetOptunaSweeperConf:
     # A re-run of a sweep whose stored configuration (everything but the swept params and `hydra`) differs
     # stops with exit 2 naming the keys (docs/sweeps.md): auto. force: add to the stored study anyway.
     resume: str = "auto"
+    # What the sweep prints (docs/sweeps.md): progress (a live bar on a terminal, else a line every
+    # progress_every seconds; jobs log to their files) | quiet (start, failures, final line) | verbose (every
+    # job's log and the launcher's lines too, a line per batch; also with hydra.verbose=true).
+    console: str = "progress"
+    progress_every: float = 30.0
 
 
 ConfigStore.instance().store(
