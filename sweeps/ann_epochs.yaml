@@ -21,6 +21,7 @@ trial:
   workers: 2                   # two threads train the buckets side by side (~1.3x on 2 cores; same results)
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/ann_epochs
   sweeper:

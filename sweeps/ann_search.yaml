@@ -22,6 +22,7 @@ trial:
   workers: 2                   # two threads train the buckets side by side (~1.3x on 2 cores; same results)
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/ann_search
   sweeper:
@@ -29,7 +30,7 @@ hydra:
     # An Optuna journal file, not SQLite: the sweeper asks and tells 360 trials at once, ~0.5 ms each here
     # against 7-10 ms through SQLite's ORM (5-8 s of the sweep; docs/population_sweeps.md). The report reads
     # it the same way: retarget-lab-report multirun/ann_search.
-    storage: journal:${hydra.sweep.dir}/optuna.journal
+    storage: ${hydra.sweep.dir}/optuna.journal   # a journal file, as Optuna spells it
     n_trials: 360
     population: true           # the whole grid trains as one population in one job (docs/population_sweeps.md)
     n_jobs: 360

@@ -15,6 +15,7 @@ preprocess:
   scale: [-1, 1]
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/ann_search_tanh
   sweeper:

@@ -18,6 +18,7 @@ trial:
   report_every: 50             # the pruner's granularity, in epochs: each report is a database write
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/ann_tpe_${region}
   sweeper:

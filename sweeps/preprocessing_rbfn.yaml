@@ -13,6 +13,7 @@ model:
   kernel: multiquadric
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/preprocessing_rbfn
   sweeper:

@@ -13,6 +13,7 @@ defaults:
   - override /model: rbfn
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/rbf_kernels
   sweeper:

@@ -409,6 +409,18 @@ BAD_INPUT = {
         ["hydra.sweeper.sampler.type=tpee"],
         "error: hydra.sweeper.sampler.type: unknown sampler",
     ),
+    "unknown sampler key": (
+        ["+hydra.sweeper.sampler.n_ei=3"],
+        "error: hydra.sweeper.sampler.n_ei: unknown key (known: type, seed, ",
+    ),
+    "sampler class that is not there": (
+        ["+hydra.sweeper.sampler._target_=optuna.samplers.NoSuchSampler"],
+        "error: hydra.sweeper.sampler._target_: cannot import 'optuna.samplers.NoSuchSampler'",
+    ),
+    "argument the sampler class lacks": (
+        ["+hydra.sweeper.sampler._target_=optuna.samplers.RandomSampler", "+hydra.sweeper.sampler.n_ei=3"],
+        "error: hydra.sweeper.sampler.n_ei: is not an argument of optuna.samplers.RandomSampler",
+    ),
     "unreachable storage": (
         ["x=interval(0, 4)", "hydra.sweeper.storage=sqlite:////dev/null/x.db"],
         "error: hydra.sweeper.storage: cannot create /dev/null",

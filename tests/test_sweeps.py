@@ -83,6 +83,7 @@ def test_sweep_file_selects_our_sweeper_with_a_fixed_dir_and_study(name: str) ->
     assert cfg.hydra.sweep.dir == f"multirun/{name}" + ("_upper" if name == "ann_tpe" else "")
     assert cfg.hydra.sweeper.study_name == name + ("_upper" if name == "ann_tpe" else "")
     assert cfg.hydra.sweeper.params
+    assert str(cfg.hydra.mode) == "RunMode.MULTIRUN"  # a sweep even when -m is forgotten
 
 
 def test_topology_choices_are_the_shrink_list() -> None:

@@ -26,30 +26,102 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
+import re
+import uuid
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import optuna
 from optuna.pruners import BasePruner, HyperbandPruner, MedianPruner, NopPruner
-from optuna.storages import BaseStorage, RDBStorage
+from optuna.storages import BaseStorage, InMemoryStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 
-JOURNAL_PREFIX = "journal:"
+JOURNAL_PREFIX = "journal:"  # the project's older spelling of a journal file, kept as an alias
+JOURNAL_SUFFIXES = (".log", ".journal")  # a plain path ending so is a journal file (as optuna-dashboard reads it)
+MEMORY_PREFIX = "inmemory:"  # hydra.sweeper.storage: null -- a study in the sweeper's memory (see memory_storage)
+STORAGE_ENV = "RETARGET_LAB_STORAGE"  # the storage URL from the environment (keeps a password off command lines)
+MASK = "***"
 PRUNER_ATTR = "pruner"  # study user attr: the pruner spec, written by the sweeper, read by every job
 PRUNERS = ("median", "hyperband", "none")
+_PASSWORD = re.compile(r"^([A-Za-z][A-Za-z0-9+.\-]*://[^/:@]*):([^@/]*)@")
+_MEMORY: dict[str, BaseStorage] = {}
 
 
-@functools.cache
+def storage_kind(url: str) -> str:
+    """'rdb' (sqlite:///PATH, postgresql://...), 'journal' (a path ending .log or .journal, or journal:PATH) or
+    'memory'; ValueError for anything else."""
+    if url.startswith(MEMORY_PREFIX):
+        return "memory"
+    if url.startswith(JOURNAL_PREFIX) or ("://" not in url and url.endswith(JOURNAL_SUFFIXES)):
+        return "journal"
+    if "://" in url:
+        return "rdb"
+    raise ValueError(
+        f"'{url}' is neither a database URL (sqlite:///PATH, postgresql://...) nor a journal file "
+        f"(a path ending in {' or '.join(JOURNAL_SUFFIXES)})"
+    )
+
+
+def journal_path(url: str) -> str:
+    """The file of a journal storage URL (plain path or journal:PATH)."""
+    return url[len(JOURNAL_PREFIX) :] if url.startswith(JOURNAL_PREFIX) else url
+
+
+def mask_url(url: str) -> str:
+    """`url` with its password (scheme://user:PASSWORD@host) replaced by ***: for every message, log and config."""
+    return _PASSWORD.sub(rf"\1:{MASK}@", url)
+
+
+def scrub(text: str, url: str) -> str:
+    """`text` (a message about `url`) with `url`'s password masked wherever it appears."""
+    match = _PASSWORD.match(url)
+    text = text.replace(url, mask_url(url))
+    return text.replace(f":{match.group(2)}@", f":{MASK}@") if match and match.group(2) else text
+
+
+def unmask_url(url: str) -> str:
+    """The full URL behind a masked one: $RETARGET_LAB_STORAGE, when its masked form is `url`."""
+    if MASK not in url or mask_url(url) != url:
+        return url
+    full = os.environ.get(STORAGE_ENV, "")
+    if full and mask_url(full) == url:
+        return full
+    raise RetargetError(
+        "trial.storage", f"{url} has a masked password: set {STORAGE_ENV} to the full URL where the job runs"
+    )
+
+
+def memory_storage() -> str:
+    """A new in-memory storage and its URL: reachable by jobs in this process only (Hydra's basic launcher)."""
+    url = f"{MEMORY_PREFIX}{uuid.uuid4().hex}"
+    _MEMORY[url] = InMemoryStorage()
+    return url
+
+
 def open_storage(url: str) -> BaseStorage:
-    """The Optuna storage behind `url`: `journal:PATH` for a journal file, anything else an RDB URL.
+    """The Optuna storage behind `url` (see storage_kind; a masked password is taken from $RETARGET_LAB_STORAGE).
 
     Cached so that a sweeper and the jobs it runs in the same process share one connection pool.
     """
-    if url.startswith(JOURNAL_PREFIX):
-        return JournalStorage(JournalFileBackend(url[len(JOURNAL_PREFIX) :]))
+    if url.startswith(MEMORY_PREFIX):
+        if url not in _MEMORY:
+            raise RetargetError(
+                "trial.storage",
+                "the study is in the sweeper's memory (hydra.sweeper.storage: null), which only jobs in its own "
+                "process reach (Hydra's basic launcher); give the sweep a storage URL",
+            )
+        return _MEMORY[url]
+    return _open_storage(unmask_url(url))
+
+
+@functools.cache
+def _open_storage(url: str) -> BaseStorage:
+    if storage_kind(url) == "journal":
+        return JournalStorage(JournalFileBackend(journal_path(url)))
     # SQLite serialises writers; wait for a concurrent sweep's write instead of failing at once.
     engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else None
     return RDBStorage(url, engine_kwargs=engine_kwargs)

@@ -2,38 +2,51 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
+import inspect
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import optuna
+from omegaconf import OmegaConf
 from optuna.pruners import BasePruner
-from optuna.samplers import BaseSampler, BruteForceSampler, CmaEsSampler, RandomSampler, TPESampler
+from optuna.samplers import BaseSampler, BruteForceSampler, CmaEsSampler, GridSampler, RandomSampler, TPESampler
 from optuna.storages import BaseStorage
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.trial import JOURNAL_PREFIX, open_storage
+from retarget_lab.trial import JOURNAL_PREFIX, open_storage, scrub, storage_kind
 
 from ._params import one_line
+from .config import SAMPLER_DEFAULTS, SamplerConf
 
 SAMPLERS = ("tpe", "random", "grid", "cmaes", "bruteforce")
 EXHAUSTIVE = ("grid", "bruteforce")  # samplers that visit each point of a discrete space once
 SQLITE_PREFIX = "sqlite:///"
 
 
-def absolute_storage_url(url: str) -> str:
+def absolute_storage_url(url: str, where: str = "hydra.sweeper.storage") -> str:
     """`url` with a relative SQLite or journal path made absolute, so that jobs that change directory or run
-    elsewhere reach the same file; the file's folder is created."""
-    for prefix in (SQLITE_PREFIX, JOURNAL_PREFIX):
-        if url.startswith(prefix) and url != SQLITE_PREFIX + ":memory:":
-            path = Path(url[len(prefix) :]).expanduser().absolute()
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-            except OSError as err:
-                raise RetargetError("hydra.sweeper.storage", f"cannot create {path.parent}: {one_line(err)}") from None
-            return prefix + str(path)
-    return url
+    elsewhere reach the same file; the file's folder is created. Any other storage_kind is an error."""
+    try:
+        kind = storage_kind(url)
+    except ValueError as err:
+        raise RetargetError(where, str(err)) from None
+    prefix = ""
+    if kind == "journal":
+        prefix = JOURNAL_PREFIX if url.startswith(JOURNAL_PREFIX) else ""
+    elif url.startswith(SQLITE_PREFIX) and url != SQLITE_PREFIX + ":memory:":
+        prefix = SQLITE_PREFIX
+    else:
+        return url
+    path = Path(url[len(prefix) :]).expanduser().absolute()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RetargetError(where, f"cannot create {path.parent}: {one_line(err)}") from None
+    return prefix + str(path)
 
 
 def connect(url: str, attempts: int = 5) -> BaseStorage:
@@ -48,30 +61,75 @@ def connect(url: str, attempts: int = 5) -> BaseStorage:
             if racing and attempt + 1 < attempts:
                 time.sleep(0.2 * (attempt + 1))
                 continue
-            raise RetargetError("hydra.sweeper.storage", f"cannot open {url}: {one_line(err)}") from None
+            problem = scrub(f"cannot open {url}: {one_line(err)}", url)
+            raise RetargetError("hydra.sweeper.storage", problem) from None
     raise AssertionError("unreachable")
 
 
-def make_sampler(conf: Any) -> BaseSampler:
-    """The sampler of `hydra.sweeper.sampler`. For `grid` the sweeper picks the points itself (Optuna's
-    GridSampler can hand one point to two concurrent processes); the study's sampler is then unused."""
+def make_sampler(spec: Mapping[str, Any]) -> tuple[BaseSampler, str]:
+    """The sampler of `hydra.sweeper.sampler` and its kind (one of SAMPLERS, or "target" for a `_target_` class
+    other than Grid/BruteForce). For `grid` the sweeper picks the points itself (Optuna's GridSampler can hand
+    one point to two concurrent processes); the study's sampler is then unused."""
+    spec = dict(spec)
+    if "_target_" in spec:
+        return _target_sampler(spec)
+    for key in spec:
+        if key not in SAMPLER_DEFAULTS:
+            raise RetargetError(
+                f"hydra.sweeper.sampler.{key}",
+                f"unknown key (known: {', '.join(SAMPLER_DEFAULTS)}; or _target_: optuna.samplers.<Class>)",
+            )
+    try:
+        conf = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(SamplerConf), spec))
+    except Exception as err:  # a value of the wrong type
+        raise RetargetError("hydra.sweeper.sampler", one_line(err)) from None
     kind, seed = conf.type, conf.seed
     if kind == "tpe":
-        return TPESampler(
+        sampler = TPESampler(
             seed=seed,
             n_startup_trials=conf.n_startup_trials,
             multivariate=conf.multivariate,
             constant_liar=conf.constant_liar,
         )
+        return sampler, kind
     if kind in ("random", "grid"):
-        return RandomSampler(seed=seed)
+        return RandomSampler(seed=seed), kind
     if kind == "bruteforce":
-        return BruteForceSampler(seed=seed)
+        return BruteForceSampler(seed=seed), kind
     if kind == "cmaes":
         if importlib.util.find_spec("cmaes") is None:
             raise RetargetError("hydra.sweeper.sampler.type", "cmaes needs the 'cmaes' package: pip install cmaes")
-        return CmaEsSampler(seed=seed, n_startup_trials=conf.n_startup_trials)
+        return CmaEsSampler(seed=seed, n_startup_trials=conf.n_startup_trials), kind
     raise RetargetError("hydra.sweeper.sampler.type", f"unknown sampler '{kind}' (known: {', '.join(SAMPLERS)})")
+
+
+def _target_sampler(spec: dict[str, Any]) -> tuple[BaseSampler, str]:
+    """hydra-optuna-sweeper's spelling: `{_target_: optuna.samplers.TPESampler, seed: 1, ...}`. Keys left at the
+    type form's defaults (the schema fills them in) are not passed: the class's own defaults apply."""
+    target = str(spec.pop("_target_"))
+    if spec.pop("type", "tpe") != "tpe":
+        raise RetargetError("hydra.sweeper.sampler.type", "give the sampler's type or its _target_, not both")
+    module, _, name = target.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError):
+        raise RetargetError("hydra.sweeper.sampler._target_", f"cannot import {target!r}") from None
+    if not (isinstance(cls, type) and issubclass(cls, BaseSampler)):
+        raise RetargetError("hydra.sweeper.sampler._target_", f"{target!r} is not an Optuna sampler class")
+    kwargs = {k: v for k, v in spec.items() if not (k in SAMPLER_DEFAULTS and v == SAMPLER_DEFAULTS[k])}
+    params = inspect.signature(cls).parameters
+    for key in kwargs:
+        if key not in params:
+            raise RetargetError(f"hydra.sweeper.sampler.{key}", f"is not an argument of {target}")
+    if issubclass(cls, GridSampler):  # the grid is the params' points; the sweeper visits them itself
+        if kwargs.get("search_space") is not None:
+            raise RetargetError("hydra.sweeper.sampler.search_space", "the grid comes from hydra.sweeper.params")
+        return RandomSampler(seed=kwargs.get("seed")), "grid"
+    try:
+        sampler = cls(**kwargs)
+    except Exception as err:  # a value the class rejects
+        raise RetargetError("hydra.sweeper.sampler", f"{target}: {one_line(err)}") from None
+    return sampler, "bruteforce" if isinstance(sampler, BruteForceSampler) else "target"
 
 
 def open_study(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import random
 import sys
 from dataclasses import asdict, dataclass
@@ -24,7 +25,7 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.results import unwritable_dir
-from retarget_lab.trial import PRUNER_ATTR, make_pruner, write_trials
+from retarget_lab.trial import PRUNER_ATTR, STORAGE_ENV, make_pruner, mask_url, memory_storage, scrub, write_trials
 
 from ._console import MODES, Console
 from ._identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
@@ -62,6 +63,8 @@ class OptunaSweep:
         merged = OmegaConf.merge(OmegaConf.structured(RetargetOptunaSweeperConf), conf)
         self.conf: RetargetOptunaSweeperConf = OmegaConf.to_object(merged)  # type: ignore[assignment]
         self.capped = ""  # what the start line says when n_trials exceeds the grid
+        if self.conf.study_name is None:  # hydra-optuna-sweeper's `study_name: null`
+            self.conf.study_name = str(config.hydra.job.name)
         self.config = config
         self.config_loader = hydra_context.config_loader
         self.launcher = Plugins.instance().instantiate_launcher(
@@ -76,9 +79,9 @@ class OptunaSweep:
         self.parser = OverridesParser.create(config_loader=self.config_loader)
         space = parse_search_space(conf.params, arguments, self.parser)
         self.space = space
-        self.exhaustive = conf.sampler.type in EXHAUSTIVE
+        sampler, self.sampler_kind = make_sampler(conf.sampler)
+        self.exhaustive = self.sampler_kind in EXHAUSTIVE
         self.n_trials = self._n_trials(space)
-        sampler = make_sampler(conf.sampler)
         pruner_spec = asdict(conf.pruner)
         try:
             pruner = make_pruner(pruner_spec)
@@ -90,13 +93,15 @@ class OptunaSweep:
         problem = unwritable_dir(sweep_dir)  # before the storage, which by default lives in it
         if problem:
             raise RetargetError("hydra.sweep.dir", f"cannot create {sweep_dir}: {problem}")
-        self.url = absolute_storage_url(conf.storage)
+        self.url = self._storage_url()
+        self.shown = mask_url(self.url)  # what every message, log and job config holds (no password)
+        self._hide_password()
         self._check_job_config(space)
 
         if not (conf.console == "verbose" or self.config.hydra.get("verbose")):
             optuna.logging.set_verbosity(optuna.logging.WARNING)  # "A new study created ..." and the like
         self.storage = connect(self.url)
-        self.study = open_study(self.storage, self.url, conf.study_name, conf.direction, sampler, pruner)
+        self.study = open_study(self.storage, self.shown, conf.study_name, conf.direction, sampler, pruner)
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
         self._check_identity()
         self._check_stored_space()
@@ -122,9 +127,36 @@ class OptunaSweep:
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
             raise RetargetError(
                 "hydra.sweeper.storage",
-                f"lost {self.url} during the sweep ({type(err).__name__}: {one_line(err)}); "
+                f"lost {self.shown} during the sweep ({type(err).__name__}: {scrub(one_line(err), self.url)}); "
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
+
+    def _storage_url(self) -> str:
+        """hydra.sweeper.storage= on the command line, else $RETARGET_LAB_STORAGE, else the sweep file's (or the
+        default) storage; null: a new in-memory storage."""
+        overrides = self.config.hydra.overrides.hydra
+        on_command_line = any(o.lstrip("+").startswith("hydra.sweeper.storage=") for o in overrides)
+        from_env = os.environ.get(STORAGE_ENV)
+        if from_env and not on_command_line:
+            return absolute_storage_url(from_env, where=STORAGE_ENV)
+        if self.conf.storage is None:
+            return memory_storage()
+        return absolute_storage_url(self.conf.storage)
+
+    def _hide_password(self) -> None:
+        """Keep a storage password out of every job's config (.hydra/*.yaml, config.json) and multirun.yaml: jobs
+        get the masked URL and find the full one in $RETARGET_LAB_STORAGE, set here for the jobs this process
+        starts (the basic launcher's, joblib's, submitit's all inherit it)."""
+        if self.shown == self.url:
+            return
+        os.environ[STORAGE_ENV] = self.url
+        with open_dict(self.config.hydra):
+            self.config.hydra.sweeper.storage = self.shown
+            overrides = self.config.hydra.overrides.hydra
+            for i, text in enumerate(overrides):
+                key, _, value = text.partition("=")
+                if key.lstrip("+") == "hydra.sweeper.storage":
+                    overrides[i] = f"{key}={hydra_text(mask_url(value.strip(chr(39) + chr(34))))}"
 
     def _quiet_jobs(self) -> None:
         """Unless verbose, every job logs to its log file only: its console handler is set to WARNING (through
@@ -161,8 +193,7 @@ class OptunaSweep:
             if param.points is None:
                 raise RetargetError(
                     param.where,
-                    f"an interval has no grid points; the {self.conf.sampler.type} sampler needs "
-                    "choice or range params",
+                    f"an interval has no grid points; the {self.sampler_kind} sampler needs choice or range params",
                 )
         size = math.prod(len(p.points or ()) for p in space.params.values())
         if self.conf.n_trials > size:
@@ -233,7 +264,7 @@ class OptunaSweep:
                 raise RetargetError(
                     where,
                     f"{'differs' if len(keys) == 1 else 'differ'} from the configuration of study "
-                    f"'{self.conf.study_name}' in {self.url} ({summary(diffs)}); for a new sweep give another "
+                    f"'{self.conf.study_name}' in {self.shown} ({summary(diffs)}); for a new sweep give another "
                     "hydra.sweep.dir or hydra.sweeper.study_name, to add to this one anyway "
                     "hydra.sweeper.resume=force",
                 )
@@ -270,7 +301,7 @@ class OptunaSweep:
         trials = self.study.get_trials(deepcopy=False)
         budget = max(self.n_trials - sum(map(holds_place, trials)), 0)
         say(
-            f"study '{self.conf.study_name}' in {self.url}: {self.n_trials - budget}/{self.n_trials} trials "
+            f"study '{self.conf.study_name}' in {self.shown}: {self.n_trials - budget}/{self.n_trials} trials "
             f"done or running, {budget} to go{self.capped}"
         )
         self.console.start(trials)
@@ -281,7 +312,7 @@ class OptunaSweep:
                 if missing <= 0:
                     break
                 size = min(self.conf.n_jobs, missing)
-                is_grid = self.conf.sampler.type == "grid"
+                is_grid = self.sampler_kind == "grid"
                 batch = self._ask_grid(size, trials) if is_grid else [self._ask() for _ in range(size)]
                 if not batch:
                     self.console.say(f"no grid point is left for the {missing} missing trials (the study holds others)")
@@ -368,7 +399,7 @@ class OptunaSweep:
     def _storage_overrides(self) -> list[str]:
         """How every job reaches the study: `<trial_key>.storage` and `<trial_key>.study`."""
         key = self.conf.trial_key
-        return [f"{key}.storage={hydra_text(self.url)}", f"{key}.study={hydra_text(self.conf.study_name)}"]
+        return [f"{key}.storage={hydra_text(self.shown)}", f"{key}.study={hydra_text(self.conf.study_name)}"]
 
     def _subdir_override(self, name: str) -> list[str]:
         """Hydra numbers jobs from 0 in every run; name the job directory after the trial (or batch) instead, so

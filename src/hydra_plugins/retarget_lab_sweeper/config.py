@@ -10,7 +10,8 @@ from hydra.core.config_store import ConfigStore
 
 @dataclass
 class SamplerConf:
-    """Which Optuna sampler proposes the params of each trial."""
+    """Which Optuna sampler proposes the params of each trial: these keys, or hydra-optuna-sweeper's spelling
+    `{_target_: optuna.samplers.TPESampler, seed: 1, ...}` (any sampler class with its keyword arguments)."""
 
     # tpe | random | grid | cmaes | bruteforce. grid and bruteforce visit every point of the choice/range
     # params once (n_trials is capped at the grid size); cmaes needs the `cmaes` package.
@@ -19,6 +20,9 @@ class SamplerConf:
     n_startup_trials: int = 10  # tpe, cmaes: random trials before the model is used
     multivariate: bool = False  # tpe: model the params jointly
     constant_liar: bool = False  # tpe: treat running trials as bad, so parallel trials spread out
+
+
+SAMPLER_DEFAULTS = {k: v.default for k, v in SamplerConf.__dataclass_fields__.items()}
 
 
 @dataclass
@@ -39,6 +43,7 @@ class RetargetOptunaSweeperConf:
     """`hydra.sweeper` when `hydra/sweeper=retarget_optuna`: see docs of each field."""
 
     _target_: str = "hydra_plugins.retarget_lab_sweeper.sweeper.RetargetOptunaSweeper"
+    _recursive_: bool = False  # Hydra must not instantiate `sampler._target_` itself: the sweeper does (_study)
     # config key -> grammar: choice(a, b), a,b,c, range(start, stop[, step]) (stop exclusive, exact for
     # floats), interval(low, high), tag(log, interval(...)), tag(int, interval(...)), tag(log, range(...)),
     # or a YAML list (a choice). Sweep overrides on the command line join these and win.
@@ -48,10 +53,13 @@ class RetargetOptunaSweeperConf:
     n_trials: int = 20
     n_jobs: int = 1  # trials asked per batch = one launcher call; match the launcher's parallelism
     direction: str = "minimize"  # minimize | maximize; must agree with a stored study
-    study_name: str = "${hydra.job.name}"
-    # An RDB URL (sqlite:///PATH, postgresql://...) or journal:PATH for an Optuna journal file.
-    storage: str = "sqlite:///${hydra.sweep.dir}/optuna.db"
-    sampler: SamplerConf = field(default_factory=SamplerConf)
+    study_name: Optional[str] = "${hydra.job.name}"  # noqa: UP045 - null: the job name too
+    # As Optuna spells it: an RDB URL (sqlite:///PATH, postgresql://...), an Optuna journal file (a path ending
+    # in .log or .journal; journal:PATH too), or null: in memory (nothing to resume; Hydra's basic launcher).
+    # $RETARGET_LAB_STORAGE, when set, wins over this (not over hydra.sweeper.storage= on the command line).
+    storage: Optional[str] = "sqlite:///${hydra.sweep.dir}/optuna.db"  # noqa: UP045
+    # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}
+    sampler: Dict[str, Any] = field(default_factory=lambda: dict(SAMPLER_DEFAULTS))  # noqa: UP006
     pruner: PrunerConf = field(default_factory=PrunerConf)
     # Stop with an error once more than this fraction of the trials this run set out to run have failed
     # (0: at the first failure; 1: never).

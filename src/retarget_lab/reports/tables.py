@@ -22,7 +22,15 @@ from optuna.trial import FrozenTrial
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv
-from retarget_lab.trial import JOURNAL_PREFIX, open_storage
+from retarget_lab.trial import (
+    JOURNAL_PREFIX,
+    JOURNAL_SUFFIXES,
+    journal_path,
+    mask_url,
+    open_storage,
+    scrub,
+    storage_kind,
+)
 
 DB_NAME = "optuna.db"
 JOURNAL_NAME = "optuna.journal"  # the journal-file storage's name in a sweep directory (docs/population_sweeps.md)
@@ -78,13 +86,16 @@ class SweepTables:
 
 
 def storage_url(source: str | Path) -> str:
-    """The storage URL of `source`: a sweep directory (its optuna.db, else its optuna.journal) or a URL as it is."""
+    """The storage URL of `source`: a sweep directory (its optuna.db, else its optuna.journal), a journal file
+    (a path ending in .log or .journal, or journal:PATH) or a URL as it is."""
     text = str(source)
-    if "://" in text or text.startswith(JOURNAL_PREFIX):
+    shown = mask_url(text)  # a password never reaches a message
+    journal_file = text.endswith(JOURNAL_SUFFIXES) and not Path(text).is_dir()
+    if "://" in text or text.startswith(JOURNAL_PREFIX) or journal_file:
         if text.startswith("sqlite:///") and not Path(text[len("sqlite:///") :]).is_file():
-            raise RetargetError(text, "no such SQLite file")
-        if text.startswith(JOURNAL_PREFIX) and not Path(text[len(JOURNAL_PREFIX) :]).is_file():
-            raise RetargetError(text, "no such journal file")
+            raise RetargetError(shown, "no such SQLite file")
+        if storage_kind(text) == "journal" and not Path(journal_path(text)).is_file():
+            raise RetargetError(shown, "no such journal file")
         return text
     path = Path(text)
     if not path.is_dir():
@@ -92,8 +103,8 @@ def storage_url(source: str | Path) -> str:
     db, journal = path / DB_NAME, path / JOURNAL_NAME
     if db.is_file():
         return f"sqlite:///{db.resolve()}"
-    if journal.is_file():  # a sweep run with hydra.sweeper.storage=journal:<sweep dir>/optuna.journal
-        return f"{JOURNAL_PREFIX}{journal.resolve()}"
+    if journal.is_file():  # a sweep whose hydra.sweeper.storage is <sweep dir>/optuna.journal
+        return str(journal.resolve())
     raise RetargetError(text, f"no {DB_NAME} here: not a retarget_optuna sweep directory (or not started)")
 
 
@@ -101,17 +112,18 @@ def connect(url: str) -> BaseStorage:
     try:
         return open_storage(url)
     except Exception as err:  # a missing driver, a refused connection, a file that is not a database
-        raise RetargetError(url, f"cannot open the storage: {' '.join(str(err).split())}") from None
+        problem = scrub(f"cannot open the storage: {' '.join(str(err).split())}", url)
+        raise RetargetError(mask_url(url), problem) from None
 
 
 def study_names(storage: BaseStorage, url: str, wanted: Sequence[str] | None = None) -> list[str]:
     """The studies in `storage`, or the `wanted` ones after checking they exist."""
     names = [s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)]
     if not names:
-        raise RetargetError(url, "holds no study yet")
+        raise RetargetError(mask_url(url), "holds no study yet")
     for name in wanted or ():
         if name not in names:
-            raise RetargetError("--study", f"no study '{name}' in {url} (studies: {', '.join(names)})")
+            raise RetargetError("--study", f"no study '{name}' in {mask_url(url)} (studies: {', '.join(names)})")
     return list(wanted) if wanted else names
 
 
@@ -129,7 +141,8 @@ def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = N
         present = study_names(storage, url)
         chosen = [s for s in present if s in studies] if studies else present
         if studies and not chosen:
-            raise RetargetError("--study", f"none of {', '.join(studies)} in {url} (studies: {', '.join(present)})")
+            where = f"none of {', '.join(studies)} in {mask_url(url)}"
+            raise RetargetError("--study", f"{where} (studies: {', '.join(present)})")
         for name in chosen:
             trials = optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False)
             names.append(name)
