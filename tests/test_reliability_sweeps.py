@@ -135,6 +135,46 @@ def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) ->
                        trials_counted_twice=len(done) - len({point(t) for t in done}))
 
 
+# ---------------------------------------------------------------------------------------------- Ctrl-C mid-trial
+INTERRUPTED = "interrupted: {n} running trial{s} marked FAIL (interrupted); re-run the same command to resume"
+POPULATION = [*ANN, "model.epochs=3000", "trial.report_every=100", "model.learning_rate=choice(0.01,0.02)",
+              "model.hidden=choice([5],[10])", *GRID, "hydra.sweeper.population=true", "hydra.sweeper.n_jobs=4"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["one job per trial", "population"])
+def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: str) -> None:
+    """SIGINT (Ctrl-C) mid-trial: one line, exit 130, no traceback, the running trials FAIL "interrupted" (not
+    counted), and the same command runs them again and completes the grid, each point once."""
+    url = sqlite(tmp_path / "sweep" / "optuna.db")
+    args, running = (KILL_GRID, 1) if mode == "one job per trial" else (POPULATION, 4)
+    process = sweep(tmp_path, *args, wait=False)
+    try:
+        wait_for(url, done=2 if running == 1 else 0)
+    finally:
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err[-3000:]
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert lines[0].startswith("study 'app' in sqlite:///") and len(lines) == 2, err
+    assert lines[-1] == INTERRUPTED.format(n=running, s="s" * (running != 1))
+    study = load(url)
+    assert not [t for t in study.trials if t.state == TrialState.RUNNING]
+    interrupted = [t for t in study.trials if "discarded" in t.user_attrs]
+    assert len(interrupted) == running
+    assert all(t.state == TrialState.FAIL for t in interrupted)
+    assert all(t.user_attrs["fail_reason"].startswith("interrupted") for t in interrupted)
+
+    result = ok(sweep(tmp_path, *args))
+    done = counted(load(url))
+    assert len(done) == (4 if running == 4 else 8)
+    assert len({point(t) for t in done}) == len(done) and all(t.state == TrialState.COMPLETE for t in done)
+    assert {point(t) for t in interrupted} <= {point(t) for t in done}
+    assert result.stderr.strip().splitlines()[-1].startswith(f"trials {len(done)}/{len(done)} done")
+    reliability_counts(sigints=1, sigint_trials_interrupted=len(interrupted), sigint_trials_counted=len(done))
+
+
 # ---------------------------------------------------------------------------------------------- concurrent workers
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", [2, 3])

@@ -103,7 +103,11 @@ def main() -> None:
     # conf/config.yaml finds sweeps/ through ${oc.env:RETARGET_LAB_ROOT}: default it to this checkout so that
     # `retarget-lab -m +sweeps=...` works from any working directory.
     os.environ.setdefault("RETARGET_LAB_ROOT", str(ROOT))
-    _hydra_entry()
+    try:
+        _hydra_entry()
+    except KeyboardInterrupt:  # Ctrl-C outside a sweep's loop (which ends with its own line): no traceback
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
 
 
 def check_run_dir(argv: list[str]) -> None:

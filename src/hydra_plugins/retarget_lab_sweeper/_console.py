@@ -193,18 +193,18 @@ class Console:
             elif self.mode != "quiet" or message.startswith("error"):
                 print(message, file=self.stream, flush=True)
 
-    def close(self) -> None:
-        """Stop the display; print the final line."""
+    def close(self, final: bool = True) -> None:
+        """Stop the display; print the final line (not after an error: that is the last line)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
-        trials = self.read()
-        s = stats(trials, self.maximize)
-        now = time.monotonic()
         with self._lock:
             if self._bar is not None:
                 self._bar.close()
                 self._bar = None
+        if final:
+            s = stats(self.read(), self.maximize)
+            now = time.monotonic()
             print(line(s, self.total, now - self._start, self._eta(s, now)), file=self.stream, flush=True)
 
     def _eta(self, s: Stats, now: float) -> float | None:

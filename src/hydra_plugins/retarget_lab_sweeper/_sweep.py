@@ -7,6 +7,7 @@ import logging
 import math
 import os
 import random
+import signal
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -40,6 +41,10 @@ JOB_DIR = "job_dir"  # user attr: the job's output directory
 DEFAULT_SUBDIR = "${hydra.job.num}"
 BATCH_KEY = "batch"  # population mode: the trial block's key that receives the batch (JSON)
 _ABSENT = object()
+
+
+class Interrupted(Exception):
+    """Ctrl-C ended the sweep; args[0]: how many running trials were marked FAIL (interrupted)."""
 
 
 @dataclass(frozen=True)
@@ -120,8 +125,11 @@ class OptunaSweep:
             every=conf.progress_every,
             maximize=conf.direction == "maximize",
         )
+        self.live: set[int] = set()  # numbers of the trials this process asked and has not told yet
         try:
             self._loop()
+        except KeyboardInterrupt:
+            raise Interrupted(self._interrupt()) from None
         except (OSError, optuna.exceptions.StorageInternalError, SQLAlchemyError) as err:
             # The storage went away mid-sweep (a removed folder, a dropped database server). Every trial told so
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
@@ -329,12 +337,24 @@ class OptunaSweep:
                         "hydra.sweeper.max_failure_rate",
                         f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
                     )
-        finally:
-            self.console.close()
+        except BaseException:
+            self.console.close(final=False)  # the error (or the interruption) is the last line
+            raise
+        self.console.close()
+
+    def _interrupt(self) -> int:
+        """Ctrl-C: mark every trial this process runs FAIL ("interrupted", not counted), so that a re-run runs
+        them again; a second Ctrl-C meanwhile is ignored. Returns how many there were."""
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        live = sorted(self.live)
+        for number in live:
+            self._discard(number, "interrupted: the sweep was stopped (SIGINT) while the trial ran")
+        return len(live)
 
     def _ask(self) -> Asked:
         trial = self.study.ask(self.space.distributions)
         trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, trial.number)
+        self.live.add(trial.number)
         self.storage.set_trial_user_attr(trial_id, OWNER, me())
         return Asked(trial.number, trial_id, trial.params)
 
@@ -352,6 +372,7 @@ class OptunaSweep:
             )
             trial_id = self.storage.create_new_trial(self.study_id, template_trial=template)
             asked.append(Asked(self.storage.get_trial_number_from_id(trial_id), trial_id, params))
+            self.live.add(asked[-1].number)
         return asked
 
     def _point(self, params: dict[str, Any]) -> tuple[Any, ...]:
@@ -368,6 +389,7 @@ class OptunaSweep:
     def _discard(self, number: int, reason: str) -> None:
         trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, number)
         discard(self.study, self.storage, trial_id, number, reason)
+        self.live.discard(number)
 
     def _launch(self, batch: list[Asked]) -> list[str | None]:
         """Run the batch as one launcher call and tell Optuna each outcome; returns the failure reasons."""
@@ -375,7 +397,9 @@ class OptunaSweep:
         self.console.quiet_loggers(self.launcher)
         try:
             returns = self.launcher.launch([overrides for overrides, _ in jobs], initial_job_idx=batch[0].number)
-        except BaseException as err:  # Ctrl-C or a launcher error: free the places for the next run
+        except KeyboardInterrupt:
+            raise  # run() frees every live trial
+        except BaseException as err:  # a launcher error: free the places for the next run
             for asked in batch:
                 self._discard(asked.number, "interrupted: the sweep stopped while the job ran")
             if isinstance(err, OSError) and err.filename is not None:  # e.g. a job folder that cannot be created
@@ -513,6 +537,7 @@ class OptunaSweep:
     def _finish(self, asked: Asked, **outcome: Any) -> None:
         try:
             self.study.tell(asked.number, **outcome)
+            self.live.discard(asked.number)
         except RuntimeError as err:
             # BruteForceSampler calls study.stop() once the space is exhausted, which Optuna rejects outside
             # study.optimize() after the trial is stored; nothing is lost.

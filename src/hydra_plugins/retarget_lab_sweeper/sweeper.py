@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from hydra.plugins.sweeper import Sweeper
@@ -9,6 +10,8 @@ from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig
 
 from retarget_lab.errors import exit_on_error
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a command stopped by Ctrl-C
 
 
 class RetargetOptunaSweeper(Sweeper):
@@ -28,4 +31,16 @@ class RetargetOptunaSweeper(Sweeper):
     # through untouched, so bad input becomes one `error: ...` line and status 2 here, whatever the app.
     @exit_on_error
     def sweep(self, arguments: list[str]) -> None:
-        self.sweep_impl.run(arguments)
+        from ._sweep import Interrupted
+
+        try:
+            self.sweep_impl.run(arguments)
+        except (Interrupted, KeyboardInterrupt) as err:
+            n = err.args[0] if isinstance(err, Interrupted) else 0
+            print(
+                f"interrupted: {n} running trial{'s' * (n != 1)} marked FAIL (interrupted); "
+                "re-run the same command to resume",
+                file=sys.stderr,
+                flush=True,
+            )
+            sys.exit(EXIT_INTERRUPTED)
