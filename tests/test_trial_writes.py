@@ -142,3 +142,95 @@ def test_deferred_reporters_write_on_flush_and_prune_on_the_stored_curve(tmp_pat
     flush(reporters)
     expected = [({0: 10.0, 2: 10.0, 4: 10.0}, {"final": 1}), ({0: 20.0, 2: 20.0, 4: 20.0}, {"final": 1})]
     assert _stored(study)[2:] == expected
+
+
+# ---- the private structures, row by row against Optuna's public setters (retarget_lab.optuna_private)
+
+
+def _sqlite_rows(path: Path, ids: list[int]) -> tuple[list, list]:
+    """The raw rows of the trials' values and attrs, with each trial id replaced by its position in `ids`."""
+    import sqlite3
+
+    with sqlite3.connect(path) as db:
+        values = db.execute(
+            "SELECT trial_id, step, intermediate_value, intermediate_value_type FROM trial_intermediate_values"
+        ).fetchall()
+        attrs = db.execute("SELECT trial_id, key, value_json FROM trial_user_attributes").fetchall()
+    where = {t: k for k, t in enumerate(ids)}
+    return (sorted((where[t], *rest) for t, *rest in values if t in where),
+            sorted((where[t], *rest) for t, *rest in attrs if t in where))  # fmt: skip
+
+
+def _journal_rows(path: Path, ids: list[int]) -> list:
+    """The journal's value and attr records of the trials, trial ids replaced by their position in `ids`."""
+    import json
+
+    where, rows = {t: k for k, t in enumerate(ids)}, []
+    for line in path.read_text().splitlines():
+        record = json.loads(line)
+        if record.get("trial_id") in where and ("step" in record or "user_attr" in record):
+            record = {**record, "trial_id": where[record["trial_id"]]}
+            record.pop("worker_id")  # each storage object writes as its own worker
+            rows.append(json.dumps(record, sort_keys=True))
+    return rows
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "journal"])
+def test_private_writers_store_the_rows_optunas_setters_store(tmp_path: Path, backend: str) -> None:
+    """Optuna as pip resolves it: the batched writers' raw rows (SQLite tables) and log records (journal file)
+    equal those of the public setters for the same rows, NaN, inf and replaced rows included."""
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}" if backend == "sqlite" else str(tmp_path / "study.journal")
+    batched, ids_b = _study(url, "batched")
+    single, ids_s = _study(url, "single")
+    write_trials(open_storage(url), *_rows(ids_b))
+    values, attrs = _rows(ids_s)
+    storage = open_storage(url)
+    for row in values:
+        storage.set_trial_intermediate_value(*row)
+    for row in attrs:
+        storage.set_trial_user_attr(*row)
+    if backend == "sqlite":
+        ours, theirs = _sqlite_rows(tmp_path / "db.sqlite", ids_b), _sqlite_rows(tmp_path / "db.sqlite", ids_s)
+        assert len(ours[0]) == 3 * 4 and len(ours[1]) == 3 * 3  # step 10 and one attr key replaced in place
+    else:
+        ours, theirs = (
+            _journal_rows(tmp_path / "study.journal", ids_b),
+            _journal_rows(tmp_path / "study.journal", ids_s),
+        )
+        assert len(ours) == 3 * (len(VALUES) + len(ATTRS))  # a journal appends every row
+    assert ours == theirs
+
+
+def test_the_fallback_writes_the_same_and_logs_once(tmp_path: Path, monkeypatch, caplog) -> None:
+    """An Optuna whose tables changed: the batched writer refuses (optuna_private.Unsupported), every row goes
+    through the public setters instead, and the log says so once."""
+    import retarget_lab.optuna_private as private
+    import retarget_lab.trial as trial
+
+    monkeypatch.setitem(private.RDB_COLUMNS, "trial_user_attributes", {"trial_user_attribute_id", "trial_id", "key"})
+    private._rdb_models.cache_clear()
+    monkeypatch.setattr(trial, "_FALLBACKS", [])
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    study, ids = _study(url, "s")
+    try:
+        with caplog.at_level("WARNING", logger="retarget_lab"):
+            write_trials(study._storage, *_rows(ids))
+            write_trials(study._storage, [(ids[0], 40, 1.0)], [])
+    finally:
+        private._rdb_models.cache_clear()
+    assert [r.getMessage()[:40] for r in caplog.records] == ["batched Optuna writes failed (Unsupporte"]
+    assert "trial_user_attributes has columns" in caplog.records[0].getMessage()
+    stored = _stored(study)
+    assert all(len(v) == 4 + (k == 0) and len(u) == 3 for k, (v, u) in enumerate(stored))
+
+
+def test_the_journal_check_refuses_records_unlike_optunas(monkeypatch) -> None:
+    import retarget_lab.optuna_private as private
+
+    private._check_journal.cache_clear()
+    monkeypatch.setattr(private, "_journal_records", lambda storage, values, attrs: [{"op_code": 99}])
+    try:
+        with pytest.raises(private.Unsupported, match="journal records differ from Optuna's"):
+            private._check_journal()
+    finally:
+        private._check_journal.cache_clear()

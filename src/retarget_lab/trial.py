@@ -24,7 +24,7 @@ No Hydra here: a notebook can build a reporter from hand-written values.
 from __future__ import annotations
 
 import functools
-import json
+import logging
 import math
 import os
 import re
@@ -38,6 +38,7 @@ from optuna.storages import BaseStorage, InMemoryStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from sqlalchemy.exc import SQLAlchemyError
 
+from retarget_lab import optuna_private
 from retarget_lab.errors import RetargetError
 
 JOURNAL_PREFIX = "journal:"  # the project's older spelling of a journal file, kept as an alias
@@ -49,6 +50,8 @@ PRUNER_ATTR = "pruner"  # study user attr: the pruner spec, written by the sweep
 PRUNERS = ("median", "hyperband", "none")
 _PASSWORD = re.compile(r"^([A-Za-z][A-Za-z0-9+.\-]*://[^/:@]*):([^@/]*)@")
 _MEMORY: dict[str, BaseStorage] = {}
+_FALLBACKS: list[BaseException] = []  # why batched writes fell back to the setters (the first, once logged)
+log = logging.getLogger("retarget_lab")
 
 
 def storage_kind(url: str) -> str:
@@ -203,7 +206,8 @@ class TrialReporter(NullReporter):
         self.flush()  # the pruner reads the storage
         # What optuna.trial.Trial.should_prune does, but with the trial as stored: Trial keeps its own copy of
         # the intermediate values, updated only by its own report(), which the batched writes bypass.
-        return self._study.pruner.prune(self._study, self._study._storage.get_trial(self.trial_id))
+        stored = optuna_private.storage_of(self._study).get_trial(self.trial_id)
+        return self._study.pruner.prune(self._study, stored)
 
     def set_user_attrs(self, attrs: Mapping[str, Any]) -> None:
         self._attrs += [(self.trial_id, key, _plain(value)) for key, value in attrs.items()]
@@ -231,13 +235,13 @@ def flush(reporters: Sequence[NullReporter]) -> None:
     by_storage: dict[int, list[TrialReporter]] = {}
     for r in reporters:
         if isinstance(r, TrialReporter) and (r._values or r._attrs):
-            by_storage.setdefault(id(r._study._storage), []).append(r)
+            by_storage.setdefault(id(optuna_private.storage_of(r._study)), []).append(r)
     for group in by_storage.values():
         values = [v for r in group for v in r._values]
         attrs = [a for r in group for a in r._attrs]
         for r in group:
             r._values, r._attrs = [], []
-        write_trials(group[0]._study._storage, values, attrs)
+        write_trials(optuna_private.storage_of(group[0]._study), values, attrs)
 
 
 def write_trials(
@@ -246,23 +250,24 @@ def write_trials(
     """Intermediate values (trial id, step, value) and user attrs (trial id, key, value) of any trials; a later
     row for the same step or key wins, as with Optuna's setters.
 
-    On an RDB storage in ONE transaction of a few bulk statements (`_write_rdb`): Optuna's setters spend one
-    transaction and three statements per row. On a journal file in one append of all the log records
-    (`_write_journal`): the setters append, lock and fsync once per row. If that fails (a trial finished
-    meanwhile, a concurrent writer took a unique key, another Optuna), nothing of it is kept and every row
-    goes through Optuna's public setter instead (the rows that can be written are; then the first error is
-    raised); so does any other storage."""
-    batched, target = None, getattr(storage, "_backend", storage)  # Optuna wraps an RDBStorage in a _CachedStorage
+    On an RDB storage in ONE transaction of a few bulk statements (`optuna_private.write_rdb`): Optuna's
+    setters spend one transaction and three statements per row. On a journal file in one append of all the log
+    records (`optuna_private.write_journal`): the setters append, lock and fsync once per row. If that fails (a
+    trial finished meanwhile, a concurrent writer took a unique key, an Optuna whose private structures
+    changed), nothing of it is kept and every row goes through Optuna's public setter instead (the rows that can
+    be written are; then the first error is raised), which is logged once per process; so does any other
+    storage (in memory)."""
+    batched, target = None, optuna_private.rdb_backend(storage)
     if isinstance(storage, JournalStorage):
-        batched, target = _write_journal, storage
-    elif isinstance(target, RDBStorage):
-        batched = _write_rdb
+        batched, target = optuna_private.write_journal, storage
+    elif target is not None:
+        batched = optuna_private.write_rdb
     if batched is not None:
         try:
             batched(target, values, attrs)
             return
-        except (SQLAlchemyError, RuntimeError, KeyError, AttributeError, ImportError):
-            pass
+        except (SQLAlchemyError, RuntimeError, KeyError, AttributeError, ImportError) as err:
+            _log_fallback(err)
     rows = [(storage.set_trial_intermediate_value, row) for row in values]
     rows += [(storage.set_trial_user_attr, row) for row in attrs]
     errors = []
@@ -275,80 +280,16 @@ def write_trials(
         raise errors[0]
 
 
-def _write_rdb(backend: RDBStorage, values: Sequence[tuple], attrs: Sequence[tuple]) -> None:
-    """The rows Optuna's setters would write, in one transaction: check every trial is still running, delete
-    the rows being replaced, insert all rows (one statement per table and set of keys)."""
-    from optuna.storages._rdb.models import TrialIntermediateValueModel, TrialModel, TrialUserAttributeModel
-    from sqlalchemy import delete, insert, select
-
-    tables = [
-        (TrialIntermediateValueModel, "step", {(t, s): v for t, s, v in values}),
-        (TrialUserAttributeModel, "key", {(t, k): v for t, k, v in attrs}),
-    ]
-    ids = sorted({t for _, _, rows in tables for t, _ in rows})
-    if not ids:
+def _log_fallback(err: BaseException) -> None:
+    """The first fallback of this process, on the log (the others would repeat it)."""
+    if _FALLBACKS:
         return
-    session = backend.scoped_session()
-    try:
-        query = select(TrialModel.trial_id, TrialModel.state).where(TrialModel.trial_id.in_(ids))
-        states = dict(session.execute(query).all())
-        for trial_id in ids:
-            backend.check_trial_is_updatable(trial_id, states[trial_id])  # KeyError: no such trial
-        for model, key, rows in tables:
-            if not rows:
-                continue
-            column = getattr(model, key)
-            keys_of: dict[int, set] = {}
-            for t, k in rows:
-                keys_of.setdefault(t, set()).add(k)
-            by_keys: dict[frozenset, list[int]] = {}  # trials that replace the same keys: one DELETE
-            for t, keys in keys_of.items():
-                by_keys.setdefault(frozenset(keys), []).append(t)
-            for keys, trials in by_keys.items():
-                session.execute(delete(model).where(model.trial_id.in_(trials), column.in_(sorted(keys))))
-            if model is TrialIntermediateValueModel:
-                records = []
-                for (t, step), value in rows.items():
-                    stored, kind = model.intermediate_value_to_stored_repr(value)
-                    records.append(
-                        {"trial_id": t, "step": step, "intermediate_value": stored, "intermediate_value_type": kind}
-                    )
-            else:
-                records = [{"trial_id": t, "key": k, "value_json": json.dumps(v)} for (t, k), v in rows.items()]
-            session.execute(insert(model), records)
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
-
-
-def _write_journal(storage: JournalStorage, values: Sequence[tuple], attrs: Sequence[tuple]) -> None:
-    """The log records Optuna's setters would append to a journal, in one append (one lock, one fsync),
-    after checking that every trial is still running."""
-    from optuna.exceptions import UpdateFinishedTrialError
-    from optuna.storages.journal._storage import JournalOperation
-
-    for trial_id in sorted({row[0] for row in (*values, *attrs)}):
-        trial = storage.get_trial(trial_id)  # KeyError: no such trial
-        if trial.state.is_finished():
-            raise UpdateFinishedTrialError(f"trial #{trial.number} is finished")
-    if not (values or attrs):
-        return
-    worker = storage._replay_result.worker_id
-    logs = [
-        {"op_code": JournalOperation.SET_TRIAL_INTERMEDIATE_VALUE, "worker_id": worker, "trial_id": t, "step": s,
-         "intermediate_value": v}
-        for t, s, v in values
-    ]  # fmt: skip
-    logs += [
-        {"op_code": JournalOperation.SET_TRIAL_USER_ATTR, "worker_id": worker, "trial_id": t, "user_attr": {k: v}}
-        for t, k, v in attrs
-    ]
-    with storage._thread_lock:
-        storage._backend.append_logs(logs)
-        storage._sync_with_backend()
+    _FALLBACKS.append(err)
+    log.warning(
+        "batched Optuna writes failed (%s: %s); writing row by row through Optuna's setters",
+        type(err).__name__,
+        " ".join(str(err).split()),
+    )
 
 
 def load_study(storage: str, study: str) -> optuna.Study:
