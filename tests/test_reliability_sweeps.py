@@ -142,18 +142,25 @@ POPULATION = [*ANN, "model.epochs=3000", "trial.report_every=100", "model.learni
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["one job per trial", "population"])
+@pytest.mark.parametrize("mode", ["one job per trial", "population", "population, early"])
 def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: str) -> None:
-    """SIGINT (Ctrl-C) mid-trial: one line, exit 130, no traceback, the running trials FAIL "interrupted" (not
-    counted), and the same command runs them again and completes the grid, each point once."""
+    """SIGINT (Ctrl-C) mid-trial (or, "early", while the population job prepares its trials): one line, exit 130,
+    no traceback, the running trials FAIL "interrupted" (not counted), and the same command runs them again and
+    completes the grid, each point once."""
     url = sqlite(tmp_path / "sweep" / "optuna.db")
     args, running = (KILL_GRID, 1) if mode == "one job per trial" else (POPULATION, 4)
     process = sweep(tmp_path, *args, wait=False)
+    first = ""
     try:
-        wait_for(url, done=2 if running == 1 else 0)
+        if mode.endswith("early"):
+            first = process.stderr.readline()  # the sweeper's first line: the job starts right after it
+            time.sleep(0.3)
+        else:
+            wait_for(url, done=2 if running == 1 else 0)
     finally:
         process.send_signal(signal.SIGINT)
         _, err = process.communicate(timeout=120)
+    err = first + err
     assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err
     lines = err.strip().splitlines()

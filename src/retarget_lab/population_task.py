@@ -50,7 +50,7 @@ from retarget_lab.models.topology import huang_topology
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.results import write_json
 from retarget_lab.session import SPLITS, CaptureSession
-from retarget_lab.trial import NullReporter, flush, open_reporter
+from retarget_lab.trial import NullReporter, flush, interrupted_by, open_reporter
 
 log = logging.getLogger("retarget_lab")
 
@@ -110,6 +110,8 @@ class _Trial:
             self.outcome = {"state": state, "value": value, "reason": reason, "job_dir": str(self.out_dir)}
 
     def fail(self, err: BaseException) -> None:
+        if interrupted_by(err):  # Ctrl-C, turned into another exception by the code it hit: stop the job
+            raise KeyboardInterrupt from err
         self.decide("FAIL", reason=f"{type(err).__name__}: {' '.join(str(err).split()) or type(err).__name__}")
 
 
@@ -194,6 +196,8 @@ def _session(data: Mapping, cache: dict, load_data: LoadData) -> CaptureSession:
             session.validate()
             cache[key] = session
         except Exception as err:  # every trial on this data fails with the same reason
+            if interrupted_by(err):
+                raise KeyboardInterrupt from err
             cache[key] = err
     if isinstance(cache[key], Exception):
         raise cache[key]

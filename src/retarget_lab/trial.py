@@ -54,6 +54,18 @@ _FALLBACKS: list[BaseException] = []  # why batched writes fell back to the sett
 log = logging.getLogger("retarget_lab")
 
 
+def interrupted_by(err: BaseException | None) -> bool:
+    """Whether `err` is, or was raised while handling, a KeyboardInterrupt: a library whose clean-up fails
+    during Ctrl-C turns the interrupt into another exception, which must not pass for a trial's failure."""
+    seen: set[int] = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, KeyboardInterrupt):
+            return True
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return False
+
+
 def storage_kind(url: str) -> str:
     """'rdb' (sqlite:///PATH, postgresql://...), 'journal' (a path ending .log or .journal, or journal:PATH) or
     'memory'; ValueError for anything else."""

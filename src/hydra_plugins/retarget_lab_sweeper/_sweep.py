@@ -126,6 +126,10 @@ class OptunaSweep:
             maximize=conf.direction == "maximize",
         )
         self.live: set[int] = set()  # numbers of the trials this process asked and has not told yet
+        self.interrupted = False
+        previous = signal.getsignal(signal.SIGINT)
+        if previous is signal.default_int_handler:  # not when started with SIGINT ignored (nohup, `cmd &`)
+            signal.signal(signal.SIGINT, self._on_sigint)
         try:
             self._loop()
         except KeyboardInterrupt:
@@ -138,6 +142,9 @@ class OptunaSweep:
                 f"lost {self.shown} during the sweep ({type(err).__name__}: {scrub(one_line(err), self.url)}); "
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
+        finally:
+            if previous is signal.default_int_handler:
+                signal.signal(signal.SIGINT, previous)
 
     def _storage_url(self) -> str:
         """hydra.sweeper.storage= on the command line, else $RETARGET_LAB_STORAGE, else the sweep file's (or the
@@ -342,6 +349,12 @@ class OptunaSweep:
             raise
         self.console.close()
 
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        """Ctrl-C: remembered, so that a job whose code swallows the KeyboardInterrupt (or turns it into a
+        trial's failure) cannot hide it: nothing of the batch it lands in is told (see _launch)."""
+        self.interrupted = True
+        raise KeyboardInterrupt
+
     def _interrupt(self) -> int:
         """Ctrl-C: mark every trial this process runs FAIL ("interrupted", not counted), so that a re-run runs
         them again; a second Ctrl-C meanwhile is ignored. Returns how many there were."""
@@ -407,6 +420,8 @@ class OptunaSweep:
                     "hydra.sweep.dir", f"cannot write {err.filename}: {err.strerror or one_line(err)}"
                 ) from None
             raise
+        if self.interrupted:  # the job returned although Ctrl-C was pressed: its outcomes cannot be trusted
+            raise KeyboardInterrupt
         if not self.conf.population:
             return [self._tell(asked, ret) for asked, ret in zip(batch, returns, strict=True)]
         told = [self._tell_batch(members, ret) for (_, members), ret in zip(jobs, returns, strict=True)]
