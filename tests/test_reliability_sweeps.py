@@ -137,7 +137,7 @@ def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) ->
 
 # ---------------------------------------------------------------------------------------------- Ctrl-C mid-trial
 INTERRUPTED = "interrupted: {n} running trial{s} marked FAIL (interrupted); re-run the same command to resume"
-POPULATION = [*ANN, "model.epochs=3000", "trial.report_every=100", "model.learning_rate=choice(0.01,0.02)",
+POPULATION = [*ANN, "model.epochs=5000", "trial.report_every=50", "model.learning_rate=choice(0.01,0.02)",
               "model.hidden=choice([5],[10])", *GRID, "hydra.sweeper.population=true", "hydra.sweeper.n_jobs=4"]
 
 
