@@ -52,13 +52,19 @@ def test_mask_scrub_unmask(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("given", ["command line", "environment"])
+@pytest.mark.parametrize("given", ["command line", "environment", "sweep file"])
 def test_a_password_is_never_written(tmp_path: Path, given: str) -> None:
     url = f"sqlitepw://ann:{PASSWORD}@/{tmp_path}/study.db"
     if given == "command line":
         result = app(tmp_path, f"hydra.sweeper.storage={url}")
-    else:
+    elif given == "environment":
         result = app(tmp_path, env={"RETARGET_LAB_STORAGE": url})
+    else:
+        sweep_file = tmp_path / "conf" / "secret" / "db.yaml"
+        sweep_file.parent.mkdir(parents=True)
+        sweep_file.write_text(f"# @package _global_\nhydra:\n  sweeper:\n    storage: {url}\n")
+        result = app(tmp_path, f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "+secret=db")
+        sweep_file.unlink()  # the user's file holds the password; nothing the sweep wrote may
     assert result.returncode == 0, result.stderr[-3000:]
     assert PASSWORD not in result.stdout + result.stderr
     assert f"study 'secret' in sqlitepw://ann:***@/{tmp_path}/study.db: 0/2" in result.stderr

@@ -168,10 +168,14 @@ class OptunaSweep:
         with open_dict(self.config.hydra):
             self.config.hydra.sweeper.storage = self.shown
             overrides = self.config.hydra.overrides.hydra
+            masked = False
             for i, text in enumerate(overrides):
                 key, _, value = text.partition("=")
                 if key.lstrip("+") == "hydra.sweeper.storage":
                     overrides[i] = f"{key}={hydra_text(mask_url(value.strip(chr(39) + chr(34))))}"
+                    masked = True
+            if not masked:  # from a sweep file or the environment: jobs are composed with the masked URL instead
+                overrides.append(f"hydra.sweeper.storage={hydra_text(self.shown)}")
 
     def _quiet_jobs(self) -> None:
         """Unless verbose, every job logs to its log file only: its console handler is set to WARNING (through
