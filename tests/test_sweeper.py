@@ -189,7 +189,8 @@ def test_tpe_sweep_into_sqlite(tmp_path: Path) -> None:
         assert trial.params["layers"] in ("[10,10]", "[15,10]", "[25]")
         assert trial.user_attrs["epochs_trained"] == 10 and trial.user_attrs["final_loss"] == trial.value
         assert Path(trial.user_attrs["job_dir"]) == tmp_path / "sweep" / str(trial.number)
-    assert "trials 6/6 | best " in result.stderr and "| remaining ~" in result.stderr
+    assert "trials 6/6 done, 0 running, 0 failed, 0 pruned | best " in result.stderr
+    assert result.stdout == ""  # the jobs log to their files; Hydra's launcher lines are dropped
 
 
 @pytest.mark.slow
@@ -373,7 +374,7 @@ def test_journal_storage(tmp_path: Path) -> None:
 def stored(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A sweep dir holding a small finished study (minimize; x an interval, opt a choice)."""
     tmp_path = tmp_path_factory.mktemp("stored")
-    ok(run_app(tmp_path, "x=interval(0, 4)", "opt=adam,sgd", "epochs=2", "hydra.sweeper.n_trials=2"))
+    ok(run_app(tmp_path, "x=interval(0, 4)", "opt=adam,sgd", "hydra.sweeper.n_trials=2"))
     return tmp_path
 
 
@@ -400,9 +401,25 @@ BAD_INPUT = {
         ["x=interval(0, 4)", "opt=adam,rmsprop"],
         "error: opt: differs from its distribution",
     ),
+    "another configuration": (
+        ["x=interval(0, 4)", "opt=adam,sgd", "epochs=3"],
+        "error: epochs: differs from the configuration of study 'app' in sqlite:///",
+    ),
     "unknown sampler": (
         ["hydra.sweeper.sampler.type=tpee"],
         "error: hydra.sweeper.sampler.type: unknown sampler",
+    ),
+    "unknown sampler key": (
+        ["+hydra.sweeper.sampler.n_ei=3"],
+        "error: hydra.sweeper.sampler.n_ei: unknown key (known: type, seed, ",
+    ),
+    "sampler class that is not there": (
+        ["+hydra.sweeper.sampler._target_=optuna.samplers.NoSuchSampler"],
+        "error: hydra.sweeper.sampler._target_: cannot import 'optuna.samplers.NoSuchSampler'",
+    ),
+    "argument the sampler class lacks": (
+        ["+hydra.sweeper.sampler._target_=optuna.samplers.RandomSampler", "+hydra.sweeper.sampler.n_ei=3"],
+        "error: hydra.sweeper.sampler.n_ei: is not an argument of optuna.samplers.RandomSampler",
     ),
     "unreachable storage": (
         ["x=interval(0, 4)", "hydra.sweeper.storage=sqlite:////dev/null/x.db"],

@@ -158,7 +158,11 @@ def main() -> None:
     # conf/config.yaml adds ${oc.env:RETARGET_LAB_ROOT} to the search path: default it to the shipped sweeps' root
     # so that `retarget-lab -m +sweeps=...` works from any working directory, in any install.
     os.environ.setdefault("RETARGET_LAB_ROOT", str(sweeps_root()))
-    _hydra_entry()
+    try:
+        _hydra_entry()
+    except KeyboardInterrupt:  # Ctrl-C outside a sweep's loop (which ends with its own line): no traceback
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
 
 
 def check_run_dir(argv: list[str]) -> None:

@@ -53,12 +53,13 @@ from retarget_lab.models.topology import huang_topology
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.results import write_json
 from retarget_lab.session import SPLITS, CaptureSession
-from retarget_lab.trial import NullReporter, flush, open_reporter
+from retarget_lab.trial import NullReporter, flush, interrupted_by, open_reporter
 
 log = logging.getLogger("retarget_lab")
 
 LoadData = Callable[[Mapping], CaptureSession]  # the data.* config -> the session
 SaveRun = Callable[[ExperimentResult, dict, Path, CaptureSession], dict]  # writes a run's files; its trial attrs
+STEPS_ATTR = "steps_total"  # trial user attr read by the sweeper's progress display
 LEARNED = ("hidden_layers_", "coefs_", "intercepts_", "train_curve_", "eval_curves_", "eval_curve_",
            "n_epochs_trained_", "n_features_in_", "y_ndim_")  # fmt: skip
 
@@ -112,6 +113,8 @@ class _Trial:
             self.outcome = {"state": state, "value": value, "reason": reason, "job_dir": str(self.out_dir)}
 
     def fail(self, err: BaseException) -> None:
+        if interrupted_by(err):  # Ctrl-C, turned into another exception by the code it hit: stop the job
+            raise KeyboardInterrupt from err
         self.decide("FAIL", reason=f"{type(err).__name__}: {' '.join(str(err).split()) or type(err).__name__}")
 
 
@@ -196,6 +199,8 @@ def _session(data: Mapping, cache: dict, load_data: LoadData) -> CaptureSession:
             session.validate()
             cache[key] = session
         except Exception as err:  # every trial on this data fails with the same reason
+            if interrupted_by(err):
+                raise KeyboardInterrupt from err
             cache[key] = err
     if isinstance(cache[key], Exception):
         raise cache[key]
@@ -215,6 +220,11 @@ def _train_ann_trials(trials: list[_Trial], workers: int = 1) -> None:
         except Exception as err:
             trial.fail(err)
     nets = [n for n in nets if n.trial.outcome is None]
+    totals: dict[int, tuple[_Trial, int]] = {}  # the steps each trial will report: the sweep's progress display
+    for net in nets:
+        totals[id(net.trial)] = (net.trial, net.offset + net.spec.epochs)
+    for trial, steps in totals.values():
+        trial.reporter.set_user_attrs({STEPS_ATTR: steps})  # deferred: written with the first reported epoch
     # One population per device and set of eval splits (every network of a population has the same evals).
     populations: dict[tuple[str, tuple[str, ...]], list[int]] = {}
     for i, net in enumerate(nets):

@@ -5,11 +5,11 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import random
+import signal
 import sys
-import time
 from dataclasses import asdict, dataclass
-from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,7 @@ from hydra.core.override_parser.types import OverrideType
 from hydra.core.plugins import Plugins
 from hydra.core.utils import JobReturn
 from hydra.types import HydraContext, TaskFunction
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from optuna.distributions import check_distribution_compatibility
 from optuna.trial import TrialState
 from sqlalchemy.exc import SQLAlchemyError
@@ -27,9 +27,11 @@ from sqlalchemy.exc import SQLAlchemyError
 from retarget_lab.errors import RetargetError
 from retarget_lab.provenance import record_study_provenance
 from retarget_lab.results import unwritable_dir
-from retarget_lab.trial import PRUNER_ATTR, make_pruner, write_trials
+from retarget_lab.trial import PRUNER_ATTR, STORAGE_ENV, make_pruner, mask_url, memory_storage, scrub, write_trials
 
-from ._ledger import FAIL_REASON, OWNER, counts, discard, holds_place, is_stale, me, surplus
+from ._console import MODES, Console
+from ._identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
+from ._ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, surplus
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
 from .config import RetargetOptunaSweeperConf
@@ -40,6 +42,10 @@ JOB_DIR = "job_dir"  # user attr: the job's output directory
 DEFAULT_SUBDIR = "${hydra.job.num}"
 BATCH_KEY = "batch"  # population mode: the trial block's key that receives the batch (JSON)
 _ABSENT = object()
+
+
+class Interrupted(Exception):
+    """Ctrl-C ended the sweep; args[0]: how many running trials were marked FAIL (interrupted)."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,9 @@ class OptunaSweep:
     ) -> None:
         merged = OmegaConf.merge(OmegaConf.structured(RetargetOptunaSweeperConf), conf)
         self.conf: RetargetOptunaSweeperConf = OmegaConf.to_object(merged)  # type: ignore[assignment]
+        self.capped = ""  # what the start line says when n_trials exceeds the grid
+        if self.conf.study_name is None:  # hydra-optuna-sweeper's `study_name: null`
+            self.conf.study_name = str(config.hydra.job.name)
         self.config = config
         self.config_loader = hydra_context.config_loader
         self.launcher = Plugins.instance().instantiate_launcher(
@@ -76,9 +85,9 @@ class OptunaSweep:
         self.parser = OverridesParser.create(config_loader=self.config_loader)
         space = parse_search_space(conf.params, arguments, self.parser)
         self.space = space
-        self.exhaustive = conf.sampler.type in EXHAUSTIVE
+        sampler, self.sampler_kind = make_sampler(conf.sampler)
+        self.exhaustive = self.sampler_kind in EXHAUSTIVE
         self.n_trials = self._n_trials(space)
-        sampler = make_sampler(conf.sampler)
         pruner_spec = asdict(conf.pruner)
         try:
             pruner = make_pruner(pruner_spec)
@@ -90,12 +99,17 @@ class OptunaSweep:
         problem = unwritable_dir(sweep_dir)  # before the storage, which by default lives in it
         if problem:
             raise RetargetError("hydra.sweep.dir", f"cannot create {sweep_dir}: {problem}")
-        self.url = absolute_storage_url(conf.storage)
+        self.url = self._storage_url()
+        self.shown = mask_url(self.url)  # what every message, log and job config holds (no password)
+        self._hide_password()
         self._check_job_config(space)
 
+        if not (conf.console == "verbose" or self.config.hydra.get("verbose")):
+            optuna.logging.set_verbosity(optuna.logging.WARNING)  # "A new study created ..." and the like
         self.storage = connect(self.url)
-        self.study = open_study(self.storage, self.url, conf.study_name, conf.direction, sampler, pruner)
+        self.study = open_study(self.storage, self.shown, conf.study_name, conf.direction, sampler, pruner)
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
+        self._check_identity()
         self._check_stored_space()
         self.study.set_user_attr(PRUNER_ATTR, pruner_spec)  # the jobs build their pruner from it
         data = OmegaConf.to_container(self.config.data, resolve=True) if "data" in self.config else None
@@ -105,16 +119,75 @@ class OptunaSweep:
             OmegaConf.save(self.config, sweep_dir / "multirun.yaml")
         except OSError as err:
             raise RetargetError("hydra.sweep.dir", f"cannot write {sweep_dir}: {one_line(err)}") from None
+        self._quiet_jobs()
+        mode = "verbose" if self.config.hydra.get("verbose") else conf.console
+        self.console = Console(
+            lambda: self.study.get_trials(deepcopy=False),
+            self.n_trials,
+            mode=mode,
+            every=conf.progress_every,
+            maximize=conf.direction == "maximize",
+        )
+        self.live: set[int] = set()  # numbers of the trials this process asked and has not told yet
+        self.interrupted = False
+        previous = signal.getsignal(signal.SIGINT)
+        if previous is signal.default_int_handler:  # not when started with SIGINT ignored (nohup, `cmd &`)
+            signal.signal(signal.SIGINT, self._on_sigint)
         try:
             self._loop()
+        except KeyboardInterrupt:
+            raise Interrupted(self._interrupt()) from None
         except (OSError, optuna.exceptions.StorageInternalError, SQLAlchemyError) as err:
             # The storage went away mid-sweep (a removed folder, a dropped database server). Every trial told so
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
             raise RetargetError(
                 "hydra.sweeper.storage",
-                f"lost {self.url} during the sweep ({type(err).__name__}: {one_line(err)}); "
+                f"lost {self.shown} during the sweep ({type(err).__name__}: {scrub(one_line(err), self.url)}); "
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
+        finally:
+            if previous is signal.default_int_handler:
+                signal.signal(signal.SIGINT, previous)
+
+    def _storage_url(self) -> str:
+        """hydra.sweeper.storage= on the command line, else $RETARGET_LAB_STORAGE, else the sweep file's (or the
+        default) storage; null: a new in-memory storage."""
+        overrides = self.config.hydra.overrides.hydra
+        on_command_line = any(o.lstrip("+").startswith("hydra.sweeper.storage=") for o in overrides)
+        from_env = os.environ.get(STORAGE_ENV)
+        if from_env and not on_command_line:
+            return absolute_storage_url(from_env, where=STORAGE_ENV)
+        if self.conf.storage is None:
+            return memory_storage()
+        return absolute_storage_url(self.conf.storage)
+
+    def _hide_password(self) -> None:
+        """Keep a storage password out of every job's config (.hydra/*.yaml, config.json) and multirun.yaml: jobs
+        get the masked URL and find the full one in $RETARGET_LAB_STORAGE, set here for the jobs this process
+        starts (the basic launcher's, joblib's, submitit's all inherit it)."""
+        if self.shown == self.url:
+            return
+        os.environ[STORAGE_ENV] = self.url
+        with open_dict(self.config.hydra):
+            self.config.hydra.sweeper.storage = self.shown
+            overrides = self.config.hydra.overrides.hydra
+            masked = False
+            for i, text in enumerate(overrides):
+                key, _, value = text.partition("=")
+                if key.lstrip("+") == "hydra.sweeper.storage":
+                    overrides[i] = f"{key}={hydra_text(mask_url(value.strip(chr(39) + chr(34))))}"
+                    masked = True
+            if not masked:  # from a sweep file or the environment: jobs are composed with the masked URL instead
+                overrides.append(f"hydra.sweeper.storage={hydra_text(self.shown)}")
+
+    def _quiet_jobs(self) -> None:
+        """Unless verbose, every job logs to its log file only: its console handler is set to WARNING (through
+        the master config's Hydra overrides, from which Hydra composes each job)."""
+        verbose = self.conf.console == "verbose" or self.config.hydra.get("verbose")
+        if verbose or OmegaConf.select(self.config, "hydra.job_logging.handlers.console") is None:
+            return
+        with open_dict(self.config.hydra):
+            self.config.hydra.overrides.hydra.append("++hydra.job_logging.handlers.console.level=WARNING")
 
     def _check_options(self) -> None:
         conf = self.conf
@@ -128,6 +201,12 @@ class OptunaSweep:
             raise RetargetError("hydra.sweeper.max_failure_rate", f"must lie in [0, 1], got {conf.max_failure_rate}")
         if not conf.study_name:
             raise RetargetError("hydra.sweeper.study_name", "must not be empty")
+        if conf.console not in MODES:
+            raise RetargetError("hydra.sweeper.console", f"must be one of {', '.join(MODES)}, got '{conf.console}'")
+        if not conf.progress_every > 0:
+            raise RetargetError("hydra.sweeper.progress_every", f"must be > 0 seconds, got {conf.progress_every}")
+        if conf.resume not in ("auto", "force"):
+            raise RetargetError("hydra.sweeper.resume", f"must be auto or force, got '{conf.resume}'")
 
     def _n_trials(self, space: SearchSpace) -> int:
         if not self.exhaustive:
@@ -136,12 +215,11 @@ class OptunaSweep:
             if param.points is None:
                 raise RetargetError(
                     param.where,
-                    f"an interval has no grid points; the {self.conf.sampler.type} sampler needs "
-                    "choice or range params",
+                    f"an interval has no grid points; the {self.sampler_kind} sampler needs choice or range params",
                 )
         size = math.prod(len(p.points or ()) for p in space.params.values())
         if self.conf.n_trials > size:
-            log.info("n_trials %d exceeds the grid: the sweep stops at its %d points", self.conf.n_trials, size)
+            self.capped = f" (n_trials {self.conf.n_trials} capped at the grid's {size} points)"
         return min(self.conf.n_trials, size)
 
     def _check_job_config(self, space: SearchSpace) -> None:
@@ -175,6 +253,49 @@ class OptunaSweep:
                 param.where, f"'{key}' is not in the job config (see --cfg job); write +{key} to add it"
             )
 
+    def _identity(self) -> dict[str, Any]:
+        """What every trial of this sweep shares (see _identity): the resolved job config less the swept keys."""
+        raw = OmegaConf.to_container(self.config, resolve=False)
+        config = {}
+        for key in raw:
+            if key != "hydra":
+                try:
+                    node = self.config[key]
+                    config[key] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+                except Exception:  # e.g. an interpolation that only a job can resolve: compare its text
+                    config[key] = raw[key]
+        swept = [
+            p.override.key_or_group
+            for p in self.space.params.values()
+            if p.override.package is None and not self.config_loader.get_group_options(p.override.key_or_group)
+        ]
+        return identity(config, swept, self.conf.trial_key)
+
+    def _check_identity(self) -> None:
+        """A study that holds trials of another configuration is never reused silently (docs/sweeps.md)."""
+        now = self._identity()
+        attrs = self.study.user_attrs
+        stored = attrs.get(IDENTITY_ATTR)
+        if attrs.get(FINGERPRINT_ATTR) == fingerprint(now):
+            return
+        if stored is not None and self.study.get_trials(deepcopy=False):
+            diffs = differences(stored, now)
+            if self.conf.resume != "force":
+                keys = [d.split(" ", 1)[0] for d in diffs]
+                where = ", ".join(keys[:3]) + (", ..." if len(keys) > 3 else "")
+                raise RetargetError(
+                    where,
+                    f"{'differs' if len(keys) == 1 else 'differ'} from the configuration of study "
+                    f"'{self.conf.study_name}' in {self.shown} ({summary(diffs)}); for a new sweep give another "
+                    "hydra.sweep.dir or hydra.sweeper.study_name, to add to this one anyway "
+                    "hydra.sweeper.resume=force",
+                )
+            say(f"hydra.sweeper.resume=force: adding to study '{self.conf.study_name}' run with {summary(diffs)}")
+        elif stored is None and self.study.get_trials(deepcopy=False):
+            say(f"study '{self.conf.study_name}' holds trials but no configuration (older sweeper): storing this one")
+        self.study.set_user_attr(IDENTITY_ATTR, now)
+        self.study.set_user_attr(FINGERPRINT_ATTR, fingerprint(now))
+
     def _check_stored_space(self) -> None:
         """A param's distribution may not change within a study (Optuna refuses, e.g. other choices)."""
         stored: dict[str, Any] = {}
@@ -198,41 +319,62 @@ class OptunaSweep:
             if is_stale(trial):
                 self._discard(trial.number, f"interrupted: its sweeper ({trial.user_attrs.get(OWNER)}) died")
         self.rng = random.Random()
-        start, told, failures = time.monotonic(), 0, 0
-        budget = max(self.n_trials - sum(map(holds_place, self.study.get_trials(deepcopy=False))), 0)
-        print(
-            f"study '{self.conf.study_name}' in {self.url}: {self.n_trials - budget}/{self.n_trials} trials "
-            f"done or running, {budget} to go",
-            file=sys.stderr,
-            flush=True,
+        told, failures = 0, 0
+        trials = self.study.get_trials(deepcopy=False)
+        budget = max(self.n_trials - sum(map(holds_place, trials)), 0)
+        say(
+            f"study '{self.conf.study_name}' in {self.shown}: {self.n_trials - budget}/{self.n_trials} trials "
+            f"done or running, {budget} to go{self.capped}"
         )
-        while True:
-            trials = self.study.get_trials(deepcopy=False)
-            missing = self.n_trials - sum(map(holds_place, trials))
-            if missing <= 0:
-                break
-            size = min(self.conf.n_jobs, missing)
-            is_grid = self.conf.sampler.type == "grid"
-            batch = self._ask_grid(size, trials) if is_grid else [self._ask() for _ in range(size)]
-            if not batch:
-                log.warning("no grid point is left for the %d missing trials (the study holds others)", missing)
-                break
-            batch = self._drop_surplus(batch)
-            if not batch:
-                continue
-            failed = [reason for reason in self._launch(batch) if reason is not None]
-            told += len(batch)
-            failures += len(failed)
-            self._progress(time.monotonic() - start, told)
-            if failures > self.conf.max_failure_rate * budget:
-                raise RetargetError(
-                    "hydra.sweeper.max_failure_rate",
-                    f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
-                )
+        self.console.start(trials)
+        try:
+            while True:
+                trials = self.study.get_trials(deepcopy=False)
+                missing = self.n_trials - sum(map(holds_place, trials))
+                if missing <= 0:
+                    break
+                size = min(self.conf.n_jobs, missing)
+                is_grid = self.sampler_kind == "grid"
+                batch = self._ask_grid(size, trials) if is_grid else [self._ask() for _ in range(size)]
+                if not batch:
+                    self.console.say(f"no grid point is left for the {missing} missing trials (the study holds others)")
+                    break
+                batch = self._drop_surplus(batch)
+                if not batch:
+                    continue
+                failed = [reason for reason in self._launch(batch) if reason is not None]
+                told += len(batch)
+                failures += len(failed)
+                self.console.update()
+                if failures > self.conf.max_failure_rate * budget:
+                    raise RetargetError(
+                        "hydra.sweeper.max_failure_rate",
+                        f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
+                    )
+        except BaseException:
+            self.console.close(final=False)  # the error (or the interruption) is the last line
+            raise
+        self.console.close()
+
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        """Ctrl-C: remembered, so that a job whose code swallows the KeyboardInterrupt (or turns it into a
+        trial's failure) cannot hide it: nothing of the batch it lands in is told (see _launch)."""
+        self.interrupted = True
+        raise KeyboardInterrupt
+
+    def _interrupt(self) -> int:
+        """Ctrl-C: mark every trial this process runs FAIL ("interrupted", not counted), so that a re-run runs
+        them again; a second Ctrl-C meanwhile is ignored. Returns how many there were."""
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        live = sorted(self.live)
+        for number in live:
+            self._discard(number, "interrupted: the sweep was stopped (SIGINT) while the trial ran")
+        return len(live)
 
     def _ask(self) -> Asked:
         trial = self.study.ask(self.space.distributions)
         trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, trial.number)
+        self.live.add(trial.number)
         self.storage.set_trial_user_attr(trial_id, OWNER, me())
         return Asked(trial.number, trial_id, trial.params)
 
@@ -250,6 +392,7 @@ class OptunaSweep:
             )
             trial_id = self.storage.create_new_trial(self.study_id, template_trial=template)
             asked.append(Asked(self.storage.get_trial_number_from_id(trial_id), trial_id, params))
+            self.live.add(asked[-1].number)
         return asked
 
     def _point(self, params: dict[str, Any]) -> tuple[Any, ...]:
@@ -266,13 +409,17 @@ class OptunaSweep:
     def _discard(self, number: int, reason: str) -> None:
         trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, number)
         discard(self.study, self.storage, trial_id, number, reason)
+        self.live.discard(number)
 
     def _launch(self, batch: list[Asked]) -> list[str | None]:
         """Run the batch as one launcher call and tell Optuna each outcome; returns the failure reasons."""
         jobs = self._population_jobs(batch) if self.conf.population else [(self._job_overrides(a), [a]) for a in batch]
+        self.console.quiet_loggers(self.launcher)
         try:
             returns = self.launcher.launch([overrides for overrides, _ in jobs], initial_job_idx=batch[0].number)
-        except BaseException as err:  # Ctrl-C or a launcher error: free the places for the next run
+        except KeyboardInterrupt:
+            raise  # run() frees every live trial
+        except BaseException as err:  # a launcher error: free the places for the next run
             for asked in batch:
                 self._discard(asked.number, "interrupted: the sweep stopped while the job ran")
             if isinstance(err, OSError) and err.filename is not None:  # e.g. a job folder that cannot be created
@@ -280,6 +427,8 @@ class OptunaSweep:
                     "hydra.sweep.dir", f"cannot write {err.filename}: {err.strerror or one_line(err)}"
                 ) from None
             raise
+        if self.interrupted:  # the job returned although Ctrl-C was pressed: its outcomes cannot be trusted
+            raise KeyboardInterrupt
         if not self.conf.population:
             return [self._tell(asked, ret) for asked, ret in zip(batch, returns, strict=True)]
         told = [self._tell_batch(members, ret) for (_, members), ret in zip(jobs, returns, strict=True)]
@@ -296,7 +445,7 @@ class OptunaSweep:
     def _storage_overrides(self) -> list[str]:
         """How every job reaches the study: `<trial_key>.storage` and `<trial_key>.study`."""
         key = self.conf.trial_key
-        return [f"{key}.storage={hydra_text(self.url)}", f"{key}.study={hydra_text(self.conf.study_name)}"]
+        return [f"{key}.storage={hydra_text(self.shown)}", f"{key}.study={hydra_text(self.conf.study_name)}"]
 
     def _subdir_override(self, name: str) -> list[str]:
         """Hydra numbers jobs from 0 in every run; name the job directory after the trial (or batch) instead, so
@@ -384,7 +533,7 @@ class OptunaSweep:
         for asked, outcome, reason in tells:
             self._finish(asked, **outcome)
             if reason is not None:
-                log.warning("trial #%d failed: %s", asked.number, reason)
+                self.console.say(f"trial #{asked.number} failed: {reason}")
         return [reason for _, _, reason in tells]
 
     def _tell(self, asked: Asked, ret: JobReturn) -> str | None:
@@ -404,32 +553,23 @@ class OptunaSweep:
                 return None
         self.storage.set_trial_user_attr(asked.trial_id, FAIL_REASON, reason)
         self._finish(asked, state=TrialState.FAIL)
-        log.warning("trial #%d failed: %s", asked.number, reason)
+        self.console.say(f"trial #{asked.number} failed: {reason}")
         return reason
 
     def _finish(self, asked: Asked, **outcome: Any) -> None:
         try:
             self.study.tell(asked.number, **outcome)
+            self.live.discard(asked.number)
         except RuntimeError as err:
             # BruteForceSampler calls study.stop() once the space is exhausted, which Optuna rejects outside
             # study.optimize() after the trial is stored; nothing is lost.
             if "Study.stop" not in str(err):
                 raise
 
-    def _progress(self, elapsed: float, told: int) -> None:
-        trials = self.study.get_trials(deepcopy=False)
-        done = sum(map(counts, trials))
-        complete = [t for t in trials if t.state == TrialState.COMPLETE]
-        best = "-"
-        if complete:
-            trial = self.study.best_trial
-            best = f"{trial.value:.4g} (#{trial.number})"
-        remaining = elapsed / told * max(self.n_trials - done, 0)
-        print(
-            f"trials {done}/{self.n_trials} | best {best} | elapsed {_clock(elapsed)} | remaining ~{_clock(remaining)}",
-            file=sys.stderr,
-            flush=True,
-        )
+
+def say(message: str) -> None:
+    """A line for the user on stderr, where the progress is (Hydra's log goes to stdout)."""
+    print(message, file=sys.stderr, flush=True)
 
 
 def _bad_objective(value: Any) -> str | None:
@@ -439,7 +579,3 @@ def _bad_objective(value: Any) -> str | None:
     except (TypeError, ValueError):
         return f"the job returned {value!r}, not a float"
     return "the job returned NaN" if math.isnan(number) else None
-
-
-def _clock(seconds: float) -> str:
-    return str(timedelta(seconds=round(seconds)))
