@@ -6,6 +6,8 @@ import torch
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.models import ANNRegressor, huang_topology, shrink_topologies
+from retarget_lab.models.ann import PAPER_ANN, init_weights
+from retarget_lab.models.online import epoch_orders
 
 
 @pytest.fixture
@@ -20,9 +22,19 @@ def mse(model: ANNRegressor, X: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean((model.predict(X) - y) ** 2))
 
 
+BATCH_SGD = {"optimizer": "sgd", "loss_reduction": "sum"}
+OLD_BATCH = {"optimizer": "sgd", "loss_reduction": "sum", "epochs": 1500}  # full-batch SGD, PyBrain's step size
+
+
 @pytest.mark.parametrize(
     "params, factor",
-    [({}, 5), ({"activation": "tanh"}, 100), ({"optimizer": "adam"}, 1000)],
+    [
+        (OLD_BATCH, 5),
+        ({**OLD_BATCH, "activation": "tanh"}, 100),
+        ({"optimizer": "adam", "loss_reduction": "sum", "epochs": 1500}, 1000),
+        ({**PAPER_ANN, "hidden": "huang"}, 5),
+        ({**PAPER_ANN, "activation": "tanh"}, 5),
+    ],
 )
 def test_learns_a_nonlinear_regression(data, params, factor):
     X, y = data
@@ -34,9 +46,11 @@ def test_learns_a_nonlinear_regression(data, params, factor):
     assert model.train_curve_[-1] == pytest.approx(mse(model, X, y), rel=1e-12)
 
 
-def test_same_seed_is_bitwise_identical_and_another_seed_differs(data):
+@pytest.mark.parametrize("trainer", ["batch", "online"])
+def test_same_seed_is_bitwise_identical_and_another_seed_differs(data, trainer):
     X, y = data
-    a, b, c = (ANNRegressor(epochs=200, seed=s).fit(X, y) for s in (3, 3, 4))
+    params = {"trainer": trainer, "optimizer": "sgd", "loss_reduction": "sum", "epochs": 200}
+    a, b, c = (ANNRegressor(seed=s, **params).fit(X, y) for s in (3, 3, 4))
     np.testing.assert_array_equal(a.train_curve_, b.train_curve_)
     np.testing.assert_array_equal(a.predict(X), b.predict(X))
     for wa, wb in zip(a.coefs_ + a.intercepts_, b.coefs_ + b.intercepts_, strict=True):
@@ -65,12 +79,13 @@ def test_predict_keeps_y_dimensionality(data):
 def test_mean_reduction_is_the_sum_step_scaled(data):
     X, y = data
     n_values = y.size  # 0.5 * sum = (n_values / 2) * mean, so these two runs take identical steps
-    total = ANNRegressor(epochs=30, loss_reduction="sum", learning_rate=0.01).fit(X, y)
-    mean = ANNRegressor(epochs=30, loss_reduction="mean", learning_rate=0.01 * n_values / 2).fit(X, y)
+    total = ANNRegressor(epochs=30, optimizer="sgd", loss_reduction="sum", learning_rate=0.01).fit(X, y)
+    mean = ANNRegressor(epochs=30, optimizer="sgd", loss_reduction="mean", learning_rate=0.01 * n_values / 2).fit(X, y)
     np.testing.assert_allclose(total.train_curve_, mean.train_curve_, rtol=1e-10)
 
 
-def test_eval_curve_and_callback_early_stop(data):
+@pytest.mark.parametrize("trainer", ["batch", "online"])
+def test_eval_curve_and_callback_early_stop(data, trainer):
     X, y = data
     seen = []
 
@@ -78,19 +93,73 @@ def test_eval_curve_and_callback_early_stop(data):
         seen.append((epoch, train_mse, eval_mse))
         return epoch == 10
 
-    model = ANNRegressor(epochs=100).fit(X[:20], y[:20], eval_set=(X[20:], y[20:]), callback=callback)
+    model = ANNRegressor(trainer=trainer, optimizer="sgd", loss_reduction="sum", epochs=100)
+    model.fit(X[:20], y[:20], eval_set=(X[20:], y[20:]), callback=callback)
     assert model.n_epochs_trained_ == 10 and len(model.train_curve_) == len(model.eval_curve_) == 10
     assert [s[0] for s in seen] == list(range(1, 11))
     np.testing.assert_array_equal([s[1] for s in seen], model.train_curve_)
     np.testing.assert_array_equal([s[2] for s in seen], model.eval_curve_)
     assert model.eval_curve_[-1] == pytest.approx(mse(model, X[20:], y[20:]), rel=1e-12)
     assert ANNRegressor(epochs=3).fit(X, y, callback=callback).eval_curve_ is None
+    # Stopped early, a network is the first epochs of the same network trained longer (the orders too).
+    longer = ANNRegressor(trainer=trainer, optimizer="sgd", loss_reduction="sum", epochs=30).fit(X[:20], y[:20])
+    np.testing.assert_array_equal(longer.train_curve_[:10], model.train_curve_)
 
 
-def test_divergence_raises_retarget_error(data):
+@pytest.mark.parametrize("trainer", ["batch", "online"])
+def test_divergence_raises_retarget_error(data, trainer):
     X, y = data
     with pytest.raises(RetargetError, match=r"^model\.learning_rate: training diverged to NaN at epoch \d+"):
-        ANNRegressor(learning_rate=100.0).fit(X, y)
+        ANNRegressor(trainer=trainer, optimizer="sgd", loss_reduction="sum", learning_rate=100.0).fit(X, y)
+
+
+def test_online_is_per_sample_sgd_in_the_seeded_orders(data):
+    """One epoch of the online trainer, written out in numpy: each sample in epoch_orders' order, the deltas
+    from the weights before its update, then W -= lr * h^T delta; pass_curve_ is the MSE seen on the way."""
+    X, y = data
+    model = ANNRegressor.paper(hidden=(4, 3), epochs=2, seed=5).fit(X, y)
+    (W, b), order = init_weights([3, 4, 3, 2], "pybrain", 5), epoch_orders(5, len(X), 2)
+    g = lambda a: 1 / (1 + np.exp(-a))  # noqa: E731
+    for epoch in range(2):
+        seen = 0.0
+        for r in order[epoch]:
+            h = [X[r]]
+            for k in range(3):
+                a = h[-1] @ W[k] + b[k]
+                h.append(g(a) if k < 2 else a)
+            delta = [h[-1] - y[r]]
+            seen += float(delta[0] @ delta[0])
+            for k in (2, 1):
+                delta.insert(0, (W[k] @ delta[0]) * h[k] * (1 - h[k]))
+            for k in range(3):
+                W[k] = W[k] - 0.01 * np.outer(h[k], delta[k])
+                b[k] = b[k] - 0.01 * delta[k]
+        assert model.pass_curve_[epoch] == pytest.approx(seen / y.size, rel=1e-12)
+    for ours, theirs in zip(model.coefs_ + model.intercepts_, W + b, strict=True):
+        np.testing.assert_allclose(ours, theirs, rtol=1e-12, atol=1e-14)
+    assert not np.allclose(model.coefs_[0], init_weights([3, 4, 3, 2], "pybrain", 5)[0][0])
+
+
+def test_pybrain_init_is_standard_normal_and_normal_is_its_old_name():
+    coefs, intercepts = init_weights([20, 30, 40], "pybrain", 0)
+    drawn = np.concatenate([a.ravel() for a in coefs + intercepts])
+    assert abs(drawn.mean()) < 0.05 and abs(drawn.std() - 1) < 0.05  # N(0, 1), not 1/sqrt(fan_in)
+    for a, b in zip(coefs, init_weights([20, 30, 40], "normal", 0)[0], strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_epoch_orders_are_fresh_permutations_from_the_seed():
+    orders = epoch_orders(3, 33, 50)
+    assert all(sorted(row) == list(range(33)) for row in orders)
+    assert len({tuple(row) for row in orders}) == 50  # a fresh order every epoch
+    np.testing.assert_array_equal(epoch_orders(3, 33, 10), orders[:10])
+    assert not np.array_equal(epoch_orders(4, 33, 50), orders)
+
+
+def test_paper_preset():
+    model = ANNRegressor.paper(epochs=7)
+    assert {k: v for k, v in model.get_params().items() if k in PAPER_ANN} == {**PAPER_ANN, "epochs": 7}
+    assert (model.trainer, model.init, model.optimizer, model.learning_rate) == ("online", "pybrain", "sgd", 0.01)
 
 
 @pytest.mark.parametrize(
@@ -103,6 +172,10 @@ def test_divergence_raises_retarget_error(data):
         ({"optimizer": "lbfgs"}, "model.optimizer"),
         ({"loss_reduction": "max"}, "model.loss_reduction"),
         ({"init": "xavier"}, "model.init"),
+        ({"trainer": "minibatch"}, "model.trainer"),
+        ({"trainer": "online", "optimizer": "adam", "loss_reduction": "sum"}, "model.optimizer"),
+        ({"trainer": "online", "optimizer": "sgd", "loss_reduction": "mean"}, "model.loss_reduction"),
+        ({**PAPER_ANN, "device": "cuda"}, "model.device"),
         ({"hidden": (5, 0)}, "model.hidden"),
         ({"hidden": "big"}, "model.hidden"),
         ({"device": "tpu"}, "model.device"),
@@ -123,8 +196,8 @@ def test_cuda_unavailable(data):
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_cuda_matches_cpu(data):
     X, y = data
-    cpu = ANNRegressor(epochs=300).fit(X, y, eval_set=(X, y))
-    gpu = ANNRegressor(epochs=300, device="cuda").fit(X, y, eval_set=(X, y))
+    cpu = ANNRegressor(epochs=300, **BATCH_SGD).fit(X, y, eval_set=(X, y))
+    gpu = ANNRegressor(epochs=300, device="cuda", **BATCH_SGD).fit(X, y, eval_set=(X, y))
     np.testing.assert_allclose(gpu.train_curve_, cpu.train_curve_, rtol=1e-9)
     np.testing.assert_allclose(gpu.predict(X), cpu.predict(X), rtol=1e-9, atol=1e-12)
 

@@ -51,7 +51,7 @@ def test_ann_overrides_compose():
             "preprocess.scale=[-1,1]",
         ],
         ["model=ann", "model.epochs=30", "model.region_hidden={upper:[10,10],eyes:[15,10],lower:[25]}"],
-        ["model=ann", "model.epochs=30", "preprocess.scale=null", "model.optimizer=adam"],
+        ["model=ann", "model.epochs=30", "preprocess.scale=null", "model.trainer=batch", "model.optimizer=adam"],
         ["model=ann", "model.epochs=30", "region=eyes"],
     ],
 )

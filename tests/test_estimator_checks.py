@@ -15,11 +15,12 @@ def expected_failed_checks(estimator) -> dict[str, str]:
     return {}
 
 
-# The ANN uses Adam here: with the paper's settings (SGD, lr 0.01 on the summed loss) 200 samples take a step
-# 200x that of 33, which saturates the sigmoids, and check_regressors_train asks for R^2 > 0.5 on 200 samples.
-# 50 epochs keep the whole run short; SGD is covered by tests/test_ann.py.
+# ANNRegressor() exactly as a user constructs it (full batch, Adam, the MSE, 500 epochs). The earlier defaults,
+# full-batch SGD with lr 0.01 on the summed loss, failed check_regressors_train (R^2 > 0.5 on 200 samples: a
+# step 200x that of 33 samples saturates the sigmoids). The paper's preset (ANNRegressor.paper(), per-sample)
+# is covered by tests/test_ann.py and tests/test_pybrain_equivalence.py.
 @parametrize_with_checks(
-    [RBFNRegressor(), ANNRegressor(optimizer="adam", learning_rate=0.05, epochs=50)],
+    [RBFNRegressor(), ANNRegressor()],
     expected_failed_checks=expected_failed_checks,
 )
 def test_sklearn_compatible(estimator, check):

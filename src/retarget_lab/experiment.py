@@ -18,7 +18,7 @@ from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.evaluate import mean_baseline, region_mse
-from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 
@@ -127,10 +127,13 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
             epsilon=spec.get("epsilon"),
             smooth=spec.get("smooth", 0.0),
         )
-    params = {
+    # Keys the config leaves out take the paper's preset (conf/model/ann.yaml names them all), not
+    # ANNRegressor()'s scikit-learn defaults.
+    params = {k: v for k, v in PAPER_ANN.items() if k != "hidden"} | {
         k: spec[k]
         for k in (
             "activation",
+            "trainer",
             "optimizer",
             "learning_rate",
             "epochs",

@@ -1,10 +1,11 @@
 """The two regressors compared in the paper, with scikit-learn's API, and the helpers that tune them."""
 
-from retarget_lab.models.ann import ANNRegressor
+from retarget_lab.models.ann import PAPER_ANN, ANNRegressor
 from retarget_lab.models.rbfn import KERNELS, SHAPED_KERNELS, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.topology import huang_topology, shrink_topologies
 
 __all__ = [
+    "PAPER_ANN",
     "KERNELS",
     "SHAPED_KERNELS",
     "ANNRegressor",

@@ -1,6 +1,12 @@
-"""Multi-layer perceptron (paper section 3.2): sigmoid or tanh hidden layers, a linear output layer,
-trained by full-batch gradient descent. The paper built on PyBrain (`buildNetwork` + `BackpropTrainer`);
-the defaults here are the batch equivalent of that setup (see `loss_reduction`).
+"""Multi-layer perceptron (paper section 3.2): sigmoid or tanh hidden layers, a linear output layer, trained
+either per sample as PyBrain's `BackpropTrainer` did for the paper (`trainer="online"`, see `models.online`)
+or by full-batch gradient descent (`trainer="batch"`, SGD or Adam).
+
+Two sets of settings (docs/ann_training.md):
+- the estimator's defaults, `ANNRegressor()`: what a scikit-learn user expects to learn on any data set
+  (full batch, Adam, the mean squared error, torch's uniform initialisation, 500 epochs);
+- `PAPER_ANN` / `ANNRegressor.paper()`: the paper's PyBrain setup (per-sample SGD, learning rate 0.01,
+  N(0, 1) initial weights, 1500 epochs), which `conf/model/ann.yaml`, the sweeps and the report use.
 
 Weights live in numpy (`coefs_`, `intercepts_`, shapes (in, out) as in sklearn's MLPRegressor) so a fitted
 model saves without pickle; the torch module is only a private cache rebuilt from them. Everything is float64:
@@ -20,6 +26,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.models.online import OnlineNet
 from retarget_lab.models.topology import huang_topology
 
 ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
@@ -27,8 +34,22 @@ ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
     "tanh": torch.tanh,
 }
 OPTIMIZERS = {"sgd": torch.optim.SGD, "adam": torch.optim.Adam}
-INITS = ("uniform", "normal")
+INITS = ("pybrain", "uniform", "normal")  # "normal" is the old name of "pybrain": the same draws
 REDUCTIONS = ("sum", "mean")
+TRAINERS = ("online", "batch")
+
+# The paper's networks as PyBrain trained them: buildNetwork(..., bias=True) with randomize()'s N(0, 1) weights,
+# BackpropTrainer(learningrate=0.01, momentum=0., batchlearning=False), 1500 epochs (section 5.3).
+PAPER_ANN = {
+    "hidden": "huang",
+    "activation": "sigmoid",
+    "trainer": "online",
+    "optimizer": "sgd",
+    "learning_rate": 0.01,
+    "epochs": 1500,
+    "loss_reduction": "sum",
+    "init": "pybrain",
+}
 
 # callback(epoch, train_mse, eval_mse) -> stop?
 Callback = Callable[[int, float, "float | None"], bool]
@@ -37,16 +58,10 @@ Callback = Callable[[int, float, "float | None"], bool]
 class _MLP(torch.nn.Module):
     """h = g(h @ W + b) through the hidden layers, then a linear output layer (PyBrain's default outclass)."""
 
-    def __init__(
-        self, coefs: Sequence[np.ndarray], intercepts: Sequence[np.ndarray], activation: str
-    ) -> None:
+    def __init__(self, coefs: Sequence[np.ndarray], intercepts: Sequence[np.ndarray], activation: str) -> None:
         super().__init__()
-        self.W = torch.nn.ParameterList(
-            [torch.nn.Parameter(torch.tensor(w, dtype=torch.float64)) for w in coefs]
-        )
-        self.b = torch.nn.ParameterList(
-            [torch.nn.Parameter(torch.tensor(b, dtype=torch.float64)) for b in intercepts]
-        )
+        self.W = torch.nn.ParameterList([torch.nn.Parameter(torch.tensor(w, dtype=torch.float64)) for w in coefs])
+        self.b = torch.nn.ParameterList([torch.nn.Parameter(torch.tensor(b, dtype=torch.float64)) for b in intercepts])
         self.g = ACTIVATIONS[activation]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -72,7 +87,8 @@ def init_weights(sizes: Sequence[int], init: str, seed: int) -> tuple[list[np.nd
     torch.Generator seeded with `seed` (so they do not depend on the training device).
 
     "uniform": U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for weights and biases, torch's nn.Linear default.
-    "normal": N(0, 1) for everything, PyBrain's `randomize()` default (the paper's networks)."""
+    "pybrain" (or its old name "normal"): N(0, 1) for every weight and bias, as PyBrain's `randomize()` draws
+    them for the paper's networks (the draws themselves are torch's, in the order W_1, b_1, W_2, ...)."""
     gen = torch.Generator().manual_seed(seed)
     coefs, intercepts = [], []
     for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
@@ -87,45 +103,51 @@ def init_weights(sizes: Sequence[int], init: str, seed: int) -> tuple[list[np.nd
 
 
 class ANNRegressor(RegressorMixin, BaseEstimator):
-    """Feed-forward network trained by full-batch gradient descent on all outputs at once.
+    """Feed-forward network on all outputs at once. The defaults suit any scikit-learn data set; the paper's
+    settings are `ANNRegressor.paper()` (`PAPER_ANN`).
 
     Parameters
     ----------
     hidden : "huang" (Huang 2003's two layers for the training set's m outputs and n samples, resolved in
         fit into hidden_layers_) or a sequence of layer sizes (>= 1 each; empty = a linear model).
     activation : "sigmoid" or "tanh" for the hidden layers; the output layer is linear.
-    optimizer : "sgd" (plain gradient descent, the paper) or "adam".
+    trainer : "batch" (one full-batch step per epoch with `optimizer`) or "online" (PyBrain's
+        BackpropTrainer: every epoch the samples in a fresh random order from `seed`, one plain SGD step per
+        sample on 0.5 * its summed squared error; needs optimizer="sgd", loss_reduction="sum", the CPU).
+    optimizer : "sgd" (plain gradient descent) or "adam" (batch only).
     learning_rate : step size (> 0); the paper used 0.01.
-    epochs : number of full-batch updates (>= 1); the paper settled on 1500.
-    loss_reduction : "sum" minimises 0.5 * sum over samples and outputs of the squared error, "mean" the MSE.
-        PyBrain's BackpropTrainer makes one online update per sample with the gradient of 0.5 * the sum of
-        squared errors over the outputs; summing those gradients over the samples is the full-batch
-        equivalent of one such epoch, so "sum" with learning rate 0.01 is the paper's training step.
-        "mean" divides the step by n_samples * n_outputs.
-    init : "uniform" (torch's default) or "normal" (PyBrain's); see `init_weights`.
-    seed : seeds the weight initialisation; the same seed gives bitwise identical results on the CPU.
-    device : "cpu" or "cuda" (or "cuda:N") for training; predict always runs on the CPU.
+    epochs : passes over the training set (>= 1); the paper settled on 1500.
+    loss_reduction : batch: "sum" minimises 0.5 * sum over samples and outputs of the squared error (each
+        sample's step as PyBrain takes it, summed over the epoch: online and batch agree to first order in
+        the learning rate), "mean" the MSE (the step divided by n_samples * n_outputs / 2). Online: "sum".
+    init : "uniform" (torch's default) or "pybrain" (N(0, 1), PyBrain's; "normal" is the same); see
+        `init_weights`.
+    seed : seeds the weight initialisation (and the online trainer's sample orders, `epoch_orders`); the same
+        seed gives bitwise identical results on the CPU.
+    device : "cpu" or "cuda" (or "cuda:N") for batch training; predict always runs on the CPU.
 
     Learned: coefs_ / intercepts_ (lists of float64 arrays, (in, out) and (out,)), hidden_layers_,
     train_curve_ (train MSE after every epoch, in y's units), eval_curve_ / eval_curves_ (with eval_set),
-    n_epochs_trained_,
-    n_features_in_, y_ndim_.
+    pass_curve_ (online only: the MSE measured during each epoch's pass, every sample's error before its own
+    update; PyBrain's `train()` returns 0.5 x this), n_epochs_trained_, n_features_in_, y_ndim_.
     """
 
     def __init__(
         self,
         hidden: str | Sequence[int] = "huang",
         activation: str = "sigmoid",
-        optimizer: str = "sgd",
+        trainer: str = "batch",
+        optimizer: str = "adam",
         learning_rate: float = 0.01,
-        epochs: int = 1500,
-        loss_reduction: str = "sum",
+        epochs: int = 500,
+        loss_reduction: str = "mean",
         init: str = "uniform",
         seed: int = 0,
         device: str = "cpu",
     ) -> None:
         self.hidden = hidden
         self.activation = activation
+        self.trainer = trainer
         self.optimizer = optimizer
         self.learning_rate = learning_rate
         self.epochs = epochs
@@ -134,9 +156,15 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         self.seed = seed
         self.device = device
 
+    @classmethod
+    def paper(cls, **overrides) -> ANNRegressor:
+        """The paper's network as PyBrain trained it (`PAPER_ANN`), with any parameter overridden."""
+        return cls(**{**PAPER_ANN, **overrides})
+
     def _check_params(self) -> torch.device:
         for where, value, choices in (
             ("model.activation", self.activation, ACTIVATIONS),
+            ("model.trainer", self.trainer, TRAINERS),
             ("model.optimizer", self.optimizer, OPTIMIZERS),
             ("model.loss_reduction", self.loss_reduction, REDUCTIONS),
             ("model.init", self.init, INITS),
@@ -149,19 +177,25 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
             raise RetargetError("model.epochs", f"must be an integer >= 1, got {self.epochs!r}")
         if isinstance(self.hidden, str):
             if self.hidden != "huang":
-                raise RetargetError(
-                    "model.hidden", f"must be 'huang' or a list of sizes, got {self.hidden!r}"
-                )
+                raise RetargetError("model.hidden", f"must be 'huang' or a list of sizes, got {self.hidden!r}")
         elif not all(isinstance(h, (int, np.integer)) and h >= 1 for h in self.hidden):
             raise RetargetError("model.hidden", f"layer sizes must be integers >= 1, got {list(self.hidden)}")
         if self.device != "cpu" and not str(self.device).startswith("cuda"):
             raise RetargetError("model.device", f"must be 'cpu' or 'cuda', got {self.device!r}")
         if self.device != "cpu" and not torch.cuda.is_available():
             raise RetargetError("model.device", "CUDA is not available")
+        if self.trainer == "online":  # PyBrain's trainer has no other step, loss or device to offer
+            if self.optimizer != "sgd":
+                raise RetargetError("model.optimizer", f"the online trainer is plain SGD, got {self.optimizer!r}")
+            if self.loss_reduction != "sum":
+                problem = f"the online trainer steps on each sample's summed loss, got {self.loss_reduction!r}"
+                raise RetargetError("model.loss_reduction", problem)
+            if self.device != "cpu":
+                raise RetargetError("model.device", "the online trainer runs on the CPU only")
         return torch.device(self.device)
 
     def fit(self, X, y, eval_set: tuple | dict | None = None, callback: Callback | None = None) -> ANNRegressor:
-        """Train for `epochs` full-batch steps. `eval_set=(X_eval, y_eval)` records eval_curve_; a dict
+        """Train for `epochs` epochs. `eval_set=(X_eval, y_eval)` records eval_curve_; a dict
         {name: (X_eval, y_eval)} records eval_curves_[name] for each (and passes the callback a dict of MSEs);
         `callback(epoch, train_mse, eval_mse)` runs after every epoch (epoch counts from 1, so
         train_mse == train_curve_[epoch - 1]) and stops training by returning True (e.g. Optuna pruning)."""
@@ -182,16 +216,23 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
             if evals[name][1].shape[1] != m:
                 raise RetargetError("eval_set", f"y_eval has {evals[name][1].shape[1]} outputs, y has {m}")
 
-        net = _MLP(*init_weights([X.shape[1], *hidden, m], self.init, self.seed), self.activation).to(device)
-        opt = OPTIMIZERS[self.optimizer](net.parameters(), lr=self.learning_rate)
-        # The matrices are tiny (tens of rows): on the CPU, intra-op threads only add synchronisation, and
-        # when cores are shared (parallel sweeps) they made 1500 epochs 10x slower. Train on one thread.
-        with _torch_threads(1 if device.type == "cpu" else None):
-            train_curve, eval_curves = self._train(net, opt, tensor(X), tensor(Y), evals, named, callback)
+        coefs, intercepts = init_weights([X.shape[1], *hidden, m], self.init, self.seed)
+        self.pass_curve_ = None
+        if self.trainer == "online":
+            eval_data = {name: (x.numpy(), y.numpy()) for name, (x, y) in evals.items()}
+            train_curve, eval_curves = self._train_online(coefs, intercepts, X, Y, eval_data, named, callback)
+        else:
+            net = _MLP(coefs, intercepts, self.activation).to(device)
+            opt = OPTIMIZERS[self.optimizer](net.parameters(), lr=self.learning_rate)
+            # The matrices are tiny (tens of rows): on the CPU, intra-op threads only add synchronisation, and
+            # when cores are shared (parallel sweeps) they made 1500 epochs 10x slower. Train on one thread.
+            with _torch_threads(1 if device.type == "cpu" else None):
+                train_curve, eval_curves = self._train(net, opt, tensor(X), tensor(Y), evals, named, callback)
+            coefs = [w.detach().cpu().numpy().copy() for w in net.W]
+            intercepts = [b.detach().cpu().numpy().copy() for b in net.b]
 
         self.hidden_layers_ = hidden
-        self.coefs_ = [w.detach().cpu().numpy().copy() for w in net.W]
-        self.intercepts_ = [b.detach().cpu().numpy().copy() for b in net.b]
+        self.coefs_, self.intercepts_ = coefs, intercepts
         self.train_curve_ = np.array(train_curve)
         self.eval_curves_ = {name: np.array(curve) for name, curve in eval_curves.items()}
         self.eval_curve_ = next(iter(self.eval_curves_.values()), None)
@@ -231,11 +272,34 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
                 for name, (Xe, Ye) in evals.items():
                     eval_mse[name] = ((net(Xe) - Ye) ** 2).mean().item()
                     eval_curves[name].append(eval_mse[name])
-            if callback is not None and callback(
-                epoch, train_mse, eval_mse if named else eval_mse.get("eval")
-            ):
+            if callback is not None and callback(epoch, train_mse, eval_mse if named else eval_mse.get("eval")):
                 break
         return train_curve, eval_curves
+
+    def _train_online(self, coefs, intercepts, X, Y, evals, named: bool, callback: Callback | None):
+        """PyBrain's per-sample backprop (`models.online`); updates coefs / intercepts in place, sets
+        pass_curve_, returns the curves as `_train` does. Without a callback all epochs run in one call."""
+        net = OnlineNet(
+            coefs, intercepts, self.activation, self.learning_rate, self.seed,
+            np.vstack([X, *(x for x, _ in evals.values())]), np.vstack([Y, *(y for _, y in evals.values())]),
+            [len(x) for x, _ in evals.values()], self.epochs,
+        )  # fmt: skip
+        done = 0
+        for stop in range(1, self.epochs + 1) if callback else [self.epochs]:
+            end = net.run(done, stop)
+            if end < stop:  # the training MSE of epoch end + 1 is not finite
+                raise RetargetError(
+                    "model.learning_rate", f"training diverged to NaN at epoch {end + 1}; lower the learning rate"
+                )
+            done = stop
+            if callback is not None:
+                eval_mse = {name: float(net.curves[1 + k, done - 1]) for k, name in enumerate(evals)}
+                if callback(done, float(net.curves[0, done - 1]), eval_mse if named else eval_mse.get("eval")):
+                    break
+        new_coefs, new_intercepts = net.weights()
+        coefs[:], intercepts[:] = new_coefs, new_intercepts
+        self.pass_curve_ = net.pass_curve[:done].copy()
+        return list(net.curves[0, :done]), {name: list(net.curves[1 + k, :done]) for k, name in enumerate(evals)}
 
     def predict(self, X) -> np.ndarray:
         check_is_fitted(self)

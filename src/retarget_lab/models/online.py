@@ -1,0 +1,202 @@
+"""PyBrain's per-sample backpropagation (`BackpropTrainer(learningrate, momentum=0., batchlearning=False)`),
+compiled with numba: the `trainer="online"` of `ANNRegressor` and of `train_population`.
+
+One epoch, as PyBrain's `BackpropTrainer.train()` does it:
+1. the training samples in a fresh random order (`epoch_orders`: ours come from the network's seed; PyBrain
+   uses Python's `random.shuffle`);
+2. for each sample x, y in that order: the forward pass h_0 = x, h_k = g(h_k-1 @ W_k + b_k), a linear output
+   o = h_K-1 @ W_K + b_K; the output error e = o - y; the back-propagation with the weights as they are
+   (delta_K = e, delta_k = (delta_k+1 @ W_k+1^T) * g'(h_k)); then every weight moves at once by
+   -lr * h_k-1^T delta_k (and every bias by -lr * delta_k): the gradient of 0.5 * sum(e^2), this one
+   sample's loss. PyBrain writes the same step as params += lr * derivs with derivs the gradient of
+   0.5 * sum((y - o)^2) taken with the opposite sign;
+3. the error of the pass: PyBrain's `train()` returns sum over the samples of 0.5 * sum(e^2), divided by
+   n * m, each sample's e measured *before its own update* (so during the pass, the weights changing as it
+   goes). `pass_curve` here is that sum without the 0.5: the mean squared error seen during the pass, which is
+   2x what PyBrain prints;
+4. (ours, not PyBrain's) the MSE of the updated network on the training rows and on each eval set, from a
+   forward pass after the epoch: the curves every trainer reports (`train_curve_`).
+
+sigmoid(a) = 1 / (1 + exp(-a)) (PyBrain clips a to [-500, 500] first, which changes nothing below 1e-200),
+sigmoid' = h (1 - h), tanh' = 1 - h^2, both from the layer's output h, as PyBrain does.
+
+The kernel trains one network, all its weights in one flat vector theta (`pack` / `unpack`), and is the only
+implementation: `ANNRegressor` and `train_population` both call it, so a population's networks are
+bit-identical to the same networks trained alone, for any number of worker threads (each network is computed
+by itself, in the same order of operations). No fastmath: the loops vectorise only where that cannot change
+the result (independent output units), so the numbers do not depend on the arrays' alignment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+
+ACTIVATION_CODES = {"sigmoid": 0, "tanh": 1}
+
+
+def epoch_orders(seed: int, n: int, epochs: int) -> np.ndarray:
+    """(epochs, n) int64: the order of the n training samples in every epoch, a fresh permutation each epoch
+    from numpy's PCG64 seeded with `seed`. Row t depends only on (seed, n, t): a longer run, or one stopped
+    early, sees the same orders in the epochs they share (the draws stream row by row)."""
+    keys = np.random.default_rng(seed).random((epochs, n))
+    return np.argsort(keys, axis=1, kind="stable")
+
+
+def pack(coefs: Sequence[np.ndarray], intercepts: Sequence[np.ndarray]) -> np.ndarray:
+    """One flat float64 vector: per layer, W ((fan_in, fan_out), row-major), then b."""
+    return np.concatenate([a.ravel() for w, b in zip(coefs, intercepts, strict=True) for a in (w, b)]).astype(
+        np.float64
+    )
+
+
+def unpack(theta: np.ndarray, sizes: Sequence[int]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The inverse of `pack` for layer sizes [n_in, *hidden, n_out] (copies)."""
+    coefs, intercepts, o = [], [], 0
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        coefs.append(theta[o : o + fan_in * fan_out].reshape(fan_in, fan_out).copy())
+        o += fan_in * fan_out
+        intercepts.append(theta[o : o + fan_out].copy())
+        o += fan_out
+    return coefs, intercepts
+
+
+@numba.njit(cache=True, nogil=True)
+def _layer(theta, o, fan_in, fan_out, h_in, h_out):
+    """h_out = h_in @ W + b, W at theta[o:], b after it: b first, then the inputs in order, each added to
+    every output (the loop over outputs is independent per output, so it vectorises without reordering)."""
+    b = o + fan_in * fan_out
+    for j in range(fan_out):
+        h_out[j] = theta[b + j]
+    for i in range(fan_in):
+        x = h_in[i]
+        row = o + i * fan_out
+        for j in range(fan_out):
+            h_out[j] += x * theta[row + j]
+
+
+@numba.njit(cache=True, nogil=True)
+def _activate(h, width, act):
+    if act == 0:
+        for j in range(width):
+            h[j] = 1.0 / (1.0 + np.exp(-h[j]))
+    else:
+        for j in range(width):
+            h[j] = np.tanh(h[j])
+
+
+@numba.njit(cache=True, nogil=True)
+def _forward(theta, sizes, offsets, act, x, H):
+    """Every layer's output for one input row x into H[k, :sizes[k]] (H[0] = x); the output layer is linear."""
+    L = len(sizes) - 1
+    for i in range(sizes[0]):
+        H[0, i] = x[i]
+    for k in range(L):
+        _layer(theta, offsets[k], sizes[k], sizes[k + 1], H[k], H[k + 1])
+        if k < L - 1:
+            _activate(H[k + 1], sizes[k + 1], act)
+
+
+@numba.njit(cache=True, nogil=True)
+def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, orders, t0, t1, curves, pass_curve):
+    """Epochs t0 .. t1-1 (0-based rows of `orders`) of per-sample backprop on the first n_train rows of X, Y,
+    updating theta in place. After each epoch t: curves[s, t] = the MSE on rows bounds[s]:bounds[s+1]
+    (split 0: the training rows), pass_curve[t] = the squared error of the pass (see the module docstring),
+    summed, divided by n_train * n_out. Returns the first epoch whose training MSE is not finite (then
+    theta is that epoch's, the curves of that epoch are written), or t1 if there was none."""
+    L = len(sizes) - 1
+    m = sizes[L]
+    width = 0
+    for k in range(L + 1):
+        width = max(width, sizes[k])
+    H = np.zeros((L + 1, width))  # layer outputs for one sample
+    D = np.zeros((L + 1, width))  # dLoss / d(layer input) for one sample: delta_k
+    for t in range(t0, t1):
+        sse = 0.0
+        for s in range(n_train):
+            r = orders[t, s]
+            _forward(theta, sizes, offsets, act, X[r], H)
+            for j in range(m):
+                e = H[L, j] - Y[r, j]
+                D[L, j] = e
+                sse += e * e
+            # Deltas of the hidden layers from the weights before this sample's update, top down.
+            for k in range(L - 1, 0, -1):
+                o, fan_out = offsets[k], sizes[k + 1]
+                for i in range(sizes[k]):
+                    acc = 0.0
+                    row = o + i * fan_out
+                    for j in range(fan_out):
+                        acc += theta[row + j] * D[k + 1, j]
+                    h = H[k, i]
+                    D[k, i] = acc * (h * (1.0 - h) if act == 0 else 1.0 - h * h)
+            # The update: W_k -= lr * h_k-1^T delta_k, b_k -= lr * delta_k.
+            for k in range(L):
+                o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
+                for i in range(fan_in):
+                    x = H[k, i]
+                    row = o + i * fan_out
+                    for j in range(fan_out):
+                        theta[row + j] -= lr * (x * D[k + 1, j])
+                b = o + fan_in * fan_out
+                for j in range(fan_out):
+                    theta[b + j] -= lr * D[k + 1, j]
+        pass_curve[t] = sse / (n_train * m)
+        # The updated network on every row: the curves.
+        for split in range(len(bounds) - 1):
+            acc = 0.0
+            for r in range(bounds[split], bounds[split + 1]):
+                _forward(theta, sizes, offsets, act, X[r], H)
+                for j in range(m):
+                    e = H[L, j] - Y[r, j]
+                    acc += e * e
+            curves[split, t] = acc / ((bounds[split + 1] - bounds[split]) * m)
+        if not np.isfinite(curves[0, t]):
+            return t
+    return t1
+
+
+class OnlineNet:
+    """One network's state for `train_online_kernel`: its flat weights, its rows (training rows first, then
+    each eval set's), its per-epoch sample orders and its curves, trained a stretch of epochs at a time."""
+
+    def __init__(
+        self,
+        coefs: Sequence[np.ndarray],
+        intercepts: Sequence[np.ndarray],
+        activation: str,
+        learning_rate: float,
+        seed: int,
+        X: np.ndarray,
+        Y: np.ndarray,
+        n_eval: Sequence[int],
+        epochs: int,
+        orders: np.ndarray | None = None,
+    ) -> None:
+        """X, Y: every row (the n training rows, then each eval set's n_eval rows); `orders` (epochs, n) may
+        be shared between networks with the same seed and n (it is only read)."""
+        self.sizes = np.array([coefs[0].shape[0], *(w.shape[1] for w in coefs)], dtype=np.int64)
+        self.offsets = np.cumsum([0, *(w.size + b.size for w, b in zip(coefs, intercepts))])[:-1].astype(np.int64)
+        self.theta = pack(coefs, intercepts)
+        self.act, self.lr = ACTIVATION_CODES[activation], float(learning_rate)
+        self.X, self.Y = np.ascontiguousarray(X, dtype=np.float64), np.ascontiguousarray(Y, dtype=np.float64)
+        self.n = len(X) - int(sum(n_eval))
+        self.bounds = np.cumsum([0, self.n, *n_eval]).astype(np.int64)
+        self.orders = epoch_orders(seed, self.n, epochs) if orders is None else orders
+        self.curves = np.full((len(self.bounds) - 1, epochs), np.nan)
+        self.pass_curve = np.full(epochs, np.nan)
+        # ~multiply-adds per epoch, for scheduling the dearest networks first
+        macs = int(np.dot(self.sizes[:-1], self.sizes[1:]))
+        self.cost = macs * (3 * self.n + len(X))
+
+    def run(self, t0: int, t1: int) -> int:
+        """Train epochs t0 .. t1-1 (0-based); returns the first diverged epoch, or t1."""
+        return train_online_kernel(
+            self.theta, self.sizes, self.offsets, self.act, self.lr, self.X, self.Y, self.n, self.bounds,
+            self.orders, t0, t1, self.curves, self.pass_curve,
+        )  # fmt: skip
+
+    def weights(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        return unpack(self.theta, self.sizes)
