@@ -35,7 +35,7 @@ SPECS = [
 
 def single(spec: NetSpec, x, y, evals, epochs=EPOCHS, callback=None) -> ANNRegressor:
     model = ANNRegressor(
-        hidden=spec.hidden, activation=spec.activation, optimizer=spec.optimizer,
+        hidden=spec.hidden, activation=spec.activation, trainer=spec.trainer, optimizer=spec.optimizer,
         learning_rate=spec.learning_rate, epochs=spec.epochs or epochs, loss_reduction=spec.loss_reduction,
         init=spec.init, seed=spec.seed,
     )  # fmt: skip
@@ -217,3 +217,90 @@ def test_workers_and_callback_epochs_change_nothing_but_speed(data):
     assert {r.stop_reason for r in two} == {"callback", "epochs"}
     with pytest.raises(RetargetError, match="workers"):
         train_population(list(specs), X, Y, epochs=5, workers=0)
+
+
+# ------------------------------------------------------------------------------ trainer="online"
+ONLINE = dict(trainer="online", init="pybrain")
+ONLINE_SPECS = [
+    ("a", NetSpec((7,), "sigmoid", seed=1, **ONLINE)),
+    ("b", NetSpec((5, 4), "tanh", learning_rate=0.005, seed=2, **ONLINE)),
+    ("a", NetSpec((8, 3), "sigmoid", seed=1, epochs=40, **ONLINE)),  # seed 1 again: the same sample orders
+    ("b", NetSpec((3, 4, 2), "tanh", seed=4, **ONLINE)),
+    ("a", NetSpec((), seed=5, **ONLINE)),  # a linear model
+    ("b", NetSpec((6,), "sigmoid", seed=6, trainer="online", init="uniform")),
+    ("a", NetSpec((6, 6), "sigmoid", "adam", 0.01, seed=7)),  # a batch network in the same population
+]
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_online_population_is_bit_identical_to_single_training(data, workers):
+    keys, specs = zip(*ONLINE_SPECS)
+    X, Y, evals = population_inputs(data, keys)
+    results = train_population(list(specs), X, Y, evals=evals, epochs=EPOCHS, workers=workers)
+    for i, (key, spec, result) in enumerate(zip(keys, specs, results)):
+        x, y, xv, yv = data[key]
+        alone = single(spec, x, y, {"val": (xv, yv), "test": (x[:5], y[:5])})
+        assert result.stop_reason == "epochs" and result.n_epochs_trained == (spec.epochs or EPOCHS)
+        if spec.trainer == "batch":
+            np.testing.assert_allclose(result.train_curve, alone.train_curve_, rtol=0, atol=1e-5)
+            continue
+        np.testing.assert_array_equal(result.train_curve, alone.train_curve_, err_msg=f"net {i}")
+        np.testing.assert_array_equal(result.pass_curve, alone.pass_curve_)
+        np.testing.assert_array_equal(result.to_estimator().pass_curve_, alone.pass_curve_)
+        for name in ("val", "test"):
+            np.testing.assert_array_equal(result.eval_curves[name], alone.eval_curves_[name])
+        for w, w_alone in zip(result.coefs + result.intercepts, alone.coefs_ + alone.intercepts_, strict=True):
+            np.testing.assert_array_equal(w, w_alone)
+        np.testing.assert_array_equal(result.predict(xv), alone.predict(xv))
+        assert result.train_curve[-1] < result.train_curve[0]  # they trained
+
+
+def test_online_population_with_pruning_and_callback_epochs(data):
+    """A callback at chosen epochs stops networks; each stopped network is, bit for bit, the same network
+    trained alone for that many epochs, with 1 worker and with 2."""
+    keys, specs = zip(*ONLINE_SPECS)
+    X, Y, evals = population_inputs(data, keys)
+    chosen = [10, 25, 26, 80]
+
+    def callback(epoch, train_mse, eval_mse):
+        assert np.isfinite(train_mse).sum() >= 1 and set(eval_mse) == {"val", "test"}
+        return np.arange(len(train_mse)) == (epoch % len(train_mse))
+
+    runs = [
+        train_population(
+            list(specs), X, Y, evals=evals, epochs=EPOCHS, callback=callback, callback_epochs=chosen, workers=w
+        )
+        for w in (1, 2)
+    ]
+    assert {r.stop_reason for r in runs[0]} == {"callback", "epochs"}
+    for i, (key, spec, a, b) in enumerate(zip(keys, specs, *runs)):
+        assert a.n_epochs_trained == b.n_epochs_trained and a.stop_reason == b.stop_reason
+        np.testing.assert_array_equal(a.train_curve, b.train_curve)
+        if spec.trainer == "batch":
+            continue
+        x, y, xv, yv = data[key]
+        alone = single(spec, x, y, {"val": (xv, yv), "test": (x[:5], y[:5])}, epochs=a.n_epochs_trained)
+        np.testing.assert_array_equal(a.eval_curves["val"], alone.eval_curves_["val"], err_msg=f"net {i}")
+        for w, w_alone in zip(a.coefs + a.intercepts, alone.coefs_ + alone.intercepts_, strict=True):
+            np.testing.assert_array_equal(w, w_alone)
+
+
+def test_online_diverging_network_stops_alone(data):
+    x, y, _, _ = data["a"]
+    specs = [NetSpec((5,), learning_rate=5.0, seed=0, **ONLINE), NetSpec((5,), seed=0, **ONLINE)]
+    with pytest.raises(RetargetError, match="diverged"):
+        single(specs[0], x * 100, y * 100, None, epochs=200)
+    results = train_population(specs, x * 100, y * 100, epochs=200)
+    assert results[0].stop_reason == "diverged" and results[0].n_epochs_trained < 200
+    assert np.isfinite(results[0].train_curve).all() and len(results[0].pass_curve) == results[0].n_epochs_trained
+    assert results[1].stop_reason == "epochs" and results[1].n_epochs_trained == 200
+
+
+def test_online_needs_the_cpu_and_plain_sgd(data):
+    x, y, _, _ = data["a"]
+    with pytest.raises(RetargetError) as err:
+        train_population([NetSpec((3,), "sigmoid", "adam", **ONLINE)], x, y, epochs=2)
+    assert err.value.where == "model.optimizer"
+    with pytest.raises(RetargetError) as err:
+        train_population([NetSpec((3,), **ONLINE)], x, y, epochs=2, device="cuda")
+    assert err.value.where == "model.device"

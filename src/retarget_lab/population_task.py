@@ -279,7 +279,7 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
         x, y = data["train"]
         hidden = huang_topology(y.shape[1], len(x)) if isinstance(est.hidden, str) else tuple(est.hidden)
         spec = NetSpec(tuple(int(h) for h in hidden), est.activation, est.optimizer, est.learning_rate,
-                       est.loss_reduction, est.init, est.seed, int(est.epochs))  # fmt: skip
+                       est.loss_reduction, est.init, est.seed, int(est.epochs), est.trainer)  # fmt: skip
         nets.append(_Net(trial, r, spec, str(est.device), data, offset))
         offset += int(est.epochs)
     return nets

@@ -21,6 +21,7 @@ import pandas as pd
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, huang_topology, shape_grid, shrink_topologies
+from retarget_lab.models.ann import PAPER_ANN
 from retarget_lab.models.population import NetSpec, PopulationCallback, train_population
 from retarget_lab.models.rbfn_batched import rbf_grid_predict
 from retarget_lab.pipeline import Retargeter
@@ -84,10 +85,11 @@ def paper_ann_search(
     start: tuple[int, ...] | None = None,
     step: int = 5,
     min_size: int = 5,
-    optimizer: str = "sgd",
-    learning_rate: float = 0.01,
-    loss_reduction: str = "sum",
-    init: str = "uniform",
+    trainer: str = PAPER_ANN["trainer"],
+    optimizer: str = PAPER_ANN["optimizer"],
+    learning_rate: float = PAPER_ANN["learning_rate"],
+    loss_reduction: str = PAPER_ANN["loss_reduction"],
+    init: str = PAPER_ANN["init"],
     seed: int = 0,
     preprocess: Mapping | None = None,
     callback: PopulationCallback | None = None,
@@ -99,7 +101,9 @@ def paper_ann_search(
     `shrink_topologies(start, step, min_size)`, trained on the training poses for `epochs` epochs, with the
     train, val and test MSE (weight units) after every epoch. `start` None is each region's Huang topology
     rounded to multiples of `step` (`search_start`); `start=(25, 25)` gives exactly 30 topologies per region.
-    All networks train together (`train_population`); `callback` is its per-epoch population callback."""
+    The training defaults are the paper's preset (`PAPER_ANN`: PyBrain's per-sample backprop, N(0, 1) weights);
+    trainer="batch", init="uniform" is the full-batch variant. All networks train together
+    (`train_population`); `callback` is its per-epoch population callback."""
     specs, X, Y, evals, rows = [], [], [], {s: ([], []) for s in EVAL_SPLITS}, []
     gains = {}
     for variance in variances:
@@ -113,7 +117,9 @@ def paper_ann_search(
             first = start or search_start(y.shape[1], len(x), step)
             for activation in activations:
                 for hidden in shrink_topologies(tuple(first), step, min_size):
-                    specs.append(NetSpec(hidden, activation, optimizer, learning_rate, loss_reduction, init, seed))
+                    specs.append(
+                        NetSpec(hidden, activation, optimizer, learning_rate, loss_reduction, init, seed, None, trainer)
+                    )
                     X.append(x)
                     Y.append(y)
                     for split in EVAL_SPLITS:

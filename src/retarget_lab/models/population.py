@@ -1,8 +1,14 @@
-"""Train a whole population of small MLPs at once, as batched array operations (the paper's ANN search).
+"""Train a whole population of small MLPs at once (the paper's ANN search).
 
 Every network is the one `ANNRegressor` would train with the same hyper-parameters and seed: the same initial
-weights (`init_weights`), the same full-batch loss, the same SGD or Adam step, the same per-epoch curves.
-Only the arithmetic is arranged differently.
+weights (`init_weights`), the same loss, the same SGD or Adam step, the same per-epoch curves.
+
+`trainer="online"` networks (PyBrain's per-sample backprop) are trained one by one by the compiled kernel of
+`models.online`, the very code `ANNRegressor(trainer="online")` runs, so they are bit-identical to the same
+networks trained alone; `workers` threads train different networks side by side (the kernel releases the GIL).
+Each network has its own sample orders, from its own seed (`epoch_orders`); networks with the same seed and
+number of training rows share them. The rest of this docstring is about `trainer="batch"` networks, whose
+arithmetic is arranged differently from ANNRegressor's (to 1e-5, not bitwise):
 
 How the networks are batched, top to bottom:
 1. Networks are grouped by what cannot be padded away: depth, activation, optimiser, and the numbers of
@@ -33,6 +39,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import torch
@@ -40,6 +47,7 @@ from threadpoolctl import threadpool_limits
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.models.ann import ANNRegressor, init_weights
+from retarget_lab.models.online import OnlineNet, epoch_orders
 
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8  # torch.optim.Adam's defaults, which ANNRegressor uses
 # The fixed cost of one bucket per epoch (Python and array dispatch, ~20 array operations), expressed in
@@ -58,7 +66,8 @@ PopulationCallback = Callable[[int, np.ndarray, dict[str, np.ndarray]], "np.ndar
 @dataclass(frozen=True)
 class NetSpec:
     """One network of the population: `ANNRegressor`'s hyper-parameters (hidden is a tuple of sizes here).
-    `epochs` None trains for train_population's `epochs`."""
+    `epochs` None trains for train_population's `epochs`. The defaults are those of the full-batch search
+    (not ANNRegressor()'s); the paper's PyBrain setup is trainer="online", init="pybrain"."""
 
     hidden: tuple[int, ...]
     activation: str = "sigmoid"
@@ -68,13 +77,15 @@ class NetSpec:
     init: str = "uniform"
     seed: int = 0
     epochs: int | None = None
+    trainer: str = "batch"
 
 
 @dataclass
 class PopulationResult:
     """A trained network: weights as ANNRegressor stores them ((in, out) and (out,) float64 arrays), the train
     MSE after every epoch, each eval set's MSE after every epoch, and why it stopped: "epochs", "callback"
-    or "diverged" (the curves then end before the epoch whose train MSE was not finite)."""
+    or "diverged" (the curves then end before the epoch whose train MSE was not finite). pass_curve: online
+    networks only, the MSE seen during each epoch's pass (ANNRegressor's pass_curve_)."""
 
     spec: NetSpec
     coefs: list[np.ndarray]
@@ -83,6 +94,7 @@ class PopulationResult:
     eval_curves: dict[str, np.ndarray]
     stop_reason: str
     y_ndim: int = 2
+    pass_curve: np.ndarray | None = None
 
     @property
     def n_epochs_trained(self) -> int:
@@ -92,8 +104,9 @@ class PopulationResult:
         """A fitted ANNRegressor holding these weights and curves (predict, save, use in a Retargeter)."""
         s = self.spec
         est = ANNRegressor(
-            hidden=s.hidden, activation=s.activation, optimizer=s.optimizer, learning_rate=s.learning_rate,
-            epochs=len(self.train_curve), loss_reduction=s.loss_reduction, init=s.init, seed=s.seed,
+            hidden=s.hidden, activation=s.activation, trainer=s.trainer, optimizer=s.optimizer,
+            learning_rate=s.learning_rate, epochs=len(self.train_curve), loss_reduction=s.loss_reduction,
+            init=s.init, seed=s.seed,
         )  # fmt: skip
         est.hidden_layers_ = tuple(s.hidden)
         est.coefs_ = [w.copy() for w in self.coefs]
@@ -102,6 +115,7 @@ class PopulationResult:
         est.eval_curves_ = {k: v.copy() for k, v in self.eval_curves.items()}
         est.eval_curve_ = next(iter(est.eval_curves_.values()), None)
         est.n_epochs_trained_ = len(self.train_curve)
+        est.pass_curve_ = None if self.pass_curve is None else self.pass_curve.copy()
         est.n_features_in_ = self.coefs[0].shape[0]
         est.y_ndim_ = self.y_ndim
         return est
@@ -449,10 +463,11 @@ def _check_data(X, Y, where: str) -> tuple[np.ndarray, np.ndarray]:
     return X, Y
 
 
-def _check_spec(spec: NetSpec, epochs: int) -> None:
+def _check_spec(spec: NetSpec, epochs: int, device: str) -> None:
     ANNRegressor(
         hidden=spec.hidden,
         activation=spec.activation,
+        trainer=spec.trainer,
         optimizer=spec.optimizer,
         learning_rate=spec.learning_rate,
         epochs=spec.epochs or epochs,
@@ -462,6 +477,8 @@ def _check_spec(spec: NetSpec, epochs: int) -> None:
     )._check_params()  # the same checks and messages as a single network
     if isinstance(spec.hidden, str):
         raise RetargetError("model.hidden", f"a population needs explicit layer sizes, got {spec.hidden!r}")
+    if spec.trainer == "online" and device != "cpu":
+        raise RetargetError("model.device", "the online trainer runs on the CPU only")
 
 
 def _run_epochs(bucket: _Bucket, epochs: range, curves, trained, reason, active, limits) -> None:
@@ -488,6 +505,21 @@ def _run_epochs(bucket: _Bucket, epochs: range, curves, trained, reason, active,
         active[ids] = act
         if not np.array_equal(bucket.active, act):
             bucket.set_active(act)
+
+
+def _run_online(net: OnlineNet, i: int, epochs: range, curves, trained, reason, active, limits) -> None:
+    """Train online network i through `epochs` (1-based, up to its own limit), as `_run_epochs` does a
+    bucket: its curves recorded, stopped when it diverges (curves cut before that epoch) or reaches its limit."""
+    t0, t1 = epochs.start - 1, min(epochs.stop - 1, int(limits[i]))
+    if not active[i] or t1 <= t0:
+        return
+    end = net.run(t0, t1)  # 0-based: epochs t0 .. end-1 had a finite train MSE
+    curves[:, t0:end, i] = net.curves[:, t0:end]
+    trained[i] = end
+    if end < t1:
+        reason[i] = "diverged"
+    if end < t1 or end >= limits[i]:
+        active[i] = False
 
 
 def train_population(
@@ -525,7 +557,7 @@ def train_population(
         raise RetargetError("model.epochs", f"must be an integer >= 1, got {epochs!r}")
     specs = [NetSpec(**{**spec.__dict__, "hidden": tuple(spec.hidden)}) for spec in specs]
     for spec in specs:
-        _check_spec(spec, epochs)
+        _check_spec(spec, epochs, device)
     P = len(specs)
     names = list(evals or {})
     train = [
@@ -559,9 +591,27 @@ def train_population(
     E = int(limits.max()) if P else 0
     y_ndim = [np.ndim(y) for y in _per_spec(Y_train, P, "Y_train")]
 
+    # Online networks: one kernel each; sample orders shared by networks with the same seed and rows.
+    online: dict[int, OnlineNet] = {}
+    orders: dict[tuple[int, int], np.ndarray] = {}
+    for i, spec in enumerate(specs):
+        if spec.trainer == "online":
+            x, y = data[i]
+            n_eval = [len(evals_data[name][i][0]) for name in names]
+            n = len(x) - sum(n_eval)
+            key = (spec.seed, n)
+            if key not in orders:
+                orders[key] = epoch_orders(spec.seed, n, E)
+            coefs, intercepts = init_weights([x.shape[1], *spec.hidden, y.shape[1]], spec.init, spec.seed)
+            online[i] = OnlineNet(
+                coefs, intercepts, spec.activation, spec.learning_rate, spec.seed, x, y, n_eval, E, orders[key]
+            )
+
     # Groups: what cannot be padded away; then buckets inside each group.
     groups: dict[tuple, list[int]] = {}
     for i, spec in enumerate(specs):
+        if i in online:
+            continue
         sizes = (len(train[i][0]), *(len(evals_data[n][i][0]) for n in names))
         groups.setdefault((len(spec.hidden), spec.activation, spec.optimizer, sizes), []).append(i)
 
@@ -585,21 +635,24 @@ def train_population(
             due = list(range(1, E + 1)) if callback_epochs is None else sorted({int(e) for e in callback_epochs})
             due = [t for t in due if 1 <= t <= E]
         due_set = set(due)
-        # Buckets are independent between two callback epochs: `workers` threads train them side by side
-        # (numpy and BLAS release the GIL in every array operation), dearest first so the stretch ends evenly.
-        order = sorted(buckets, key=lambda b: -b.cost)
-        pool = ThreadPoolExecutor(workers) if workers > 1 and len(buckets) > 1 else None
+        # Buckets and online networks are independent between two callback epochs: `workers` threads train
+        # them side by side (numpy, BLAS and the online kernel release the GIL), dearest first so the stretch
+        # ends evenly.
+        jobs = [(bucket.cost, partial(_run_epochs, bucket)) for bucket in buckets]
+        jobs += [(net.cost, partial(_run_online, net, i)) for i, net in online.items()]
+        order = [job for _, job in sorted(jobs, key=lambda job: -job[0])]
+        pool = ThreadPoolExecutor(workers) if workers > 1 and len(jobs) > 1 else None
         try:
             start = 0
             for end in sorted({*due, E}):
                 stretch = range(start + 1, end + 1)
+                args = (stretch, curves, trained, reason, active, limits)
                 if pool is None:
-                    for bucket in order:
-                        _run_epochs(bucket, stretch, curves, trained, reason, active, limits)
+                    for job in order:
+                        job(*args)
                 else:
-                    args = (stretch, curves, trained, reason, active, limits)
-                    for job in [pool.submit(_run_epochs, bucket, *args) for bucket in order]:
-                        job.result()
+                    for future in [pool.submit(job, *args) for job in order]:
+                        future.result()
                 if end in due_set and (trained == end).any():
                     now = trained == end  # the networks that trained this epoch
                     train_now = np.where(now, curves[0, end - 1], np.nan)
@@ -632,4 +685,16 @@ def train_population(
                     stop_reason=str(reason[i]),
                     y_ndim=y_ndim[i],
                 )
+        for i, net in online.items():
+            coefs, intercepts = net.weights()
+            results[i] = PopulationResult(
+                spec=specs[i],
+                coefs=coefs,
+                intercepts=intercepts,
+                train_curve=curves[0, : trained[i], i].copy(),
+                eval_curves={n: curves[1 + k, : trained[i], i].copy() for k, n in enumerate(names)},
+                stop_reason=str(reason[i]),
+                y_ndim=y_ndim[i],
+                pass_curve=net.pass_curve[: trained[i]].copy(),
+            )
     return results
