@@ -100,6 +100,64 @@ def _forward(theta, sizes, offsets, act, x, H):
 
 
 @numba.njit(cache=True, nogil=True)
+def _dot_row(theta, row, d, n):
+    """sum_j theta[row + j] * d[j] for j < n, in four interleaved partial sums (a fixed order: the same
+    bits every time, and four independent additions in flight instead of one chain)."""
+    a0 = a1 = a2 = a3 = 0.0
+    j = 0
+    while j + 4 <= n:
+        a0 += theta[row + j] * d[j]
+        a1 += theta[row + j + 1] * d[j + 1]
+        a2 += theta[row + j + 2] * d[j + 2]
+        a3 += theta[row + j + 3] * d[j + 3]
+        j += 4
+    while j < n:
+        a0 += theta[row + j] * d[j]
+        j += 1
+    return (a0 + a1) + (a2 + a3)
+
+
+@numba.njit(cache=True, nogil=True)
+def _split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t):
+    """The network on every row at once, rows innermost (long loops that vectorise): A[k] holds layer k's
+    outputs transposed, (width, rows); curves[s, t] = the MSE on rows bounds[s]:bounds[s+1]."""
+    L = len(sizes) - 1
+    R = XT.shape[1]
+    for k in range(L):
+        o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
+        src = XT if k == 0 else A[k - 1]
+        out = A[k]
+        b = o + fan_in * fan_out
+        for j in range(fan_out):
+            bj = theta[b + j]
+            for r in range(R):
+                out[j, r] = bj
+        for i in range(fan_in):
+            row = o + i * fan_out
+            for j in range(fan_out):
+                w = theta[row + j]
+                for r in range(R):
+                    out[j, r] += src[i, r] * w
+        if k < L - 1:
+            for j in range(fan_out):
+                if act == 0:
+                    for r in range(R):
+                        out[j, r] = 1.0 / (1.0 + np.exp(-out[j, r]))
+                else:
+                    for r in range(R):
+                        out[j, r] = np.tanh(out[j, r])
+    out = A[L - 1]
+    m = sizes[L]
+    for split in range(len(bounds) - 1):
+        acc = 0.0
+        for j in range(m):
+            for r in range(bounds[split], bounds[split + 1]):
+                e = out[j, r] - YT[j, r]
+                acc += e * e
+        curves[split, t] = acc / ((bounds[split + 1] - bounds[split]) * m)
+
+
+@numba.njit(cache=True, nogil=True)
 def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, orders, t0, t1, curves, pass_curve):
     """Epochs t0 .. t1-1 (0-based rows of `orders`) of per-sample backprop on the first n_train rows of X, Y,
     updating theta in place. After each epoch t: curves[s, t] = the MSE on rows bounds[s]:bounds[s+1]
@@ -113,6 +171,8 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
         width = max(width, sizes[k])
     H = np.zeros((L + 1, width))  # layer outputs for one sample
     D = np.zeros((L + 1, width))  # dLoss / d(layer input) for one sample: delta_k
+    XT, YT = np.ascontiguousarray(X.T), np.ascontiguousarray(Y.T)
+    A = np.zeros((L, width, X.shape[0]))  # every row's layer outputs, transposed, for the curves
     for t in range(t0, t1):
         sse = 0.0
         for s in range(n_train):
@@ -126,10 +186,7 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
             for k in range(L - 1, 0, -1):
                 o, fan_out = offsets[k], sizes[k + 1]
                 for i in range(sizes[k]):
-                    acc = 0.0
-                    row = o + i * fan_out
-                    for j in range(fan_out):
-                        acc += theta[row + j] * D[k + 1, j]
+                    acc = _dot_row(theta, o + i * fan_out, D[k + 1], fan_out)
                     h = H[k, i]
                     D[k, i] = acc * (h * (1.0 - h) if act == 0 else 1.0 - h * h)
             # The update: W_k -= lr * h_k-1^T delta_k, b_k -= lr * delta_k.
@@ -144,15 +201,7 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
                 for j in range(fan_out):
                     theta[b + j] -= lr * D[k + 1, j]
         pass_curve[t] = sse / (n_train * m)
-        # The updated network on every row: the curves.
-        for split in range(len(bounds) - 1):
-            acc = 0.0
-            for r in range(bounds[split], bounds[split + 1]):
-                _forward(theta, sizes, offsets, act, X[r], H)
-                for j in range(m):
-                    e = H[L, j] - Y[r, j]
-                    acc += e * e
-            curves[split, t] = acc / ((bounds[split + 1] - bounds[split]) * m)
+        _split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t)  # the updated network: the curves
         if not np.isfinite(curves[0, t]):
             return t
     return t1
