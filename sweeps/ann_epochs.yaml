@@ -1,8 +1,8 @@
 # @package _global_
 # The epoch refinement (paper section 5.3, figure 12): the networks the search selected -- upper 10-10,
 # eyes 15-10, lower 25 (model.region_hidden, conf/model/ann.yaml) -- retrained from 5000 epochs down in blocks
-# of 500; each region on its own, 85 % variance, whitened, [0, 1], sigmoid: 3 x 10 = 30 jobs. The paper found
-# 1500 epochs. Other topologies: override model.region_hidden, e.g. model.region_hidden.upper=[15,10].
+# of 500; each region on its own, 85 % variance, whitened, [0, 1], sigmoid, the paper's preset (PyBrain's
+# per-sample backprop, conf/model/ann.yaml): 3 x 10 = 30 jobs. The paper found 1500 epochs. Other topologies: override model.region_hidden, e.g. model.region_hidden.upper=[15,10].
 #   retarget-lab -m +sweeps=ann_epochs
 #   retarget-lab-report multirun/ann_epochs
 defaults:

@@ -1,6 +1,6 @@
 # @package _global_
 # The tanh half of the ANN search (paper sections 5.1 and 5.3, figure 9): sweeps/ann_search.yaml with tanh
-# hidden layers on inputs scaled to [-1, 1], as the paper paired them. The same 360 jobs, in their own study.
+# hidden layers on inputs scaled to [-1, 1], as the paper paired them. The same 344 jobs, in their own study.
 #   retarget-lab -m +sweeps=ann_search_tanh
 #   retarget-lab-report multirun/ann_search_tanh
 # For figure 9 (sigmoid versus tanh) report both studies together:

@@ -1,6 +1,7 @@
 # @package _global_
-# What the paper could not afford: a TPE search over the ANN of one region -- topology (the 30 networks of
-# the paper's search), activation, learning rate (log scale), optimiser and epoch count -- with the median
+# What the paper could not afford: a TPE search over the ANN of one region -- topology (30 networks shrinking
+# from (25, 25)), activation, learning rate (log scale), trainer (PyBrain's per-sample backprop or full batch),
+# initialisation and epoch count -- with the median
 # pruner stopping hopeless trials early (each job reports its val MSE every trial.report_every epochs).
 # 100 trials per region; one study per region:
 #   retarget-lab -m +sweeps=ann_tpe region=upper      # and region=eyes, region=lower
@@ -32,9 +33,10 @@ hydra:
       n_startup_trials: 5      # trials that finish before any is pruned
       n_warmup_steps: 200      # epochs of each trial that are never pruned
     params:
-      # generated with retarget_lab.models.topology.shrink_topologies((25, 25)), as in sweeps/ann_search.yaml
+      # generated with retarget_lab.models.topology.shrink_topologies((25, 25)) (tests/test_sweeps.py checks it)
       model.hidden: choice([25,25], [25,20], [25,15], [25,10], [25,5], [20,25], [20,20], [20,15], [20,10], [20,5], [15,25], [15,20], [15,15], [15,10], [15,5], [10,25], [10,20], [10,15], [10,10], [10,5], [5,25], [5,20], [5,15], [5,10], [5,5], [25], [20], [15], [10], [5])
       model.activation: choice(sigmoid, tanh)
       model.learning_rate: tag(log, interval(1e-3, 1))
-      model.optimizer: choice(sgd, adam)
+      model.trainer: choice(online, batch)   # plain SGD either way (online is PyBrain's: SGD only)
+      model.init: choice(pybrain, uniform)
       model.epochs: range(500, 5001, 500)

@@ -1,6 +1,7 @@
 # @package _global_
 # The preprocessing study, ANN half (paper section 5.1, figures 6-9): the ANN with Huang's two-layer topology
-# for each region's size (model.hidden=huang), sigmoid, learning rate 0.01, full per-epoch curves; with and
+# for each region's size (model.hidden=huang), sigmoid, the paper's preset (PyBrain's per-sample backprop,
+# learning rate 0.01, N(0, 1) weights: conf/model/ann.yaml), full per-epoch curves; with and
 # without regions, whitening on/off, inputs scaled to [0, 1], [-1, 1] or not at all, PCA to 80/85/90/95 %
 # variance: a grid of 2 x 2 x 3 x 4 = 48 jobs of 3000 epochs (the paper looked at 1000-1500).
 #   retarget-lab -m +sweeps=preprocessing_ann

@@ -17,6 +17,7 @@ from PIL import Image
 from retarget_lab.app import CONF_DIR
 from retarget_lab.models.topology import shrink_topologies
 from retarget_lab.reports.tables import storage_url
+from retarget_lab.search import ann_search_grid, paper_ann_search
 from retarget_lab.trial import open_storage
 
 SWEEPS = ROOT / "sweeps"
@@ -87,9 +88,29 @@ def test_sweep_file_selects_our_sweeper_with_a_fixed_dir_and_study(name: str) ->
 
 def test_topology_choices_are_the_shrink_list() -> None:
     expected = [list(t) for t in shrink_topologies((25, 25))]
-    for name in ("ann_search", "ann_tpe"):
-        text = yaml.safe_load((SWEEPS / f"{name}.yaml").read_text())["hydra"]["sweeper"]["params"]["model.hidden"]
-        assert yaml.safe_load(text.removeprefix("choice(").removesuffix(")").join("[]")) == expected
+    text = yaml.safe_load((SWEEPS / "ann_tpe.yaml").read_text())["hydra"]["sweeper"]["params"]["model.hidden"]
+    assert yaml.safe_load(text.removeprefix("choice(").removesuffix(")").join("[]")) == expected
+
+
+def test_ann_search_sweep_trains_the_library_search(embedded_session) -> None:
+    """sweeps/ann_search.yaml lists (region, topology) pairs; they are exactly paper_ann_search's networks
+    (each region from its own Huang topology shrunk in steps of 5), 86 x 4 variances = 344 jobs."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    sweeper = yaml.safe_load((SWEEPS / "ann_search.yaml").read_text())["hydra"]["sweeper"]
+    override = OverridesParser.create().parse_override(f"network={sweeper['params']['network']}")
+    listed = [{"region": v["region"], "hidden": list(v["hidden"])} for v in override.value().list]
+    assert listed == ann_search_grid(embedded_session)
+    library = paper_ann_search(embedded_session, epochs=1).networks
+    for variance, nets in library.groupby("pca_variance"):
+        pairs = [{"region": r, "hidden": [int(h) for h in hid.split("-")]} for r, hid in zip(nets.region, nets.hidden)]
+        assert pairs == listed, variance
+    assert sweeper["params"]["preprocess.pca_variance"] == "range(0.80, 1.0, 0.05)"
+    assert sweeper["n_trials"] == sweeper["n_jobs"] == 4 * len(listed) == len(library) == 344
+    # Each job's region and hidden layers follow its pair.
+    cfg = _compose("+sweeps=ann_search", "network={region: eyes, hidden: [25, 20]}")
+    assert cfg.region == "eyes" and list(cfg.model.hidden) == [25, 20]
+    assert (cfg.model.trainer, cfg.model.init) == ("online", "pybrain")
 
 
 def test_paper_final_is_section_5_4() -> None:
@@ -175,8 +196,9 @@ def test_ann_search_resumes_and_tanh_compares(tmp_path: Path) -> None:
     tables = report(out, tanh, out=tmp_path / "report")
     rows, curves = tables["trials"], tables["curves"]
     assert len(rows) == 7 and sorted(set(rows["study"])) == ["ann_search", "ann_search_tanh"]
-    assert {"region", "preprocess.pca_variance", "model.hidden"} <= set(rows.columns)
-    assert (rows["config/region"] == rows["region"]).all()
+    assert {"network", "preprocess.pca_variance"} <= set(rows.columns)  # the swept (region, topology) pair
+    assert (rows["config/region"] == rows["network"].str.extract(r"region:'(\w+)'")[0]).all()
+    assert set(rows["config/model.trainer"]) == {"online"} and set(rows["config/model.init"]) == {"pybrain"}
     tanh_rows = rows[rows["study"] == "ann_search_tanh"]
     assert set(tanh_rows["config/model.activation"]) == {"tanh"} and set(tanh_rows["config/preprocess.scale"]) == {
         "[-1,1]"

@@ -75,6 +75,38 @@ def search_start(n_outputs: int, n_train: int, step: int = 5) -> tuple[int, int]
     return tuple(max(step, step * math.floor(h / step + 0.5)) for h in huang_topology(n_outputs, n_train))
 
 
+def search_topologies(
+    n_outputs: int, n_train: int, start: tuple[int, ...] | None = None, step: int = 5, min_size: int = 5
+) -> list[tuple[int, ...]]:
+    """The topologies the paper's search trains for one region: `start` (default: the region's Huang topology,
+    `search_start`) shrunk in steps of `step`, single-layer variants included (`shrink_topologies`). The one
+    definition that `paper_ann_search` and sweeps/ann_search.yaml (via `ann_search_grid`) both follow."""
+    return shrink_topologies(tuple(start or search_start(n_outputs, n_train, step)), step, min_size)
+
+
+def ann_search_grid(session: CaptureSession, **options) -> list[dict]:
+    """The search's (region, topology) pairs for `session`: [{"region": ..., "hidden": [...]}, ...], in
+    `paper_ann_search`'s order (regions, then topologies). Its choice() line for sweeps/ann_search.yaml:
+        python -c "from retarget_lab.search import ann_search_choice; print(ann_search_choice())"
+    `options`: start / step / min_size as for `search_topologies`."""
+    rt, encoded = encode_session(session, PAPER_VARIANCES[0])  # the training rows per region, as the search
+    pairs = []  # sees them (the topologies depend on the outputs and rows, not on the PCA variance)
+    for region in rt.regions:
+        x, y = encoded["train"][region]
+        pairs += [{"region": region, "hidden": list(h)} for h in search_topologies(y.shape[1], len(x), **options)]
+    return pairs
+
+
+def ann_search_choice(session: CaptureSession | None = None) -> str:
+    """`ann_search_grid` (of the embedded session by default) in the sweeper's choice() syntax."""
+    if session is None:
+        from retarget_lab.synthetic import make_session
+
+        session = make_session()
+    items = (f"{{region: {p['region']}, hidden: [{','.join(map(str, p['hidden']))}]}}" for p in ann_search_grid(session))
+    return f"choice({', '.join(items)})"
+
+
 # ---------------------------------------------------------------------------------------------- ANN search
 def paper_ann_search(
     session: CaptureSession,
@@ -114,9 +146,8 @@ def paper_ann_search(
         gains[variance] = rt.target_gain
         for region in _regions(rt, regions):
             x, y = encoded["train"][region]
-            first = start or search_start(y.shape[1], len(x), step)
             for activation in activations:
-                for hidden in shrink_topologies(tuple(first), step, min_size):
+                for hidden in search_topologies(y.shape[1], len(x), start, step, min_size):
                     specs.append(
                         NetSpec(hidden, activation, optimizer, learning_rate, loss_reduction, init, seed, None, trainer)
                     )

@@ -36,6 +36,8 @@ CONFIG_KEYS = (
     "model.kernel",
     "model.select_on",
     "model.activation",
+    "model.trainer",
+    "model.init",
     "model.optimizer",
     "model.learning_rate",
     "model.hidden",
