@@ -103,7 +103,8 @@ def ann_search_choice(session: CaptureSession | None = None) -> str:
         from retarget_lab.synthetic import make_session
 
         session = make_session()
-    items = (f"{{region: {p['region']}, hidden: [{','.join(map(str, p['hidden']))}]}}" for p in ann_search_grid(session))
+    pairs = ann_search_grid(session)
+    items = (f"{{region: {p['region']}, hidden: [{','.join(map(str, p['hidden']))}]}}" for p in pairs)
     return f"choice({', '.join(items)})"
 
 
