@@ -46,7 +46,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.models.ann import ANNRegressor, init_weights
+from retarget_lab.models.ann import PAPER_ANN, ANNRegressor, init_weights
 from retarget_lab.models.online import OnlineNet, epoch_orders
 
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8  # torch.optim.Adam's defaults, which ANNRegressor uses
@@ -78,6 +78,12 @@ class NetSpec:
     seed: int = 0
     epochs: int | None = None
     trainer: str = "batch"
+
+    @classmethod
+    def paper(cls, hidden: Sequence[int], **overrides) -> NetSpec:
+        """The paper's preset (`PAPER_ANN`: online, pybrain init, SGD at 0.01) for these hidden layers."""
+        preset = {k: v for k, v in PAPER_ANN.items() if k not in ("hidden", "epochs")}
+        return cls(tuple(hidden), **{**preset, **overrides})
 
 
 @dataclass

@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.experiment import ExperimentResult, run_experiment
+from retarget_lab.models import PAPER_ANN
 from retarget_lab.reports.paper import FINAL_TOPOLOGIES, PROJECT_ROOT, REGIONS, plot_epoch_curves, plot_kernel_bars
 from retarget_lab.reports.tables import SweepTables
 from retarget_lab.retarget import TakeResult, retarget_take
@@ -107,9 +108,11 @@ def plot_kernels(tables: SweepTables) -> Figure:
 
 
 def final_ann(session: CaptureSession, epochs: int = 1500) -> dict:
-    """The paper's final ANN (section 5.4) as a `model` dict, for the regions this session has."""
+    """The paper's final ANN (section 5.4) as a `model` dict, for the regions this session has, trained with the
+    paper's preset (`PAPER_ANN`: PyBrain's per-sample backprop, N(0, 1) initial weights)."""
     hidden = {r: list(h) for r, h in FINAL_TOPOLOGIES.items() if r in session.regions}
-    return {"name": "ann", "hidden": None, "region_hidden": hidden, "epochs": epochs}
+    preset = {k: v for k, v in PAPER_ANN.items() if k != "hidden"}
+    return {"name": "ann", **preset, "hidden": None, "region_hidden": hidden, "epochs": epochs}
 
 
 def test_take(session: CaptureSession) -> str:

@@ -193,7 +193,7 @@ def _run_ann(session: CaptureSession, settings: Settings) -> tuple[pd.DataFrame,
         for region in REGIONS:
             x, y = data["train"][region]
             hidden = FINAL_TOPOLOGIES[region] if topology == "final" else huang_topology(y.shape[1], len(x))
-            specs.append(NetSpec(tuple(hidden), activation))
+            specs.append(NetSpec.paper(hidden, activation=activation))  # the paper's preset, as model=ann
             X.append(x)
             Y.append(y)
             for split, (xs, ys) in evals.items():
@@ -597,9 +597,11 @@ DATA_DIFFERENCES = [
     "**Selection.** The paper chose shape parameters, topologies and epochs on the test frames. Rows 1-6 do the "
     "same (so they are optimistic, like the paper's); rows 7.x repeat the selection-dependent claims with the "
     "choice made on the validation frames.",
-    "**Models.** RBFNs use scipy's `Rbf` formulas (the paper used scipy too); ANNs are full-batch gradient descent "
-    "at learning rate 0.01 with PyBrain-equivalent summed loss (the paper used PyBrain's per-sample updates), "
-    "float64, one seed. Whitening before a [0,1] range scaling changes nothing (the scaling undoes the per-"
+    "**Models.** RBFNs use scipy's `Rbf` formulas (the paper used scipy too); ANNs are the paper's preset: PyBrain's "
+    "per-sample backprop (one SGD step per sample at learning rate 0.01, a fresh sample order every epoch), N(0, 1) "
+    "initial weights, float64, one seed; checked against PyBrain itself to 1e-10 (tests/test_pybrain_equivalence.py). "
+    "The curves are the MSE after each epoch; PyBrain's `train()` returns 0.5 x the MSE seen during the pass. "
+    "Whitening before a [0,1] range scaling changes nothing (the scaling undoes the per-"
     "component variance), so 'whitening and scaling' reduces to 'scaling' in our pipeline.",
     "**Timing.** Wall clock on this machine; the paper's 2014 Python/PyBrain times are not comparable in "
     "absolute terms, only the RBFN/ANN ratio is.",
@@ -665,8 +667,8 @@ def _details(sessions: list[Measurements]) -> list[str]:
              m.timing["ann_fit_epochs"], m.timing["population_s"], m.timing["population_networks"]] for m in sessions]
     out += [md_table(["session", "RBFN fit (s)", "RBFN + shape search (s)", "one ANN (s)", "ANN epochs",
                       "ANN population (s)", "networks"], rows), ""]  # fmt: skip
-    out += ["The single ANN is `ANNRegressor` (torch, float64), the three regions one after the other; the "
-            "population trains every ANN of this report at once (`train_population`, numpy).", "",
+    out += ["The single ANN is `ANNRegressor` (per-sample, compiled), the three regions one after the other; the "
+            "population trains every ANN of this report at once (`train_population`).", "",
             "![timing](figures/timing.png)", ""]  # fmt: skip
     return out
 
