@@ -25,6 +25,7 @@ _common.clean_blas_env()
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
 import subprocess  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
@@ -59,6 +60,7 @@ def old_train_population():
     path.write_text(source)
     spec = importlib.util.spec_from_file_location("population_before", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules["population_before"] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -70,17 +72,21 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=43, help="peers on every k-th network (default 43: 8 of 344)")
     parser.add_argument("--peer-epochs", type=int, default=100, help="epochs each peer network is timed for")
     parser.add_argument("--batch", action="store_true", help="also the full-batch search, before and after")
+    parser.add_argument("--no-ours", action="store_true", help="skip our online search (peers / --batch only)")
     args = parser.parse_args()
     _common.print_machine()
     session = make_session()
     paper_ann_search(session, variances=(0.85,), regions=["upper"], epochs=2)  # numba compiles (cached after)
 
-    started = time.perf_counter()
-    result = paper_ann_search(session, epochs=args.epochs, workers=args.workers)
-    ours = time.perf_counter() - started
-    nets = result.networks
-    print(f"ours (online, pybrain init), workers={args.workers}: {len(nets)} networks x {args.epochs} epochs, "
-          f"{len(result.curves):,} curve rows: {ours:.2f} s, peak RSS {_common.peak_rss_mb():.0f} MB")  # fmt: skip
+    if args.no_ours:
+        nets, ours = paper_ann_search(session, epochs=1).networks, float("nan")
+    else:
+        started = time.perf_counter()
+        result = paper_ann_search(session, epochs=args.epochs, workers=args.workers)
+        ours = time.perf_counter() - started
+        nets = result.networks
+        print(f"ours (online, pybrain init), workers={args.workers}: {len(nets)} networks x {args.epochs} epochs, "
+              f"{len(result.curves):,} curve rows: {ours:.2f} s, peak RSS {_common.peak_rss_mb():.0f} MB")  # fmt: skip
 
     encoded = {v: encode_session(session, v)[1] for v in PAPER_VARIANCES}
     picked = nets.iloc[:: args.every]

@@ -100,19 +100,28 @@ def _forward(theta, sizes, offsets, act, x, H):
 
 
 @numba.njit(cache=True, nogil=True)
-def _dot_row(theta, row, d, n):
-    """sum_j theta[row + j] * d[j] for j < n, in four interleaved partial sums (a fixed order: the same
-    bits every time, and four independent additions in flight instead of one chain)."""
+def _dot_row_step(theta, row, d, n, lr, x):
+    """sum_j theta[row + j] * d[j] over the row's weights before they move, and their step
+    theta -= lr * (x * d) in the same pass (each weight read once): the back-propagated sum of one unit and the
+    update of its outgoing weights. The sum runs in four interleaved partial sums (a fixed order: the same bits
+    every time, and four independent additions in flight instead of one chain)."""
     a0 = a1 = a2 = a3 = 0.0
     j = 0
     while j + 4 <= n:
-        a0 += theta[row + j] * d[j]
-        a1 += theta[row + j + 1] * d[j + 1]
-        a2 += theta[row + j + 2] * d[j + 2]
-        a3 += theta[row + j + 3] * d[j + 3]
+        w0, w1, w2, w3 = theta[row + j], theta[row + j + 1], theta[row + j + 2], theta[row + j + 3]
+        a0 += w0 * d[j]
+        a1 += w1 * d[j + 1]
+        a2 += w2 * d[j + 2]
+        a3 += w3 * d[j + 3]
+        theta[row + j] = w0 - lr * (x * d[j])
+        theta[row + j + 1] = w1 - lr * (x * d[j + 1])
+        theta[row + j + 2] = w2 - lr * (x * d[j + 2])
+        theta[row + j + 3] = w3 - lr * (x * d[j + 3])
         j += 4
     while j < n:
-        a0 += theta[row + j] * d[j]
+        w = theta[row + j]
+        a0 += w * d[j]
+        theta[row + j] = w - lr * (x * d[j])
         j += 1
     return (a0 + a1) + (a2 + a3)
 
@@ -182,24 +191,23 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
                 e = H[L, j] - Y[r, j]
                 D[L, j] = e
                 sse += e * e
-            # Deltas of the hidden layers from the weights before this sample's update, top down.
-            for k in range(L - 1, 0, -1):
-                o, fan_out = offsets[k], sizes[k + 1]
-                for i in range(sizes[k]):
-                    acc = _dot_row(theta, o + i * fan_out, D[k + 1], fan_out)
-                    h = H[k, i]
-                    D[k, i] = acc * (h * (1.0 - h) if act == 0 else 1.0 - h * h)
-            # The update: W_k -= lr * h_k-1^T delta_k, b_k -= lr * delta_k.
-            for k in range(L):
+            # Top down: layer k's weights give delta_k-1 (read before they move), then take their step
+            # W -= lr * h_k-1^T delta_k, b -= lr * delta_k. Layer k-1's weights are still this sample's old ones.
+            for k in range(L - 1, -1, -1):
                 o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
+                d = D[k + 1]
                 for i in range(fan_in):
-                    x = H[k, i]
                     row = o + i * fan_out
-                    for j in range(fan_out):
-                        theta[row + j] -= lr * (x * D[k + 1, j])
+                    x = H[k, i]
+                    if k > 0:
+                        acc = _dot_row_step(theta, row, d, fan_out, lr, x)
+                        D[k, i] = acc * (x * (1.0 - x) if act == 0 else 1.0 - x * x)
+                    else:
+                        for j in range(fan_out):
+                            theta[row + j] -= lr * (x * d[j])
                 b = o + fan_in * fan_out
                 for j in range(fan_out):
-                    theta[b + j] -= lr * D[k + 1, j]
+                    theta[b + j] -= lr * d[j]
         pass_curve[t] = sse / (n_train * m)
         _split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t)  # the updated network: the curves
         if not np.isfinite(curves[0, t]):
