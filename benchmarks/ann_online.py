@@ -7,7 +7,7 @@
 Ours: `paper_ann_search(session, epochs)` with its defaults (the paper's preset: per-sample backprop, N(0, 1)
 weights), train/val/test MSE after every epoch, `workers` threads. The peers, each on every k-th network of the
 same search (same inputs, targets, topology), for `--peer-epochs` epochs, their seconds per epoch scaled to
-(all networks) x (epochs):
+(all networks) x (epochs); wall clock and CPU time (all threads: the fairer ratio on a shared machine):
 - scikit-learn `MLPRegressor(solver="sgd", batch_size=1, momentum=0, shuffle=True, learning_rate_init=0.01,
   activation="logistic", alpha=0)`: `fit` alone, no curves;
 - PyBrain itself (`BackpropTrainer(learningrate=0.01, momentum=0.)`, pybrain3 in `.pybrain-venv/`, run by
@@ -79,40 +79,45 @@ def main() -> None:
     paper_ann_search(session, variances=(0.85,), regions=["upper"], epochs=2)  # numba compiles (cached after)
 
     if args.no_ours:
-        nets, ours = paper_ann_search(session, epochs=1).networks, float("nan")
+        nets, ours, ours_cpu = paper_ann_search(session, epochs=1).networks, float("nan"), float("nan")
     else:
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         result = paper_ann_search(session, epochs=args.epochs, workers=args.workers)
-        ours = time.perf_counter() - started
+        ours, ours_cpu = time.perf_counter() - started, time.process_time() - cpu
         nets = result.networks
         print(f"ours (online, pybrain init), workers={args.workers}: {len(nets)} networks x {args.epochs} epochs, "
-              f"{len(result.curves):,} curve rows: {ours:.2f} s, peak RSS {_common.peak_rss_mb():.0f} MB")  # fmt: skip
+              f"{len(result.curves):,} curve rows: {ours:.2f} s wall, {ours_cpu:.2f} s CPU (all threads), "
+              f"peak RSS {_common.peak_rss_mb():.0f} MB")  # fmt: skip
 
     encoded = {v: encode_session(session, v)[1] for v in PAPER_VARIANCES}
     picked = nets.iloc[:: args.every]
     scale = len(nets) / len(picked) * args.epochs  # seconds per epoch of the picked networks -> the whole search
-    sk_per_epoch, blobs = [], {"epochs": args.peer_epochs}
+    sk_per_epoch, sk_cpu, blobs = [], [], {"epochs": args.peer_epochs}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         for k, row in enumerate(picked.itertuples()):
             x, y = encoded[row.pca_variance]["train"][row.region]
             hidden = tuple(int(h) for h in row.hidden.split("-"))
-            t = time.perf_counter()
+            t, cpu = time.perf_counter(), time.process_time()
             sklearn_online(hidden, args.peer_epochs).fit(x, y)
             sk_per_epoch.append((time.perf_counter() - t) / args.peer_epochs)
+            sk_cpu.append((time.process_time() - cpu) / args.peer_epochs)
             blobs |= {f"X{k}": x, f"Y{k}": y, f"sizes{k}": [x.shape[1], *hidden, y.shape[1]]}
-    sk = sum(sk_per_epoch) * scale
+    sk, sk_c = sum(sk_per_epoch) * scale, sum(sk_cpu) * scale
     print(f"sklearn MLPRegressor sgd batch_size=1 (fit, no curves): {np.mean(sk_per_epoch) * 1e3:.2f} ms/epoch "
-          f"on {len(picked)} networks -> {sk:.0f} s for the search; ours {sk / ours:.0f}x")  # fmt: skip
+          f"on {len(picked)} networks -> {sk:.0f} s wall ({sk_c:.0f} s CPU) for the search; ours {sk / ours:.0f}x "
+          f"wall, {sk_c / ours_cpu:.0f}x CPU")  # fmt: skip
     if PYBRAIN.exists():
         with tempfile.TemporaryDirectory() as tmp:
             np.savez(Path(tmp) / "in.npz", **blobs)
             subprocess.run([str(PYBRAIN), str(ROOT / "benchmarks" / "pybrain_epochs.py"), f"{tmp}/in.npz",
                             f"{tmp}/out.npz"], check=True)  # fmt: skip
-            pb_per_epoch = np.load(f"{tmp}/out.npz")["per_epoch"]
-        pb = pb_per_epoch.sum() * scale
+            with np.load(f"{tmp}/out.npz") as out:
+                pb_per_epoch, pb_cpu = out["per_epoch"], out["cpu_per_epoch"]
+        pb, pb_c = pb_per_epoch.sum() * scale, pb_cpu.sum() * scale
         print(f"PyBrain BackpropTrainer (train(), no curves): {pb_per_epoch.mean() * 1e3:.2f} ms/epoch on "
-              f"{len(picked)} networks -> {pb:.0f} s for the search; ours {pb / ours:.0f}x")  # fmt: skip
+              f"{len(picked)} networks -> {pb:.0f} s wall ({pb_c:.0f} s CPU) for the search; ours {pb / ours:.0f}x "
+              f"wall, {pb_c / ours_cpu:.0f}x CPU")  # fmt: skip
     else:
         print(f"PyBrain: no side venv at {PYBRAIN} (see .ci/run): skipped")
 

@@ -5,7 +5,7 @@
 IN.npz: for each network k, X{k}, Y{k} (its training rows), sizes{k} ([n_in, *hidden, n_out]); and `epochs`.
 The network is `buildNetwork(*sizes, bias=True)` (sigmoid hidden layers, linear output, randomize()'s N(0, 1)),
 trained by `BackpropTrainer(net, ds, learningrate=0.01, momentum=0.)` for `epochs` epochs; OUT.npz gets the
-seconds per epoch of each network (trainer.train() only: no curves).
+seconds per epoch of each network (trainer.train() only: no curves), wall clock and CPU time.
 """
 
 import sys
@@ -27,7 +27,7 @@ from pybrain3.tools.shortcuts import buildNetwork  # noqa: E402
 def main(src: str, dst: str) -> None:
     data = np.load(src)
     epochs = int(data["epochs"])
-    per_epoch = []
+    per_epoch, cpu_per_epoch = [], []
     k = 0
     while f"X{k}" in data:
         X, Y, sizes = data[f"X{k}"], data[f"Y{k}"], [int(s) for s in data[f"sizes{k}"]]
@@ -35,12 +35,13 @@ def main(src: str, dst: str) -> None:
         for x, y in zip(X, Y):
             ds.addSample(x, y)
         trainer = BackpropTrainer(buildNetwork(*sizes, bias=True), ds, learningrate=0.01, momentum=0.0)
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         for _ in range(epochs):
             trainer.train()
         per_epoch.append((time.perf_counter() - started) / epochs)
+        cpu_per_epoch.append((time.process_time() - cpu) / epochs)
         k += 1
-    np.savez(dst, per_epoch=np.array(per_epoch))
+    np.savez(dst, per_epoch=np.array(per_epoch), cpu_per_epoch=np.array(cpu_per_epoch))
 
 
 if __name__ == "__main__":
