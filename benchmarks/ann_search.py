@@ -6,7 +6,8 @@
     .venv/bin/python benchmarks/ann_search.py --full     # sklearn on every network (slow: minutes)
     .venv/bin/python benchmarks/ann_search.py --workers 2  # ours with 2 bucket threads only (default: 1, then 2)
 
-Ours: `paper_ann_search` = preprocessing per variance + every network trained at once by `train_population`, with
+Ours: `paper_ann_search(trainer="batch", init="uniform")` (the full-batch trainer; the paper's per-sample one is
+benchmarks/ann_online.py) = preprocessing per variance + every network trained at once by `train_population`, with
 train, val and test MSE after every epoch. The peer: `MLPRegressor(solver="sgd", full batch, logistic, lr 0.01,
 no momentum, no regularisation, no early stopping, no shuffling)` per network on the same inputs, targets,
 topologies and epochs, timed two ways: plain `fit` (no curves at all) and one `partial_fit` per epoch followed by
@@ -60,7 +61,8 @@ def main() -> None:
     times = {}
     for workers in args.workers:
         started = time.perf_counter()
-        result = paper_ann_search(session, variances=variances, epochs=epochs, threads=args.threads, workers=workers)
+        result = paper_ann_search(session, variances=variances, epochs=epochs, threads=args.threads, workers=workers,
+                                  trainer="batch", init="uniform")  # fmt: skip
         times[workers] = time.perf_counter() - started
         nets = result.networks
         rss_ours = _common.peak_rss_mb()
