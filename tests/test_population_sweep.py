@@ -27,7 +27,10 @@ GRID = ("region=upper,lower", "preprocess.pca_variance=0.8,0.9", "model.hidden=[
 
 
 def sweep(out: Path, *overrides: str) -> optuna.Study:
-    result = run_cli("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *overrides)
+    """sweeps/ann_search with its own (region, topology) grid (`network`) replaced by the overrides' sweeps of
+    region and model.hidden."""
+    own_grid = "~hydra.sweeper.params.network"
+    result = run_cli("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", own_grid, *overrides)
     assert result.returncode == 0, result.stderr[-3000:]
     return load(out)
 
