@@ -16,9 +16,7 @@ def _compose(*overrides):
 def test_defaults_are_the_paper():
     cfg = _compose()
     assert cfg.model.name == "rbfn" and cfg.model.kernel == "multiquadric"
-    assert (
-        cfg.preprocess.pca_variance == 0.85 and cfg.preprocess.whiten and list(cfg.preprocess.scale) == [0, 1]
-    )
+    assert cfg.preprocess.pca_variance == 0.85 and cfg.preprocess.whiten and list(cfg.preprocess.scale) == [0, 1]
     assert cfg.preprocess.regions
 
 
@@ -66,9 +64,7 @@ def test_composed_configs_run(embedded_session, overrides):
         region=cfg.region,
     )
     m = result.metrics
-    regions = (
-        [cfg.region] if cfg.region else (["upper", "eyes", "lower"] if cfg.preprocess.regions else ["face"])
-    )
+    regions = [cfg.region] if cfg.region else (["upper", "eyes", "lower"] if cfg.preprocess.regions else ["face"])
     assert m["regions"] == regions
     for split in ("train", "val", "test"):
         assert all(v == v for v in m["mse"][split].values())  # no NaN

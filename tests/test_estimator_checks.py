@@ -9,9 +9,7 @@ def expected_failed_checks(estimator) -> dict[str, str]:
     if isinstance(estimator, RBFNRegressor):
         # The check fits on iris, which has duplicate samples: an interpolating RBFN (smooth=0) is singular
         # there by construction, and fit says so with a RetargetError (a ValueError) instead of fitting.
-        return {
-            "check_positive_only_tag_during_fit": "iris has duplicate rows: RBF interpolation is singular"
-        }
+        return {"check_positive_only_tag_during_fit": "iris has duplicate rows: RBF interpolation is singular"}
     return {}
 
 

@@ -292,7 +292,7 @@ def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
     transaction; a trial its pruner stops has all its networks stopped."""
     offsets = np.array([n.offset for n in nets])
     every = np.array([int(n.trial.config["trial"].get("report_every") or 1) for n in nets])
-    gain2 = np.array([n.trial.rt.target_gain ** 2 for n in nets])
+    gain2 = np.array([n.trial.rt.target_gain**2 for n in nets])
     objective = np.array([n.trial.config["objective"] for n in nets])
     reports = np.isin(objective, evals)  # objective=train: a single run reports nothing either
     due_epochs: set[int] = set()
