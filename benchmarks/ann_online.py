@@ -12,6 +12,8 @@ same search (same inputs, targets, topology), for `--peer-epochs` epochs, their 
   activation="logistic", alpha=0)`: `fit` alone, no curves;
 - PyBrain itself (`BackpropTrainer(learningrate=0.01, momentum=0.)`, pybrain3 in `.pybrain-venv/`, run by
   benchmarks/pybrain_epochs.py): `trainer.train()` alone, no curves.
+`--against REV` times our online search alone with this checkout's `src/` and with REV's (`git archive`), each in
+its own fresh process, alternating, twice each: the CPU-time ratio of two versions measured in one run.
 `--batch` also times the full-batch search (trainer="batch", init="uniform") with this checkout's
 `train_population` and with the one before issue 11 (git show 39b9a43), interleaved, to show it did not get slower.
 """
@@ -65,6 +67,23 @@ def old_train_population():
     return module
 
 
+def against(rev: str, epochs: int, workers: int) -> None:
+    """Our online search with this checkout's src/ and with REV's, alternating, each run in its own process."""
+    old = Path(tempfile.mkdtemp())
+    archive = subprocess.run(["git", "archive", rev, "src"], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+    cpu: dict[str, list[float]] = {"this checkout": [], rev: []}
+    for label, src in [("this checkout", ROOT / "src"), (rev, old / "src")] * 2:
+        env = {**__import__("os").environ, "PYTHONPATH": str(src)}
+        cmd = [sys.executable, __file__, "--only-ours", "--epochs", str(epochs), "--workers", str(workers)]
+        out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+        line = next(x for x in out.splitlines() if x.startswith("ours"))
+        cpu[label].append(float(line.split(" s CPU")[0].rsplit(" ", 1)[1]))
+        print(f"{label} ({next(x for x in out.splitlines() if x.startswith('code:'))[6:]}): {line}", flush=True)
+    new, base = min(cpu["this checkout"]), min(cpu[rev])
+    print(f"CPU time, best of 2: this checkout {new:.2f} s, {rev} {base:.2f} s: {base / new:.2f}x less CPU")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, default=5000)
@@ -73,8 +92,13 @@ def main() -> None:
     parser.add_argument("--peer-epochs", type=int, default=100, help="epochs each peer network is timed for")
     parser.add_argument("--batch", action="store_true", help="also the full-batch search, before and after")
     parser.add_argument("--no-ours", action="store_true", help="skip our online search (peers / --batch only)")
+    parser.add_argument("--only-ours", action="store_true", help="our online search only, no peers")
+    parser.add_argument("--against", metavar="REV", help="our online search, this checkout's src/ vs REV's")
     args = parser.parse_args()
     _common.print_machine()
+    if args.against:
+        return against(args.against, args.epochs, args.workers)
+    print(f"code: {Path(search.__file__).parents[1]}")
     session = make_session()
     paper_ann_search(session, variances=(0.85,), regions=["upper"], epochs=2)  # numba compiles (cached after)
 
@@ -88,6 +112,8 @@ def main() -> None:
         print(f"ours (online, pybrain init), workers={args.workers}: {len(nets)} networks x {args.epochs} epochs, "
               f"{len(result.curves):,} curve rows: {ours:.2f} s wall, {ours_cpu:.2f} s CPU (all threads), "
               f"peak RSS {_common.peak_rss_mb():.0f} MB")  # fmt: skip
+    if args.only_ours:
+        return
 
     encoded = {v: encode_session(session, v)[1] for v in PAPER_VARIANCES}
     picked = nets.iloc[:: args.every]
