@@ -304,3 +304,37 @@ def test_online_needs_the_cpu_and_plain_sgd(data):
     with pytest.raises(RetargetError) as err:
         train_population([NetSpec((3,), **ONLINE)], x, y, epochs=2, device="cuda")
     assert err.value.where == "model.device"
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_online_lanes_are_bit_identical_to_single_training(data, workers):
+    """Networks with one seed, rows and layer sizes are trained four at a time (`OnlineLanes`), inputs
+    zero-padded to the widest: each is still, bit for bit, the network trained alone, with other learning
+    rates beside it, a diverging network in its group, and one stopped by the callback."""
+    x, y, xv, yv = data["a"]
+    widths, rates = (6, 3, 5, 2, 4, 1, 6), (0.01, 0.02, 0.005, 0.01, 0.03, 0.01, 5.0)
+    specs = [NetSpec((5, 4), "sigmoid", learning_rate=lr, seed=3, **ONLINE) for lr in rates]
+    scale = [1.0] * 6 + [100.0]  # the last one diverges
+    X = [x[:, :k] * s for k, s in zip(widths, scale)]
+    Y = [y * s for s in scale]
+    evals = {"val": ([xv[:, :k] * s for k, s in zip(widths, scale)], [yv * s for s in scale])}
+    stop_at = 30
+
+    def callback(epoch, train_mse, eval_mse):
+        return np.arange(len(train_mse)) == 1  # network 1 stops at epoch 30
+
+    results = train_population(
+        specs, X, Y, evals=evals, epochs=EPOCHS, callback=callback, callback_epochs=[stop_at], workers=workers
+    )
+    assert [r.stop_reason for r in results] == ["epochs", "callback", *["epochs"] * 4, "diverged"]
+    for i, (spec, result) in enumerate(zip(specs[:6], results)):
+        epochs = stop_at if i == 1 else EPOCHS
+        alone = single(spec, X[i], Y[i], {"val": (evals["val"][0][i], evals["val"][1][i])}, epochs=epochs)
+        assert result.n_epochs_trained == epochs
+        np.testing.assert_array_equal(result.train_curve, alone.train_curve_, err_msg=f"net {i}")
+        np.testing.assert_array_equal(result.eval_curves["val"], alone.eval_curves_["val"])
+        np.testing.assert_array_equal(result.pass_curve, alone.pass_curve_)
+        for w, w_alone in zip(result.coefs + result.intercepts, alone.coefs_ + alone.intercepts_, strict=True):
+            np.testing.assert_array_equal(w, w_alone)
+    assert results[6].n_epochs_trained < EPOCHS and np.isfinite(results[6].train_curve).all()
+    assert results[6].coefs[0].shape == (6, 5)

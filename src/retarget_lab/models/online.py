@@ -216,6 +216,213 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
     return t1
 
 
+# ------------------------------------------------------------------------------------------ four networks at once
+LANES = 4  # networks stepped together: one AVX2 vector of float64 per weight (a constant: the lane loops unroll)
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_layer(theta, o, fan_in, fan_out, h_in, h_out):
+    """`_layer` for LANES networks at once: h_out[j, p] = b[j, p], then += h_in[i, p] * W[i, j, p] for the
+    inputs in order: per lane the very operations of `_layer`, in its order. (Every lane is written out, its
+    loads before its stores: the arrays may alias as far as the compiler knows, so this is what lets it put
+    the four lanes in one vector.)"""
+    b = o + fan_in * fan_out
+    for j in range(fan_out):
+        h_out[j, 0], h_out[j, 1], h_out[j, 2], h_out[j, 3] = (
+            theta[b + j, 0],
+            theta[b + j, 1],
+            theta[b + j, 2],
+            theta[b + j, 3],
+        )
+    for i in range(fan_in):
+        row = o + i * fan_out
+        x0, x1, x2, x3 = h_in[i, 0], h_in[i, 1], h_in[i, 2], h_in[i, 3]
+        for j in range(fan_out):
+            w0, w1, w2, w3 = theta[row + j, 0], theta[row + j, 1], theta[row + j, 2], theta[row + j, 3]
+            a0, a1, a2, a3 = h_out[j, 0], h_out[j, 1], h_out[j, 2], h_out[j, 3]
+            h_out[j, 0], h_out[j, 1], h_out[j, 2], h_out[j, 3] = a0 + x0 * w0, a1 + x1 * w1, a2 + x2 * w2, a3 + x3 * w3
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_activate(h, width, act):
+    if act == 0:
+        for j in range(width):
+            for p in range(LANES):
+                h[j, p] = 1.0 / (1.0 + np.exp(-h[j, p]))
+    else:
+        for j in range(width):
+            for p in range(LANES):
+                h[j, p] = np.tanh(h[j, p])
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_step(theta, row, d, lr, x, j):
+    """theta[row + j, p] -= lr[p] * (x[p] * d[j, p]) for every lane, and returns the old weights."""
+    w0, w1, w2, w3 = theta[row + j, 0], theta[row + j, 1], theta[row + j, 2], theta[row + j, 3]
+    d0, d1, d2, d3 = d[j, 0], d[j, 1], d[j, 2], d[j, 3]
+    theta[row + j, 0], theta[row + j, 1], theta[row + j, 2], theta[row + j, 3] = (
+        w0 - lr[0] * (x[0] * d0),
+        w1 - lr[1] * (x[1] * d1),
+        w2 - lr[2] * (x[2] * d2),
+        w3 - lr[3] * (x[3] * d3),
+    )
+    return w0 * d0, w1 * d1, w2 * d2, w3 * d3
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_dot_row_step(theta, row, d, n, lr, x, out):
+    """`_dot_row_step` per lane (the same four partial sums, the same order): out[p] = the sum, and the step."""
+    a00 = a01 = a02 = a03 = a10 = a11 = a12 = a13 = a20 = a21 = a22 = a23 = a30 = a31 = a32 = a33 = 0.0
+    j = 0
+    while j + 4 <= n:
+        p0, p1, p2, p3 = _lanes_step(theta, row, d, lr, x, j)
+        a00, a01, a02, a03 = a00 + p0, a01 + p1, a02 + p2, a03 + p3
+        p0, p1, p2, p3 = _lanes_step(theta, row, d, lr, x, j + 1)
+        a10, a11, a12, a13 = a10 + p0, a11 + p1, a12 + p2, a13 + p3
+        p0, p1, p2, p3 = _lanes_step(theta, row, d, lr, x, j + 2)
+        a20, a21, a22, a23 = a20 + p0, a21 + p1, a22 + p2, a23 + p3
+        p0, p1, p2, p3 = _lanes_step(theta, row, d, lr, x, j + 3)
+        a30, a31, a32, a33 = a30 + p0, a31 + p1, a32 + p2, a33 + p3
+        j += 4
+    while j < n:
+        p0, p1, p2, p3 = _lanes_step(theta, row, d, lr, x, j)
+        a00, a01, a02, a03 = a00 + p0, a01 + p1, a02 + p2, a03 + p3
+        j += 1
+    out[0], out[1], out[2], out[3] = (
+        (a00 + a10) + (a20 + a30),
+        (a01 + a11) + (a21 + a31),
+        (a02 + a12) + (a22 + a32),
+        (a03 + a13) + (a23 + a33),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t):
+    """`_split_mse` per lane: XT (inputs, rows, LANES), A[k] (width, rows, LANES); curves[s, t, p]."""
+    L = len(sizes) - 1
+    R = XT.shape[1]
+    for k in range(L):
+        o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
+        src = XT if k == 0 else A[k - 1]
+        out = A[k]
+        b = o + fan_in * fan_out
+        for j in range(fan_out):
+            b0, b1, b2, b3 = theta[b + j, 0], theta[b + j, 1], theta[b + j, 2], theta[b + j, 3]
+            for r in range(R):
+                out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = b0, b1, b2, b3
+        for i in range(fan_in):
+            row = o + i * fan_out
+            for j in range(fan_out):
+                w0, w1, w2, w3 = theta[row + j, 0], theta[row + j, 1], theta[row + j, 2], theta[row + j, 3]
+                for r in range(R):
+                    s0, s1, s2, s3 = src[i, r, 0], src[i, r, 1], src[i, r, 2], src[i, r, 3]
+                    a0, a1, a2, a3 = out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3]
+                    out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = (
+                        a0 + s0 * w0,
+                        a1 + s1 * w1,
+                        a2 + s2 * w2,
+                        a3 + s3 * w3,
+                    )
+        if k < L - 1:
+            for j in range(fan_out):
+                _lanes_activate(out[j], R, act)
+    out = A[L - 1]
+    m = sizes[L]
+    for split in range(len(bounds) - 1):
+        e0 = e1 = e2 = e3 = 0.0
+        for j in range(m):
+            for r in range(bounds[split], bounds[split + 1]):
+                d0, d1, d2, d3 = (
+                    out[j, r, 0] - YT[j, r, 0],
+                    out[j, r, 1] - YT[j, r, 1],
+                    out[j, r, 2] - YT[j, r, 2],
+                    out[j, r, 3] - YT[j, r, 3],
+                )
+                e0, e1, e2, e3 = e0 + d0 * d0, e1 + d1 * d1, e2 + d2 * d2, e3 + d3 * d3
+        n = (bounds[split + 1] - bounds[split]) * m
+        curves[split, t, 0], curves[split, t, 1], curves[split, t, 2], curves[split, t, 3] = (
+            e0 / n,
+            e1 / n,
+            e2 / n,
+            e3 / n,
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def train_lanes_kernel(
+    theta, sizes, offsets, act, lr, X, Y, n_train, bounds, orders, t0, t1, curves, pass_curve, alive, ends, frozen
+):
+    """`train_online_kernel` for LANES networks with the same layer sizes (inputs zero-padded at the end:
+    a padded input is 0 with weights 0, which adds +0 to each sum after the real terms, and stays 0) and the
+    same sample orders, lane p in the last axis of theta (params, LANES), X (rows, inputs, LANES),
+    Y (rows, outputs, LANES), curves (splits, epochs, LANES), pass_curve (epochs, LANES). Each lane computes
+    exactly what `train_online_kernel` computes for its network alone (each lane's loads before its stores,
+    in one vector: `_compiled` turns LLVM's SLP vectoriser on). Lanes with alive[p] set: at the first epoch t
+    whose training MSE is not finite, alive[p] = 0, ends[p] = t and frozen[:, p] = theta[:, p] as of that
+    epoch (the other lanes go on; a dead lane is still computed, and ignored). Returns the lanes alive."""
+    L = len(sizes) - 1
+    m = sizes[L]
+    width = 0
+    for k in range(L + 1):
+        width = max(width, sizes[k])
+    H = np.zeros((L + 1, width, LANES))
+    D = np.zeros((L + 1, width, LANES))
+    XT = np.ascontiguousarray(X.transpose(1, 0, 2))
+    YT = np.ascontiguousarray(Y.transpose(1, 0, 2))
+    A = np.zeros((L, width, X.shape[0], LANES))
+    dot = np.zeros(LANES)
+    sse = np.zeros(LANES)
+    n_alive = 0
+    for p in range(LANES):
+        n_alive += alive[p]
+    for t in range(t0, t1):
+        if n_alive == 0:
+            break
+        sse[:] = 0.0
+        for s in range(n_train):
+            r = orders[t, s]
+            for i in range(sizes[0]):
+                for p in range(LANES):
+                    H[0, i, p] = X[r, i, p]
+            for k in range(L):
+                _lanes_layer(theta, offsets[k], sizes[k], sizes[k + 1], H[k], H[k + 1])
+                if k < L - 1:
+                    _lanes_activate(H[k + 1], sizes[k + 1], act)
+            for j in range(m):
+                for p in range(LANES):
+                    e = H[L, j, p] - Y[r, j, p]
+                    D[L, j, p] = e
+                    sse[p] += e * e
+            for k in range(L - 1, -1, -1):
+                o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
+                d = D[k + 1]
+                for i in range(fan_in):
+                    row = o + i * fan_out
+                    x = H[k, i]
+                    if k > 0:
+                        _lanes_dot_row_step(theta, row, d, fan_out, lr, x, dot)
+                        for p in range(LANES):
+                            xp = x[p]
+                            D[k, i, p] = dot[p] * (xp * (1.0 - xp) if act == 0 else 1.0 - xp * xp)
+                    else:
+                        for j in range(fan_out):
+                            _lanes_step(theta, row, d, lr, x, j)
+                b = o + fan_in * fan_out
+                for j in range(fan_out):
+                    for p in range(LANES):
+                        theta[b + j, p] -= lr[p] * d[j, p]
+        for p in range(LANES):
+            pass_curve[t, p] = sse[p] / (n_train * m)
+        _lanes_split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t)
+        for p in range(LANES):
+            if alive[p] and not np.isfinite(curves[0, t, p]):
+                alive[p] = 0
+                n_alive -= 1
+                ends[p] = t
+                frozen[:, p] = theta[:, p]
+    return n_alive
+
+
 _COMPILE_LOCK = threading.Lock()
 
 
@@ -283,3 +490,61 @@ class OnlineNet:
 
     def weights(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
         return unpack(self.theta, self.sizes)
+
+
+class OnlineLanes:
+    """Up to LANES online networks stepped together by `train_lanes_kernel`: the same hidden and output
+    sizes, activation, seed (sample orders), rows and epochs; inputs may differ in number (zero-padded to
+    the largest). Lane p is bit for bit the `OnlineNet` of the same network. Unused lanes are zeros, dead."""
+
+    def __init__(self, nets: Sequence[dict], activation: str, orders: np.ndarray, n_eval: Sequence[int], epochs: int):
+        """nets: per network coefs, intercepts, learning_rate, X, Y (every row: training rows first)."""
+        if not 1 <= len(nets) <= LANES:
+            raise ValueError(f"1 to {LANES} networks per OnlineLanes, got {len(nets)}")
+        self.k = len(nets)
+        self.d = [net["coefs"][0].shape[0] for net in nets]
+        rows = len(nets[0]["X"])
+        sizes = [max(self.d), *(w.shape[1] for w in nets[0]["coefs"])]
+        self.sizes = np.array(sizes, dtype=np.int64)
+        self.offsets = np.cumsum([0, *(a * b + b for a, b in zip(sizes[:-1], sizes[1:]))])[:-1].astype(np.int64)
+        n_params = sum(a * b + b for a, b in zip(sizes[:-1], sizes[1:]))
+        self.theta = np.zeros((n_params, LANES))
+        self.X, self.Y = np.zeros((rows, sizes[0], LANES)), np.zeros((rows, sizes[-1], LANES))
+        self.lr = np.zeros(LANES)
+        for p, net in enumerate(nets):
+            coefs = [np.vstack([net["coefs"][0], np.zeros((sizes[0] - self.d[p], sizes[1]))]), *net["coefs"][1:]]
+            self.theta[:, p] = pack(coefs, net["intercepts"])
+            self.X[:, : self.d[p], p], self.Y[:, :, p] = net["X"], net["Y"]
+            self.lr[p] = float(net["learning_rate"])
+        self.act = ACTIVATION_CODES[activation]
+        self.n = rows - int(sum(n_eval))
+        self.bounds = np.cumsum([0, self.n, *n_eval]).astype(np.int64)
+        self.orders = orders
+        self.curves = np.full((len(self.bounds) - 1, epochs, LANES), np.nan)
+        self.pass_curve = np.full((epochs, LANES), np.nan)
+        self.alive = np.zeros(LANES, dtype=np.int64)
+        self.alive[: self.k] = 1
+        self.ends = np.full(LANES, -1, dtype=np.int64)  # per lane: the epoch it diverged at, -1: none
+        self.frozen = self.theta.copy()  # a dead lane's weights, as they were when it stopped
+        macs = int(np.dot(self.sizes[:-1], self.sizes[1:]))
+        self.cost = macs * (3 * self.n + rows) * 2  # ~multiply-adds per epoch (4 lanes cost ~2 networks)
+
+    def stop(self, p: int) -> None:
+        """Lane p trains no more: its weights stay as they are now."""
+        if self.alive[p]:
+            self.alive[p] = 0
+            self.frozen[:, p] = self.theta[:, p]
+
+    def run(self, t0: int, t1: int) -> np.ndarray:
+        """Train epochs t0 .. t1-1 (0-based); returns, per lane, the first diverged epoch or t1."""
+        args = (
+            self.theta, self.sizes, self.offsets, self.act, self.lr, self.X, self.Y, self.n, self.bounds,
+            self.orders, t0, t1, self.curves, self.pass_curve, self.alive, self.ends, self.frozen,
+        )  # fmt: skip
+        _compiled(train_lanes_kernel, args)(*args)
+        return np.where(self.ends >= t0, self.ends, t1)
+
+    def weights(self, p: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        coefs, intercepts = unpack(self.theta[:, p] if self.alive[p] else self.frozen[:, p], self.sizes)
+        coefs[0] = coefs[0][: self.d[p]].copy()
+        return coefs, intercepts

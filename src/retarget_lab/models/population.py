@@ -47,7 +47,7 @@ from threadpoolctl import threadpool_limits
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.models.ann import PAPER_ANN, ANNRegressor, init_weights
-from retarget_lab.models.online import OnlineNet, epoch_orders
+from retarget_lab.models.online import LANES, OnlineLanes, epoch_orders
 
 BETA1, BETA2, ADAM_EPS = 0.9, 0.999, 1e-8  # torch.optim.Adam's defaults, which ANNRegressor uses
 # The fixed cost of one bucket per epoch (Python and array dispatch, ~20 array operations), expressed in
@@ -513,19 +513,27 @@ def _run_epochs(bucket: _Bucket, epochs: range, curves, trained, reason, active,
             bucket.set_active(act)
 
 
-def _run_online(net: OnlineNet, i: int, epochs: range, curves, trained, reason, active, limits) -> None:
-    """Train online network i through `epochs` (1-based, up to its own limit), as `_run_epochs` does a
-    bucket: its curves recorded, stopped when it diverges (curves cut before that epoch) or reaches its limit."""
-    t0, t1 = epochs.start - 1, min(epochs.stop - 1, int(limits[i]))
-    if not active[i] or t1 <= t0:
+def _run_lanes(lanes: OnlineLanes, ids: list[int], epochs: range, curves, trained, reason, active, limits) -> None:
+    """Train online networks ids (lanes of `lanes`, one epoch limit) through `epochs` (1-based), as
+    `_run_epochs` does a bucket: curves recorded, each stopped when it diverges (curves cut before that
+    epoch), reaches its limit or was stopped (its weights then stay as they were)."""
+    for p, i in enumerate(ids):
+        if not active[i]:
+            lanes.stop(p)
+    t0, t1 = epochs.start - 1, min(epochs.stop - 1, int(limits[ids[0]]))
+    if not active[ids].any() or t1 <= t0:
         return
-    end = net.run(t0, t1)  # 0-based: epochs t0 .. end-1 had a finite train MSE
-    curves[:, t0:end, i] = net.curves[:, t0:end]
-    trained[i] = end
-    if end < t1:
-        reason[i] = "diverged"
-    if end < t1 or end >= limits[i]:
-        active[i] = False
+    ends = lanes.run(t0, t1)  # 0-based, per lane: epochs t0 .. end-1 had a finite train MSE
+    for p, i in enumerate(ids):
+        if not active[i]:
+            continue
+        end = int(ends[p])
+        curves[:, t0:end, i] = lanes.curves[:, t0:end, p]
+        trained[i] = end
+        if end < t1:
+            reason[i] = "diverged"
+        if end < t1 or end >= limits[i]:
+            active[i] = False
 
 
 def train_population(
@@ -597,26 +605,37 @@ def train_population(
     E = int(limits.max()) if P else 0
     y_ndim = [np.ndim(y) for y in _per_spec(Y_train, P, "Y_train")]
 
-    # Online networks: one kernel each; sample orders shared by networks with the same seed and rows.
-    online: dict[int, OnlineNet] = {}
-    orders: dict[tuple[int, int], np.ndarray] = {}
+    # Online networks: LANES at a time through one kernel (`OnlineLanes`), those that share their sample orders
+    # (seed and rows), layer sizes but the inputs, activation and epoch limit; each lane is bit for bit the
+    # network trained alone.
+    lane_groups: dict[tuple, list[int]] = {}
     for i, spec in enumerate(specs):
         if spec.trainer == "online":
-            x, y = data[i]
-            n_eval = [len(evals_data[name][i][0]) for name in names]
-            n = len(x) - sum(n_eval)
-            key = (spec.seed, n)
-            if key not in orders:
-                orders[key] = epoch_orders(spec.seed, n, E)
-            coefs, intercepts = init_weights([x.shape[1], *spec.hidden, y.shape[1]], spec.init, spec.seed)
-            online[i] = OnlineNet(
-                coefs, intercepts, spec.activation, spec.learning_rate, spec.seed, x, y, n_eval, E, orders[key]
-            )
+            n_eval = tuple(len(evals_data[name][i][0]) for name in names)
+            key = (spec.seed, len(data[i][0]), n_eval, spec.hidden, data[i][1].shape[1], spec.activation, limits[i])
+            lane_groups.setdefault(key, []).append(i)
+    online: list[tuple[OnlineLanes, list[int]]] = []
+    orders: dict[tuple[int, int], np.ndarray] = {}
+    for (seed, rows, n_eval, *_), members in lane_groups.items():
+        n = rows - sum(n_eval)
+        if (seed, n) not in orders:
+            orders[seed, n] = epoch_orders(seed, n, E)
+        for a in range(0, len(members), LANES):
+            ids = members[a : a + LANES]
+            nets = []
+            for i in ids:
+                x, y = data[i]
+                coefs, intercepts = init_weights(
+                    [x.shape[1], *specs[i].hidden, y.shape[1]], specs[i].init, specs[i].seed
+                )
+                nets.append(dict(coefs=coefs, intercepts=intercepts, learning_rate=specs[i].learning_rate, X=x, Y=y))
+            online.append((OnlineLanes(nets, specs[ids[0]].activation, orders[seed, n], n_eval, E), ids))
+    is_online = {i for _, ids in online for i in ids}
 
     # Groups: what cannot be padded away; then buckets inside each group.
     groups: dict[tuple, list[int]] = {}
     for i, spec in enumerate(specs):
-        if i in online:
+        if i in is_online:
             continue
         sizes = (len(train[i][0]), *(len(evals_data[n][i][0]) for n in names))
         groups.setdefault((len(spec.hidden), spec.activation, spec.optimizer, sizes), []).append(i)
@@ -645,7 +664,7 @@ def train_population(
         # them side by side (numpy, BLAS and the online kernel release the GIL), dearest first so the stretch
         # ends evenly.
         jobs = [(bucket.cost, partial(_run_epochs, bucket)) for bucket in buckets]
-        jobs += [(net.cost, partial(_run_online, net, i)) for i, net in online.items()]
+        jobs += [(lanes.cost, partial(_run_lanes, lanes, ids)) for lanes, ids in online]
         order = [job for _, job in sorted(jobs, key=lambda job: -job[0])]
         pool = ThreadPoolExecutor(workers) if workers > 1 and len(jobs) > 1 else None
         try:
@@ -691,16 +710,17 @@ def train_population(
                     stop_reason=str(reason[i]),
                     y_ndim=y_ndim[i],
                 )
-        for i, net in online.items():
-            coefs, intercepts = net.weights()
-            results[i] = PopulationResult(
-                spec=specs[i],
-                coefs=coefs,
-                intercepts=intercepts,
-                train_curve=curves[0, : trained[i], i].copy(),
-                eval_curves={n: curves[1 + k, : trained[i], i].copy() for k, n in enumerate(names)},
-                stop_reason=str(reason[i]),
-                y_ndim=y_ndim[i],
-                pass_curve=net.pass_curve[: trained[i]].copy(),
-            )
+        for lanes, ids in online:
+            for p, i in enumerate(ids):
+                coefs, intercepts = lanes.weights(p)
+                results[i] = PopulationResult(
+                    spec=specs[i],
+                    coefs=coefs,
+                    intercepts=intercepts,
+                    train_curve=curves[0, : trained[i], i].copy(),
+                    eval_curves={n: curves[1 + k, : trained[i], i].copy() for k, n in enumerate(names)},
+                    stop_reason=str(reason[i]),
+                    y_ndim=y_ndim[i],
+                    pass_curve=lanes.pass_curve[: trained[i], p].copy(),
+                )
     return results
