@@ -97,4 +97,5 @@ def test_the_declared_choices_are_the_models() -> None:
     assert options.ACTIVATIONS == tuple(ann.ACTIVATIONS)
     assert options.OPTIMIZERS == tuple(ann.OPTIMIZERS)
     assert options.INITS == tuple(ann.INITS) and options.REDUCTIONS == tuple(ann.REDUCTIONS)
+    assert options.TRAINERS == tuple(ann.TRAINERS)
     assert options.KERNEL_NAMES == tuple(rbfn.KERNELS)

@@ -18,7 +18,7 @@ from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluate import mean_baseline, region_mse
-from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
@@ -183,10 +183,13 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
             epsilon=spec.get("epsilon"),
             smooth=spec.get("smooth", 0.0),
         )
-    params = {
+    # Keys the config leaves out take the paper's preset (conf/model/ann.yaml names them all), not
+    # ANNRegressor()'s scikit-learn defaults.
+    params = {k: v for k, v in PAPER_ANN.items() if k != "hidden"} | {
         k: spec[k]
         for k in (
             "activation",
+            "trainer",
             "optimizer",
             "learning_rate",
             "epochs",

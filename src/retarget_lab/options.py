@@ -27,7 +27,8 @@ Check = Callable[[str, Any], Any]  # (where, value) -> the value, normalised; ra
 ACTIVATIONS = ("sigmoid", "tanh")
 OPTIMIZERS = ("sgd", "adam")
 REDUCTIONS = ("sum", "mean")
-INITS = ("uniform", "normal")
+INITS = ("pybrain", "uniform", "normal")  # "normal" is the old name of "pybrain"
+TRAINERS = ("online", "batch")
 KERNEL_NAMES = ("multiquadric", "inverse", "gaussian", "linear", "cubic", "quintic", "thin_plate")
 MAX_LAYER_UNITS = 100_000  # an ANN layer wider than this is a typo, whatever the memory
 MAX_GRID_POINTS = 100_000  # shape-grid values (the paper's grid has 401)
@@ -188,6 +189,7 @@ ANN: dict[str, Check] = {
     "epochs": integer(1),
     "loss_reduction": choice(REDUCTIONS),
     "init": choice(INITS),
+    "trainer": choice(TRAINERS),
     "seed": integer(0),
     "device": device,
 }

@@ -294,7 +294,7 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
         x, y = data["train"]
         hidden = huang_topology(y.shape[1], len(x)) if isinstance(est.hidden, str) else tuple(est.hidden)
         spec = NetSpec(tuple(int(h) for h in hidden), est.activation, est.optimizer, est.learning_rate,
-                       est.loss_reduction, est.init, est.seed, int(est.epochs))  # fmt: skip
+                       est.loss_reduction, est.init, est.seed, int(est.epochs), est.trainer)  # fmt: skip
         nets.append(_Net(trial, r, spec, str(est.device), data, offset))
         offset += int(est.epochs)
     return nets
@@ -307,7 +307,7 @@ def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
     transaction; a trial its pruner stops has all its networks stopped."""
     offsets = np.array([n.offset for n in nets])
     every = np.array([int(n.trial.config["trial"].get("report_every") or 1) for n in nets])
-    gain2 = np.array([n.trial.rt.target_gain ** 2 for n in nets])
+    gain2 = np.array([n.trial.rt.target_gain**2 for n in nets])
     objective = np.array([n.trial.config["objective"] for n in nets])
     reports = np.isin(objective, evals)  # objective=train: a single run reports nothing either
     due_epochs: set[int] = set()

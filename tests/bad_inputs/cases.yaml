@@ -398,6 +398,11 @@
   option: model.activation
   problem: unknown value 'relu6' (choose from sigmoid, tanh)
 
+- id: config-unknown-trainer
+  overrides: [model=ann, model.trainer=minibatch]
+  option: model.trainer
+  problem: unknown value 'minibatch' (choose from online, batch)
+
 # typed options (retarget_lab.options): checked by type and range before the data is loaded
 - id: config-boolean-as-text
   overrides: [preprocess.regions=off]
