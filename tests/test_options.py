@@ -36,7 +36,7 @@ RBFN = {"name": "rbfn"}
         (ANN | {"hidden": [10, 2.5]}, {}, "model.hidden[1]", "must be an integer layer size in [1, 100000], got 2.5"),
         (ANN | {"hidden": "[10,10]"}, {}, "model.hidden", "must be 'huang' or a list of layer sizes, got '[10,10]'"),
         (ANN | {"seed": "abc"}, {}, "model.seed", "must be an integer >= 0, got 'abc'"),
-        (ANN | {"init": "zeros"}, {}, "model.init", "unknown value 'zeros' (choose from uniform, normal)"),
+        (ANN | {"init": "zeros"}, {}, "model.init", "unknown value 'zeros' (choose from pybrain, uniform, normal)"),
         (
             ANN | {"hidden": None, "region_hidden": {"upper": [0]}},
             {},
