@@ -9,7 +9,7 @@ from importlib import metadata
 import numpy as np
 import optuna
 import pytest
-from conftest import ROOT, run_cli
+from conftest import BIN, ROOT, run_cli
 
 import retarget_lab
 from retarget_lab.provenance import PACKAGES, data_fingerprint, git_state, session_fingerprint
@@ -108,3 +108,11 @@ def test_version_and_help(tmp_path):
     for command in ("report", "retarget", "preview", "export-session"):
         command = f"retarget-lab-{command}"
         assert f"  {command}" in text, command
+
+
+def test_help_into_a_closed_pipe_is_quiet():
+    """`retarget-lab --help | head -1`: the reader leaves early; the command stops without a traceback."""
+    done = subprocess.run(
+        f"'{BIN / 'retarget-lab'}' --help | head -1", shell=True, capture_output=True, text=True, timeout=120
+    )
+    assert done.stdout.startswith("retarget-lab ") and done.stderr == "", done.stderr

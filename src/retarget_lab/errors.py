@@ -7,6 +7,7 @@ print `error: <message>` to stderr and exit with status 2, without a traceback.
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from functools import wraps
@@ -42,5 +43,8 @@ def exit_on_error(func: F) -> F:
         except RetargetError as err:
             print(f"error: {err}", file=sys.stderr)
             sys.exit(EXIT_USAGE)
+        except BrokenPipeError:  # the reader went away (`retarget-lab --help | head`): stop quietly, as Unix tools do
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when Python flushes
+            sys.exit(1)
 
     return wrapper  # type: ignore[return-value]
