@@ -142,3 +142,26 @@ def test_optuna_dashboard_reads_a_finished_sweep(tmp_path: Path, kind: str) -> N
     finally:
         os.kill(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
+
+
+@pytest.mark.parametrize(
+    "sampler, attr, expected",
+    [
+        ({"_target_": "optuna.samplers.CmaEsSampler", "n_startup_trials": 10}, "_n_startup_trials", 10),
+        ({"_target_": "optuna.samplers.CmaEsSampler"}, "_n_startup_trials", 1),  # CmaEs's own default
+        ({"_target_": "optuna.samplers.TPESampler", "n_startup_trials": 10}, "_n_startup_trials", 10),
+        ({"type": "tpe"}, "_n_startup_trials", 10),  # the type form: SamplerConf's defaults
+        ({}, "_n_startup_trials", 10),
+    ],
+)
+def test_a_target_sampler_gets_exactly_the_keys_given(sampler, attr, expected) -> None:
+    """Composed as Hydra composes hydra.sweeper: a key the file gives reaches the class even when its value
+    equals one of SamplerConf's defaults, and nothing of SamplerConf is merged into a `_target_` sampler."""
+    from omegaconf import OmegaConf
+
+    from hydra_plugins.retarget_lab_sweeper._study import make_sampler
+    from hydra_plugins.retarget_lab_sweeper.config import RetargetOptunaSweeperConf
+
+    conf = OmegaConf.merge(OmegaConf.structured(RetargetOptunaSweeperConf), {"sampler": sampler})
+    built, _ = make_sampler(OmegaConf.to_container(conf.sampler))
+    assert getattr(built, attr) == expected

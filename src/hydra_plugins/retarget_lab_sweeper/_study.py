@@ -104,10 +104,10 @@ def make_sampler(spec: Mapping[str, Any]) -> tuple[BaseSampler, str]:
 
 
 def _target_sampler(spec: dict[str, Any]) -> tuple[BaseSampler, str]:
-    """hydra-optuna-sweeper's spelling: `{_target_: optuna.samplers.TPESampler, seed: 1, ...}`. Keys left at the
-    type form's defaults (the schema fills them in) are not passed: the class's own defaults apply."""
+    """hydra-optuna-sweeper's spelling: `{_target_: optuna.samplers.TPESampler, seed: 1, ...}`. Exactly the
+    keys given are passed (the config's default sampler is empty); the class's own defaults apply to the rest."""
     target = str(spec.pop("_target_"))
-    if spec.pop("type", "tpe") != "tpe":
+    if "type" in spec:
         raise RetargetError("hydra.sweeper.sampler.type", "give the sampler's type or its _target_, not both")
     module, _, name = target.rpartition(".")
     try:
@@ -116,7 +116,7 @@ def _target_sampler(spec: dict[str, Any]) -> tuple[BaseSampler, str]:
         raise RetargetError("hydra.sweeper.sampler._target_", f"cannot import {target!r}") from None
     if not (isinstance(cls, type) and issubclass(cls, BaseSampler)):
         raise RetargetError("hydra.sweeper.sampler._target_", f"{target!r} is not an Optuna sampler class")
-    kwargs = {k: v for k, v in spec.items() if not (k in SAMPLER_DEFAULTS and v == SAMPLER_DEFAULTS[k])}
+    kwargs = spec
     params = inspect.signature(cls).parameters
     for key in kwargs:
         if key not in params:

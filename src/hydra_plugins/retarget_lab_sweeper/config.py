@@ -58,8 +58,10 @@ class RetargetOptunaSweeperConf:
     # in .log or .journal; journal:PATH too), or null: in memory (nothing to resume; Hydra's basic launcher).
     # $RETARGET_LAB_STORAGE, when set, wins over this (not over hydra.sweeper.storage= on the command line).
     storage: Optional[str] = "sqlite:///${hydra.sweep.dir}/optuna.db"  # noqa: UP045
-    # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}
-    sampler: Dict[str, Any] = field(default_factory=lambda: dict(SAMPLER_DEFAULTS))  # noqa: UP006
+    # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}. Empty by default (a TPE
+    # sampler with SamplerConf's defaults, filled in by make_sampler): a `_target_` sampler then receives
+    # exactly the keys the sweep file gives, none merged in from SamplerConf.
+    sampler: Dict[str, Any] = field(default_factory=dict)  # noqa: UP006
     pruner: PrunerConf = field(default_factory=PrunerConf)
     # Stop with an error once more than this fraction of the trials this run set out to run have failed
     # (0: at the first failure; 1: never).
