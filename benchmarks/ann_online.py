@@ -26,6 +26,7 @@ _common.clean_blas_env()
 
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
+import os  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -74,7 +75,7 @@ def against(rev: str, epochs: int, workers: int) -> None:
     subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
     cpu: dict[str, list[float]] = {"this checkout": [], rev: []}
     for label, src in [("this checkout", ROOT / "src"), (rev, old / "src")] * 2:
-        env = {**__import__("os").environ, "PYTHONPATH": str(src)}
+        env = {**os.environ, "PYTHONPATH": str(src)}
         cmd = [sys.executable, __file__, "--only-ours", "--epochs", str(epochs), "--workers", str(workers)]
         out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
         line = next(x for x in out.splitlines() if x.startswith("ours"))
