@@ -20,11 +20,13 @@ One epoch, as PyBrain's `BackpropTrainer.train()` does it:
 sigmoid(a) = 1 / (1 + exp(-a)) (PyBrain clips a to [-500, 500] first, which changes nothing below 1e-200),
 sigmoid' = h (1 - h), tanh' = 1 - h^2, both from the layer's output h, as PyBrain does.
 
-The kernel trains one network, all its weights in one flat vector theta (`pack` / `unpack`), and is the only
-implementation: `ANNRegressor` and `train_population` both call it, so a population's networks are
-bit-identical to the same networks trained alone, for any number of worker threads (each network is computed
-by itself, in the same order of operations). No fastmath: the loops vectorise only where that cannot change
-the result (independent output units), so the numbers do not depend on the arrays' alignment.
+`train_online_kernel` trains one network, all its weights in one flat vector theta (`pack` / `unpack`):
+`ANNRegressor` calls it. `train_lanes_kernel` trains LANES = 4 networks with the same sample orders and layer
+sizes at once, one network per SIMD lane (`OnlineLanes`): `train_population` calls it. Each lane does exactly
+the operations of `train_online_kernel`, in the same order, so a population's networks are bit-identical to
+the same networks trained alone, for any number of worker threads (tests/test_population.py). No fastmath:
+only independent operations are put in one vector (the lanes, independent output units), never a sum
+reordered, so the numbers do not depend on the arrays' alignment or on which lane a network is in.
 """
 
 from __future__ import annotations

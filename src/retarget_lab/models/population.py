@@ -3,12 +3,14 @@
 Every network is the one `ANNRegressor` would train with the same hyper-parameters and seed: the same initial
 weights (`init_weights`), the same loss, the same SGD or Adam step, the same per-epoch curves.
 
-`trainer="online"` networks (PyBrain's per-sample backprop) are trained one by one by the compiled kernel of
-`models.online`, the very code `ANNRegressor(trainer="online")` runs, so they are bit-identical to the same
-networks trained alone; `workers` threads train different networks side by side (the kernel releases the GIL).
-Each network has its own sample orders, from its own seed (`epoch_orders`); networks with the same seed and
-number of training rows share them. The rest of this docstring is about `trainer="batch"` networks, whose
-arithmetic is arranged differently from ANNRegressor's (to 1e-5, not bitwise):
+`trainer="online"` networks (PyBrain's per-sample backprop) are trained four at a time by the compiled lanes
+kernel of `models.online` (networks with the same seed, rows, layer sizes but the inputs, activation and epoch
+limit: one network per SIMD lane, each lane doing exactly what `ANNRegressor(trainer="online")`'s kernel does),
+so they are bit-identical to the same networks trained alone; `workers` threads train different groups side
+by side (the kernel releases the GIL). Each network has its own sample orders, from its own seed
+(`epoch_orders`); networks with the same seed and number of training rows share them. The rest of this
+docstring is about `trainer="batch"` networks, whose arithmetic is arranged differently from ANNRegressor's
+(to 1e-5, not bitwise):
 
 How the networks are batched, top to bottom:
 1. Networks are grouped by what cannot be padded away: depth, activation, optimiser, and the numbers of
