@@ -25,6 +25,7 @@ trial:
   workers: 2
 
 hydra:
+  mode: MULTIRUN               # a sweep even without -m
   sweep:
     dir: multirun/ann_trainers
   sweeper:
