@@ -668,7 +668,10 @@ def train_population(
         jobs = [(bucket.cost, partial(_run_epochs, bucket)) for bucket in buckets]
         jobs += [(lanes.cost, partial(_run_lanes, lanes, ids)) for lanes, ids in online]
         order = [job for _, job in sorted(jobs, key=lambda job: -job[0])]
-        pool = ThreadPoolExecutor(workers) if workers > 1 and len(jobs) > 1 else None
+        # numpy's error state is per thread: the workers ignore overflow as xp.threads makes this thread do
+        # (a saturating sigmoid overflows exp to inf and gives exactly 0; divergence is reported, not warned)
+        quiet = partial(np.seterr, all="ignore")
+        pool = ThreadPoolExecutor(workers, initializer=quiet) if workers > 1 and len(jobs) > 1 else None
         try:
             start = 0
             for end in sorted({*due, E}):
