@@ -70,7 +70,7 @@ def make_sampler(spec: Mapping[str, Any]) -> tuple[BaseSampler, str]:
     """The sampler of `hydra.sweeper.sampler` and its kind (one of SAMPLERS, or "target" for a `_target_` class
     other than Grid/BruteForce). For `grid` the sweeper picks the points itself (Optuna's GridSampler can hand
     one point to two concurrent processes); the study's sampler is then unused."""
-    spec = dict(spec)
+    spec = {k: v for k, v in spec.items() if v is not None}  # null: the default (SamplerConf's or the class's)
     if "_target_" in spec:
         return _target_sampler(spec)
     for key in spec:
@@ -107,7 +107,7 @@ def _target_sampler(spec: dict[str, Any]) -> tuple[BaseSampler, str]:
     """hydra-optuna-sweeper's spelling: `{_target_: optuna.samplers.TPESampler, seed: 1, ...}`. Exactly the
     keys given are passed (the config's default sampler is empty); the class's own defaults apply to the rest."""
     target = str(spec.pop("_target_"))
-    if "type" in spec:
+    if spec.pop("type", "tpe") != "tpe":  # "tpe" is the config's default type, merged in beside a _target_
         raise RetargetError("hydra.sweeper.sampler.type", "give the sampler's type or its _target_, not both")
     module, _, name = target.rpartition(".")
     try:

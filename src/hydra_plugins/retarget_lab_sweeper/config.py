@@ -58,10 +58,12 @@ class RetargetOptunaSweeperConf:
     # in .log or .journal; journal:PATH too), or null: in memory (nothing to resume; Hydra's basic launcher).
     # $RETARGET_LAB_STORAGE, when set, wins over this (not over hydra.sweeper.storage= on the command line).
     storage: Optional[str] = "sqlite:///${hydra.sweep.dir}/optuna.db"  # noqa: UP045
-    # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}. Empty by default (a TPE
-    # sampler with SamplerConf's defaults, filled in by make_sampler): a `_target_` sampler then receives
-    # exactly the keys the sweep file gives, none merged in from SamplerConf.
-    sampler: Dict[str, Any] = field(default_factory=dict)  # noqa: UP006
+    # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}. The keys are present (so
+    # `hydra.sweeper.sampler.seed=1` overrides without a `+`) but null: make_sampler fills SamplerConf's
+    # defaults into the type form, and a `_target_` sampler receives exactly the keys the sweep file sets.
+    sampler: Dict[str, Any] = field(  # noqa: UP006
+        default_factory=lambda: {k: ("tpe" if k == "type" else None) for k in SAMPLER_DEFAULTS}
+    )
     pruner: PrunerConf = field(default_factory=PrunerConf)
     # Stop with an error once more than this fraction of the trials this run set out to run have failed
     # (0: at the first failure; 1: never).
