@@ -124,7 +124,7 @@ def main() -> None:
     values = sum(len(t.intermediate_values) for t in trials) / len(trials)
     attrs = sum(len(t.user_attrs) for t in trials) / len(trials)
     print(f"population sweep: {len(trials)} trials {states}: {ours:.1f} s; report {report:.1f} s; "
-          f"together {ours + report:.1f} s (target <= 60 s, issue 11's online search); peak RSS of a child {rss:.0f} MB")  # fmt: skip
+          f"together {ours + report:.1f} s (target <= 60 s, issue 11); peak RSS of a child {rss:.0f} MB")  # fmt: skip
 
     per_report, per_attr = write_cost(storage_dir)
     batched = batched_write_cost(storage_dir, len(trials), round(values), round(attrs))
