@@ -338,3 +338,59 @@ def test_online_lanes_are_bit_identical_to_single_training(data, workers):
             np.testing.assert_array_equal(w, w_alone)
     assert results[6].n_epochs_trained < EPOCHS and np.isfinite(results[6].train_curve).all()
     assert results[6].coefs[0].shape == (6, 5)
+
+
+def test_glibc_exp_gives_np_exp_bits():
+    """The lanes kernel's sigmoid uses `glibc_exp` where `exact_exp()` holds: it must give numba's np.exp
+    (the C library's exp) bit for bit, in its fast range, outside it (0, tiny, huge, inf, nan: np.exp itself)
+    and on random bit patterns."""
+    from retarget_lab.models import online
+
+    if not online.exact_exp():
+        pytest.skip("glibc_exp differs from this C library's exp: the kernels use np.exp (tested below)")
+    rng = np.random.default_rng(7)
+    x = np.concatenate(
+        [
+            rng.uniform(-40, 40, 200_000),
+            rng.uniform(-800, 800, 100_000),
+            np.exp2(rng.uniform(-60, 10, 100_000)) * rng.choice([-1, 1], 100_000),
+            rng.integers(0, 2**64, 100_000, dtype=np.uint64).view(np.float64),
+            [0.0, -0.0, 512.0, -512.0, 709.78, 709.79, -745.1, -745.2, 1e-300, np.inf, -np.inf, np.nan],
+        ]
+    )
+    np.testing.assert_array_equal(online.glibc_exp(x).view(np.int64), online._numba_exp(x).view(np.int64))
+
+
+@pytest.mark.parametrize("hidden", [(7,), (5, 4), (9, 3, 2)])
+@pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_optimised_lanes_equal_the_reference_kernel(data, hidden, activation, workers):
+    """The population's optimised path (four networks per lanes kernel, the vectorised sigmoid, the blocked
+    curve pass) against `train_online_kernel` (ANNRegressor alone, libm's exp): per-epoch train / val / test
+    curves, the pass curve and final weights bit for bit, for several topologies, both activations and any
+    number of workers, with a group of four and a partial group of one."""
+    from retarget_lab.models import online
+
+    x, y, xv, yv = data["a"]
+    widths = (6, 2, 5, 3, 4)
+    specs = [NetSpec(hidden, activation, seed=11, **ONLINE) for _ in widths]
+    X, Y = [x[:, :k] for k in widths], [y] * len(widths)
+    evals = {
+        "val": ([xv[:, :k] for k in widths], [yv] * len(widths)),
+        "test": ([x[:5, :k] for k in widths], [y[:5]] * len(widths)),
+    }
+    results = train_population(specs, X, Y, evals=evals, epochs=60, workers=workers)
+    for i, (spec, result) in enumerate(zip(specs, results)):
+        ev = {"val": (evals["val"][0][i], yv), "test": (evals["test"][0][i], y[:5])}
+        alone = single(spec, X[i], y, ev, epochs=60)
+        np.testing.assert_array_equal(result.train_curve.view(np.int64), alone.train_curve_.view(np.int64))
+        np.testing.assert_array_equal(result.pass_curve.view(np.int64), alone.pass_curve_.view(np.int64))
+        for name in ("val", "test"):
+            np.testing.assert_array_equal(result.eval_curves[name], alone.eval_curves_[name], err_msg=name)
+        for w, w_alone in zip(result.coefs + result.intercepts, alone.coefs_ + alone.intercepts_, strict=True):
+            np.testing.assert_array_equal(w.view(np.int64), w_alone.view(np.int64), err_msg=f"net {i}")
+    lanes = online.OnlineLanes(
+        [dict(coefs=[np.zeros((2, 3)), np.zeros((3, 1))], intercepts=[np.zeros(3), np.zeros(1)], learning_rate=0.01,
+              X=np.zeros((4, 2)), Y=np.zeros((4, 1)))], activation, np.zeros((1, 4), dtype=np.int64), [], 1,
+    )  # fmt: skip
+    assert lanes.act == (2 if activation == "sigmoid" and online.exact_exp() else online.ACTIVATION_CODES[activation])

@@ -36,6 +36,9 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 ACTIVATION_CODES = {"sigmoid": 0, "tanh": 1}
 
@@ -218,6 +221,152 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
     return t1
 
 
+# ------------------------------------------------------------------------------------------ exp, as glibc does it
+# numba's np.exp is a call to the C library's exp for one number at a time: ~20-25 % of the online search.
+# `glibc_exp` is glibc's own algorithm (sysdeps/ieee754/dbl-64/e_exp.c, 2.28 and later: exp(x) = 2^(k/128) *
+# exp(r) from a 128-entry table and a degree-5 polynomial), written out with the very fused multiply-adds of the
+# x86-64 build glibc picks on a CPU with FMA (__exp_fma, read from its disassembly), so it gives the same bits
+# as np.exp for every x in its fast range 2^-54 <= |x| < 512; other x (0, tiny, huge, inf, nan) go to np.exp
+# itself. Inlined, the loop over a layer's units vectorises. `exact_exp()` checks it against np.exp on this
+# machine once (a C library that computes exp otherwise, or a CPU without FMA, fails the check) and the
+# kernels then use np.exp as before.
+def _glibc_exp_table() -> np.ndarray:
+    """__exp_data.tab: for k < 128, 2^(k/128) ~= H * (1 + T) with H = 2^(k/128) rounded, T = (2^(k/128) - H) / H
+    rounded; tab[2k] = the bits of T, tab[2k+1] = the bits of H - (k << 45) (as glibc stores them)."""
+    from decimal import Decimal, localcontext
+
+    tab = np.zeros(256, dtype=np.int64)
+    with localcontext() as ctx:
+        ctx.prec = 60
+        ln2 = Decimal(2).ln()
+        for k in range(128):
+            v = (ln2 * k / 128).exp()
+            h = float(v)
+            tab[2 * k] = np.float64((v - Decimal(h)) / Decimal(h)).view(np.int64)
+            tab[2 * k + 1] = np.float64(h).view(np.int64) - (k << 45)
+    return tab
+
+
+_EXP_TAB = _glibc_exp_table()
+_INV_LN2_N = float.fromhex("0x1.71547652b82fep+7")  # 128 / ln 2
+_NEG_LN2_HI_N = float.fromhex("-0x1.62e42fefa0000p-8")  # -ln 2 / 128, high and low parts
+_NEG_LN2_LO_N = float.fromhex("-0x1.cf79abc9e3b3ap-47")
+_SHIFT = float.fromhex("0x1.8p52")
+_C2, _C3 = float.fromhex("0x1.ffffffffffdbdp-2"), float.fromhex("0x1.555555555543cp-3")
+_C4, _C5 = float.fromhex("0x1.55555cf172b91p-5"), float.fromhex("0x1.1111167a4d017p-7")
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (LLVM's fma: one vfmadd instruction on a CPU with FMA)."""
+
+    def codegen(context, builder, signature, args):
+        f64 = ir.DoubleType()
+        fma = builder.module.declare_intrinsic("llvm.fma", [f64], ir.FunctionType(f64, [f64, f64, f64]))
+        return builder.call(fma, args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
+@intrinsic
+def _bits(typingctx, x):
+    """The float64's bits as an int64."""
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return types.int64(types.float64), codegen
+
+
+@intrinsic
+def _double(typingctx, u):
+    """The int64's bits as a float64."""
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(types.int64), codegen
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _exp_fast(x):
+    """glibc's exp(x) for 2^-54 <= |x| < 512, operation for operation (see above)."""
+    kd = _fma(x, _INV_LN2_N, _SHIFT)  # k = round(x * 128 / ln 2) in the low bits of kd
+    ki = _bits(kd)
+    kd = kd - _SHIFT
+    r = _fma(kd, _NEG_LN2_LO_N, _fma(kd, _NEG_LN2_HI_N, x))  # x - k ln2 / 128, |r| <= ln2 / 256
+    idx = 2 * (ki & 127)
+    tail = _double(_EXP_TAB[idx])
+    scale = _double(_EXP_TAB[idx + 1] + (ki << 45))  # 2^(k/128) ~= scale * (1 + tail)
+    r2 = r * r
+    tmp = _fma(r2 * r2, _fma(r, _C5, _C4), _fma(_fma(r, _C3, _C2), r2, r + tail))
+    return _fma(scale, tmp, scale)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _exp_fast_range(x):
+    """2^-54 <= |x| < 512 (glibc's test on the exponent bits): x's exp is `_exp_fast`'s."""
+    return ((_bits(x) >> 52) & 0x7FF) - 0x3C9 < 0x3F and ((_bits(x) >> 52) & 0x7FF) >= 0x3C9
+
+
+@numba.njit(cache=True, nogil=True)
+def glibc_exp(x: np.ndarray) -> np.ndarray:
+    """exp of every element: `_exp_fast` where it applies, np.exp elsewhere."""
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = _exp_fast(x[i]) if _exp_fast_range(x[i]) else np.exp(x[i])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _numba_exp(x: np.ndarray) -> np.ndarray:
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = np.exp(x[i])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _sigmoid_glibc(h, n):
+    """h[:n] = 1 / (1 + exp(-h[:n])) with `_exp_fast` when every -h is in its range (one vectorised loop),
+    else one element at a time, np.exp for those outside."""
+    fast = True
+    for q in range(n):
+        fast &= _exp_fast_range(-h[q])
+    if fast:
+        q = 0
+        while q + 4 <= n:  # four at a time, written out: LLVM's SLP vectoriser puts them in one vector
+            e0, e1, e2, e3 = _exp_fast(-h[q]), _exp_fast(-h[q + 1]), _exp_fast(-h[q + 2]), _exp_fast(-h[q + 3])
+            h[q], h[q + 1], h[q + 2], h[q + 3] = 1.0 / (1.0 + e0), 1.0 / (1.0 + e1), 1.0 / (1.0 + e2), 1.0 / (1.0 + e3)
+            q += 4
+        while q < n:
+            h[q] = 1.0 / (1.0 + _exp_fast(-h[q]))
+            q += 1
+    else:
+        for q in range(n):
+            x = -h[q]
+            h[q] = 1.0 / (1.0 + (_exp_fast(x) if _exp_fast_range(x) else np.exp(x)))
+
+
+_EXACT_EXP: bool | None = None
+
+
+def exact_exp() -> bool:
+    """Whether `glibc_exp` gives np.exp's bits (numba's np.exp: the C library's exp) on this machine: checked
+    once, on 2^20 numbers spread over the fast range on a log scale, both signs, and on every power of two
+    and its neighbours there (where the table index and the range test change)."""
+    global _EXACT_EXP
+    if _EXACT_EXP is None:
+        rng = np.random.default_rng(0)
+        mags = np.exp2(rng.uniform(-54, 9, 1 << 20))
+        edges = np.exp2(np.arange(-56, 11, dtype=np.float64))
+        edges = np.concatenate([edges, np.nextafter(edges, 0), np.nextafter(edges, np.inf)])
+        x = np.concatenate([mags, edges, rng.uniform(-40, 40, 1 << 16), [0.0, -0.0, 512.0, -745.2, 709.8]])
+        x = np.concatenate([x, -x])
+        _EXACT_EXP = bool(np.array_equal(glibc_exp(x).view(np.int64), _numba_exp(x).view(np.int64)))
+    return _EXACT_EXP
+
+
 # ------------------------------------------------------------------------------------------ four networks at once
 LANES = 4  # networks stepped together: one AVX2 vector of float64 per weight (a constant: the lane loops unroll)
 
@@ -247,10 +396,13 @@ def _lanes_layer(theta, o, fan_in, fan_out, h_in, h_out):
 
 @numba.njit(cache=True, nogil=True)
 def _lanes_activate(h, width, act):
+    """h[:width] = g(h[:width]) in every lane; act 2 is the sigmoid with `glibc_exp` (the same bits as act 0)."""
     if act == 0:
         for j in range(width):
             for p in range(LANES):
                 h[j, p] = 1.0 / (1.0 + np.exp(-h[j, p]))
+    elif act == 2:
+        _sigmoid_glibc(h.reshape(h.size), width * LANES)
     else:
         for j in range(width):
             for p in range(LANES):
@@ -299,34 +451,64 @@ def _lanes_dot_row_step(theta, row, d, n, lr, x, out):
 
 
 @numba.njit(cache=True, nogil=True)
+def _lanes_madd(src, i, r, w0, w1, w2, w3, a0, a1, a2, a3):
+    """One input's term for one row in every lane: a_p + src[i, r, p] * w_p (the `+=` of `_split_mse`)."""
+    return a0 + src[i, r, 0] * w0, a1 + src[i, r, 1] * w1, a2 + src[i, r, 2] * w2, a3 + src[i, r, 3] * w3
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_store(out, j, r, a0, a1, a2, a3):
+    out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = a0, a1, a2, a3
+
+
+@numba.njit(cache=True, nogil=True)
+def _lanes_rows_layer(theta, o, fan_in, fan_out, src, out, R):
+    """out[j, r, p] = b[j, p] + src[0, r, p] * W[0, j, p] + src[1, r, p] * W[1, j, p] + ..., added in this
+    order (the order of `_split_mse`), for every output j, row r < R and lane p. Four rows at a time, their
+    16 sums held in registers while the inputs are added (instead of loading and storing out[j] once per
+    input): the same additions in the same order, fewer memory operations."""
+    b = o + fan_in * fan_out
+    for j in range(fan_out):
+        b0, b1, b2, b3 = theta[b + j, 0], theta[b + j, 1], theta[b + j, 2], theta[b + j, 3]
+        r = 0
+        while r + 4 <= R:
+            a00, a01, a02, a03 = b0, b1, b2, b3
+            a10, a11, a12, a13 = b0, b1, b2, b3
+            a20, a21, a22, a23 = b0, b1, b2, b3
+            a30, a31, a32, a33 = b0, b1, b2, b3
+            for i in range(fan_in):
+                w = o + i * fan_out + j
+                w0, w1, w2, w3 = theta[w, 0], theta[w, 1], theta[w, 2], theta[w, 3]
+                a00, a01, a02, a03 = _lanes_madd(src, i, r, w0, w1, w2, w3, a00, a01, a02, a03)
+                a10, a11, a12, a13 = _lanes_madd(src, i, r + 1, w0, w1, w2, w3, a10, a11, a12, a13)
+                a20, a21, a22, a23 = _lanes_madd(src, i, r + 2, w0, w1, w2, w3, a20, a21, a22, a23)
+                a30, a31, a32, a33 = _lanes_madd(src, i, r + 3, w0, w1, w2, w3, a30, a31, a32, a33)
+            _lanes_store(out, j, r, a00, a01, a02, a03)
+            _lanes_store(out, j, r + 1, a10, a11, a12, a13)
+            _lanes_store(out, j, r + 2, a20, a21, a22, a23)
+            _lanes_store(out, j, r + 3, a30, a31, a32, a33)
+            r += 4
+        while r < R:
+            a00, a01, a02, a03 = b0, b1, b2, b3
+            for i in range(fan_in):
+                w = o + i * fan_out + j
+                w0, w1, w2, w3 = theta[w, 0], theta[w, 1], theta[w, 2], theta[w, 3]
+                a00, a01, a02, a03 = _lanes_madd(src, i, r, w0, w1, w2, w3, a00, a01, a02, a03)
+            _lanes_store(out, j, r, a00, a01, a02, a03)
+            r += 1
+
+
+@numba.njit(cache=True, nogil=True)
 def _lanes_split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t):
     """`_split_mse` per lane: XT (inputs, rows, LANES), A[k] (width, rows, LANES); curves[s, t, p]."""
     L = len(sizes) - 1
     R = XT.shape[1]
     for k in range(L):
-        o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
         src = XT if k == 0 else A[k - 1]
         out = A[k]
-        b = o + fan_in * fan_out
-        for j in range(fan_out):
-            b0, b1, b2, b3 = theta[b + j, 0], theta[b + j, 1], theta[b + j, 2], theta[b + j, 3]
-            for r in range(R):
-                out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = b0, b1, b2, b3
-        for i in range(fan_in):
-            row = o + i * fan_out
-            for j in range(fan_out):
-                w0, w1, w2, w3 = theta[row + j, 0], theta[row + j, 1], theta[row + j, 2], theta[row + j, 3]
-                for r in range(R):
-                    s0, s1, s2, s3 = src[i, r, 0], src[i, r, 1], src[i, r, 2], src[i, r, 3]
-                    a0, a1, a2, a3 = out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3]
-                    out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = (
-                        a0 + s0 * w0,
-                        a1 + s1 * w1,
-                        a2 + s2 * w2,
-                        a3 + s3 * w3,
-                    )
+        _lanes_rows_layer(theta, offsets[k], sizes[k], sizes[k + 1], src, out, R)
         if k < L - 1:
-            for j in range(fan_out):
+            for j in range(sizes[k + 1]):
                 _lanes_activate(out[j], R, act)
     out = A[L - 1]
     m = sizes[L]
@@ -405,7 +587,7 @@ def train_lanes_kernel(
                         _lanes_dot_row_step(theta, row, d, fan_out, lr, x, dot)
                         for p in range(LANES):
                             xp = x[p]
-                            D[k, i, p] = dot[p] * (xp * (1.0 - xp) if act == 0 else 1.0 - xp * xp)
+                            D[k, i, p] = dot[p] * (xp * (1.0 - xp) if act != 1 else 1.0 - xp * xp)  # act 0, 2: sigmoid
                     else:
                         for j in range(fan_out):
                             _lanes_step(theta, row, d, lr, x, j)
@@ -519,6 +701,8 @@ class OnlineLanes:
             self.X[:, : self.d[p], p], self.Y[:, :, p] = net["X"], net["Y"]
             self.lr[p] = float(net["learning_rate"])
         self.act = ACTIVATION_CODES[activation]
+        if self.act == 0 and exact_exp():
+            self.act = 2  # the sigmoid with `glibc_exp`: the same bits, vectorised
         self.n = rows - int(sum(n_eval))
         self.bounds = np.cumsum([0, self.n, *n_eval]).astype(np.int64)
         self.orders = orders
