@@ -326,7 +326,7 @@ def _numba_exp(x: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sigmoid_glibc(h, n):
     """h[:n] = 1 / (1 + exp(-h[:n])) with `_exp_fast` when every -h is in its range (one vectorised loop),
     else one element at a time, np.exp for those outside."""
