@@ -451,64 +451,34 @@ def _lanes_dot_row_step(theta, row, d, n, lr, x, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _lanes_madd(src, i, r, w0, w1, w2, w3, a0, a1, a2, a3):
-    """One input's term for one row in every lane: a_p + src[i, r, p] * w_p (the `+=` of `_split_mse`)."""
-    return a0 + src[i, r, 0] * w0, a1 + src[i, r, 1] * w1, a2 + src[i, r, 2] * w2, a3 + src[i, r, 3] * w3
-
-
-@numba.njit(cache=True, nogil=True)
-def _lanes_store(out, j, r, a0, a1, a2, a3):
-    out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = a0, a1, a2, a3
-
-
-@numba.njit(cache=True, nogil=True)
-def _lanes_rows_layer(theta, o, fan_in, fan_out, src, out, R):
-    """out[j, r, p] = b[j, p] + src[0, r, p] * W[0, j, p] + src[1, r, p] * W[1, j, p] + ..., added in this
-    order (the order of `_split_mse`), for every output j, row r < R and lane p. Four rows at a time, their
-    16 sums held in registers while the inputs are added (instead of loading and storing out[j] once per
-    input): the same additions in the same order, fewer memory operations."""
-    b = o + fan_in * fan_out
-    for j in range(fan_out):
-        b0, b1, b2, b3 = theta[b + j, 0], theta[b + j, 1], theta[b + j, 2], theta[b + j, 3]
-        r = 0
-        while r + 4 <= R:
-            a00, a01, a02, a03 = b0, b1, b2, b3
-            a10, a11, a12, a13 = b0, b1, b2, b3
-            a20, a21, a22, a23 = b0, b1, b2, b3
-            a30, a31, a32, a33 = b0, b1, b2, b3
-            for i in range(fan_in):
-                w = o + i * fan_out + j
-                w0, w1, w2, w3 = theta[w, 0], theta[w, 1], theta[w, 2], theta[w, 3]
-                a00, a01, a02, a03 = _lanes_madd(src, i, r, w0, w1, w2, w3, a00, a01, a02, a03)
-                a10, a11, a12, a13 = _lanes_madd(src, i, r + 1, w0, w1, w2, w3, a10, a11, a12, a13)
-                a20, a21, a22, a23 = _lanes_madd(src, i, r + 2, w0, w1, w2, w3, a20, a21, a22, a23)
-                a30, a31, a32, a33 = _lanes_madd(src, i, r + 3, w0, w1, w2, w3, a30, a31, a32, a33)
-            _lanes_store(out, j, r, a00, a01, a02, a03)
-            _lanes_store(out, j, r + 1, a10, a11, a12, a13)
-            _lanes_store(out, j, r + 2, a20, a21, a22, a23)
-            _lanes_store(out, j, r + 3, a30, a31, a32, a33)
-            r += 4
-        while r < R:
-            a00, a01, a02, a03 = b0, b1, b2, b3
-            for i in range(fan_in):
-                w = o + i * fan_out + j
-                w0, w1, w2, w3 = theta[w, 0], theta[w, 1], theta[w, 2], theta[w, 3]
-                a00, a01, a02, a03 = _lanes_madd(src, i, r, w0, w1, w2, w3, a00, a01, a02, a03)
-            _lanes_store(out, j, r, a00, a01, a02, a03)
-            r += 1
-
-
-@numba.njit(cache=True, nogil=True)
 def _lanes_split_mse(theta, sizes, offsets, act, XT, YT, bounds, A, curves, t):
     """`_split_mse` per lane: XT (inputs, rows, LANES), A[k] (width, rows, LANES); curves[s, t, p]."""
     L = len(sizes) - 1
     R = XT.shape[1]
     for k in range(L):
+        o, fan_in, fan_out = offsets[k], sizes[k], sizes[k + 1]
         src = XT if k == 0 else A[k - 1]
         out = A[k]
-        _lanes_rows_layer(theta, offsets[k], sizes[k], sizes[k + 1], src, out, R)
+        b = o + fan_in * fan_out
+        for j in range(fan_out):
+            b0, b1, b2, b3 = theta[b + j, 0], theta[b + j, 1], theta[b + j, 2], theta[b + j, 3]
+            for r in range(R):
+                out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = b0, b1, b2, b3
+        for i in range(fan_in):
+            row = o + i * fan_out
+            for j in range(fan_out):
+                w0, w1, w2, w3 = theta[row + j, 0], theta[row + j, 1], theta[row + j, 2], theta[row + j, 3]
+                for r in range(R):
+                    s0, s1, s2, s3 = src[i, r, 0], src[i, r, 1], src[i, r, 2], src[i, r, 3]
+                    a0, a1, a2, a3 = out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3]
+                    out[j, r, 0], out[j, r, 1], out[j, r, 2], out[j, r, 3] = (
+                        a0 + s0 * w0,
+                        a1 + s1 * w1,
+                        a2 + s2 * w2,
+                        a3 + s3 * w3,
+                    )
         if k < L - 1:
-            for j in range(sizes[k + 1]):
+            for j in range(fan_out):
                 _lanes_activate(out[j], R, act)
     out = A[L - 1]
     m = sizes[L]
