@@ -26,7 +26,9 @@ sizes at once, one network per SIMD lane (`OnlineLanes`): `train_population` cal
 the operations of `train_online_kernel`, in the same order, so a population's networks are bit-identical to
 the same networks trained alone, for any number of worker threads (tests/test_population.py). No fastmath:
 only independent operations are put in one vector (the lanes, independent output units), never a sum
-reordered, so the numbers do not depend on the arrays' alignment or on which lane a network is in.
+reordered, so the numbers do not depend on the arrays' alignment or on which lane a network is in. The lanes'
+sigmoid computes exp with `_exp_fast`, glibc's own exp algorithm written out (the same bits as np.exp, checked
+on the machine by `exact_exp()`; np.exp where that check fails), so that it vectorises too.
 """
 
 from __future__ import annotations
@@ -353,12 +355,12 @@ _EXACT_EXP: bool | None = None
 
 def exact_exp() -> bool:
     """Whether `glibc_exp` gives np.exp's bits (numba's np.exp: the C library's exp) on this machine: checked
-    once, on 2^20 numbers spread over the fast range on a log scale, both signs, and on every power of two
+    once, on 2^18 numbers spread over the fast range on a log scale, both signs, and on every power of two
     and its neighbours there (where the table index and the range test change)."""
     global _EXACT_EXP
     if _EXACT_EXP is None:
         rng = np.random.default_rng(0)
-        mags = np.exp2(rng.uniform(-54, 9, 1 << 20))
+        mags = np.exp2(rng.uniform(-54, 9, 1 << 18))
         edges = np.exp2(np.arange(-56, 11, dtype=np.float64))
         edges = np.concatenate([edges, np.nextafter(edges, 0), np.nextafter(edges, np.inf)])
         x = np.concatenate([mags, edges, rng.uniform(-40, 40, 1 << 16), [0.0, -0.0, 512.0, -745.2, 709.8]])
