@@ -224,7 +224,8 @@ def train_online_kernel(theta, sizes, offsets, act, lr, X, Y, n_train, bounds, o
 
 
 # ------------------------------------------------------------------------------------------ exp, as glibc does it
-# numba's np.exp is a call to the C library's exp for one number at a time: ~20-25 % of the online search.
+# numba's np.exp is a call to the C library's exp for one number at a time: with the division after it, the
+# lanes' sigmoid was about half of the lanes kernel's time (docs/ann_training.md, "Speed").
 # `glibc_exp` is glibc's own algorithm (sysdeps/ieee754/dbl-64/e_exp.c, 2.28 and later: exp(x) = 2^(k/128) *
 # exp(r) from a 128-entry table and a degree-5 polynomial), written out with the very fused multiply-adds of the
 # x86-64 build glibc picks on a CPU with FMA (__exp_fma, read from its disassembly), so it gives the same bits
