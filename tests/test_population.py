@@ -365,8 +365,8 @@ def test_glibc_exp_gives_np_exp_bits():
 @pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
 @pytest.mark.parametrize("workers", [1, 2, 3])
 def test_optimised_lanes_equal_the_reference_kernel(data, hidden, activation, workers):
-    """The population's optimised path (four networks per lanes kernel, the vectorised sigmoid, the blocked
-    curve pass) against `train_online_kernel` (ANNRegressor alone, libm's exp): per-epoch train / val / test
+    """The population's optimised path (four networks per lanes kernel, the sigmoid through `_exp_fast`)
+    against `train_online_kernel` (ANNRegressor alone, libm's exp): per-epoch train / val / test
     curves, the pass curve and final weights bit for bit, for several topologies, both activations and any
     number of workers, with a group of four and a partial group of one."""
     from retarget_lab.models import online
