@@ -1,0 +1,1 @@
+"""The reproduction report of Costigan, Prasad & McDonnell (2014): verdict rules (rules.py)."""
