@@ -12,11 +12,11 @@ from pathlib import Path
 
 from matplotlib.image import imread
 
-from retarget_lab.reports.paper import CLAIMS, VAL_CLAIMS
+from retarget_lab.reports.paper import CLAIMS, FIGURES
+from retarget_lab.reproduction.rules import QUOTES
 
 ROOT = Path(__file__).resolve().parents[1]
-CLAIM_IDS = [c[0] for c in CLAIMS] + [f"7.{c}" for c in VAL_CLAIMS]
-FIGURES = ["rbfn_regions.png", "kernels.png", "ann_curves.png", "whitening_scaling.png", "activation.png", "timing.png"]
+CLAIM_IDS = [c.id for c in CLAIMS] + [f"{c.id}v" for c in CLAIMS if c.on_val]
 VERDICTS = ("holds", "partly", "does not hold", "skipped")
 
 
@@ -52,9 +52,15 @@ def _check_common(out: Path) -> tuple[dict[str, list[str]], dict]:
         assert imread(path).shape[0] > 100, name
         assert f"(figures/{name})" in report
     assert "How our data differ from the paper's" in report and "Verdict rules" in report
+    for quote in QUOTES.values():  # every rule quotes the sentence it tests
+        assert quote in report
+    assert "9 hand-retargeted frames" in report and "not given" not in report
     assert not list(out.rglob(".*.*")), "temporary files left behind"
     claims = json.loads((out / "claims.json").read_text())
     assert [c["id"] for c in claims["claims"]] == CLAIM_IDS and claims["quick"] is True
+    n_seeds = len(claims["settings"]["seeds"])
+    for c in claims["claims"]:  # every number shown comes with its value per seed
+        assert all(len(v) == n_seeds for v in c["values"]["embedded"].values()), c["id"]
     return rows, claims
 
 
@@ -67,13 +73,16 @@ def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
     rows, claims = _check_common(out)
     assert claims["rig_skipped"] is None and len(claims["sessions"]) == 2
     assert all("rig: **skipped**" not in cells[5] for cells in rows.values())
-    assert not rows["1"][4].startswith("skipped")
+    assert not rows["P1"][4].startswith("skipped")
+    # medians with ranges over the 2 seeds of --quick, and the agreement of the seeds
+    assert "[" in rows["P2"][3] and "–" in rows["P2"][3] and "seeds)" in rows["P2"][5]
+    assert claims["settings"]["seeds"] == [0, 1]
 
 
 def test_paper_report_quick_without_rig(tmp_path: Path) -> None:
     out = tmp_path / "paper"
     env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT)}
-    done = _run(out, env, "--no-rig")
+    done = _run(out, env, "--no-rig", "--seeds", "1")
     assert done.returncode == 0, done.stderr
     assert "rig session skipped" in done.stderr
     rows, claims = _check_common(out)

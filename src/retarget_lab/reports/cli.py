@@ -36,6 +36,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--paper", action="store_true", help="run the reproduction report (claims of the paper vs ours)")
     p.add_argument("--quick", action="store_true", help="with --paper: a shortened run (fewer epochs; for tests)")
     p.add_argument("--no-rig", action="store_true", help="with --paper: skip the real-rig session")
+    p.add_argument("--seeds", type=int, metavar="N", help="with --paper: seeds 0..N-1 (default 5; 2 with --quick)")
     return p
 
 
@@ -66,8 +67,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.paper:
         paper_main(args)
         return
-    if args.quick or args.no_rig:
-        raise RetargetError("--quick" if args.quick else "--no-rig", "only applies with --paper")
+    if args.quick or args.no_rig or args.seeds is not None:
+        flag = "--quick" if args.quick else ("--no-rig" if args.no_rig else "--seeds")
+        raise RetargetError(flag, "only applies with --paper")
     sources = [*args.sweeps, *args.storage]
     if not sources:
         raise RetargetError("retarget-lab-report", "give a SWEEP_DIR or --storage URL")
@@ -86,7 +88,9 @@ def paper_main(args: argparse.Namespace) -> None:
         raise RetargetError("--paper", "runs its own experiments; give no SWEEP_DIR, --storage or --study with it")
     out = args.out or Path("paper_report")
     check_out(out)
-    written = paper_report(out, quick=args.quick, rig=not args.no_rig)
+    if args.seeds is not None and args.seeds < 1:
+        raise RetargetError("--seeds", f"must be at least 1, got {args.seeds}")
+    written = paper_report(out, quick=args.quick, rig=not args.no_rig, seeds=args.seeds)
     print(f"wrote {len(written)} files to {out}; the report is {out / 'report.md'}", file=sys.stderr)
 
 

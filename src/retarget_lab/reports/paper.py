@@ -1,27 +1,29 @@
-"""The reproduction report: every quantitative claim of Costigan, Prasad and McDonnell (2014, sections 5-6) beside
-what this project measures on the embedded session and on the real-rig session.
+"""The reproduction report: every quantitative claim of Costigan, Prasad and McDonnell (2014) beside what this
+project measures, as a median [min-max] over seeds, on the embedded session and on the real-rig session.
 
-`paper_report(out)` RUNS the experiments with the library (no sweep needed): `run_experiment` for the RBFN with
-and without regions / whitening / scaling, each with the shape parameter selected on the test frames (the
-paper) and on the validation frames (honest); `rbf_kernel_study` for the seven kernels; `train_population` for
-the ANN curves of the final topologies (10-10 / 15-10 / 25) and of Huang's, sigmoid vs tanh, [0, 1] vs [-1, 1],
-with and without whitening and scaling, up to 5000 epochs; and the wall time of one RBFN fit against one ANN
-fit. It writes report.md, claims.json, measurements CSVs and figures/*.png into `out`, all atomically.
+`paper_report(out)` RUNS the experiments with the library (no sweep needed), once per seed: the seed is both the
+embedded session's `data.seed` (or the rig session's) and the ANNs' initial weights. Per seed:
+`run_experiment` for the RBFN with and without regions / whitening / scaling, each with the shape parameter
+selected on the test frames (the paper) and on the validation frames (honest); `rbf_kernel_study` for the seven
+kernels; `train_population` for the ANN curves of the final topologies (10-10 / 15-10 / 25) and of Huang's (with
+and without regions), sigmoid vs tanh, [0, 1] vs [-1, 1], with and without whitening and scaling; and the wall
+time of one RBFN fit against one ANN fit. Each claim's verdict comes from a pure rule in
+`retarget_lab.reproduction.rules`, applied to the medians over seeds, and to each seed for the agreement count.
+It writes report.md, claims.json, measurements CSVs and figures/*.png into `out`, all atomically.
 
-`retarget-lab-report --paper [--out DIR] [--quick] [--no-rig]` is the command (reports/cli.py).
+`retarget-lab-report --paper [--out DIR] [--quick] [--no-rig] [--seeds N]` is the command (reports/cli.py).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import math
 import os
 import platform
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,22 +34,18 @@ from threadpoolctl import threadpool_limits
 from retarget_lab.experiment import run_experiment
 from retarget_lab.models import KERNELS, huang_topology
 from retarget_lab.models.population import NetSpec, train_population
+from retarget_lab.reproduction import rules as R
 from retarget_lab.results import atomic_write, write_csv, write_json
-from retarget_lab.search import encode_session, rbf_kernel_study
+from retarget_lab.search import encode_session, rbf_kernel_study, search_topologies
 from retarget_lab.session import CaptureSession
 
 REGIONS = ("upper", "eyes", "lower")
 FINAL_TOPOLOGIES = {"upper": (10, 10), "eyes": (15, 10), "lower": (25,)}  # section 5.3 / 5.4
 FINAL_EPOCHS = 1500
-PAPER_RBFN = {"face": 0.045, "upper": 0.076, "eyes": 0.043, "lower": 0.018}  # section 5.1, test MSE
-PAPER_RBFN_RAW = {"upper": 0.072, "eyes": 1.75, "lower": 0.022}  # section 5.1, no whitening or scaling
-PAPER_ANN_1500 = {"upper": 0.04, "eyes": 0.03, "lower": 0.01}  # section 5.3, figure 12
+PAPER_RBFN = {"face": R.PAPER_RBFN_FACE_TEST, **R.PAPER_RBFN_TEST}  # section 5.1, test MSE
+PAPER_RBFN_RAW = R.PAPER_RBFN_RAW_TEST
+PAPER_ANN_1500 = R.PAPER_ANN_1500
 GOOD_KERNELS = ("multiquadric", "linear")
-EPOCH_WINDOW = (750, 2000)  # "around 1000-1500 epochs", with some slack
-RISE = 1.05  # "rises after": the last epoch's test MSE at least 5 % above the minimum
-BARELY = (1 / 1.5, 1.5)  # "barely changes": within a factor 1.5
-SPEED_RATIO = 10.0  # "seconds versus minutes": the ANN at least 10x slower
-SCALE_FACTOR = 2.0  # "about 0.04 / 0.03 / 0.01": within a factor 2
 
 RBFN_VARIANTS: dict[str, dict] = {
     "paper": {},  # regions, standardise, PCA 85 %, whiten, [0, 1] (the Retargeter defaults)
@@ -64,106 +62,112 @@ ANN_VARIANTS: dict[str, tuple[dict, str, str]] = {
     "no whitening, no scaling": ({"whiten": False, "scale": None}, "sigmoid", "final"),
     "whitening, no scaling": ({"scale": None}, "sigmoid", "final"),
     "Huang": ({}, "sigmoid", "huang"),
+    "Huang, no regions": ({"regions": False}, "sigmoid", "huang"),
     "Huang, no whitening, no scaling": ({"whiten": False, "scale": None}, "sigmoid", "huang"),
+    "Huang, whitening, no scaling": ({"scale": None}, "sigmoid", "huang"),
 }
+ACTIVATION_COMBOS = ("sigmoid [0,1]", "tanh [-1,1]", "sigmoid [-1,1]", "tanh [0,1]")
 DPI = 110
+LEGEND = 9  # pt: legends must read on their own
 SPLIT_STYLE = {"train": ("tab:blue", "-"), "val": ("tab:green", ":"), "test": ("tab:red", "-")}
 
 
 @dataclass(frozen=True)
 class Settings:
-    """How big the runs are: the full report (the paper's grids) or `quick` (for tests)."""
+    """How big the runs are: the full report (the paper's grids, 5 seeds) or `quick` (for tests)."""
 
     quick: bool = False
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     curve_epochs: int = 5000  # length of the ANN curves (the paper trained up to 5000)
     fit_epochs: int = FINAL_EPOCHS  # the single ANN fit that is timed
     shape_step: float = 0.01  # the paper's shape grid step
-    variances: tuple[float, ...] = (0.80, 0.85, 0.90, 0.95)
+    variances: tuple[float, ...] = (0.80, 0.85, 0.90, 0.95)  # kernel study, first seed; the others at 0.85
 
     @classmethod
-    def make(cls, quick: bool) -> Settings:
+    def make(cls, quick: bool, seeds: int | None = None) -> Settings:
         if quick:
-            return cls(quick=True, curve_epochs=2000, fit_epochs=200, shape_step=0.1, variances=(0.85,))
-        return cls()
+            n = seeds or 2
+            return cls(True, tuple(range(n)), curve_epochs=1600, fit_epochs=100, shape_step=0.1, variances=(0.85,))
+        return cls(seeds=tuple(range(seeds or 5)))
 
 
 @dataclass
 class Measurements:
-    """Everything measured on one session (tables in weight-unit MSE)."""
+    """Everything measured on one session kind over the seeds (MSE in weight units); every table has `seed`."""
 
     name: str
     description: str
-    rbfn: pd.DataFrame  # variant, select_on, split, region, mse
-    kernels: pd.DataFrame  # rbf_kernel_study's table
-    networks: pd.DataFrame  # variant, region, hidden, activation, n_outputs
-    curves: pd.DataFrame  # variant, region, split, epoch, mse
-    timing: dict
+    rbfn: pd.DataFrame  # seed, variant, select_on, split, region, mse
+    shapes: pd.DataFrame  # seed, variant, select_on, region, epsilon, lowest, highest
+    selection: pd.DataFrame  # seed, variant, region, epsilon, split, mse (the grid curves of fig. 5)
+    kernels: pd.DataFrame  # seed + rbf_kernel_study's table
+    curves: pd.DataFrame  # seed, variant, region, split, epoch, mse
+    networks: pd.DataFrame  # seed, variant, region, hidden, activation, n_outputs
+    timing: pd.DataFrame  # seed, rbfn_fit_s, rbfn_search_s, ann_fit_s, ...
+    pca: pd.DataFrame  # seed, region, components
     shapes_per_region: dict[str, int]
     counts: dict[str, int]
+    networks_per_region: dict[str, int]
+    seeds: tuple[int, ...] = ()
     seconds: float = 0.0
-
-
-@dataclass
-class Claim:
-    id: str
-    claim: str
-    paper: str
-    embedded: str
-    rig: str
-    verdict_embedded: str
-    verdict_rig: str
-    rule: str
-
-    @property
-    def verdict(self) -> str:
-        return f"embedded: **{self.verdict_embedded}**; rig: **{self.verdict_rig}**"
+    _curve_index: dict = field(default_factory=dict, repr=False)
 
 
 # ============================================================================================== running
-def measure_session(session: CaptureSession, settings: Settings, log: Callable[[str], None] = print) -> Measurements:
-    """Run every experiment of the report on one session, BLAS single-threaded: these are tiny matrices, and
-    threaded BLAS on a busy 2-core machine made the RBFN runs ten times slower (and the timings noise)."""
+def measure_session(
+    make: Callable[[int], CaptureSession], settings: Settings, log: Callable[[str], None] = print, name: str = ""
+) -> Measurements:
+    """Run every experiment of the report on the session `make(seed)` for every seed, BLAS single-threaded:
+    these are tiny matrices, and threaded BLAS on a busy 2-core machine made the RBFN runs ten times slower."""
     with threadpool_limits(limits=1):
-        return _measure(session, settings, log)
+        return _measure(make, settings, log, name)
 
 
-def _measure(session: CaptureSession, settings: Settings, log: Callable[[str], None]) -> Measurements:
+def _measure(
+    make: Callable[[int], CaptureSession], settings: Settings, log: Callable[[str], None], name: str
+) -> Measurements:
     started = time.perf_counter()
-    name = session.name
-    rbfn, timing = _run_rbfn(session, settings)
-    log(f"  {name}: RBFN variants done ({time.perf_counter() - started:.1f} s)")
-    kernels = rbf_kernel_study(session, variances=settings.variances, step=settings.shape_step)
-    log(f"  {name}: kernel study done ({time.perf_counter() - started:.1f} s)")
-    networks, curves, population = _run_ann(session, settings)
-    timing.update(population)
-    log(f"  {name}: ANN population done ({time.perf_counter() - started:.1f} s)")
-    ann = run_experiment(
-        session,
-        model={"name": "ann", "hidden": None, "region_hidden": {r: list(h) for r, h in FINAL_TOPOLOGIES.items()},
-               "epochs": settings.fit_epochs},
-    )  # fmt: skip
-    timing["ann_fit_s"] = float(ann.metrics["fit_seconds"])
-    timing["ann_fit_epochs"] = settings.fit_epochs
-    timing["ann_fit_test"] = {r: float(ann.metrics["mse"]["test"][r]) for r in REGIONS}
-    log(f"  {name}: single ANN fit done ({time.perf_counter() - started:.1f} s)")
+    parts: dict[str, list[pd.DataFrame]] = {k: [] for k in ("rbfn", "shapes", "selection", "kernels", "curves",
+                                                             "networks", "timing", "pca")}  # fmt: skip
+    session = None
+    for i, seed in enumerate(settings.seeds):
+        session = make(seed)
+        t = time.perf_counter()
+        rbfn, shapes, selection, timing, pca = _run_rbfn(session, settings)
+        variances = settings.variances if i == 0 else (0.85,)
+        kernels = rbf_kernel_study(session, variances=variances, step=settings.shape_step)
+        networks, curves, population = _run_ann(session, settings, seed)
+        ann = run_experiment(
+            session,
+            model={"name": "ann", "hidden": None, "region_hidden": {r: list(h) for r, h in FINAL_TOPOLOGIES.items()},
+                   "epochs": settings.fit_epochs, "seed": seed},
+        )  # fmt: skip
+        timing.update(population, ann_fit_s=float(ann.metrics["fit_seconds"]), ann_fit_epochs=settings.fit_epochs)
+        for key, table in (("rbfn", rbfn), ("shapes", shapes), ("selection", selection), ("kernels", kernels),
+                           ("curves", curves), ("networks", networks), ("timing", pd.DataFrame([timing])),
+                           ("pca", pca)):  # fmt: skip
+            parts[key].append(table.assign(seed=seed))
+        log(f"  {session.name}: seed {seed} done ({time.perf_counter() - t:.1f} s)")
+    assert session is not None, "at least one seed"
     counts = {s: int((session.labels["split"] == s).sum()) for s in ("train", "val", "test")}
+    tables = {k: pd.concat(v, ignore_index=True) for k, v in parts.items()}
     return Measurements(
-        name=name,
-        description=f"{counts['train']} train, {counts['val']} val, {counts['test']} test frames, "
+        name=name or session.name,
+        description=f"`{session.name.rsplit('-', 1)[0]}-SEED`: {counts['train']} train, {counts['val']} val, "
+        f"{counts['test']} test frames, "
         f"{len(session.marker_names)} markers, {len(session.shape_names)} blendshapes",
-        rbfn=rbfn,
-        kernels=kernels,
-        networks=networks,
-        curves=curves,
-        timing=timing,
+        **tables,
         shapes_per_region={r: len(session.shapes_in(r)) for r in session.regions},
         counts=counts,
+        networks_per_region={r: len(search_topologies(len(session.shapes_in(r)), counts["train"])) for r in REGIONS},
+        seeds=settings.seeds,
         seconds=time.perf_counter() - started,
     )
 
 
-def _run_rbfn(session: CaptureSession, settings: Settings) -> tuple[pd.DataFrame, dict]:
-    rows, timing = [], {}
+def _run_rbfn(session: CaptureSession, settings: Settings):
+    rows, shapes, selection, timing = [], [], [], {}
+    pca = pd.DataFrame()
     for variant, preprocess in RBFN_VARIANTS.items():
         for select_on in ("test", "val"):
             model = {"name": "rbfn", "select_on": select_on, "shape_step": settings.shape_step}
@@ -173,26 +177,36 @@ def _run_rbfn(session: CaptureSession, settings: Settings) -> tuple[pd.DataFrame
                          table.items()]  # fmt: skip
             for r, v in result.metrics["baseline_mse"]["test"].items():
                 rows.append(dict(variant=variant, select_on=select_on, split="baseline_test", region=r, mse=v))
+            grid = result.selection
+            for region, chosen in result.metrics["shape"].items():
+                eps = grid[grid["region"] == region]["epsilon"]
+                shapes.append(dict(variant=variant, select_on=select_on, region=region, epsilon=chosen["epsilon"],
+                                   lowest=float(eps.min()), highest=float(eps.max())))  # fmt: skip
+            if select_on == "test":  # the grid curves are the same whichever split selects
+                selection.append(grid.assign(variant=variant))
             if variant == "paper" and select_on == "val":
                 timing["rbfn_search_s"] = float(result.metrics["fit_seconds"])
-                timing["rbfn_grid_points"] = int(result.selection.groupby(["region", "split"]).size().max())
+                timing["rbfn_grid_points"] = int(grid.groupby(["region", "split"]).size().max())
+                pca = pd.DataFrame({"region": list(result.metrics["pca_components"]),
+                                    "components": list(result.metrics["pca_components"].values())})  # fmt: skip
     fixed = run_experiment(session, model={"name": "rbfn", "shape_search": False})  # scipy's default shape
     timing["rbfn_fit_s"] = float(fixed.metrics["fit_seconds"])
-    return pd.DataFrame(rows), timing
+    return pd.DataFrame(rows), pd.DataFrame(shapes), pd.concat(selection, ignore_index=True), timing, pca
 
 
-def _run_ann(session: CaptureSession, settings: Settings) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
-    """Every ANN variant x region as one population (each network is the one ANNRegressor would train)."""
+def _run_ann(session: CaptureSession, settings: Settings, seed: int) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+    """Every ANN variant x region as one population (each network is the one ANNRegressor would train with the
+    paper's preset and initial weights from `seed`)."""
     specs, X, Y, evals, rows, gains, encoded = [], [], [], {"val": ([], []), "test": ([], [])}, [], [], {}
     for variant, (preprocess, activation, topology) in ANN_VARIANTS.items():
-        key = json.dumps(preprocess, sort_keys=True)
+        key = repr(sorted(preprocess.items()))
         if key not in encoded:
             encoded[key] = encode_session(session, 0.85, preprocess)
         rt, data = encoded[key]
-        for region in REGIONS:
+        for region in rt.regions:
             x, y = data["train"][region]
             hidden = FINAL_TOPOLOGIES[region] if topology == "final" else huang_topology(y.shape[1], len(x))
-            specs.append(NetSpec.paper(hidden, activation=activation))  # the paper's preset, as model=ann
+            specs.append(NetSpec.paper(hidden, activation=activation, seed=seed))  # the preset, as model=ann
             X.append(x)
             Y.append(y)
             for split, (xs, ys) in evals.items():
@@ -208,21 +222,23 @@ def _run_ann(session: CaptureSession, settings: Settings) -> tuple[pd.DataFrame,
     parts = []
     for row, result, gain in zip(rows, results, gains):
         curves = {"train": result.train_curve} | dict(result.eval_curves)
-        for split, curve in curves.items():
-            curve = np.asarray(curve, dtype=float) / gain**2
+        for split, c in curves.items():
+            c = np.asarray(c, dtype=float) / gain**2
             parts.append(pd.DataFrame({"variant": row["variant"], "region": row["region"], "split": split,
-                                       "epoch": np.arange(1, len(curve) + 1), "mse": curve}))  # fmt: skip
+                                       "epoch": np.arange(1, len(c) + 1), "mse": c}))  # fmt: skip
     population = {"population_s": seconds, "population_networks": len(specs),
                   "population_epochs": settings.curve_epochs}  # fmt: skip
     return pd.DataFrame(rows), pd.concat(parts, ignore_index=True), population
 
 
-# ============================================================================================== claims
+# ============================================================================================== formatting
 def _fmt(x: float | None, digits: int = 3) -> str:
     if x is None or not np.isfinite(x):
         return "n/a"
     if x == 0:
         return "0"
+    if 100 <= abs(x) < 1e6 and float(x).is_integer():  # epochs, counts
+        return f"{x:.0f}"
     if abs(x) >= 100 or abs(x) < 10 ** (-digits - 1):
         return f"{x:.2g}"
     return f"{x:.{max(digits, 1 - int(math.floor(math.log10(abs(x)))) + 1)}f}".rstrip("0").rstrip(".")
@@ -232,206 +248,404 @@ def _triple(values: Mapping[str, float], regions: Sequence[str] = REGIONS) -> st
     return " / ".join(_fmt(values[r]) for r in regions)
 
 
-def _count_verdict(n_ok: int, n: int) -> str:
-    return "holds" if n_ok == n else ("partly" if n_ok else "does not hold")
+def md_table(headers: Sequence[str], rows: Sequence[Sequence]) -> str:
+    def cell(v) -> str:
+        text = _fmt(v) if isinstance(v, (float, np.floating)) else str(v)
+        return text.replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
 
 
-def rbfn_mse(m: Measurements, variant: str, select_on: str, split: str = "test") -> dict[str, float]:
-    t = m.rbfn[(m.rbfn["variant"] == variant) & (m.rbfn["select_on"] == select_on) & (m.rbfn["split"] == split)]
-    return dict(zip(t["region"], t["mse"]))
+# ============================================================================================== numbers per seed
+def _index(m: Measurements) -> dict:
+    """{(seed, variant, region, split): curve} once, since claims read hundreds of curves."""
+    if not m._curve_index:
+        for key, g in m.curves.groupby(["seed", "variant", "region", "split"], sort=False):
+            m._curve_index[key] = g.sort_values("epoch")["mse"].to_numpy()
+    return m._curve_index
 
 
-def curve(m: Measurements, variant: str, region: str, split: str) -> np.ndarray:
-    c = m.curves
-    return c[(c["variant"] == variant) & (c["region"] == region) & (c["split"] == split)]["mse"].to_numpy()
+def curve(m: Measurements, seed: int, variant: str, region: str, split: str) -> np.ndarray:
+    return _index(m)[(seed, variant, region, split)]
 
 
-def _overall(m: Measurements, per_region: Mapping[str, float]) -> float:
-    """Shape-weighted mean of per-region MSEs (equal frame counts): the overall MSE of the three networks."""
+def rbfn_mse(m: Measurements, seed: int, variant: str, select_on: str, split: str = "test") -> dict[str, float]:
+    t = m.rbfn
+    t = t[(t["seed"] == seed) & (t["variant"] == variant) & (t["select_on"] == select_on) & (t["split"] == split)]
+    return dict(zip(t["region"], t["mse"].astype(float)))
+
+
+def overall(m: Measurements, per_region: Mapping[str, float]) -> float:
+    """Shape-weighted mean of per-region MSEs (the same frames in every region): the MSE over all shapes."""
     w = np.array([m.shapes_per_region[r] for r in REGIONS], dtype=float)
     return float(np.dot(w, [per_region[r] for r in REGIONS]) / w.sum())
 
 
-def kernel_table(m: Measurements, select_on: str, variance: float = 0.85) -> pd.DataFrame:
+def epoch_stats(m: Measurements, seed: int, variant: str, region: str, select_on: str) -> dict:
+    """The epoch chosen on `select_on` (its curve's minimum), the test MSE there, at 1500, its minimum, the end."""
+    test = curve(m, seed, variant, region, "test")
+    crit = curve(m, seed, variant, region, select_on)
+    best = int(np.argmin(crit))
+    train = curve(m, seed, variant, region, "train")
+    return dict(epoch=best + 1, test=float(test[best]), test_min=float(test.min()), crit=float(crit[best]),
+                at_1500=float(test[min(FINAL_EPOCHS, len(test)) - 1]), end=float(test[-1]),
+                crit_end=float(crit[-1]), test_median=float(np.median(test)), train_min=float(train.min()))  # fmt: skip
+
+
+def ann_at(m: Measurements, seed: int, variant: str, select_on: str, key: str) -> dict[str, float]:
+    regions = ["face"] if "no regions" in variant else REGIONS
+    return {r: epoch_stats(m, seed, variant, r, select_on)[key] for r in regions}
+
+
+def ann_chosen(m: Measurements, seed: int, variant: str, select_on: str) -> dict[str, float]:
+    """The paper's number (test selection: the test MSE at its chosen 1500 epochs) or ours (val selection: the
+    test MSE at the epoch of the val minimum)."""
+    return ann_at(m, seed, variant, select_on, "at_1500" if select_on == "test" else "test")
+
+
+def kernel_table(m: Measurements, seed: int, select_on: str, variance: float = 0.85) -> pd.DataFrame:
     """Test MSE per kernel (rows) and region (columns) at one PCA variance, the shape parameter chosen on
     `select_on`, plus the mean over regions."""
-    k = m.kernels[np.isclose(m.kernels["pca_variance"], variance)]
+    k = m.kernels[(m.kernels["seed"] == seed) & np.isclose(m.kernels["pca_variance"], variance)]
     out = {}
     for (kernel, region), g in k.groupby(["kernel", "region"], sort=False):
-        crit = g[f"{select_on}_mse"].to_numpy()
-        out[(kernel, region)] = float(g["test_mse"].to_numpy()[int(np.argmin(crit))]) if len(g) else np.nan
+        out[(kernel, region)] = float(g["test_mse"].to_numpy()[int(np.argmin(g[f"{select_on}_mse"].to_numpy()))])
     table = pd.Series(out).unstack()[list(REGIONS)].reindex(list(KERNELS))
     table["mean"] = table[list(REGIONS)].mean(axis=1)
     return table
 
 
-def ann_epoch_stats(m: Measurements, variant: str, select_on: str) -> dict[str, dict]:
-    """Per region: the epoch chosen on `select_on` (its minimum), the test MSE there, at 1500 and at the end."""
-    out = {}
-    for r in REGIONS:
-        test = curve(m, variant, r, "test")
-        crit = curve(m, variant, r, select_on)
-        best = int(np.argmin(crit))
-        at = min(FINAL_EPOCHS, len(test)) - 1
-        out[r] = dict(epoch=best + 1, test=float(test[best]), test_min=float(test.min()), at_1500=float(test[at]),
-                      end=float(test[-1]), end_epoch=len(test), crit=float(crit[best]),
-                      crit_end=float(crit[-1]))  # fmt: skip
-    return out
+def shape_choice(m: Measurements, seed: int, variant: str, select_on: str) -> pd.DataFrame:
+    s = m.shapes
+    return s[(s["seed"] == seed) & (s["variant"] == variant) & (s["select_on"] == select_on)].set_index("region")
 
 
-# one function per claim: (value text, verdict) for one session
-def claim_regions(m: Measurements, select_on: str) -> tuple[str, str]:
-    regions = rbfn_mse(m, "paper", select_on)
-    face = rbfn_mse(m, "no_regions", select_on)["overall"]
-    order = regions["upper"] > regions["eyes"] > regions["lower"]
-    better = regions["overall"] <= face
-    text = (f"whole face {_fmt(face)}; regions {_triple(regions)} (overall {_fmt(regions['overall'])}); "
-            f"order {'matches' if order else 'differs'}, regions {'≤' if better else '>'} whole face")  # fmt: skip
-    return text, _count_verdict(int(order) + int(better), 2)
+# ============================================================================================== claims
+# one function per claim: (m, seed, select_on) -> (the rule's arguments, the numbers shown)
+def c_p1(m, seed, sel):
+    train = rbfn_mse(m, seed, "paper", sel, "train")
+    face = rbfn_mse(m, seed, "no_regions", sel, "train")["overall"]
+    test = rbfn_mse(m, seed, "paper", sel)
+    args = ({**{r: train[r] for r in REGIONS}, "face": face},)
+    return args, {"train": args[0], "test": {**{r: test[r] for r in REGIONS},
+                                             "face": rbfn_mse(m, seed, "no_regions", sel)["overall"]}}  # fmt: skip
 
 
-def claim_kernels(m: Measurements, select_on: str) -> tuple[str, str]:
-    table = kernel_table(m, select_on)["mean"]
-    others = table.drop(list(GOOD_KERNELS))
-    best_other = others.idxmin()
-    beats = [k for k in GOOD_KERNELS if table[k] < others.min()]
-    text = (f"mean test MSE: multiquadric {_fmt(table['multiquadric'])}, linear {_fmt(table['linear'])}; "
-            f"best other: {best_other} {_fmt(others.min())}; ranking: {', '.join(table.sort_values().index)}")
-    return text, _count_verdict(len(beats), len(GOOD_KERNELS))
+def c_p2(m, seed, sel):
+    rbfn_r = rbfn_mse(m, seed, "paper", sel)["overall"]
+    rbfn_f = rbfn_mse(m, seed, "no_regions", sel)["overall"]
+    ann_r = overall(m, ann_at(m, seed, "Huang", sel, "test"))
+    ann_f = ann_at(m, seed, "Huang, no regions", sel, "test")["face"]
+    return (rbfn_r, rbfn_f, ann_r, ann_f), {"RBFN regions": rbfn_r, "RBFN face": rbfn_f, "ANN regions": ann_r,
+                                            "ANN face": ann_f}  # fmt: skip
 
 
-def claim_epochs(m: Measurements, select_on: str) -> tuple[str, str]:
-    stats = ann_epoch_stats(m, "sigmoid [0,1]", select_on)
-    # "rises after" on the curve that chose the epoch (test for the paper's selection, val for ours)
-    lo, hi = EPOCH_WINDOW
-    ok = [lo <= s["epoch"] <= hi and s["crit_end"] >= RISE * s["crit"] for s in stats.values()]
-    end = stats["upper"]["end_epoch"]
-    there, last = _triple({r: s["test"] for r, s in stats.items()}), _triple({r: s["end"] for r, s in stats.items()})
-    epochs = " / ".join(str(s["epoch"]) for s in stats.values())
-    text = f"{select_on} minimum at epoch {epochs}; test MSE there {there}, at {end}: {last}"
-    return text, _count_verdict(sum(ok), len(ok))
+def c_p3(m, seed, sel):
+    chosen, lowest = {}, {}
+    for variant, regions in (("paper", REGIONS), ("no_regions", ("face",))):
+        t = shape_choice(m, seed, variant, sel)
+        for r in regions:
+            chosen[r], lowest[r] = float(t.loc[r, "epsilon"]), float(t.loc[r, "lowest"])
+    return (chosen, lowest), {"chosen shape": chosen, "grid lowest": lowest}
 
 
-def claim_ann_values(m: Measurements, select_on: str) -> tuple[str, str]:
-    stats = ann_epoch_stats(m, "sigmoid [0,1]", "val")
-    if select_on == "test":  # the paper's number: test MSE at its chosen 1500 epochs
-        values = {r: s["at_1500"] for r, s in stats.items()}
-        where = f"at {min(FINAL_EPOCHS, stats['upper']['end_epoch'])}"
-    else:
-        values, where = {r: s["test"] for r, s in stats.items()}, "at the val-selected epoch"
-    ok = [1 / SCALE_FACTOR <= values[r] / PAPER_ANN_1500[r] <= SCALE_FACTOR for r in REGIONS]
-    return f"{_triple(values)} ({where})", _count_verdict(sum(ok), len(ok))
+def c_p4(m, seed, sel):
+    with_r = overall(m, ann_at(m, seed, "Huang", sel, "train_min"))
+    face = ann_at(m, seed, "Huang, no regions", sel, "train_min")["face"]
+    return (with_r, face), {"min train, regions": with_r, "min train, face": face}
 
 
-def claim_raw(m: Measurements, select_on: str) -> tuple[str, str]:
-    ann = {}
-    for r in REGIONS:
-        ann[r] = float(curve(m, "Huang, no whitening, no scaling", r, "test").min())
-    final_raw = {r: float(curve(m, "no whitening, no scaling", r, "test").min()) for r in REGIONS}
-    final = {r: float(curve(m, "sigmoid [0,1]", r, "test").min()) for r in REGIONS}
-    paper = rbfn_mse(m, "paper", select_on)["overall"]
-    raw = rbfn_mse(m, "no_whiten_no_scale", select_on)["overall"]
-    ann_ok = all(v > 0.1 for v in ann.values())
-    rbfn_ok = BARELY[0] <= raw / paper <= BARELY[1]
-    text = (f"ANN (Huang) min test MSE without: {_triple(ann)}; final topologies without: {_triple(final_raw)} "
-            f"(with: {_triple(final)}); RBFN overall {_fmt(paper)} → {_fmt(raw)} (x{raw / paper:.2f})")
-    return text, _count_verdict(int(ann_ok) + int(rbfn_ok), 2)
+def c_p5(m, seed, sel):
+    mins = ann_at(m, seed, "Huang", "test", "test_min")
+    epochs = ann_at(m, seed, "Huang", "test", "epoch")
+    rbfn = {r: rbfn_mse(m, seed, "paper", sel)[r] for r in REGIONS}
+    return (mins, epochs, rbfn), {"ANN min test": mins, "at epoch": epochs, "RBFN test": rbfn}
 
 
-def claim_activation(m: Measurements) -> tuple[str, str]:
-    sig = ann_epoch_stats(m, "sigmoid [0,1]", "test")
-    tanh = ann_epoch_stats(m, "tanh [-1,1]", "test")
-    wins = [sig[r]["at_1500"] < tanh[r]["at_1500"] for r in REGIONS]
-    o_sig = _overall(m, {r: s["at_1500"] for r, s in sig.items()})
-    o_tanh = _overall(m, {r: s["at_1500"] for r, s in tanh.items()})
-    text = (f"test MSE at {min(FINAL_EPOCHS, sig['upper']['end_epoch'])} epochs: sigmoid [0,1] "
-            f"{_triple({r: s['at_1500'] for r, s in sig.items()})} (overall {_fmt(o_sig)}), tanh [-1,1] "
-            f"{_triple({r: s['at_1500'] for r, s in tanh.items()})} (overall {_fmt(o_tanh)})")
-    verdict = "holds" if all(wins) else ("partly" if o_sig < o_tanh or any(wins) else "does not hold")
-    return text, verdict
+def c_p6(m, seed, sel):
+    epochs = ann_at(m, seed, "Huang", sel, "epoch")
+    at_min = ann_at(m, seed, "Huang", sel, "crit")
+    end = ann_at(m, seed, "Huang", sel, "crit_end")
+    return (epochs, at_min, end), {f"{sel} minimum at epoch": epochs, f"{sel} MSE there": at_min,
+                                   f"at epoch {m.curves['epoch'].max()}": end}  # fmt: skip
 
 
-def claim_scaling(m: Measurements) -> tuple[str, str]:
-    parts, ok = [], 0
-    for activation in ("sigmoid", "tanh"):
-        o = {}
-        for scale in ("[0,1]", "[-1,1]"):
-            stats = ann_epoch_stats(m, f"{activation} {scale}", "test")
-            o[scale] = _overall(m, {r: s["at_1500"] for r, s in stats.items()})
-        ok += o["[0,1]"] < o["[-1,1]"]
-        parts.append(f"{activation}: [0,1] {_fmt(o['[0,1]'])} vs [-1,1] {_fmt(o['[-1,1]'])}")
-    return "overall test MSE at 1500 epochs, " + "; ".join(parts), _count_verdict(ok, 2)
+def c_p7(m, seed, sel):
+    w = {r: rbfn_mse(m, seed, "paper", sel)[r] for r in REGIONS}
+    raw = {r: rbfn_mse(m, seed, "no_whiten_no_scale", sel)[r] for r in REGIONS}
+    return (w, raw), {"with": w, "without": raw}
 
 
-def claim_timing(m: Measurements) -> tuple[str, str]:
-    t = m.timing
-    ratio = t["ann_fit_s"] / t["rbfn_fit_s"]
-    text = (f"RBFN fit {_fmt(t['rbfn_fit_s'], 2)} s ({_fmt(t['rbfn_search_s'], 2)} s with the shape search "
-            f"over {t['rbfn_grid_points']} values); one ANN (3 regions, {t['ann_fit_epochs']} epochs) "
-            f"{_fmt(t['ann_fit_s'], 2)} s = {ratio:.0f}x; {t['population_networks']} ANNs x "
-            f"{t['population_epochs']} epochs as one population {_fmt(t['population_s'], 2)} s")
-    return text, "holds" if ratio >= SPEED_RATIO else "does not hold"
+def c_p8(m, seed, sel):
+    med = ann_at(m, seed, "Huang, no whitening, no scaling", sel, "test_median")
+    raw_min = ann_at(m, seed, "Huang, no whitening, no scaling", sel, "test_min")
+    with_min = ann_at(m, seed, "Huang", sel, "test_min")
+    return (med, raw_min, with_min), {"without: median over epochs": med, "without: min": raw_min,
+                                      "with: min": with_min}  # fmt: skip
 
 
-CLAIMS: list[tuple[str, str, str, Callable | None, str]] = [
-    # id, claim, paper's number, function(m, select_on) or (m), rule
-    ("1", "RBFN testing MSE per region, with and without regions (5.1, fig. 5)",
-     "whole face 0.045; regions 0.076 / 0.043 / 0.018 (upper / eyes / lower)", claim_regions,
-     "holds if our per-region order is the paper's (upper > eyes > lower) and the regional RBFN's overall test "
-     "MSE is not above the whole-face one; partly if one of the two. Absolute values: not comparable (other data)."),
-    ("2", "multiquadric and linear kernels beat inverse, gaussian, cubic, quintic, thin plate (5.2, fig. 10)",
-     "MQ 0.077 / 0.043 / 0.01, linear 0.077 / 0.043 / 0.18; the others 'do not match at all'", claim_kernels,
-     "at 85 % variance, mean test MSE over regions: holds if both multiquadric and linear are below every one of "
-     "the other five; partly if one is."),
-    ("3a", "ANN test error reaches its minimum around 1000-1500 epochs and rises after (5.1, 5.3, fig. 6, 12)",
-     "minimum at ~1000-1500, rising to 5000", claim_epochs,
-     f"final topologies, sigmoid, [0,1]: holds if in every region the minimum lies in epochs {EPOCH_WINDOW[0]}-"
-     f"{EPOCH_WINDOW[1]} and the last epoch's MSE is >= {RISE:g}x the minimum (on the curve that selects: test "
-     "in 3a, val in 7.3a); partly if in some regions."),
-    ("3b", "ANN test error at 1500 epochs for 10-10 / 15-10 / 25 (5.3, fig. 12)", "about 0.04 / 0.03 / 0.01",
-     claim_ann_values, f"holds if every region is within a factor {SCALE_FACTOR:g} of the paper's value; partly if "
-     "some are. Same units (weights in [0, 1]) but other data: a comparison of scale, not of results."),
-    ("4", "without whitening and scaling the ANN's testing error stays above 0.1 while the RBFN's barely "
-     "changes (5.1, fig. 7)", "ANN > 0.1 in all regions; RBFN 0.072 / 1.75 / 0.022 (the eyes changed a lot)",
-     claim_raw, f"ANN (Huang's topology, as in 5.1): its minimum test MSE over all epochs > 0.1 in every region; "
-     f"RBFN: overall test MSE changes by less than a factor {BARELY[1]:g}. Holds if both, partly if one."),
-    ("5a", "sigmoid beats tanh (5.1, 5.3, fig. 9)", "sigmoid [0,1] lower than tanh [-1,1]; tanh 'unacceptable'",
-     None, "final topologies at 1500 epochs, each activation on its paper range: holds if sigmoid is lower in "
-     "every region; partly if in the overall or some regions."),
-    ("5b", "[0,1] scaling beats [-1,1] (5.1)", "lowest testing errors with [0,1]", None,
-     "overall test MSE at 1500 epochs of the final topologies: holds if [0,1] is lower for both sigmoid and "
-     "tanh; partly if for one."),
-    ("6", "the RBFN trains in seconds, an ANN in minutes (6)", "RBFN 'only seconds'; one ANN 'over a minute', "
-     "'several minutes'", None, f"holds if one ANN fit takes >= {SPEED_RATIO:g}x one RBFN fit. Absolute times: "
-     "not comparable (2014 PyBrain vs numpy/torch here)."),
+def c_p9(m, seed, sel):
+    rw = rbfn_mse(m, seed, "paper", sel)["overall"]
+    rn = rbfn_mse(m, seed, "whiten_no_scale", sel)["overall"]
+    aw = overall(m, ann_at(m, seed, "Huang", sel, "test_min"))
+    an = overall(m, ann_at(m, seed, "Huang, whitening, no scaling", sel, "test_min"))
+    return (rw, rn, aw, an), {"RBFN with scaling": rw, "RBFN whitening only": rn, "ANN with scaling (min)": aw,
+                              "ANN whitening only (min)": an}  # fmt: skip
+
+
+def c_p10(m, seed, sel):
+    per = {v: ann_chosen(m, seed, v, sel) for v in ACTIVATION_COMBOS}
+    tot = {v: overall(m, p) for v, p in per.items()}
+    return (tot, per), {"overall": tot}
+
+
+def c_p11(m, seed, sel):
+    sig, tanh = ann_chosen(m, seed, "sigmoid [0,1]", sel), ann_chosen(m, seed, "tanh [-1,1]", sel)
+    return (sig, tanh), {"sigmoid [0,1]": sig, "tanh [-1,1]": tanh}
+
+
+def c_p12(m, seed, sel):
+    mean = kernel_table(m, seed, sel)["mean"].to_dict()
+    return (mean,), {"mean test MSE": mean}
+
+
+def c_p13(m, seed, sel):
+    t = kernel_table(m, seed, sel)
+    mq, lin = t.loc["multiquadric", list(REGIONS)].to_dict(), t.loc["linear", list(REGIONS)].to_dict()
+    return (mq, lin), {"multiquadric": mq, "linear": lin}
+
+
+def c_p14(m, seed, sel):
+    v = ann_chosen(m, seed, "sigmoid [0,1]", sel)
+    return (v,), {"at 1500 epochs" if sel == "test" else "at the val epoch": v}
+
+
+def c_p15(m, seed, sel):
+    ann = overall(m, ann_chosen(m, seed, "sigmoid [0,1]", sel))
+    rbfn = rbfn_mse(m, seed, "paper", sel)["overall"]
+    return (ann, rbfn), {"final ANN": ann, "RBFN": rbfn}
+
+
+def _timing(m, seed) -> dict:
+    return m.timing[m.timing["seed"] == seed].iloc[0].to_dict()
+
+
+def c_p16(m, seed, sel):
+    t = _timing(m, seed)
+    return (t["ann_fit_s"], t["rbfn_fit_s"]), {"one ANN fit (s)": t["ann_fit_s"], "one RBFN fit (s)": t["rbfn_fit_s"],
+                                               "ratio": t["ann_fit_s"] / t["rbfn_fit_s"]}  # fmt: skip
+
+
+def c_p17(m, seed, sel):
+    n = [m.networks_per_region[r] for r in REGIONS]
+    return (n,), {"topologies per region": dict(zip(REGIONS, n)), "x 4 variances": 4 * sum(n)}
+
+
+def c_p18(m, seed, sel):
+    return (m.counts["test"],), {"test frames": m.counts["test"]}
+
+
+def c_p19(m, seed, sel):
+    p = m.pca[m.pca["seed"] == seed].set_index("region")["components"].astype(int).to_dict()
+    return ({r: p[r] for r in REGIONS},), {"components": {r: p[r] for r in REGIONS}}
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    id: str
+    title: str
+    paper: str
+    extract: Callable
+    rule: Callable
+    on_val: bool = False  # repeated with the selection on the validation frames
+
+
+CLAIMS: list[ClaimSpec] = [
+    ClaimSpec(
+        "P1",
+        "the RBFN interpolates its training poses (5.1, fig. 5)",
+        "train 1.7e-31 / 9.63e-31 / 8.4e-31, face 2.5e-31; test 0.076 / 0.043 / 0.018, face 0.045",
+        c_p1,
+        R.rule_p1_interpolates,
+    ),
+    ClaimSpec(
+        "P2",
+        "regions beat the whole face (4.1)",
+        "'poor compared to using regions' (no number)",
+        c_p2,
+        R.rule_p2_regions_better,
+        True,
+    ),
+    ClaimSpec("P3", "shape parameter 0 is best, with and without regions (5.1)", "0", c_p3, R.rule_p3_shape_zero, True),
+    ClaimSpec(
+        "P4", "ANN minimum training MSE ~0.01 with and without regions (5.1)", "~0.01 both", c_p4, R.rule_p4_ann_train
+    ),
+    ClaimSpec(
+        "P5",
+        "ANN minimum test MSE close to the RBFN's, at 1000-1500 epochs (5.1)",
+        "close, at 1000-1500",
+        c_p5,
+        R.rule_p5_ann_close_to_rbfn,
+    ),
+    ClaimSpec(
+        "P6",
+        "ANN test MSE starts rising at ~1000-1500 epochs in every region (fig. 6)",
+        "minimum at ~1000-1500, rising to 5000",
+        c_p6,
+        R.rule_p6_rises,
+        True,
+    ),
+    ClaimSpec(
+        "P7",
+        "RBFN almost the same without whitening and scaling, the eyes worse (5.1)",
+        "0.072 / 1.75 / 0.022 (from 0.076 / 0.043 / 0.018)",
+        c_p7,
+        R.rule_p7_rbfn_raw,
+    ),
+    ClaimSpec(
+        "P8",
+        "ANN test MSE without whitening and scaling increases and stays above 0.1 (5.1, fig. 7)",
+        "> 0.1 in all three regions",
+        c_p8,
+        R.rule_p8_ann_raw,
+    ),
+    ClaimSpec(
+        "P9",
+        "whitening without scaling: RBFN unaffected, ANN still poor (5.1)",
+        "no number",
+        c_p9,
+        R.rule_p9_whiten_no_scale,
+    ),
+    ClaimSpec(
+        "P10",
+        "lowest ANN test MSE with sigmoid and [0,1] (5.1)",
+        "sigmoid [0,1] lowest",
+        c_p10,
+        R.rule_p10_sigmoid_01_lowest,
+    ),
+    ClaimSpec(
+        "P11",
+        "sigmoid lower test MSE than tanh (fig. 9)",
+        "sigmoid [0,1] < tanh [-1,1]",
+        c_p11,
+        R.rule_p11_sigmoid_beats_tanh,
+    ),
+    ClaimSpec(
+        "P12",
+        "multiquadric and linear beat the other five kernels (5.2, fig. 10)",
+        "MQ 0.077 / 0.043 / 0.01, linear 0.077 / 0.043 / 0.18; the others 'do not match at all'",
+        c_p12,
+        R.rule_p12_good_kernels,
+        True,
+    ),
+    ClaimSpec(
+        "P13",
+        "multiquadric and linear give similar errors (5.2, fig. 11)",
+        "0.077 / 0.043 / 0.01 vs 0.077 / 0.043 / 0.18",
+        c_p13,
+        R.rule_p13_mq_like_linear,
+    ),
+    ClaimSpec(
+        "P14",
+        "final ANN test MSE at 1500 epochs (5.3, fig. 12)",
+        "about 0.04 / 0.03 / 0.01",
+        c_p14,
+        R.rule_p14_ann_scale,
+        True,
+    ),
+    ClaimSpec(
+        "P15", "final ANN and RBFN test MSE very similar (6)", "'very similar'", c_p15, R.rule_p15_final_similar, True
+    ),
+    ClaimSpec(
+        "P16", "RBFN trains in seconds, an ANN in minutes (6)", "seconds vs 'several minutes'", c_p16, R.rule_p16_speed
+    ),
+    ClaimSpec(
+        "P17",
+        "networks in the ANN search (5.3)",
+        "~30 per region x 3 regions x 4 variances = ~360",
+        c_p17,
+        R.rule_p17_network_count,
+    ),
+    ClaimSpec("P18", "size of the labelled test set (4)", "9 frames", c_p18, R.rule_p18_test_frames),
+    ClaimSpec("P19", "PCA components at 85 % variance (4.1)", "4 / 7 / 5", c_p19, R.rule_p19_pca),
 ]
-VAL_CLAIMS = ("1", "2", "3a", "3b", "4")
+
+
+@dataclass
+class Claim:
+    id: str
+    claim: str
+    quote: str
+    paper: str
+    embedded: str
+    rig: str
+    verdict_embedded: str
+    verdict_rig: str
+    seeds_embedded: str
+    seeds_rig: str
+    rule: str
+    values: dict = field(default_factory=dict)  # session -> {label: per-seed values}
+
+    @property
+    def verdict(self) -> str:
+        return (f"embedded: **{self.verdict_embedded}** ({self.seeds_embedded}); rig: **{self.verdict_rig}** "
+                f"({self.seeds_rig})")  # fmt: skip
+
+
+def combine(values: Sequence, fn: Callable[[np.ndarray], float]):
+    """Apply `fn` across seeds to every number of a nested structure (dicts, lists, tuples) of the same shape."""
+    first = values[0]
+    if isinstance(first, Mapping):
+        return {k: combine([v[k] for v in values], fn) for k in first}
+    if isinstance(first, (list, tuple)):
+        return type(first)(combine([v[i] for v in values], fn) for i in range(len(first)))
+    out = fn(np.asarray(values, dtype=float))
+    return int(out) if all(isinstance(v, (int, np.integer)) for v in values) and float(out).is_integer() else out
+
+
+def evaluate_claim(spec: ClaimSpec, m: Measurements, select_on: str) -> tuple[str, str, str, dict]:
+    """(numbers shown, verdict on the medians, per-seed agreement, per-seed values) of one claim on one session."""
+    per_seed = [spec.extract(m, seed, select_on) for seed in m.seeds]
+    args = [a for a, _ in per_seed]
+    shown = [s for _, s in per_seed]
+    verdict = spec.rule(*combine(args, np.median))
+    agreement = R.seed_agreement([spec.rule(*a) for a in args])
+    lo, med, hi = combine(shown, np.min), combine(shown, np.median), combine(shown, np.max)
+    text = "; ".join(f"{k}: {_shown(med[k], lo[k], hi[k])}" for k in med)
+    return text, verdict, agreement, _per_seed(shown)
+
+
+def _per_seed(shown: list[dict]) -> dict:
+    return {k: [s[k] for s in shown] for k in shown[0]}
+
+
+def _shown(med, lo, hi) -> str:
+    if isinstance(med, Mapping):
+        return " / ".join(f"{k} {_shown(med[k], lo[k], hi[k])}" for k in med)
+    if lo == hi:
+        return _fmt(med)
+    return f"{_fmt(med)} [{_fmt(lo)}–{_fmt(hi)}]"
 
 
 def build_claims(emb: Measurements, rig: Measurements | None, rig_note: str) -> list[Claim]:
     """The report's rows: every claim with the paper's selection on test, then those the selection affects
-    again with selection on the validation frames."""
-
-    def evaluate(fn, m, select_on):
-        if m is None:
-            return f"skipped: {rig_note}", "skipped"
-        if fn is claim_activation or fn is claim_scaling or fn is claim_timing:
-            return fn(m)
-        return fn(m, select_on)
-
-    fns = {"5a": claim_activation, "5b": claim_scaling, "6": claim_timing}
+    again with the selection on the validation frames (ids P2v, ...)."""
     rows = []
     for select_on in ("test", "val"):
-        for cid, text, paper, fn, rule in CLAIMS:
-            fn = fn or fns[cid]
-            if select_on == "val" and cid not in VAL_CLAIMS:
+        for spec in CLAIMS:
+            if select_on == "val" and not spec.on_val:
                 continue
-            e, ve = evaluate(fn, emb, select_on)
-            r, vr = evaluate(fn, rig, select_on)
+            e = evaluate_claim(spec, emb, select_on)
+            r = evaluate_claim(spec, rig, select_on) if rig is not None else (f"skipped: {rig_note}", "skipped",
+                                                                                 "-", {})  # fmt: skip
+            cid, title, paper = spec.id, spec.title, spec.paper
             if select_on == "val":
-                cid, text = f"7.{cid}", f"{text} — selected on validation frames"
-                paper = "(paper selected on test)"
-            rows.append(Claim(cid, text, paper, e, r, ve, vr, rule))
+                cid, title, paper = f"{cid}v", f"{title} — selected on validation frames", "(paper selected on test)"
+            rule = " ".join((spec.rule.__doc__ or "").split())
+            rows.append(Claim(cid, title, R.QUOTES[spec.id], paper, e[0], r[0], e[1], r[1], e[2], r[2], rule,
+                              {"embedded": e[3], "rig": r[3]}))  # fmt: skip
     return rows
 
 
@@ -476,7 +690,7 @@ def plot_epoch_curves(
         ax.set_xlabel("epoch")
         ax.set_ylabel("MSE")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=LEGEND)
     return fig
 
 
@@ -491,80 +705,208 @@ def plot_kernel_bars(table: pd.DataFrame, ax, title: str = "") -> None:
     ax.set_yscale("log")
     ax.set_ylabel("test MSE")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=LEGEND)
     ax.grid(alpha=0.3, axis="y")
 
 
-def write_figures(sessions: list[Measurements], out: Path) -> list[Path]:
+MSE_LABEL = "MSE (weight², weights in [0, 1])"
+EPOCH_LABEL = "epoch (passes over the training poses)"
+
+
+def _band(ax, x: np.ndarray, ys: np.ndarray, color, label: str, ls: str = "-") -> None:
+    """The median over seeds as a line, min-max over seeds as a band."""
+    ax.fill_between(x, ys.min(axis=0), ys.max(axis=0), color=color, alpha=0.2, lw=0)
+    ax.plot(x, np.median(ys, axis=0), color=color, ls=ls, lw=1.3, label=label)
+
+
+def _curves(m: Measurements, variant: str, region: str, split: str) -> np.ndarray:
+    cs = [curve(m, s, variant, region, split) for s in m.seeds]
+    n = min(len(c) for c in cs)
+    return np.vstack([c[:n] for c in cs])
+
+
+def _seeds_note(m: Measurements) -> str:
+    return f"{m.name}, {len(m.seeds)} seeds (line: median, band: min-max)"
+
+
+def _fig5(sessions: list[Measurements], out: Path) -> Path:
+    cols = [*REGIONS, "face"]
+    fig, axes = _new(len(sessions), 4, (17, 3.9 * len(sessions)))
+    for row, m in zip(axes, sessions):
+        for ax, region in zip(row, cols):
+            variant = "no_regions" if region == "face" else "paper"
+            sel = m.selection[(m.selection["variant"] == variant) & (m.selection["region"] == region)]
+            lo = max(sel.groupby("seed")["epsilon"].min())
+            hi = min(sel.groupby("seed")["epsilon"].max())
+            x = np.geomspace(lo, hi, 200)
+            for split, color, ls in (("test", "tab:red", "-"), ("val", "tab:green", ":")):
+                ys = np.vstack([np.interp(x, g["epsilon"], g["mse"]) for _, g in
+                                sel[sel["split"] == split].groupby("seed")])  # fmt: skip
+                _band(ax, x, ys, color, f"RBFN {split} MSE", ls)
+            chosen = [float(shape_choice(m, s, variant, "test").loc[region, "epsilon"]) for s in m.seeds]
+            ax.axvline(float(np.median(chosen)), color="black", lw=1, ls="--",
+                       label=f"chosen on test (median {_fmt(float(np.median(chosen)))})")  # fmt: skip
+            chosen_val = [float(shape_choice(m, s, variant, "val").loc[region, "epsilon"]) for s in m.seeds]
+            ax.axvline(float(np.median(chosen_val)), color="tab:green", lw=1, ls="-.",
+                       label=f"chosen on val (median {_fmt(float(np.median(chosen_val)))})")  # fmt: skip
+            ax.axhline(PAPER_RBFN[region], color="tab:purple", lw=1, ls=(0, (1, 1)),
+                       label=f"paper's min test {PAPER_RBFN[region]} (at shape 0)")  # fmt: skip
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("shape parameter ε (PCA-coefficient units, log)")
+            ax.set_ylabel(MSE_LABEL)
+            ax.set_title(f"{m.name}: {region}", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=LEGEND - 1 if region != "face" else LEGEND - 1, loc="best")
+    fig.suptitle(
+        "Fig. 5 analogue: multiquadric RBFN MSE against the shape parameter (PCA 85 %, whitened, [0,1]; "
+        f"{len(sessions[0].seeds)} seeds: median, band min-max; the paper's grid reached 0)",
+        fontsize=11,
+    )
+    return save_figure(fig, out / "fig05_rbfn_shape.png")
+
+
+def _curve_grid(sessions, out: Path, name: str, title: str, lines, paper_marks=None, hlines=None) -> Path:
+    """One row per session, one column per region: `lines` = [(variant, split, color, ls, label)]."""
+    fig, axes = _new(len(sessions), 3, (15, 3.9 * len(sessions)))
+    for row, m in zip(axes, sessions):
+        for ax, region in zip(row, REGIONS):
+            for variant, split, color, ls, label in lines:
+                ys = _curves(m, variant, region, split)
+                _band(ax, np.arange(1, ys.shape[1] + 1), ys, color, label, ls)
+            ax.axvspan(1000, 1500, color="0.85", alpha=0.5, lw=0, label="1000-1500 (paper)")
+            for value, color, label in hlines(m, region) if hlines else []:
+                ax.axhline(value, color=color, lw=1, ls="--", label=label)
+            if paper_marks and region in paper_marks:
+                ax.plot([FINAL_EPOCHS], [paper_marks[region]], marker="*", color="tab:purple", ms=12, ls="",
+                        label=f"paper {paper_marks[region]} at 1500")  # fmt: skip
+            ax.set_yscale("log")
+            ax.set_xlabel(EPOCH_LABEL)
+            ax.set_ylabel(MSE_LABEL)
+            ax.set_title(f"{_seeds_note(m)}: {region}", fontsize=9)
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=LEGEND, loc="upper right")
+    fig.suptitle(title, fontsize=11)
+    return save_figure(fig, out / name)
+
+
+def _bars(ax, groups: Sequence[str], series: Mapping[str, list[np.ndarray]], paper: Mapping[str, Sequence] = None):
+    """Grouped bars of the median over seeds with min-max whiskers; paper values as black diamonds."""
+    n = len(series)
+    width = 0.8 / n
+    x = np.arange(len(groups))
+    for i, (label, per_group) in enumerate(series.items()):
+        med = np.array([np.median(v) for v in per_group])
+        err = np.array([[med[j] - np.min(v), np.max(v) - med[j]] for j, v in enumerate(per_group)]).T
+        pos = x - 0.4 + width * (i + 0.5)
+        ax.bar(pos, med, width, yerr=err, capsize=2, label=label)
+        if paper and label in paper:
+            ax.plot(pos, paper[label], "D", color="black", ms=5, ls="", label="paper" if i == 0 else None)
+    ax.set_xticks(x, groups, fontsize=9)
+    ax.set_yscale("log")
+    ax.set_ylabel("test " + MSE_LABEL)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=LEGEND)
+
+
+def _fig8(sessions, out: Path) -> Path:
+    fig, axes = _new(len(sessions), 2, (15, 4.2 * len(sessions)))
+    for row, m in zip(axes, sessions):
+        series = {v: [[ann_at(m, s, v, "test", "test_min")[r] for s in m.seeds] for r in REGIONS]
+                  for v in ("Huang", "Huang, no whitening, no scaling", "Huang, whitening, no scaling")}  # fmt: skip
+        _bars(row[0], REGIONS, series)
+        row[0].axhline(R.ABOVE, color="black", ls="--", lw=0.8)
+        row[0].set_title(f"{_seeds_note(m)}: ANN (Huang's topology, sigmoid) minimum test MSE", fontsize=9)
+        series = {v: [[rbfn_mse(m, s, v, "test")[r] for s in m.seeds] for r in REGIONS]
+                  for v in ("paper", "no_whiten_no_scale", "whiten_no_scale")}  # fmt: skip
+        paper = {"paper": [PAPER_RBFN[r] for r in REGIONS], "no_whiten_no_scale": [PAPER_RBFN_RAW[r] for r in REGIONS]}
+        _bars(row[1], REGIONS, series, paper)
+        row[1].set_title(f"{_seeds_note(m)}: multiquadric RBFN test MSE (shape on test)", fontsize=9)
+    fig.suptitle(
+        "Fig. 8 analogue (the paper's is a rendering): sensitivity to preprocessing — with whitening and "
+        "[0,1] scaling, without either, whitening only (PCA 85 %, regions)",
+        fontsize=11,
+    )
+    return save_figure(fig, out / "fig08_preprocessing.png")
+
+
+def _fig10_11(sessions, out: Path) -> list[Path]:
     paths = []
-    n = len(sessions)
-    # RBFN regions (fig. 5)
-    fig, axes = _new(1, n, (5.5 * n, 3.6))
+    fig, axes = _new(len(sessions), 1, (13, 4.2 * len(sessions)))
+    for ax, m in zip(axes[:, 0], sessions):
+        tables = [kernel_table(m, s, "test") for s in m.seeds]
+        series = {r: [[t.loc[k, r] for t in tables] for k in KERNELS] for r in REGIONS}
+        _bars(ax, list(KERNELS), series)
+        ax.set_title(f"{_seeds_note(m)}: test MSE per kernel (PCA 85 %, shape chosen on test)", fontsize=9)
+    fig.suptitle("Fig. 10 analogue (the paper's is a rendering): the seven RBF kernels", fontsize=11)
+    paths.append(save_figure(fig, out / "fig10_kernels.png"))
+    fig, axes = _new(1, len(sessions), (7 * len(sessions), 4))
     for ax, m in zip(axes[0], sessions):
-        labels = [*REGIONS, "face"]
-        series = {
-            f"ours, shape on {sel}": {**rbfn_mse(m, "paper", sel), "face": rbfn_mse(m, "no_regions", sel)["overall"]}
-            for sel in ("test", "val")
-        } | {
-            "mean predictor": {**rbfn_mse(m, "paper", "val", "baseline_test"),
-                               "face": rbfn_mse(m, "no_regions", "val", "baseline_test")["overall"]},
-            "paper": PAPER_RBFN,
-        }  # fmt: skip
-        x = np.arange(len(labels))
-        for i, (name, values) in enumerate(series.items()):
-            ax.bar(x + 0.2 * i - 0.3, [values[r] for r in labels], 0.2, label=name)
-        ax.set_xticks(x, labels)
-        ax.set_yscale("log")
-        ax.set_ylabel("test MSE")
-        ax.set_title(f"RBFN with / without regions: {m.name}", fontsize=10)
-        ax.legend(fontsize=7)
-    paths.append(save_figure(fig, out / "rbfn_regions.png"))
-    # kernels (fig. 10)
-    fig, axes = _new(2, n, (6 * n, 7))
-    for j, m in enumerate(sessions):
-        for i, select_on in enumerate(("test", "val")):
-            plot_kernel_bars(kernel_table(m, select_on)[list(REGIONS)], axes[i][j],
-                             f"{m.name}: kernels, shape selected on {select_on}")  # fmt: skip
-    paths.append(save_figure(fig, out / "kernels.png"))
-    # ANN curves of the final topologies (fig. 6, 12)
-    fig, axes = _new(n, 3, (13, 3.5 * n))
-    for i, m in enumerate(sessions):
-        c = m.curves[m.curves["variant"] == "sigmoid [0,1]"]
-        plot_epoch_curves(c, {r: rbfn_mse(m, "paper", "val")[r] for r in REGIONS}, title=f"{m.name}: ",
-                          paper=PAPER_ANN_1500, axes=axes[i])  # fmt: skip
-    paths.append(save_figure(fig, out / "ann_curves.png"))
-    # test curves of the variants (fig. 7, 9)
-    for name, variants in (
-        ("whitening_scaling.png", ["Huang", "Huang, no whitening, no scaling", "sigmoid [0,1]",
-                                   "no whitening, no scaling", "whitening, no scaling"]),
-        ("activation.png", ["sigmoid [0,1]", "tanh [-1,1]", "sigmoid [-1,1]", "tanh [0,1]"]),
-    ):  # fmt: skip
-        fig, axes = _new(n, 3, (13, 3.5 * n))
-        for i, m in enumerate(sessions):
-            for ax, r in zip(axes[i], REGIONS):
-                for v in variants:
-                    ax.plot(np.arange(1, len(curve(m, v, r, "test")) + 1), curve(m, v, r, "test"), lw=1, label=v)
-                if name.startswith("whitening"):
-                    ax.axhline(0.1, color="black", ls="--", lw=0.8, label="0.1 (paper)")
-                ax.set_yscale("log")
-                ax.set_title(f"{m.name}: {r} (test MSE)", fontsize=10)
-                ax.set_xlabel("epoch")
-                ax.grid(alpha=0.3)
-            axes[i][0].legend(fontsize=6)
-        paths.append(save_figure(fig, out / name))
-    # timing
-    fig, axes = _new(1, 1, (6, 3.2))
+        tables = [kernel_table(m, s, "test") for s in m.seeds]
+        series = {k: [[t.loc[k, r] for t in tables] for r in REGIONS] for k in GOOD_KERNELS}
+        paper = {"multiquadric": [R.PAPER_MQ_TEST[r] for r in REGIONS],
+                 "linear": [R.PAPER_LINEAR_TEST[r] for r in REGIONS]}  # fmt: skip
+        _bars(ax, REGIONS, series, paper)
+        ax.set_title(f"{_seeds_note(m)}", fontsize=9)
+    fig.suptitle("Fig. 11 analogue: multiquadric against linear RBFN, test MSE per region (PCA 85 %)", fontsize=11)
+    paths.append(save_figure(fig, out / "fig11_mq_linear.png"))
+    return paths
+
+
+def _timing_figure(sessions, out: Path) -> Path:
+    fig, axes = _new(1, 1, (7, 3.6))
     ax = axes[0][0]
     keys = [("rbfn_fit_s", "RBFN fit"), ("rbfn_search_s", "RBFN + shape search"), ("ann_fit_s", "one ANN fit")]
-    x = np.arange(len(keys))
-    for i, m in enumerate(sessions):
-        ax.bar(x + 0.35 * i - 0.175 * (n - 1), [m.timing[k] for k, _ in keys], 0.35, label=m.name)
-    ax.set_xticks(x, [label for _, label in keys])
-    ax.set_yscale("log")
-    ax.set_ylabel("seconds")
-    ax.legend(fontsize=8)
-    ax.set_title("Training time (wall clock, this machine)", fontsize=10)
-    paths.append(save_figure(fig, out / "timing.png"))
+    series = {m.name: [m.timing[k].to_numpy() for k, _ in keys] for m in sessions}
+    _bars(ax, [label for _, label in keys], series)
+    ax.set_ylabel("wall-clock seconds (this machine)")
+    ax.set_title("Training time, median and min-max over seeds", fontsize=10)
+    return save_figure(fig, out / "timing.png")
+
+
+FIGURES = [
+    "fig05_rbfn_shape.png",
+    "fig06_ann_huang.png",
+    "fig07_no_whitening.png",
+    "fig08_preprocessing.png",
+    "fig09_activation.png",
+    "fig10_kernels.png",
+    "fig11_mq_linear.png",
+    "fig12_final_ann.png",
+    "timing.png",
+]
+
+
+def write_figures(sessions: list[Measurements], out: Path) -> list[Path]:
+    def rbfn_line(m, region):
+        v = float(np.median([rbfn_mse(m, s, "paper", "test")[region] for s in m.seeds]))
+        return [(v, "black", f"RBFN test {_fmt(v)} (median)")]
+
+    splits = [(split, split, *SPLIT_STYLE[split], f"ANN {split}") for split in ("train", "val", "test")]
+    paths = [_fig5(sessions, out)]
+    paths.append(_curve_grid(
+        sessions, out, "fig06_ann_huang.png", "Fig. 6 analogue: ANN of Huang's topology (sigmoid, PCA 85 %, whitened, "
+        "[0,1], lr 0.01 per sample), train / val / test MSE per epoch", [("Huang", *s[1:]) for s in splits],
+        hlines=rbfn_line))  # fmt: skip
+    paths.append(_curve_grid(
+        sessions, out, "fig07_no_whitening.png", "Fig. 7 analogue: ANN test MSE with and without whitening and "
+        "scaling (Huang's topology, sigmoid; nothing else differs)",
+        [("Huang", "test", "tab:red", "-", "with whitening + [0,1]"),
+         ("Huang, no whitening, no scaling", "test", "tab:orange", "--", "without either"),
+         ("Huang, whitening, no scaling", "test", "tab:brown", ":", "whitening only")],
+        hlines=lambda m, r: [(R.ABOVE, "black", "0.1 (paper)")]))  # fmt: skip
+    paths.append(_fig8(sessions, out))
+    colors = ("tab:blue", "tab:red", "tab:cyan", "tab:orange")
+    paths.append(_curve_grid(
+        sessions, out, "fig09_activation.png", "Fig. 9 analogue: ANN test MSE per activation and input/target range "
+        "(final topologies 10-10 / 15-10 / 25, PCA 85 %, whitened; only activation and range differ)",
+        [(v, "test", c, "-" if "sigmoid" in v else "--", v) for v, c in zip(ACTIVATION_COMBOS, colors)]))  # fmt: skip
+    paths += _fig10_11(sessions, out)
+    paths.append(_curve_grid(
+        sessions, out, "fig12_final_ann.png", "Fig. 12 analogue: the final ANN (10-10 / 15-10 / 25, sigmoid, PCA 85 %, "
+        "whitened, [0,1]), train / val / test MSE per epoch", [("sigmoid [0,1]", *s[1:]) for s in splits],
+        paper_marks=PAPER_ANN_1500, hlines=rbfn_line))  # fmt: skip
+    paths.append(_timing_figure(sessions, out))
     return paths
 
 
@@ -576,97 +918,51 @@ DATA_DIFFERENCES = [
     "the AUs plus labelling noise; (b) the *rig* session, the ICT-FaceKit head driven by a real Live Link Face "
     "take, with simulated markers (52 face + 6 rigid), 40 training poses chosen far apart in weight space. "
     "Absolute MSEs therefore measure different problems; orderings and trends are what we compare.",
-    "**Test and validation frames.** The paper's test set is its testing clips (size not given). The embedded "
-    "session labels 9 test and 9 validation frames in the dialogue clips; the rig session 80 test and 40 val "
-    "frames from held-out blocks of the take. With 9 frames, differences below ~20 % are noise.",
-    "**Selection.** The paper chose shape parameters, topologies and epochs on the test frames. Rows 1-6 do the "
-    "same (so they are optimistic, like the paper's); rows 7.x repeat the selection-dependent claims with the "
+    "**Test and validation frames.** The paper's test set is 9 hand-retargeted frames of its testing clips "
+    "(section 4). The embedded session labels 9 test and 9 validation frames in the dialogue clips; the rig "
+    "session 80 test and 40 val frames from held-out blocks of the take. With 9 frames a mean moves a lot when "
+    "one frame is swapped: the sweep reports give each MSE a bootstrap interval over frames.",
+    "**Seeds.** Every number is a median [min–max] over the seeds; a seed sets both the session "
+    "(`make_session(seed)`: poses, noise, labels; the rig session's marker noise) and the ANNs' initial weights "
+    "and sample orders. The verdict applies the rule to the medians; 'holds in k/n seeds' applies it to each seed.",
+    "**Selection.** The paper chose shape parameters, topologies and epochs on the test frames. Rows P1-P19 do "
+    "the same (so they are optimistic, like the paper's); rows Pnv repeat the selection-dependent claims with the "
     "choice made on the validation frames.",
-    "**Models.** RBFNs use scipy's `Rbf` formulas (the paper used scipy too); ANNs are the paper's preset: PyBrain's "
-    "per-sample backprop (one SGD step per sample at learning rate 0.01, a fresh sample order every epoch), N(0, 1) "
-    "initial weights, float64, one seed; checked against PyBrain itself to 1e-10 (tests/test_pybrain_equivalence.py). "
-    "The curves are the MSE after each epoch; PyBrain's `train()` returns 0.5 x the MSE seen during the pass. "
-    "Whitening before a [0,1] range scaling changes nothing (the scaling undoes the per-"
-    "component variance), so 'whitening and scaling' reduces to 'scaling' in our pipeline.",
+    "**Models.** RBFNs use scipy's `Rbf` formulas (the paper used scipy too); our shape grid is the paper's "
+    "(mean distance ± 2 in steps of 0.01) without the non-positive values, so 'shape 0' is read as 'the lowest "
+    "grid value'. ANNs are the paper's preset: PyBrain's per-sample backprop (learning rate 0.01, a fresh sample "
+    "order every epoch), N(0, 1) initial weights, float64; checked against PyBrain itself "
+    "(tests/test_pybrain_equivalence.py). Whitening before a [0,1] range scaling changes nothing (the scaling "
+    "undoes the per-component variance), so 'whitening and scaling' reduces to 'scaling' in our pipeline.",
     "**Timing.** Wall clock on this machine; the paper's 2014 Python/PyBrain times are not comparable in "
     "absolute terms, only the RBFN/ANN ratio is.",
 ]
-
-
-def md_table(headers: Sequence[str], rows: Sequence[Sequence]) -> str:
-    def cell(v) -> str:
-        text = _fmt(v) if isinstance(v, (float, np.floating)) else str(v)
-        return text.replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
-def _details(sessions: list[Measurements]) -> list[str]:
-    out = []
-    out += ["## RBFN per region (claims 1, 4)", "", "Test MSE (weight units); mean = the mean training pose.", ""]
-    rows = []
-    for m in sessions:
-        for variant in RBFN_VARIANTS:
-            for select_on in ("test", "val"):
-                v = rbfn_mse(m, variant, select_on)
-                rows.append([m.name, variant, select_on, *(v.get(r, np.nan) for r in (*REGIONS, "overall")),
-                             rbfn_mse(m, variant, select_on, "baseline_test")["overall"]])  # fmt: skip
-    out += [md_table(["session", "preprocessing", "shape on", *REGIONS, "overall", "mean pred."], rows), ""]
-    out += ["![RBFN regions](figures/rbfn_regions.png)", ""]
-    out += ["## Kernels (claim 2)", ""]
-    for m in sessions:
-        for select_on in ("test", "val"):
-            t = kernel_table(m, select_on)
-            out += [f"{m.name}, 85 % variance, shape selected on {select_on}:", ""]
-            out += [md_table(["kernel", *REGIONS, "mean"], [[k, *row] for k, row in t.iterrows()]), ""]
-        if m.kernels["pca_variance"].nunique() > 1:
-            rows = []
-            for v in sorted(m.kernels["pca_variance"].unique()):
-                t = kernel_table(m, "val", v)["mean"].sort_values()
-                rows.append([f"{v:.2f}", ", ".join(f"{k} {_fmt(x)}" for k, x in t.items())])
-            out += [f"{m.name}, every PCA variance (shape on val), kernels by mean test MSE:", ""]
-            out += [md_table(["PCA variance", "ranking"], rows), ""]
-    out += ["![kernels](figures/kernels.png)", ""]
-    out += ["## ANN curves (claims 3, 4, 5)", ""]
-    rows = []
-    for m in sessions:
-        for variant in ANN_VARIANTS:
-            hidden = m.networks[m.networks["variant"] == variant]["hidden"].tolist()
-            t = ann_epoch_stats(m, variant, "test")
-            v = ann_epoch_stats(m, variant, "val")
-            rows.append([m.name, variant, " / ".join(hidden), _triple({r: s["at_1500"] for r, s in t.items()}),
-                         _triple({r: s["test_min"] for r, s in t.items()}),
-                         " / ".join(str(s["epoch"]) for s in t.values()),
-                         " / ".join(str(s["epoch"]) for s in v.values()),
-                         _triple({r: s["test"] for r, s in v.items()}),
-                         _triple({r: s["end"] for r, s in t.items()})])  # fmt: skip
-    end = sessions[0].timing["population_epochs"]
-    out += [md_table(["session", "ANN", "hidden (u / e / l)", "test @1500", "min test", "epoch of min test",
-                      "epoch of min val", "test @ val epoch", f"test @{end}"], rows), ""]  # fmt: skip
-    out += ["![ANN curves](figures/ann_curves.png)", "", "![whitening and scaling](figures/whitening_scaling.png)",
-            "", "![activation](figures/activation.png)", ""]  # fmt: skip
-    out += ["## Timing (claim 6)", ""]
-    rows = [[m.name, m.timing["rbfn_fit_s"], m.timing["rbfn_search_s"], m.timing["ann_fit_s"],
-             m.timing["ann_fit_epochs"], m.timing["population_s"], m.timing["population_networks"]] for m in sessions]
-    out += [md_table(["session", "RBFN fit (s)", "RBFN + shape search (s)", "one ANN (s)", "ANN epochs",
-                      "ANN population (s)", "networks"], rows), ""]  # fmt: skip
-    out += ["The single ANN is `ANNRegressor` (per-sample, compiled), the three regions one after the other; the "
-            "population trains every ANN of this report at once (`train_population`).", "",
-            "![timing](figures/timing.png)", ""]  # fmt: skip
-    return out
+FIGURE_CAPTIONS = {
+    "fig05_rbfn_shape.png": "Figure 5: RBFN MSE against the shape parameter per region and for the whole face",
+    "fig06_ann_huang.png": "Figure 6: ANN (Huang's topology) train / val / test MSE per epoch",
+    "fig07_no_whitening.png": "Figure 7: ANN test MSE without whitening and scaling",
+    "fig08_preprocessing.png": "Figure 8: sensitivity of the ANN and the RBFN to preprocessing",
+    "fig09_activation.png": "Figure 9: sigmoid against tanh, [0,1] against [-1,1]",
+    "fig10_kernels.png": "Figure 10: the seven RBF kernels",
+    "fig11_mq_linear.png": "Figure 11: multiquadric against linear",
+    "fig12_final_ann.png": "Figure 12: the final ANN's MSE per epoch",
+    "timing.png": "Training time",
+}
 
 
 def render_report(claims: list[Claim], sessions: list[Measurements], settings: Settings, rig_note: str,
                   seconds: float, command: str) -> str:  # fmt: skip
     lines = ["# Reproduction report: Costigan, Prasad & McDonnell 2014, *Facial retargeting using neural networks*",
              ""]  # fmt: skip
-    mode = "**quick** (shortened: fewer epochs, coarser shape grid, 85 % only — not for conclusions)" if (
-        settings.quick) else "full"
+    mode = (
+        "**quick** (shortened: fewer epochs and seeds, coarser shape grid — not for conclusions)"
+        if (settings.quick)
+        else "full"
+    )
     variances = ", ".join(f"{v:.2f}" for v in settings.variances)
-    lines += [f"- command: `{command}`", f"- mode: {mode}; ANN curves to {settings.curve_epochs} epochs, shape "
-              f"grid step {settings.shape_step}, kernel study at PCA {variances}",
+    lines += [f"- command: `{command}`", f"- mode: {mode}; seeds {', '.join(map(str, settings.seeds))}; ANN curves "
+              f"to {settings.curve_epochs} epochs, shape grid step {settings.shape_step}, kernel study at PCA "
+              f"{variances} (first seed; 0.85 for the others)",
               f"- run time: {seconds:.0f} s on {os.cpu_count()} CPU cores ({platform.machine()}, Python "
               f"{platform.python_version()}), {_dt.datetime.now().isoformat(timespec='seconds')}"]  # fmt: skip
     for m in sessions:
@@ -674,17 +970,29 @@ def render_report(claims: list[Claim], sessions: list[Measurements], settings: S
     if rig_note:
         lines.append(f"- rig session: **skipped** — {rig_note}")
     lines += ["", "## Claims", "",
-              "MSE is in weight units (blendshape weights in [0, 1]); `a / b / c` = upper / eyes / lower. Rows 1-6 "
-              "select shape parameters and epochs on the test frames, as the paper did; rows 7.x repeat the "
-              "selection-dependent claims with the selection on the validation frames.", ""]  # fmt: skip
+              "MSE is in weight units (blendshape weights in [0, 1]); each number is the median [min–max] over "
+              f"{len(settings.seeds)} seeds. Rows Pn select shape parameters and epochs on the test frames, as the "
+              "paper did; rows Pnv select on the validation frames. The sentence each row tests and its rule are "
+              "under *Verdict rules*.", ""]  # fmt: skip
     lines.append(md_table(["#", "claim", "paper", "embedded", "rig", "verdict"],
                           [[c.id, c.claim, c.paper, c.embedded, c.rig, c.verdict] for c in claims]))  # fmt: skip
     lines += ["", "## How our data differ from the paper's", ""] + [f"- {d}" for d in DATA_DIFFERENCES]
-    lines += ["", "## Verdict rules", ""]
-    lines += [f"- **{cid}**: {rule}" for cid, _, _, _, rule in CLAIMS]
-    lines += ["- **7.x**: the same rule as the claim it repeats; the shape parameter is the val-minimum of the "
-              "grid, the epoch the val-minimum of the curve.", ""]  # fmt: skip
-    lines += _details(sessions)
+    lines += [
+        "",
+        "## Verdict rules",
+        "",
+        "Each rule is a pure function of `retarget_lab.reproduction.rules`, tested "
+        "on constructed holds / partly / does-not-hold inputs in tests/test_reproduction_rules.py.",
+        "",
+    ]
+    for c in claims:
+        if not c.id.endswith("v"):
+            lines += [f"- **{c.id}** — the paper: “{c.quote}”", f"  - rule: {c.rule}"]
+    lines += ["- **Pnv**: the same rule as Pn; the shape parameter is the val minimum of the grid, the epoch the val "
+              "minimum of the curve.", "", "## Figures", ""]  # fmt: skip
+    for name, caption in FIGURE_CAPTIONS.items():
+        lines += [f"### {caption}", "", f"![{caption}](figures/{name})", ""]
+    lines += ["## Measurements", "", "Every table, one row per seed, is under `data/` (CSV)."]
     return "\n".join(lines) + "\n"
 
 
@@ -694,6 +1002,7 @@ def paper_report(
     rig: bool = True,
     log: Callable[[str], None] | None = None,
     command: str | None = None,
+    seeds: int | None = None,
 ) -> list[Path]:
     """Run every experiment, write report.md, claims.json, measurements and figures into `out`."""
     from retarget_lab.rig_session import load_rig_session
@@ -701,47 +1010,52 @@ def paper_report(
 
     log = log or (lambda s: print(s, file=sys.stderr))
     out = Path(out)
-    settings = Settings.make(quick)
+    settings = Settings.make(quick, seeds)
     started = time.perf_counter()
-    log(f"paper report ({'quick' if quick else 'full'}) -> {out}")
-    sessions = [measure_session(make_session(seed=0), settings, log)]
-    rig_note = ""
-    if not rig:
-        rig_note = "--no-rig was given"
+    log(f"paper report ({'quick' if quick else 'full'}, seeds {list(settings.seeds)}) -> {out}")
+    sessions = [measure_session(lambda seed: make_session(seed=seed), settings, log, "embedded")]
+    rig_note = "--no-rig was given" if not rig else ""
+    if rig:
+        # the packed rig and take (retarget_lab.rig_asset)
+        sessions.append(
+            measure_session(lambda seed: load_rig_session("ict", "alex_rom_3", seed=seed), settings, log, "rig")
+        )
     else:
-        t = time.perf_counter()
-        session = load_rig_session("ict", "alex_rom_3", seed=0)  # the packed rig and take (retarget_lab.rig_asset)
-        log(f"  rig session built from the packed ICT-FaceKit rig and take ({time.perf_counter() - t:.1f} s)")
-        sessions.append(measure_session(session, settings, log))
-    rig_m = sessions[1] if len(sessions) > 1 else None
-    if rig_note:
         log(f"  rig session skipped: {rig_note}")
-    claims = build_claims(sessions[0], rig_m, rig_note)
-    figures = write_figures(sessions, out / "figures")
-    written = list(figures)
+    claims = build_claims(sessions[0], sessions[1] if len(sessions) > 1 else None, rig_note)
+    written = write_figures(sessions, out / "figures")
     for m in sessions:
-        for table in ("rbfn", "kernels", "networks"):
+        for table in ("rbfn", "shapes", "kernels", "networks", "timing", "pca"):
             write_csv(out / "data" / f"{m.name}_{table}.csv", getattr(m, table))
             written.append(out / "data" / f"{m.name}_{table}.csv")
     seconds = time.perf_counter() - started
     claims_json = {
         "quick": quick, "seconds": seconds, "rig_skipped": rig_note or None, "settings": asdict(settings),
-        "sessions": {m.name: {"description": m.description, "timing": m.timing, "seconds": m.seconds}
+        "sessions": {m.name: {"description": m.description, "seconds": m.seconds, "seeds": list(m.seeds)}
                      for m in sessions},
         "claims": [asdict(c) | {"verdict": c.verdict} for c in claims],
     }  # fmt: skip
     write_json(out / "claims.json", claims_json)
-    text = render_report(claims, sessions, settings, rig_note, seconds, command or _command(quick, rig, out))
+    text = render_report(claims, sessions, settings, rig_note, seconds, command or _command(quick, rig, out, seeds))
     atomic_write(out / "report.md", lambda tmp: tmp.write_text(text))
     written += [out / "claims.json", out / "report.md"]
     log(f"paper report done in {seconds:.0f} s")
     return written
 
 
-def _command(quick: bool, rig: bool, out: Path) -> str:
+def _command(quick: bool, rig: bool, out: Path, seeds: int | None) -> str:
     return " ".join(["retarget-lab-report --paper", f"--out {out}", *(["--quick"] if quick else []),
-                     *([] if rig else ["--no-rig"])])  # fmt: skip
+                     *([] if rig else ["--no-rig"]), *([f"--seeds {seeds}"] if seeds else [])])  # fmt: skip
 
 
-__all__ = ["Claim", "Measurements", "Settings", "build_claims", "measure_session", "paper_report",
-           "plot_epoch_curves", "plot_kernel_bars"]
+__all__ = [
+    "CLAIMS",
+    "Claim",
+    "Measurements",
+    "Settings",
+    "build_claims",
+    "measure_session",
+    "paper_report",
+    "plot_epoch_curves",
+    "plot_kernel_bars",
+]
