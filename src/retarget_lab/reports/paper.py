@@ -725,8 +725,9 @@ def _curves(m: Measurements, variant: str, region: str, split: str) -> np.ndarra
     return np.vstack([c[:n] for c in cs])
 
 
-def _seeds_note(m: Measurements) -> str:
-    return f"{m.name}, {len(m.seeds)} seeds (line: median, band: min-max)"
+def _seeds_note(m: Measurements, bars: bool = False) -> str:
+    what = "bar: median, whisker: min-max" if bars else "line: median, band: min-max"
+    return f"{m.name}, {len(m.seeds)} seeds ({what})"
 
 
 def _fig5(sessions: list[Measurements], out: Path) -> Path:
@@ -757,7 +758,7 @@ def _fig5(sessions: list[Measurements], out: Path) -> Path:
             ax.set_ylabel(MSE_LABEL)
             ax.set_title(f"{m.name}: {region}", fontsize=10)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=LEGEND - 1 if region != "face" else LEGEND - 1, loc="best")
+            ax.legend(fontsize=LEGEND, loc="best")
     fig.suptitle(
         "Fig. 5 analogue: multiquadric RBFN MSE against the shape parameter (PCA 85 %, whitened, [0,1]; "
         f"{len(sessions[0].seeds)} seeds: median, band min-max; the paper's grid reached 0)",
@@ -801,7 +802,7 @@ def _bars(ax, groups: Sequence[str], series: Mapping[str, list[np.ndarray]], pap
         pos = x - 0.4 + width * (i + 0.5)
         ax.bar(pos, med, width, yerr=err, capsize=2, label=label)
         if paper and label in paper:
-            ax.plot(pos, paper[label], "D", color="black", ms=5, ls="", label="paper" if i == 0 else None)
+            ax.plot(pos, paper[label], "D", color="black", ms=5, ls="", label=f"paper: {label}")
     ax.set_xticks(x, groups, fontsize=9)
     ax.set_yscale("log")
     ax.set_ylabel("test " + MSE_LABEL)
@@ -809,19 +810,24 @@ def _bars(ax, groups: Sequence[str], series: Mapping[str, list[np.ndarray]], pap
     ax.legend(fontsize=LEGEND)
 
 
+PREPROCESSING_LABELS = ("whitening + [0,1] scaling", "neither", "whitening only")
+
+
 def _fig8(sessions, out: Path) -> Path:
     fig, axes = _new(len(sessions), 2, (15, 4.2 * len(sessions)))
     for row, m in zip(axes, sessions):
         series = {v: [[ann_at(m, s, v, "test", "test_min")[r] for s in m.seeds] for r in REGIONS]
                   for v in ("Huang", "Huang, no whitening, no scaling", "Huang, whitening, no scaling")}  # fmt: skip
-        _bars(row[0], REGIONS, series)
-        row[0].axhline(R.ABOVE, color="black", ls="--", lw=0.8)
-        row[0].set_title(f"{_seeds_note(m)}: ANN (Huang's topology, sigmoid) minimum test MSE", fontsize=9)
+        _bars(row[0], REGIONS, dict(zip(PREPROCESSING_LABELS, series.values())))
+        row[0].axhline(R.ABOVE, color="black", ls="--", lw=0.8, label="0.1 (paper)")
+        row[0].legend(fontsize=LEGEND)
+        row[0].set_title(f"{_seeds_note(m, True)}: ANN (Huang's topology, sigmoid) minimum test MSE", fontsize=9)
         series = {v: [[rbfn_mse(m, s, v, "test")[r] for s in m.seeds] for r in REGIONS]
                   for v in ("paper", "no_whiten_no_scale", "whiten_no_scale")}  # fmt: skip
-        paper = {"paper": [PAPER_RBFN[r] for r in REGIONS], "no_whiten_no_scale": [PAPER_RBFN_RAW[r] for r in REGIONS]}
-        _bars(row[1], REGIONS, series, paper)
-        row[1].set_title(f"{_seeds_note(m)}: multiquadric RBFN test MSE (shape on test)", fontsize=9)
+        labels = PREPROCESSING_LABELS
+        paper = {labels[0]: [PAPER_RBFN[r] for r in REGIONS], labels[1]: [PAPER_RBFN_RAW[r] for r in REGIONS]}
+        _bars(row[1], REGIONS, dict(zip(labels, series.values())), paper)
+        row[1].set_title(f"{_seeds_note(m, True)}: multiquadric RBFN test MSE (shape on test)", fontsize=9)
     fig.suptitle(
         "Fig. 8 analogue (the paper's is a rendering): sensitivity to preprocessing — with whitening and "
         "[0,1] scaling, without either, whitening only (PCA 85 %, regions)",
@@ -836,8 +842,10 @@ def _fig10_11(sessions, out: Path) -> list[Path]:
     for ax, m in zip(axes[:, 0], sessions):
         tables = [kernel_table(m, s, "test") for s in m.seeds]
         series = {r: [[t.loc[k, r] for t in tables] for k in KERNELS] for r in REGIONS}
-        _bars(ax, list(KERNELS), series)
-        ax.set_title(f"{_seeds_note(m)}: test MSE per kernel (PCA 85 %, shape chosen on test)", fontsize=9)
+        given = {"multiquadric": R.PAPER_MQ_TEST, "linear": R.PAPER_LINEAR_TEST}  # the paper's only kernel numbers
+        paper = {r: [given[k][r] if k in given else np.nan for k in KERNELS] for r in REGIONS}
+        _bars(ax, list(KERNELS), series, paper)
+        ax.set_title(f"{_seeds_note(m, True)}: test MSE per kernel (PCA 85 %, shape chosen on test)", fontsize=9)
     fig.suptitle("Fig. 10 analogue (the paper's is a rendering): the seven RBF kernels", fontsize=11)
     paths.append(save_figure(fig, out / "fig10_kernels.png"))
     fig, axes = _new(1, len(sessions), (7 * len(sessions), 4))
@@ -847,7 +855,7 @@ def _fig10_11(sessions, out: Path) -> list[Path]:
         paper = {"multiquadric": [R.PAPER_MQ_TEST[r] for r in REGIONS],
                  "linear": [R.PAPER_LINEAR_TEST[r] for r in REGIONS]}  # fmt: skip
         _bars(ax, REGIONS, series, paper)
-        ax.set_title(f"{_seeds_note(m)}", fontsize=9)
+        ax.set_title(f"{_seeds_note(m, True)}", fontsize=9)
     fig.suptitle("Fig. 11 analogue: multiquadric against linear RBFN, test MSE per region (PCA 85 %)", fontsize=11)
     paths.append(save_figure(fig, out / "fig11_mq_linear.png"))
     return paths
