@@ -128,3 +128,14 @@ def test_rbfn_sweep_tables_go_to_the_job_logs(tmp_path: Path) -> None:
     assert result.stderr.splitlines()[-1].startswith("trials 2/2 done, 0 running, 0 failed, 0 pruned | best ")
     for log in sorted((tmp_path / "sweep").glob("*/app.log")):
         assert "region          train        val       test" in log.read_text()
+
+
+def test_best_per_region_of_a_swept_network_dict() -> None:
+    """ann_search sweeps `network={region: ..., hidden: [...]}`: Optuna holds the dict as its override text, and
+    the progress line still gives the best of each region (not one global best, always an eyes trial)."""
+    trials = [trial(0, 0.05, network="{region: upper, hidden: [20,10]}"),
+              trial(1, 0.01, network="{region: eyes, hidden: [25,20]}"),
+              trial(2, 0.03, network="{region: upper, hidden: [10]}"),
+              trial(3, 0.02, network="{hidden: [5], region: lower}")]  # fmt: skip
+    assert best_text(trials) == "upper 0.03 (#2), eyes 0.01 (#1), lower 0.02 (#3)"
+    assert best_text([trial(0, 0.5, network="{hidden: [5]}")]) == "0.5 (#0)"

@@ -129,6 +129,15 @@ def trial_attrs(metrics: dict) -> dict:
     attrs |= {f"baseline_mse/{s}/{r}": v for s, t in metrics["baseline_mse"].items() for r, v in t.items()}
     attrs |= {f"pca_components/{r}": n for r, n in metrics["pca_components"].items()}
     attrs["fit_seconds"] = metrics["fit_seconds"]
+    return attrs | frame_error_attrs(metrics)
+
+
+def frame_error_attrs(metrics: dict) -> dict:
+    """frame_errors/<split>/<region>: the per-frame squared errors (lists) behind mse/<split>/<region>, so the
+    report can put a bootstrap interval on a trial's MSE when its job folder is out of reach; the warnings."""
+    attrs = {f"frame_errors/{s}/{r}": list(v) for s, t in metrics.get("frame_errors", {}).items() for r, v in t.items()}
+    if metrics.get("warnings"):
+        attrs["warnings"] = list(metrics["warnings"])
     return attrs
 
 

@@ -23,6 +23,7 @@ from retarget_lab.options import check_ann_memory, check_grid_memory, check_mode
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
 from retarget_lab.session import SPLITS, CaptureSession, Layout
+from retarget_lab.uncertainty import frame_errors
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +109,8 @@ def run_experiment(
     curves = _curves(rt, fit_regions)
     if model["name"] == "ann":
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+    add_frame_errors(metrics, rt, splits, predicted, fit_regions)
+    add_warnings(metrics, selection)
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
@@ -384,6 +387,60 @@ def _predictions(
         columns["prediction"].append(predicted[split][:, cols].T.ravel())
         columns["baseline"].append(np.repeat(train_mean[cols], n))
     return pd.DataFrame({k: np.concatenate(v) for k, v in columns.items()})
+
+
+# ---------------------------------------------------------------------------- per-frame errors and warnings
+def add_frame_errors(metrics: dict, rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> None:
+    """metrics["frame_errors"][split][region]: the squared error of each usable labelled val / test frame,
+    averaged over the region's shapes (`uncertainty.frame_errors`; their mean is metrics["mse"]), so a report
+    can put a bootstrap interval over the frames on each MSE. NaN (a frame with no prediction) is None."""
+    out = {}
+    for split in (s for s in ("val", "test") if s in splits):
+        errors = frame_errors(predicted[split], splits[split][1], rt.layout)
+        errors = {r: errors[r] for r in fit_regions} | {"overall": errors["overall" if fit_regions == rt.regions
+                                                                          else fit_regions[0]]}  # fmt: skip
+        out[split] = {r: [float(v) if np.isfinite(v) else None for v in e] for r, e in errors.items()}
+    metrics["frame_errors"] = out
+
+
+def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
+    """Choices a reader should not trust without a look, logged and listed in metrics["warnings"]: a shape
+    parameter at the edge of its grid (the best value may lie outside it), and an ANN whose objective curve is
+    lowest at its last epoch (it was still improving: more epochs may help). Each is also marked beside the
+    choice: metrics["shape"][region]["at_grid_edge"], metrics["ann"][region]["min_at_last_epoch"]."""
+    warnings = []
+    for region, chosen in (metrics.get("shape") or {}).items():
+        edge = grid_edge(chosen.get("epsilon"), selection, region)
+        chosen["at_grid_edge"] = edge
+        if edge:
+            grid = selection[selection["region"] == region]["epsilon"]
+            lo, hi = float(grid.min()), float(grid.max())
+            warnings.append(
+                f"region {region}: shape parameter {chosen['epsilon']:.4g} chosen on the {edge} edge of its grid "
+                f"[{lo:.4g}, {hi:.4g}]; the best value may lie outside it"
+            )
+    split = metrics.get("objective_split", "val")
+    for region, summary in (metrics.get("ann") or {}).items():
+        best, trained = summary.get(f"best_{split}_epoch"), summary.get("epochs_trained")
+        summary["min_at_last_epoch"] = bool(best is not None and best == trained)
+        if summary["min_at_last_epoch"]:
+            warnings.append(f"region {region}: the {split} MSE is lowest at the last epoch ({trained}); the network "
+                            "was still improving, more epochs may help")  # fmt: skip
+    for text in warnings:
+        log.warning("%s", text)
+    metrics["warnings"] = warnings
+
+
+def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> str | None:
+    """'lower' or 'upper' when `epsilon` is the smallest or largest value of the region's searched grid."""
+    if epsilon is None or not len(selection):
+        return None
+    grid = selection[selection["region"] == region]["epsilon"].to_numpy(dtype=float)
+    if len(grid) < 2:
+        return None
+    if np.isclose(epsilon, grid.min()):
+        return "lower"
+    return "upper" if np.isclose(epsilon, grid.max()) else None
 
 
 def _check_preprocess(options: dict) -> dict:

@@ -42,6 +42,8 @@ from retarget_lab.experiment import (
     _per_region,
     _predicted,
     _predictions,
+    add_frame_errors,
+    add_warnings,
     drop_implausible,
     exclusion_metrics,
     labelled_splits,
@@ -379,6 +381,8 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         metrics["objective"] = metrics["mse"][objective][region or "overall"]
         curves = _curves(rt, fit_regions)
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+        add_frame_errors(metrics, rt, splits, predicted, fit_regions)
+        add_warnings(metrics, pd.DataFrame())
         predictions = _predictions(rt, splits, predicted, session, fit_regions)
         result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
         trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))

@@ -35,6 +35,7 @@ REGION_PARAM = "region"  # a study whose trials differ in this param shows the b
 STEPS_ATTR = "steps_total"  # trial user attr: the steps a job will report in all (population jobs write it)
 BAR_POLL_S = 1.0  # the shortest time between two reads of the study for the bar
 READ_SHARE = 0.05  # at most this share of the time is spent reading the study
+_REGION_IN_TEXT = re.compile(r"[{,]\s*region\s*:\s*['\"]?([A-Za-z_][\w-]*)")
 _BATCH = re.compile(r"(\S*\.batch=)'(?:[^'\\]|\\.)*'")
 
 
@@ -73,7 +74,7 @@ def best_text(trials: Sequence[FrozenTrial], maximize: bool = False) -> str:
         return "-"
     groups: dict[Any, list[FrozenTrial]] = {}
     for trial in complete:
-        groups.setdefault(trial.params.get(REGION_PARAM), []).append(trial)
+        groups.setdefault(trial_region(trial), []).append(trial)
 
     def best(group: list[FrozenTrial]) -> str:
         trial = (max if maximize else min)(group, key=lambda t: t.value)
@@ -82,6 +83,18 @@ def best_text(trials: Sequence[FrozenTrial], maximize: bool = False) -> str:
     if len(groups) == 1:
         return best(complete)
     return ", ".join(f"{region} {best(group)}" for region, group in groups.items())
+
+
+def trial_region(trial: FrozenTrial) -> str | None:
+    """The region a trial trains: its `region` param, or the `region:` of a swept dict such as ann_search's
+    `network={region: upper, hidden: [20,10]}` (Optuna stores a dict choice as its override text)."""
+    if trial.params.get(REGION_PARAM) is not None:
+        return str(trial.params[REGION_PARAM])
+    for value in trial.params.values():
+        found = _REGION_IN_TEXT.search(value) if isinstance(value, str) else None
+        if found:
+            return found.group(1)
+    return None
 
 
 def line(s: Stats, total: int, elapsed: float, eta: float | None) -> str:

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from retarget_lab.reports.figures import best_per, complete, kernel_table, objective_split, regions
-from retarget_lab.reports.tables import SweepTables
+from retarget_lab.reports.tables import SweepTables, rank_agreement
 
 STATES = ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
 
@@ -65,10 +65,37 @@ def _best_section(tables: SweepTables, split: str) -> list[str]:
                 continue
             row, test_row = best.iloc[0], on_test.iloc[0]
             lines.append(
-                f"| {study} | {model} | {region} | #{row['number']} | {_fmt(row[f'mse/{split}/{region}'])} | "
-                f"{_fmt(row[f'mse/test/{region}'])} | {_config(row, tables.params)} | "
-                f"#{test_row['number']} | {_fmt(test_row[f'mse/test/{region}'])} |"
+                f"| {study} | {model} | {region} | #{row['number']} | {_ci(row, split, region)} | "
+                f"{_ci(row, 'test', region)} | {_config(row, tables.params)} | "
+                f"#{test_row['number']} | {_ci(test_row, 'test', region)} |"
             )
+    lines += ["", "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames); where two trials' "
+              "intervals overlap, the frames cannot tell them apart.", ""]  # fmt: skip
+    return [*lines, *_rank_section(trials)]
+
+
+def _ci(row: pd.Series, split: str, region: str) -> str:
+    """The MSE with its bootstrap interval over frames, when the trial stored its per-frame errors."""
+    text = _fmt(row[f"mse/{split}/{region}"])
+    lo, hi = row.get(f"mse_lo/{split}/{region}"), row.get(f"mse_hi/{split}/{region}")
+    if lo is None or hi is None or pd.isna(lo) or pd.isna(hi):
+        return text
+    return f"{text} [{_fmt(lo)}–{_fmt(hi)}] (n {int(row.get(f'n_frames/{split}', 0))})"
+
+
+def _rank_section(trials: pd.DataFrame) -> list[str]:
+    """Does the val ranking of the trials predict their test ranking? One row per study and region."""
+    table = rank_agreement(trials)
+    if not len(table):
+        return []
+    lines = ["## Does selecting on val pick what is best on test?", "",
+             "Spearman rank correlation of the trials' val and test MSE per region (1: the same order; near 0: the "
+             "val pick is a lottery on test), and the test MSE of the val pick against the best test MSE.", "",
+             "| study | region | trials | Spearman val-test | test MSE of the val pick | best test MSE |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in table.itertuples():
+        lines.append(f"| {r.study} | {r.region} | {r.trials} | {r.spearman:.2f} | {_fmt(r.val_pick_test)} | "
+                     f"{_fmt(r.best_test)} |")  # fmt: skip
     return [*lines, ""]
 
 

@@ -24,6 +24,7 @@ import pyarrow.parquet as pq
 from omegaconf import OmegaConf
 from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial
+from scipy.stats import spearmanr
 
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv, write_parquet
@@ -36,6 +37,7 @@ from retarget_lab.trial import (
     scrub,
     storage_kind,
 )
+from retarget_lab.uncertainty import bootstrap_interval
 
 DB_NAME = "optuna.db"
 JOURNAL_NAME = "optuna.journal"  # the journal-file storage's name in a sweep directory (docs/population_sweeps.md)
@@ -161,6 +163,7 @@ def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = N
                     continue
                 job = JobDir.of(trial)
                 row = trial_row(name, trial, job)
+                row |= frame_intervals(trial, job)
                 params |= dict.fromkeys(trial.params)
                 metrics |= dict.fromkeys(k for k in trial.user_attrs if _is_metric(k))
                 rows.append(row)
@@ -275,6 +278,59 @@ def trial_shapes(study: str, trial: FrozenTrial, job: JobDir, kernel: Any) -> pd
         return pd.DataFrame(columns=SHAPE_COLUMNS)
     _need_columns(search, SHAPE_COLUMNS, job.path / SHAPE_SEARCH, added=("study", "trial", "kernel"))
     return search.assign(study=study, trial=trial.number, kernel=kernel)[SHAPE_COLUMNS]
+
+
+# ---------------------------------------------------------------------------- uncertainty over frames
+
+FRAME_ERRORS = "frame_errors"  # trial attrs frame_errors/<split>/<region>, metrics.json["frame_errors"]
+
+
+def trial_frame_errors(trial: FrozenTrial, job: JobDir) -> dict[str, dict[str, np.ndarray]]:
+    """{split: {region: per-frame squared errors}} of a trial's val and test frames: from its attrs, else its
+    job's metrics.json; empty for a trial that stored neither (older runs)."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for key, values in trial.user_attrs.items():
+        parts = key.split("/")
+        if parts[0] == FRAME_ERRORS and len(parts) == 3 and isinstance(values, list):
+            out.setdefault(parts[1], {})[parts[2]] = _floats(values)
+    if not out and job.metrics is not None:
+        for split, table in (job.metrics.get(FRAME_ERRORS) or {}).items():
+            out[split] = {region: _floats(values) for region, values in table.items()}
+    return out
+
+
+def frame_intervals(trial: FrozenTrial, job: JobDir) -> dict[str, float]:
+    """mse_lo/<split>/<region> and mse_hi/<split>/<region>: the 95 % bootstrap interval of the trial's MSE over
+    its labelled frames (`uncertainty.bootstrap_interval`), and n_frames/<split>: how many frames it rests on."""
+    row: dict[str, float] = {}
+    for split, table in trial_frame_errors(trial, job).items():
+        for region, errors in table.items():
+            row[f"mse_lo/{split}/{region}"], row[f"mse_hi/{split}/{region}"] = bootstrap_interval(errors)
+            row[f"n_frames/{split}"] = int(np.isfinite(errors).sum())
+    return row
+
+
+def rank_agreement(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per study and region: the Spearman rank correlation between the COMPLETE trials' val and test MSE (does
+    a selection on val pick what is best on test?), the number of trials, and the test MSE of the val pick
+    against the best test MSE. Columns: study, region, trials, spearman, val_pick_test, best_test."""
+    rows = []
+    done = trials[trials["state"] == "COMPLETE"] if len(trials) else trials
+    regions = sorted({c.split("/")[2] for c in done.columns if c.startswith("mse/val/")} - {"overall"})
+    for study, mine in done.groupby("study", sort=False):
+        for region in regions:
+            pair = mine[[f"mse/val/{region}", f"mse/test/{region}"]].apply(pd.to_numeric, errors="coerce").dropna()
+            if len(pair) < 3:
+                continue
+            val, test = pair.iloc[:, 0].to_numpy(), pair.iloc[:, 1].to_numpy()
+            rows.append({"study": study, "region": region, "trials": len(pair),
+                         "spearman": float(spearmanr(val, test).statistic),
+                         "val_pick_test": float(test[np.argmin(val)]), "best_test": float(test.min())})  # fmt: skip
+    return pd.DataFrame(rows, columns=["study", "region", "trials", "spearman", "val_pick_test", "best_test"])
+
+
+def _floats(values: Sequence[Any]) -> np.ndarray:
+    return np.array([np.nan if v is None else _number(v) for v in values], dtype=float)
 
 
 # ---------------------------------------------------------------------------- helpers
