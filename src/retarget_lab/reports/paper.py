@@ -348,7 +348,8 @@ def c_p3(m, seed, sel):
         t = shape_choice(m, seed, variant, sel)
         for r in regions:
             chosen[r], lowest[r] = float(t.loc[r, "epsilon"]), float(t.loc[r, "lowest"])
-    return (chosen, lowest), {"chosen shape": chosen, "grid lowest": lowest}
+    gap = {r: chosen[r] - lowest[r] for r in chosen}  # paired per seed: 0 when the lowest value was chosen
+    return (gap,), {"chosen shape": chosen, "grid lowest": lowest}
 
 
 def c_p4(m, seed, sel):
@@ -796,13 +797,17 @@ def _bars(ax, groups: Sequence[str], series: Mapping[str, list[np.ndarray]], pap
     n = len(series)
     width = 0.8 / n
     x = np.arange(len(groups))
+    marked = False
     for i, (label, per_group) in enumerate(series.items()):
         med = np.array([np.median(v) for v in per_group])
         err = np.array([[med[j] - np.min(v), np.max(v) - med[j]] for j, v in enumerate(per_group)]).T
         pos = x - 0.4 + width * (i + 0.5)
         ax.bar(pos, med, width, yerr=err, capsize=2, label=label)
         if paper and label in paper:
-            ax.plot(pos, paper[label], "D", color="black", ms=5, ls="", label=f"paper: {label}")
+            ax.plot(
+                pos, paper[label], "D", color="black", ms=5, ls="", label=None if marked else "paper (◆ on its bar)"
+            )
+            marked = True
     ax.set_xticks(x, groups, fontsize=9)
     ax.set_yscale("log")
     ax.set_ylabel("test " + MSE_LABEL)

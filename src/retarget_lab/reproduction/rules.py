@@ -110,11 +110,12 @@ def rule_p2_regions_better(rbfn_regions: float, rbfn_face: float, ann_regions: f
     return count_verdict(int(rbfn_regions < rbfn_face) + int(ann_regions < ann_face), 2)
 
 
-def rule_p3_shape_zero(chosen: Mapping[str, float], lowest: Mapping[str, float]) -> str:
+def rule_p3_shape_zero(gap: Mapping[str, float]) -> str:
     """P3: 'a shape parameter of 0 produced the lowest error': our grid holds only positive values, so the
-    reading is that the error keeps falling towards 0, i.e. the chosen value is the grid's lowest, in every
-    region (and for the whole face): all -> holds, some -> partly."""
-    ok = [chosen[k] <= lowest[k] + 1e-12 for k in chosen]
+    reading is that the error keeps falling towards 0, i.e. the chosen value is the grid's lowest. `gap` per
+    region (and 'face'): the chosen value minus the grid's lowest (0 = chosen at the lowest; a median over
+    seeds is 0 when most seeds chose it). Zero in every region -> holds, in some -> partly."""
+    ok = [g <= 1e-9 for g in gap.values()]
     return count_verdict(sum(ok), len(ok))
 
 
