@@ -3,11 +3,13 @@
     retarget-lab-report multirun/ann_search                       # SWEEP_DIR/optuna.db, every study in it
     retarget-lab-report --storage URL --study NAME [--out DIR]    # e.g. a PostgreSQL study shared by machines
     retarget-lab-report multirun/ann_search multirun/ann_search_tanh --out reports/figure9   # side by side
-    retarget-lab-report --paper [--out DIR] [--quick] [--no-rig]  # runs the reproduction report (reports/paper.py)
+    retarget-lab-report --paper [SWEEP_DIR...] [--out DIR] [--quick] [--no-rig] [--seeds N]  # the reproduction
+                                                                  # report (reports/paper.py), + claims of sweeps
 
 Writes trials / curves / shape_search as Parquet and CSV, figures/*.png and summary.md into --out (default
-SWEEP_DIR/report, or ./report for a URL). --paper runs the paper's experiments itself (no sweep needed) and
-writes report.md, claims.json and figures into --out (default ./paper_report).
+SWEEP_DIR/report, or ./report for a URL). --paper runs the paper's experiments itself over seeds (no sweep
+needed), reads the claims the given finished sweeps speak to (an RBFN kernel study, an ANN search) beside them,
+and writes report.md, claims.json and figures into --out (default ./paper_report).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.reports.figures import write_figures
 from retarget_lab.reports.summary import write_summary
-from retarget_lab.reports.tables import load_sweeps
+from retarget_lab.reports.tables import load_sweeps, storage_url
 from retarget_lab.results import unwritable_dir
 
 
@@ -84,13 +86,15 @@ def paper_main(args: argparse.Namespace) -> None:
     """--paper: the reproduction report; it runs its own experiments, so it takes no sweep or storage."""
     from retarget_lab.reports.paper import paper_report
 
-    if args.sweeps or args.storage or args.study or args.curves_csv:
-        raise RetargetError("--paper", "runs its own experiments; give no SWEEP_DIR, --storage or --study with it")
+    if args.storage or args.study or args.curves_csv:
+        raise RetargetError("--paper", "reads sweep directories only (SWEEP_DIR...); give no --storage or --study")
     out = args.out or Path("paper_report")
     check_out(out)
+    for sweep in args.sweeps:  # before any experiment runs
+        storage_url(sweep)
     if args.seeds is not None and args.seeds < 1:
         raise RetargetError("--seeds", f"must be at least 1, got {args.seeds}")
-    written = paper_report(out, quick=args.quick, rig=not args.no_rig, seeds=args.seeds)
+    written = paper_report(out, quick=args.quick, rig=not args.no_rig, seeds=args.seeds, sweeps=args.sweeps)
     print(f"wrote {len(written)} files to {out}; the report is {out / 'report.md'}", file=sys.stderr)
 
 

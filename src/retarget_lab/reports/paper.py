@@ -964,7 +964,7 @@ FIGURE_CAPTIONS = {
 
 
 def render_report(claims: list[Claim], sessions: list[Measurements], settings: Settings, rig_note: str,
-                  seconds: float, command: str) -> str:  # fmt: skip
+                  seconds: float, command: str, from_sweeps: Sequence = ()) -> str:  # fmt: skip
     lines = ["# Reproduction report: Costigan, Prasad & McDonnell 2014, *Facial retargeting using neural networks*",
              ""]  # fmt: skip
     mode = (
@@ -989,6 +989,7 @@ def render_report(claims: list[Claim], sessions: list[Measurements], settings: S
               "under *Verdict rules*.", ""]  # fmt: skip
     lines.append(md_table(["#", "claim", "paper", "embedded", "rig", "verdict"],
                           [[c.id, c.claim, c.paper, c.embedded, c.rig, c.verdict] for c in claims]))  # fmt: skip
+    lines += _sweep_section(from_sweeps)
     lines += ["", "## How our data differ from the paper's", ""] + [f"- {d}" for d in DATA_DIFFERENCES]
     lines += [
         "",
@@ -1009,6 +1010,20 @@ def render_report(claims: list[Claim], sessions: list[Measurements], settings: S
     return "\n".join(lines) + "\n"
 
 
+def _sweep_section(from_sweeps: Sequence) -> list[str]:
+    """The claims read from the user's finished sweeps (one run per configuration, so no seed range)."""
+    if not from_sweeps:
+        return []
+    lines = ["", "## From the sweeps given", "",
+             "Each sweep holds one run per configuration (one seed): its numbers carry the bootstrap interval over "
+             "the labelled frames where the trials stored their per-frame errors, and its verdict is the same rule "
+             "as the seeded row of that claim.", ""]  # fmt: skip
+    lines.append(md_table(["#", "claim", "paper", "sweep", "ours", "verdict", "rule"],
+                          [[c.id, c.claim, c.paper, c.sweep, c.shown, f"**{c.verdict}**", c.rule]
+                           for c in from_sweeps]))  # fmt: skip
+    return lines
+
+
 def paper_report(
     out: Path,
     quick: bool = False,
@@ -1016,8 +1031,12 @@ def paper_report(
     log: Callable[[str], None] | None = None,
     command: str | None = None,
     seeds: int | None = None,
+    sweeps: Sequence[str] = (),
 ) -> list[Path]:
-    """Run every experiment, write report.md, claims.json, measurements and figures into `out`."""
+    """Run every experiment, write report.md, claims.json, measurements and figures into `out`; the claims the
+    finished `sweeps` speak to are read from them first (a sweep that lacks what a claim needs is an error
+    before anything runs) and shown beside the seeded rows."""
+    from retarget_lab.reproduction.sweeps import sweep_claims
     from retarget_lab.rig_session import load_rig_session
     from retarget_lab.synthetic import make_session
 
@@ -1025,6 +1044,9 @@ def paper_report(
     out = Path(out)
     settings = Settings.make(quick, seeds)
     started = time.perf_counter()
+    from_sweeps = sweep_claims(sweeps) if sweeps else []
+    for source in sweeps:
+        log(f"  read {source}: {sum(c.sweep.startswith(f'`{source}`') for c in from_sweeps)} claims")
     log(f"paper report ({'quick' if quick else 'full'}, seeds {list(settings.seeds)}) -> {out}")
     sessions = [measure_session(lambda seed: make_session(seed=seed), settings, log, "embedded")]
     rig_note = "--no-rig was given" if not rig else ""
@@ -1047,17 +1069,19 @@ def paper_report(
         "sessions": {m.name: {"description": m.description, "seconds": m.seconds, "seeds": list(m.seeds)}
                      for m in sessions},
         "claims": [asdict(c) | {"verdict": c.verdict} for c in claims],
+        "sweep_claims": [asdict(c) for c in from_sweeps],
     }  # fmt: skip
     write_json(out / "claims.json", claims_json)
-    text = render_report(claims, sessions, settings, rig_note, seconds, command or _command(quick, rig, out, seeds))
+    command = command or _command(quick, rig, out, seeds, sweeps)
+    text = render_report(claims, sessions, settings, rig_note, seconds, command, from_sweeps)
     atomic_write(out / "report.md", lambda tmp: tmp.write_text(text))
     written += [out / "claims.json", out / "report.md"]
     log(f"paper report done in {seconds:.0f} s")
     return written
 
 
-def _command(quick: bool, rig: bool, out: Path, seeds: int | None) -> str:
-    return " ".join(["retarget-lab-report --paper", f"--out {out}", *(["--quick"] if quick else []),
+def _command(quick: bool, rig: bool, out: Path, seeds: int | None, sweeps: Sequence[str] = ()) -> str:
+    return " ".join(["retarget-lab-report --paper", *map(str, sweeps), f"--out {out}", *(["--quick"] if quick else []),
                      *([] if rig else ["--no-rig"]), *([f"--seeds {seeds}"] if seeds else [])])  # fmt: skip
 
 
