@@ -95,6 +95,12 @@ def test_paper_flags_only_with_paper(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--quick"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "--quick" in done.stderr and "Traceback" not in done.stderr
-    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "some_sweep"]
+    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "some_sweep"]  # read before anything runs
+    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip() == "error: some_sweep: no such sweep directory"
+    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "--storage", "sqlite:///x.db"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "--paper" in done.stderr
+    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "--seeds", "0"]
+    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip() == "error: --seeds: must be at least 1, got 0"
