@@ -77,6 +77,8 @@ def _study(tmp_path, rows):
         t.set_user_attr("mse/test/eyes", float(np.mean(test)))
         t.set_user_attr("frame_errors/val/eyes", list(val))
         t.set_user_attr("frame_errors/test/eyes", list(test))
+        if len(val) and val[0] > 1.5:
+            t.set_user_attr("warnings", ["region eyes: the val MSE is lowest at the last epoch (40); ..."])
         study.tell(t, float(np.mean(val)))
     return sweep
 
@@ -96,3 +98,6 @@ def test_sweep_report_intervals_and_rank_correlation(tmp_path) -> None:
     assert ranks["spearman"].iloc[0] == pytest.approx(expected)
     text = summary_markdown(tables)
     assert "Does selecting on val pick what is best on test?" in text and "(n 9)" in text
+    warned = int(tables.trials["warnings"].notna().sum())
+    assert warned == sum(v[0] > 1.5 for v, _ in rows) > 0
+    assert f"- lowest at the last epoch: {warned} of 5 trials" in text

@@ -183,8 +183,11 @@ def plot_whitening_scaling(tables: SweepTables, out_dir: Path) -> Path | None:
 
 def plot_epochs(tables: SweepTables, out_dir: Path) -> Path | None:
     """Final training and testing MSE versus the number of epochs trained (the paper's refinement, 5.3)."""
-    trials = tables.trials
     column = "config/model.epochs"
+    trials = tables.trials
+    if column in trials:  # only trials that train for epochs (an RBFN study beside an ANN one has "none")
+        epochs = pd.to_numeric(trials[column], errors="coerce")
+        trials = trials[epochs.notna()].assign(**{column: epochs[epochs.notna()].astype(int)})
     if not varying(trials, column):
         return None
     split = objective_split(trials)

@@ -33,6 +33,7 @@ def summary_markdown(tables: SweepTables, figures: Sequence[Path] = ()) -> str:
     lines += _best_section(tables, split)
     lines += _kernel_section(trials)
     lines += _epoch_section(tables, split)
+    lines += _warnings_section(trials)
     lines += _failures(trials)
     if figures:
         lines += ["## Figures", ""] + [f"- [{f.stem}]({f.as_posix()})" for f in figures] + [""]
@@ -72,6 +73,23 @@ def _best_section(tables: SweepTables, split: str) -> list[str]:
     lines += ["", "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames); where two trials' "
               "intervals overlap, the frames cannot tell them apart.", ""]  # fmt: skip
     return [*lines, *_rank_section(trials)]
+
+
+def _warnings_section(trials: pd.DataFrame) -> list[str]:
+    """How many trials warned, and of what: a choice on the edge of its grid or a curve still falling at its end
+    means the sweep's range, not the data, set the result."""
+    if "warnings" not in trials or not trials["warnings"].notna().any():
+        return []
+    warned = trials[trials["warnings"].notna()]
+    kinds = {"shape parameter on the edge of its grid": "edge of its grid", "lowest at the last epoch": "last epoch"}
+    lines = ["## Warnings", ""]
+    for text, key in kinds.items():
+        hits = warned[warned["warnings"].str.contains(key, regex=False)]
+        if len(hits):
+            numbers = ", ".join(f"#{n}" for n in hits["number"].head(12)) + (" ..." if len(hits) > 12 else "")
+            lines.append(f"- {text}: {len(hits)} of {len(trials)} trials ({numbers})")
+    lines += ["", "Each trial's text is in the `warnings` column of trials.parquet.", ""]
+    return lines
 
 
 def _ci(row: pd.Series, split: str, region: str) -> str:

@@ -163,7 +163,7 @@ def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = N
                     continue
                 job = JobDir.of(trial)
                 row = trial_row(name, trial, job)
-                row |= frame_intervals(trial, job)
+                row |= frame_intervals(trial, job) | trial_warnings(trial, job)
                 params |= dict.fromkeys(trial.params)
                 metrics |= dict.fromkeys(k for k in trial.user_attrs if _is_metric(k))
                 rows.append(row)
@@ -308,6 +308,15 @@ def frame_intervals(trial: FrozenTrial, job: JobDir) -> dict[str, float]:
             row[f"mse_lo/{split}/{region}"], row[f"mse_hi/{split}/{region}"] = bootstrap_interval(errors)
             row[f"n_frames/{split}"] = int(np.isfinite(errors).sum())
     return row
+
+
+def trial_warnings(trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
+    """warnings: the run's warnings (shape parameter on its grid's edge, epoch minimum at the last epoch) joined
+    by ' | ', from the trial's attrs or its metrics.json; None when it had none."""
+    found = trial.user_attrs.get("warnings")
+    if found is None and job.metrics is not None:
+        found = job.metrics.get("warnings")
+    return {"warnings": " | ".join(map(str, found)) if found else None}
 
 
 def rank_agreement(trials: pd.DataFrame) -> pd.DataFrame:
