@@ -66,7 +66,7 @@ def test_a_sweep_without_what_the_claims_need_is_an_error(sweeps, tmp_path) -> N
 
 
 def test_the_report_section_of_the_sweeps(sweeps) -> None:
-    from retarget_lab.reports.paper import _sweep_section
+    from retarget_lab.reproduction.render import _sweep_section
 
     claims = sweep_claims([str(sweeps["kernels"])])
     text = "\n".join(_sweep_section(claims))
