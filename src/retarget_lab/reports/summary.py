@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from retarget_lab.reports.figures import best_per, complete, kernel_table, objective_split, regions
-from retarget_lab.reports.tables import SweepTables
+from retarget_lab.reports.tables import SweepTables, rank_agreement
 
 STATES = ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
 
@@ -33,6 +33,7 @@ def summary_markdown(tables: SweepTables, figures: Sequence[Path] = ()) -> str:
     lines += _best_section(tables, split)
     lines += _kernel_section(trials)
     lines += _epoch_section(tables, split)
+    lines += _warnings_section(trials)
     lines += _failures(trials)
     if figures:
         lines += ["## Figures", ""] + [f"- [{f.stem}]({f.as_posix()})" for f in figures] + [""]
@@ -65,10 +66,54 @@ def _best_section(tables: SweepTables, split: str) -> list[str]:
                 continue
             row, test_row = best.iloc[0], on_test.iloc[0]
             lines.append(
-                f"| {study} | {model} | {region} | #{row['number']} | {_fmt(row[f'mse/{split}/{region}'])} | "
-                f"{_fmt(row[f'mse/test/{region}'])} | {_config(row, tables.params)} | "
-                f"#{test_row['number']} | {_fmt(test_row[f'mse/test/{region}'])} |"
+                f"| {study} | {model} | {region} | #{row['number']} | {_ci(row, split, region)} | "
+                f"{_ci(row, 'test', region)} | {_config(row, tables.params)} | "
+                f"#{test_row['number']} | {_ci(test_row, 'test', region)} |"
             )
+    lines += ["", "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames); where two trials' "
+              "intervals overlap, the frames cannot tell them apart.", ""]  # fmt: skip
+    return [*lines, *_rank_section(trials)]
+
+
+def _warnings_section(trials: pd.DataFrame) -> list[str]:
+    """How many trials warned, and of what: a choice on the edge of its grid or a curve still falling at its end
+    means the sweep's range, not the data, set the result."""
+    if "warnings" not in trials or not trials["warnings"].notna().any():
+        return []
+    warned = trials[trials["warnings"].notna()]
+    kinds = {"shape parameter on the edge of its grid": "edge of its grid", "lowest at the last epoch": "last epoch"}
+    lines = ["## Warnings", ""]
+    for text, key in kinds.items():
+        hits = warned[warned["warnings"].str.contains(key, regex=False)]
+        if len(hits):
+            numbers = ", ".join(f"#{n}" for n in hits["number"].head(12)) + (" ..." if len(hits) > 12 else "")
+            lines.append(f"- {text}: {len(hits)} of {len(trials)} trials ({numbers})")
+    lines += ["", "Each trial's text is in the `warnings` column of trials.parquet.", ""]
+    return lines
+
+
+def _ci(row: pd.Series, split: str, region: str) -> str:
+    """The MSE with its bootstrap interval over frames, when the trial stored its per-frame errors."""
+    text = _fmt(row[f"mse/{split}/{region}"])
+    lo, hi = row.get(f"mse_lo/{split}/{region}"), row.get(f"mse_hi/{split}/{region}")
+    if lo is None or hi is None or pd.isna(lo) or pd.isna(hi):
+        return text
+    return f"{text} [{_fmt(lo)}–{_fmt(hi)}] (n {int(row.get(f'n_frames/{split}', 0))})"
+
+
+def _rank_section(trials: pd.DataFrame) -> list[str]:
+    """Does the val ranking of the trials predict their test ranking? One row per study and region."""
+    table = rank_agreement(trials)
+    if not len(table):
+        return []
+    lines = ["## Does selecting on val pick what is best on test?", "",
+             "Spearman rank correlation of the trials' val and test MSE per region (1: the same order; near 0: the "
+             "val pick is a lottery on test), and the test MSE of the val pick against the best test MSE.", "",
+             "| study | region | trials | Spearman val-test | test MSE of the val pick | best test MSE |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in table.itertuples():
+        lines.append(f"| {r.study} | {r.region} | {r.trials} | {r.spearman:.2f} | {_fmt(r.val_pick_test)} | "
+                     f"{_fmt(r.best_test)} |")  # fmt: skip
     return [*lines, ""]
 
 
