@@ -63,10 +63,10 @@ def test_gp_mean_and_std_are_scikit_learns():
     kernel = ConstantKernel(model.signal_variance_, "fixed") * RBF(model.length_scale_, "fixed") + WhiteKernel(
         model.noise_variance_, "fixed"
     )
-    ref = GaussianProcessRegressor(kernel, normalize_y=True, optimizer=None).fit(X, Y)
+    ref = GaussianProcessRegressor(kernel, optimizer=None).fit(X, Y - Y.mean(axis=0))
     Xt = np.random.default_rng(2).uniform(size=(15, 5))
     mean, std = ref.predict(Xt, return_std=True)
-    np.testing.assert_allclose(model.predict(Xt), mean, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(model.predict(Xt), mean + Y.mean(axis=0), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(model.predict_std(Xt), std, rtol=1e-8, atol=1e-12)
     assert model.length_scale_[4] > 3 * model.length_scale_[:4].max()
     far = model.predict_std(np.full((1, 5), 5.0))  # far from every training pose: the prior's std

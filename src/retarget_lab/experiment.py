@@ -19,14 +19,14 @@ from sklearn.base import clone
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluate import mean_baseline, region_mse
 from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
-from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
+from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
+from retarget_lab.options import MODEL_NAMES, check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
 
-MODEL_NAMES = ("rbfn", "ann")
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
 
 
@@ -108,6 +108,8 @@ def run_experiment(
     curves = _curves(rt, fit_regions)
     if model["name"] == "ann":
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+    if model["name"] in KERNEL_MODELS:
+        metrics[model["name"]] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
@@ -177,6 +179,8 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     name = spec.get("name")
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
+    if name in KERNEL_MODELS:
+        return kernel_model(spec)
     if name == "rbfn":
         return RBFNRegressor(
             kernel=spec.get("kernel", "multiquadric"),

@@ -32,7 +32,8 @@ from sklearn.pipeline import Pipeline
 
 import retarget_lab
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.models import ANNRegressor, RBFNRegressor
+from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIRegressor, RBFNRegressor
+from retarget_lab.models.kernel_spec import MODEL_OF_CLASS
 from retarget_lab.options import check_model, check_preprocess, memory_budget, nullable, scale_range
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.preprocess import PCAReducer, RangeScaler, Standardizer
@@ -50,7 +51,9 @@ NPY_HEADER_BYTES = 64 * 1024  # an .npy member's header (numpy pads it to 64 byt
 
 # The only classes a model file can name. Adding one here is a deliberate code change, never a file's choice.
 CLASSES: dict[str, type] = {
-    cls.__name__: cls for cls in (Standardizer, PCAReducer, RangeScaler, Stabiliser, RBFNRegressor, ANNRegressor)
+    cls.__name__: cls
+    for cls in (Standardizer, PCAReducer, RangeScaler, Stabiliser, RBFNRegressor, ANNRegressor)
+    + (KRRRegressor, GPRegressor, RBFIRegressor)
 }
 # Private fitted attributes that are part of the state (get_feature_names_out of the PCA step needs it).
 PRIVATE_STATE: dict[str, tuple[str, ...]] = {"PCAReducer": ("_n_features_out",)}
@@ -338,7 +341,7 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
     pre = _checked("preprocess", lambda: check_preprocess(dict(manifest["preprocess"])))
     models_ = {r: _rebuild(spec, arrays, f"models.{r}") for r, spec in manifest["models"].items()}
     for r, m in models_.items():
-        name = {"RBFNRegressor": "rbfn", "ANNRegressor": "ann"}.get(type(m).__name__)
+        name = {"RBFNRegressor": "rbfn", "ANNRegressor": "ann", **MODEL_OF_CLASS}.get(type(m).__name__)
         if name is None:
             raise RetargetError(f"models.{r}", f"a {type(m).__name__} is not a model")
         _checked(f"models.{r}.params", lambda m=m, name=name: check_model({"name": name, **m.get_params()}))

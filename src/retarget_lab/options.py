@@ -30,6 +30,10 @@ REDUCTIONS = ("sum", "mean")
 INITS = ("pybrain", "uniform", "normal")  # "normal" is the old name of "pybrain"
 TRAINERS = ("online", "batch")
 KERNEL_NAMES = ("multiquadric", "inverse", "gaussian", "linear", "cubic", "quintic", "thin_plate")
+RBFI_KERNEL_NAMES = ("thin_plate_spline", "cubic", "quintic", "linear", "multiquadric", "inverse_multiquadric",
+                     "inverse_quadratic", "gaussian")  # fmt: skip
+MODEL_NAMES = ("rbfn", "ann", "krr", "gp", "rbfi")
+MAX_GRID_VALUES = 100  # a cross-validated hyper-parameter list (KRR, RBFI): each value is a leave-one-out pass
 MAX_LAYER_UNITS = 100_000  # an ANN layer wider than this is a typo, whatever the memory
 MAX_GRID_POINTS = 100_000  # shape-grid values (the paper's grid has 401)
 
@@ -159,6 +163,28 @@ def scale_range(where: str, v: Any) -> tuple[float, float]:
     return float(v[0]), float(v[1])
 
 
+def number_list(ge: float | None = None, gt: float | None = None) -> Check:
+    """A non-empty list of at most MAX_GRID_VALUES finite numbers (>= ge or > gt); a single number is a list of one."""
+    bound = f" >= {_num(ge)}" if ge is not None else f" > {_num(gt)}" if gt is not None else ""
+
+    def check(where: str, v: Any) -> tuple[float, ...]:
+        values = [v] if _is_number(v) else v
+        ok = isinstance(values, (list, tuple)) and 0 < len(values) <= MAX_GRID_VALUES
+        ok = ok and all(_is_number(x) and (ge is None or x >= ge) and (gt is None or x > gt) for x in values)
+        if not ok:
+            raise RetargetError(where, f"must be a list of 1 to {MAX_GRID_VALUES} numbers{bound}, got {_got(v)}")
+        return tuple(float(x) for x in values)
+
+    return check
+
+
+def positive_range(where: str, v: Any) -> tuple[float, float]:
+    low, high = scale_range(where, v)
+    if not low > 0:
+        raise RetargetError(where, f"must be [low, high] with 0 < low < high, got {_got(v)}")
+    return low, high
+
+
 # ---------------------------------------------------------------------------------------------- the schema
 PREPROCESS: dict[str, Check] = {
     "stabilise": boolean,
@@ -170,7 +196,7 @@ PREPROCESS: dict[str, Check] = {
     "whiten": boolean,
     "scale": nullable(scale_range),
 }
-COMMON_MODEL: dict[str, Check] = {"name": choice(("rbfn", "ann"), "model")}
+COMMON_MODEL: dict[str, Check] = {"name": choice(MODEL_NAMES, "model")}
 RBFN: dict[str, Check] = {
     "kernel": choice(KERNEL_NAMES, "kernel"),
     "epsilon": nullable(number(gt=0)),
@@ -193,6 +219,22 @@ ANN: dict[str, Check] = {
     "seed": integer(0),
     "device": device,
 }
+# The models beyond the paper (docs/beyond_paper.md): keys are their estimators' parameters.
+KRR: dict[str, Check] = {"alphas": number_list(gt=0), "length_scales": number_list(gt=0)}
+GP: dict[str, Check] = {
+    "ard": boolean,
+    "n_restarts": integer(0, 100),
+    "length_scale_bounds": positive_range,
+    "noise_bounds": positive_range,
+    "seed": integer(0),
+}
+RBFI: dict[str, Check] = {
+    "kernel": choice(RBFI_KERNEL_NAMES, "kernel"),
+    "degree": nullable(integer(-1, 5)),
+    "smoothings": number_list(ge=0),
+    "epsilons": number_list(gt=0),
+}
+SCHEMAS: dict[str, dict[str, Check]] = {"rbfn": RBFN, "ann": ANN, "krr": KRR, "gp": GP, "rbfi": RBFI}
 TOP: dict[str, Check] = {
     "seed": integer(0),
     "objective": choice(("train", "val", "test")),
@@ -222,7 +264,9 @@ def check_model(spec: Mapping) -> dict:
     """The `model.*` options of the named model, type- and range-checked (keys of the other model are left
     alone: a sweep may carry both), plus the shape grid's size bound."""
     spec = _apply(COMMON_MODEL, spec, "model.")
-    spec = _apply(RBFN if spec.get("name") == "rbfn" else ANN, spec, "model.")
+    spec = _apply(SCHEMAS.get(spec.get("name"), ANN), spec, "model.")
+    if spec.get("name") in ("krr", "gp", "rbfi"):
+        return spec
     if spec.get("name") == "rbfn":
         points = grid_points(spec.get("shape_width", 2.0), spec.get("shape_step", 0.01))
         if points > MAX_GRID_POINTS:

@@ -1,11 +1,15 @@
 """Gaussian process regression: an ARD RBF kernel (one length scale per input dimension) times a signal
 variance, plus white noise, all fitted by maximising the log marginal likelihood of the training poses
-(scikit-learn's `GaussianProcessRegressor`, targets normalised per output). One kernel serves every output
-of a region; the marginal likelihood sums over them.
+(scikit-learn's `GaussianProcessRegressor`). One kernel serves every output of a region; the marginal
+likelihood sums over them. Targets are centred on their training mean but not scaled: scaling each output
+to unit variance (scikit-learn's normalize_y) would let a shape that barely moves in the training poses weigh
+as much as one that moves fully, and on the embedded session it makes the lower face's fit pure noise.
 
     k(x, x') = s2 exp(-1/2 sum_d ((x_d - x'_d) / l_d)^2) + noise [x == x']
-    mean(x*) = y_mean + y_std * k(x*, X) alpha,     alpha = (K + noise I)^-1 (Y - y_mean) / y_std
-    std(x*)  = y_std * sqrt(s2 + noise - v^T v),   v = L^-1 k(X, x*),  L L^T = K + noise I
+    mean(x*) = y_mean + k(x*, X) alpha,     alpha = (K + noise I)^-1 (Y - y_mean)
+    std(x*)  = sqrt(s2 + noise - v^T v),    v = L^-1 k(X, x*),  L L^T = K + noise I
+
+`ard=False` uses one length scale for every input (isotropic).
 
 The std is that of a new observation (it includes the fitted noise), as scikit-learn's predict(return_std=True)
 gives it. The fitted state is arrays and numbers only (X_train_, alpha_, L_, ...), so retarget_lab.model_io
@@ -33,22 +37,25 @@ class GPRegressor(RegressorMixin, BaseEstimator):
 
     Parameters
     ----------
+    ard : one length scale per input dimension (True) or one for all (False).
     n_restarts : extra optimiser starts from random hyper-parameters (0: only the initial ones).
     length_scale_bounds, noise_bounds : (low, high) of every length scale and of the noise variance
-        (targets normalised to unit variance).
+        (in the targets' units squared).
     seed : random state of the restarts.
 
-    Learned: X_train_, alpha_ (N, m), L_ (N, N) Cholesky factor of K + noise I, y_mean_, y_std_ (m,),
+    Learned: X_train_, alpha_ (N, m), L_ (N, N) Cholesky factor of K + noise I, y_mean_ (m,),
     signal_variance_, length_scale_ (d,), noise_variance_, log_marginal_likelihood_, n_features_in_, y_ndim_.
     """
 
     def __init__(
         self,
+        ard: bool = True,
         n_restarts: int = 2,
         length_scale_bounds: tuple = (1e-2, 1e3),
         noise_bounds: tuple = (1e-6, 1.0),
         seed: int = 0,
     ) -> None:
+        self.ard = ard
         self.n_restarts = n_restarts
         self.length_scale_bounds = length_scale_bounds
         self.noise_bounds = noise_bounds
@@ -60,25 +67,25 @@ class GPRegressor(RegressorMixin, BaseEstimator):
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1).astype(np.float64)
         d = X.shape[1]
-        kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(d), ls_bounds) + WhiteKernel(
-            float(np.clip(1e-2, *noise_bounds)), noise_bounds
-        )
+        self.y_mean_ = Y.mean(axis=0)
+        signal = max(float(np.mean(np.var(Y, axis=0))), 1e-6)  # start at the targets' own variance
+        rbf = RBF(np.ones(d) if self.ard else 1.0, ls_bounds)
+        noise = WhiteKernel(float(np.clip(0.01 * signal, *noise_bounds)), noise_bounds)
+        kernel = ConstantKernel(signal, (1e-6, 1e3)) * rbf + noise
         gp = GaussianProcessRegressor(
-            kernel, normalize_y=True, n_restarts_optimizer=int(self.n_restarts), random_state=int(self.seed)
+            kernel, normalize_y=False, n_restarts_optimizer=int(self.n_restarts), random_state=int(self.seed)
         )
         with warnings.catch_warnings():
             # a length scale at its bound means "this input does not matter": a result, not a failure
             warnings.simplefilter("ignore", ConvergenceWarning)
-            gp.fit(X, Y)
+            gp.fit(X, Y - self.y_mean_)
         k = gp.kernel_
         self.signal_variance_ = float(k.k1.k1.constant_value)
-        self.length_scale_ = np.atleast_1d(np.asarray(k.k1.k2.length_scale, dtype=np.float64)).copy()
+        self.length_scale_ = np.broadcast_to(np.asarray(k.k1.k2.length_scale, dtype=np.float64), (d,)).copy()
         self.noise_variance_ = float(k.k2.noise_level)
         self.X_train_ = X.copy()
         self.alpha_ = np.asarray(gp.alpha_, dtype=np.float64).reshape(len(X), -1)
         self.L_ = np.asarray(gp.L_, dtype=np.float64)
-        self.y_mean_ = np.asarray(gp._y_train_mean, dtype=np.float64).reshape(-1)
-        self.y_std_ = np.asarray(gp._y_train_std, dtype=np.float64).reshape(-1)
         self.log_marginal_likelihood_ = float(gp.log_marginal_likelihood_value_)
         self.y_ndim_ = y.ndim
         return self
@@ -90,7 +97,7 @@ class GPRegressor(RegressorMixin, BaseEstimator):
     def predict(self, X) -> np.ndarray:
         check_is_fitted(self)
         X = validate_data(self, X, reset=False, dtype=np.float64)
-        out = self.y_mean_ + self.y_std_ * (self._cross_kernel(X) @ self.alpha_)
+        out = self.y_mean_ + self._cross_kernel(X) @ self.alpha_
         return out.ravel() if self.y_ndim_ == 1 else out
 
     def predict_std(self, X) -> np.ndarray:
@@ -100,7 +107,7 @@ class GPRegressor(RegressorMixin, BaseEstimator):
         X = validate_data(self, X, reset=False, dtype=np.float64)
         v = solve_triangular(self.L_, self._cross_kernel(X).T, lower=True, check_finite=False)
         var = np.maximum(self.signal_variance_ + self.noise_variance_ - np.sum(v**2, axis=0), 0.0)
-        out = np.sqrt(var)[:, None] * self.y_std_
+        out = np.repeat(np.sqrt(var)[:, None], len(self.y_mean_), axis=1)  # one kernel: the same for every output
         return out.ravel() if self.y_ndim_ == 1 else out
 
     def __sklearn_tags__(self):
