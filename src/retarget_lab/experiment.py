@@ -18,14 +18,17 @@ from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluate import mean_baseline, region_mse
+from retarget_lab.every_frame import every_frame_metrics
 from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
-from retarget_lab.options import MODEL_NAMES, check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
+from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
+
+MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)
 
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
 
@@ -111,6 +114,7 @@ def run_experiment(
     if model["name"] in KERNEL_MODELS:
         metrics[model["name"]] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
+    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
 
@@ -388,6 +392,19 @@ def _predictions(
         columns["prediction"].append(predicted[split][:, cols].T.ravel())
         columns["baseline"].append(np.repeat(train_mean[cols], n))
     return pd.DataFrame({k: np.concatenate(v) for k, v in columns.items()})
+
+
+def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions) -> pd.DataFrame:
+    """docs/beyond_paper.md: every-frame MSE and smoothness where the session has per-frame truth (metrics
+    key "every_frame"), and a model's predictive std beside each prediction (column "std", model=gp)."""
+    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1])
+    if every is not None:
+        metrics["every_frame"] = every
+    if not rt.has_std:
+        return predictions
+    cols = np.flatnonzero(np.isin([rt.layout.shape_regions[n] for n in rt.layout.shape_names], fit_regions))
+    std = [rt.predict_std(frames)[:, cols].T.ravel() for frames, _ in splits.values()]  # _predictions' order
+    return predictions.assign(std=np.concatenate(std))
 
 
 def _check_preprocess(options: dict) -> dict:

@@ -179,6 +179,26 @@ class Retargeter:
             outputs[region] = y
         return outputs
 
+    @property
+    def has_std(self) -> bool:
+        """Whether every fitted region's model gives a predictive standard deviation (the GP's predict_std)."""
+        return bool(self.models_) and all(hasattr(m, "predict_std") for m in self.models_.values())
+
+    def predict_std(self, frames: np.ndarray) -> np.ndarray:
+        """(n, B) predictive standard deviations in weight units (models with predict_std only; NaN where the
+        prediction is NaN). A std scales with the targets' gain, without their offset."""
+        if not self.has_std:
+            raise RetargetError("model", "only a model with a predictive std (model=gp) gives one")
+        inputs = self.encode(np.asarray(frames, dtype=float))
+        std = np.full((len(frames), len(self.layout.shape_names)), np.nan)
+        for region, x in inputs.items():
+            ok = np.isfinite(x).all(axis=1)
+            idx = self.region_shapes_[region]
+            if ok.any() and region in self.models_:
+                rows = np.flatnonzero(ok)
+                std[np.ix_(rows, idx)] = np.asarray(self.models_[region].predict_std(x[ok])).reshape(ok.sum(), -1)
+        return std / self.target_gain
+
     def predict(self, frames: np.ndarray) -> np.ndarray:
         """(n, M, 3) marker frames -> (n, B) blendshape weights (NaN for a region whose markers are missing)."""
         frames = np.asarray(frames, dtype=float)

@@ -20,7 +20,7 @@ from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.results import unwritable_dir
 from retarget_lab.safefile import regular_file
 
-FLAG_PREFIXES = ("unstable", "missing_", "implausible_")
+FLAG_PREFIXES = ("unstable", "missing_", "implausible_", "uncertain")
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:

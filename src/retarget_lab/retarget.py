@@ -62,6 +62,8 @@ class TakeResult:
     filled: np.ndarray  # (T, M) bool: marker samples filled by gap filling (model marker order)
     options: dict = field(default_factory=dict)  # max_gap_s, fill_method, smooth_hz, clip
     seconds: float = 0.0  # wall time retarget_take took
+    std: np.ndarray | None = None  # (T, B) predictive std in weight units (model=gp), NaN where weights are
+    uncertain: np.ndarray | None = None  # (T,) bool: a shape's std above the `uncertainty` threshold
 
     @property
     def n_frames(self) -> int:
@@ -85,13 +87,16 @@ def retarget_take(
     name: str = "take",
     plausibility: float | None = DEFAULT_THRESHOLD,
     units: str = "mm",
+    uncertainty: float | None = None,
 ) -> TakeResult:
     """Weight curves for a take: positions (T, M_take, 3) with NaN gaps, `labels` its M_take marker names.
 
     Markers are matched to the model by label (any order; extra markers are ignored). `name` (the take file)
     is what errors name. smooth: low-pass cutoff in Hz, or None for no filter. plausibility: the threshold of
     retarget_lab.plausibility (None: no check of the marker data against the training frames); `units` is
-    what the take declares, for the message when its size is not the model's.
+    what the take declares, for the message when its size is not the model's. uncertainty: a threshold on
+    the predictive std (weight units) of a model that has one (model=gp): frames where any shape's std
+    exceeds it are `uncertain` (their weights are kept; the flag says how far to trust them).
     """
     started = time.perf_counter()
     positions = np.asarray(positions, dtype=float)
@@ -103,6 +108,10 @@ def retarget_take(
     if smooth is not None and not 0 < smooth < rate / 2:
         raise RetargetError("smooth", f"cutoff must be between 0 and {rate / 2:g} Hz (half the rate), got {smooth}")
 
+    if uncertainty is not None and not (np.isfinite(uncertainty) and uncertainty > 0):
+        raise RetargetError("uncertainty", f"must be a standard deviation > 0 in weight units, got {uncertainty}")
+    if uncertainty is not None and not rt.has_std:
+        raise RetargetError("uncertainty", "the model gives no predictive std (only model=gp does)")
     if plausibility is not None and not (np.isfinite(plausibility) and plausibility > 0):
         raise RetargetError("plausibility", f"must be a number > 0 (or None: no check), got {plausibility}")
 
@@ -127,6 +136,10 @@ def retarget_take(
     for r in rt.regions:  # a subset of missing_<region>: the marker was there but implausible, and not filled
         flags[f"implausible_{r}"] = implausible[:, rt.region_markers_[r]].any(axis=1) & flags[f"missing_{r}"]
 
+    std = rt.predict_std(frames) if rt.has_std else None  # of the model's own output, before filter and clip
+    if std is not None:
+        std[np.isnan(weights)] = np.nan
+    uncertain = None if uncertainty is None else np.nan_to_num(std, nan=0.0).max(axis=1) > uncertainty
     if smooth is not None:
         weights = lowpass(weights, rate, smooth, [rt.region_shapes_[r] for r in rt.regions])
     if clip:
@@ -140,8 +153,10 @@ def retarget_take(
         time=np.arange(n) / rate,
         flags=flags,
         filled=filled,
-        options=options,
+        options=options | ({} if uncertainty is None else {"uncertainty": uncertainty}),
         seconds=time.perf_counter() - started,
+        std=std,
+        uncertain=uncertain,
     )
 
 
@@ -222,6 +237,16 @@ def weights_table(result: TakeResult) -> pd.DataFrame:
     table.insert(0, "frame", np.arange(result.n_frames))
     for flag, mask in result.flags.items():
         table[flag] = mask.astype(int)
+    if result.uncertain is not None:
+        table["uncertain"] = result.uncertain.astype(int)
+    return table
+
+
+def std_table(result: TakeResult) -> pd.DataFrame:
+    """frame, time, then the predictive std of every blendshape (weight units; empty = no prediction)."""
+    table = pd.DataFrame(result.std, columns=result.shape_names)
+    table.insert(0, "time", result.time)
+    table.insert(0, "frame", np.arange(result.n_frames))
     return table
 
 
@@ -240,7 +265,16 @@ def weights_json(result: TakeResult) -> dict:
         "weights": rows,
         "flags": {flag: mask.astype(bool).tolist() for flag, mask in result.flags.items()},
         "options": result.options,
-    }
+    } | _std_json(result)
+
+
+def _std_json(result: TakeResult) -> dict:
+    out = {}
+    if result.std is not None:
+        out["std"] = np.where(np.isnan(result.std), None, result.std.astype(object)).tolist()
+    if result.uncertain is not None:
+        out["uncertain"] = result.uncertain.astype(bool).tolist()
+    return out
 
 
 def write_weights_csv(result: TakeResult, path: str | Path) -> Path:
@@ -270,6 +304,11 @@ def write_take(result: TakeResult, csv_path: str | Path, script: bool = True) ->
     csv_path = Path(csv_path)
     json_path = csv_path.with_suffix(".json")
     written = [write_weights_csv(result, csv_path), write_weights_json(result, json_path)]
+    if result.std is not None:  # <take>_std.csv beside the weights
+        std_path = csv_path.with_name(f"{csv_path.stem}_std.csv")
+        table = std_table(result)
+        atomic_write(std_path, lambda tmp: table.to_csv(tmp, index=False, float_format="%.6f"))
+        written.append(std_path)
     if script:
         written.append(write_blender_script(csv_path.parent / BLENDER_SCRIPT, json_path.name))
     return written

@@ -73,9 +73,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--plausibility", type=float, metavar="K", default=DEFAULT_THRESHOLD,
                         help="a marker sample farther than K times the training frames' range of motion from "
                         f"its training mean is missing (default {DEFAULT_THRESHOLD}; see retarget_lab.plausibility)")
+    parser.add_argument("--uncertainty", type=float, metavar="STD", default=None,
+                        help="flag frames where a shape's predictive std (weight units) exceeds STD: column "
+                        "'uncertain' (models with a std only, model=gp; docs/beyond_paper.md)")
     args = parser.parse_args(argv)
     if not (np.isfinite(args.plausibility) and args.plausibility > 0):
         raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
+    if args.uncertainty is not None and not (np.isfinite(args.uncertainty) and args.uncertainty > 0):
+        raise RetargetError("--uncertainty", f"must be a std > 0 in weight units, got {args.uncertainty}")
     if not args.max_gap >= 0:
         raise RetargetError("--max-gap", f"must be a number of seconds >= 0, got {args.max_gap}")
     if args.smooth is not None and not args.smooth > 0:
@@ -85,6 +90,8 @@ def main(argv: list[str] | None = None) -> None:
     from retarget_lab.retarget import BLENDER_SCRIPT, retarget_take, write_blender_script, write_take
 
     rt = load_retargeter(args.model_dir)
+    if args.uncertainty is not None and not rt.has_std:
+        raise RetargetError("--uncertainty", f"{args.model_dir} gives no predictive std (only model=gp does)")
     model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
     csv_paths = output_paths(args.takes, args.out)
     for take, csv_path in zip(args.takes, csv_paths):
@@ -102,10 +109,13 @@ def main(argv: list[str] | None = None) -> None:
             name=str(take),
             plausibility=args.plausibility,
             units=units,
+            uncertainty=args.uncertainty,
         )
         seconds = time.perf_counter() - started
         write_take(result, csv_path, script=False)
         counts = ", ".join(f"{flag} {int(mask.sum())}" for flag, mask in result.flags.items() if mask.any())
+        if result.uncertain is not None:
+            counts = ", ".join([c for c in (counts, f"uncertain {int(result.uncertain.sum())}") if c])
         print(
             f"{take}: {result.n_frames} frames, {result.n_frames / rate:.2f} s at {rate:g} Hz, "
             f"{int(result.flagged.sum())} frames flagged{f' ({counts})' if counts else ''}, "

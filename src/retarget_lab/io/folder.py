@@ -4,6 +4,7 @@
       session.yaml   name, rate, units, takes (order); markers and shapes (name -> region), in order
       takes/*.c3d    one take per file (or .trc); the take's name is the file's stem
       labels.csv     take, frame, split, then one column per blendshape
+      truth/*.csv    optional: the true weights of every frame of a take (retarget_lab.io.truth)
 
 `load_session` checks everything against everything else and raises a one-line RetargetError naming the
 file; `save_session` writes a session in this format (each file atomically, session.yaml last, so a folder
@@ -26,6 +27,7 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import read_c3d, write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
 from retarget_lab.io.trc import read_trc
+from retarget_lab.io.truth import TRUTH, read_truth, write_truth
 from retarget_lab.results import atomic_write
 from retarget_lab.safefile import load_yaml, read_text
 from retarget_lab.session import RIGID, CaptureSession
@@ -82,6 +84,8 @@ def load_session(path: str | Path) -> CaptureSession:
         takes[name] = positions[:, [lookup[m] for m in markers]] * _scale(take_units, units, file)
 
     labels = read_labels(root / LABELS, {k: len(v) for k, v in takes.items()}, list(shapes))
+    truth, splits = read_truth(root, {k: len(v) for k, v in takes.items()}, list(shapes))
+    extra = ({"truth": truth} if truth else {}) | ({"splits": splits} if splits else {})
     session = CaptureSession(
         marker_names=list(markers),
         rigid_markers=[m for m, r in markers.items() if r == RIGID],
@@ -93,7 +97,7 @@ def load_session(path: str | Path) -> CaptureSession:
         rate=float(rate),
         units=units,
         name=str(layout.get("name", root.name)),
-        meta={**(layout.get("meta") or {}), "source": str(root)},
+        meta={**(layout.get("meta") or {}), "source": str(root), **extra},
     )
     try:
         return session.validate()
@@ -138,11 +142,12 @@ def _swap_in(stage: Path, root: Path) -> None:
         root.mkdir(exist_ok=True)
         old = stage / ".old"
         old.mkdir()
-        for name in (TAKES, LABELS, LAYOUT):  # session.yaml last: it marks the folder complete
+        for name in (TAKES, LABELS, TRUTH, LAYOUT):  # session.yaml last: it marks the folder complete
             if (root / name).exists() or (root / name).is_symlink():
                 os.rename(root / name, old / name)
-        for name in (TAKES, LABELS, LAYOUT):
-            os.rename(stage / name, root / name)
+        for name in (TAKES, LABELS, TRUTH, LAYOUT):
+            if (stage / name).exists():
+                os.rename(stage / name, root / name)
     except OSError as err:
         raise RetargetError(str(root), f"cannot write: {err.strerror}") from None
 
@@ -151,6 +156,7 @@ def _write_session_files(session: CaptureSession, root: Path) -> None:
     for name, positions in session.takes.items():
         write_c3d(root / TAKES / f"{name}.c3d", session.marker_names, positions, session.rate, session.units)
     write_labels(root / LABELS, session.labels, session.shape_names)
+    write_truth(session, root)
     layout = {
         "name": session.name,
         "rate": float(session.rate),
@@ -221,6 +227,8 @@ def _plain_meta(meta: dict) -> dict:
     """The small, YAML-friendly part of `meta` (numbers, strings, short lists); arrays are left out."""
     out = {}
     for key, value in meta.items():
+        if key in ("truth", "splits"):  # per-frame data: written as truth/*.csv
+            continue
         if isinstance(value, np.ndarray) or (isinstance(value, dict) and any(
                 isinstance(v, np.ndarray) for v in value.values())):
             continue
