@@ -6,6 +6,10 @@ defaults:
   - _self_
 
 seed: 0             # the ANN's initialisation seed (the data has its own: data.seed)
+poses:              # training poses to fit on (docs/beyond_paper.md, data efficiency); n: null = all of them
+  n: null
+  selection: random # random | farthest (greedy farthest-pose-first in stabilised marker space, no labels)
+  seed: 0           # random: the draw; farthest: 0 starts at the pose nearest the mean, k > 0 at a drawn one
 objective: val      # split whose overall MSE the run returns and sweeps optimise: val | test | train
 region: null        # fit and evaluate one region only (upper | eyes | lower), as in the paper's ANN search
 curves_format: parquet  # a run's ANN curves file: parquet (curves.parquet) | csv (curves.csv)

@@ -72,6 +72,9 @@ def experiment(cfg: DictConfig) -> float | dict:
     with claim_run_dir(out_dir, bool(cfg.get("overwrite", False)), HydraConfig.get().mode == RunMode.RUN):
         session = load_data(cfg.data)
         from retarget_lab.population_task import run_trial
+        from retarget_lab.poses import select_poses  # the poses.* options: which training labels to fit on
+
+        session = select_poses(session, **OmegaConf.to_container(cfg.get("poses") or {}, resolve=True))
 
         return run_trial(OmegaConf.to_container(cfg, resolve=True), session, out_dir, save_run)
 

@@ -397,6 +397,8 @@ def _predictions(
 def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions) -> pd.DataFrame:
     """docs/beyond_paper.md: every-frame MSE and smoothness where the session has per-frame truth (metrics
     key "every_frame"), and a model's predictive std beside each prediction (column "std", model=gp)."""
+    if "pose_selection" in session.meta:
+        metrics["poses"] = session.meta["pose_selection"]
     every = every_frame_metrics(rt, session, fit_regions, splits["train"][1])
     if every is not None:
         metrics["every_frame"] = every

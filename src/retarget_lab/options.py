@@ -235,7 +235,22 @@ RBFI: dict[str, Check] = {
     "epsilons": number_list(gt=0),
 }
 SCHEMAS: dict[str, dict[str, Check]] = {"rbfn": RBFN, "ann": ANN, "krr": KRR, "gp": GP, "rbfi": RBFI}
+POSE_SELECTIONS = ("random", "farthest")  # retarget_lab.poses.SELECTIONS
+
+
+def poses(where: str, v: Any) -> dict:
+    """The `poses.*` options: n (null = every training pose, else an integer >= 2), selection, seed."""
+    if not isinstance(v, Mapping):
+        raise RetargetError(where, f"must be a mapping with n, selection and seed, got {_got(v)}")
+    unknown = sorted(set(v) - {"n", "selection", "seed"})
+    if unknown:
+        raise RetargetError(f"{where}.{unknown[0]}", "unknown option (known: n, selection, seed)")
+    schema = {"n": nullable(integer(2)), "selection": choice(POSE_SELECTIONS, "selection"), "seed": integer(0)}
+    return _apply(schema, v, f"{where}.")
+
+
 TOP: dict[str, Check] = {
+    "poses": poses,
     "seed": integer(0),
     "objective": choice(("train", "val", "test")),
     "region": nullable(text),
