@@ -5,7 +5,7 @@
 # (random: 4 draws; farthest: 4 greedy starts, seed 0 = the pose nearest the mean) = 5 x 5 x 2 x 4 = 200 jobs.
 # Every job also reports the every-frame MSE and smoothness on the six clips (metrics.json "every_frame").
 #   retarget-lab -m +sweeps=data_efficiency
-#   retarget-lab-report multirun/data_efficiency --compare     # table + MSE-vs-poses figure
+#   retarget-lab-compare multirun/data_efficiency --out compare   # tables + MSE-vs-poses figure
 # One family only: add model=krr and hydra.sweeper.params.model=krr (and a smaller n_trials).
 defaults:
   - override /hydra/sweeper: retarget_optuna

@@ -1,0 +1,262 @@
+"""`retarget-lab-compare DIR [DIR ...] --out OUT`: every model family side by side (docs/beyond_paper.md).
+
+Reads every finished run (a folder with metrics.json, config.json and predictions.csv) under the given run or
+sweep folders and writes into OUT:
+- runs.csv: one row per run: session, model, poses (n, selection, seed), the labelled test frames' MSE with its
+  95 % bootstrap interval over those frames (retarget_lab.uncertainty), the every-frame MSE and its baseline,
+  the smoothness ratio (predicted over true mean absolute second difference), the fit time;
+- families.csv and compare.md: per session and model, at each session's largest number of poses: the median
+  over the runs (seeds) of each number, with the test interval of the median run and the range over runs;
+- poses.csv and figures/mse_vs_poses.png: every-frame and test MSE against the number of training poses, per
+  model and selection, median over seeds with a band from the lowest to the highest seed;
+- figures/every_frame.png: per session, the 9-frame test MSE beside the every-frame MSE, and the smoothness
+  ratio, per model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from retarget_lab.errors import RetargetError, exit_on_error  # noqa: E402
+from retarget_lab.results import write_csv  # noqa: E402
+from retarget_lab.uncertainty import bootstrap_interval, median_range  # noqa: E402
+
+MODEL_ORDER = ("rbfn", "ann", "krr", "gp", "gp-iso", "rbfi")
+
+
+# ---------------------------------------------------------------------------------------------- loading
+def find_runs(sources: list[Path]) -> list[Path]:
+    """Every folder under `sources` holding a finished run (metrics.json beside config.json)."""
+    runs = []
+    for src in sources:
+        if not src.is_dir():
+            raise RetargetError(str(src), "no such run or sweep folder")
+        runs += sorted(p.parent for p in src.rglob("metrics.json") if (p.parent / "config.json").is_file())
+    if not runs:
+        raise RetargetError(str(sources[0]), "holds no finished run (metrics.json and config.json)")
+    return runs
+
+
+def model_label(config: dict) -> str:
+    """The model family, with the GP's isotropic variant told apart from the ARD one."""
+    model = config.get("model", {})
+    name = model.get("name", "?")
+    return "gp-iso" if name == "gp" and model.get("ard") is False else name
+
+
+def test_frame_errors(run: Path) -> np.ndarray:
+    """Squared error per labelled test frame, averaged over its shapes (uncertainty.frame_errors' "overall")."""
+    table = pd.read_csv(run / "predictions.csv")
+    test = table[table["split"] == "test"]
+    if test.empty:
+        return np.array([])
+    err = (test["prediction"] - test["label"]) ** 2
+    # a frame with a NaN prediction in any shape is NaN, as uncertainty.frame_errors makes it
+    per_frame = err.groupby([test["take"], test["frame"]]).agg(lambda e: e.mean() if e.notna().all() else np.nan)
+    return per_frame.to_numpy(dtype=float)
+
+
+def run_row(run: Path) -> dict:
+    metrics = json.loads((run / "metrics.json").read_text())
+    config = json.loads((run / "config.json").read_text())
+    poses = metrics.get("poses") or {}
+    errors = test_frame_errors(run)
+    lo, hi = bootstrap_interval(errors)
+    every = metrics.get("every_frame") or {}
+    smooth = every.get("smoothness") or {}
+    return {
+        "run": str(run),
+        "session": metrics.get("provenance", {}).get("data", {}).get("session", "?"),
+        "model": model_label(config),
+        "poses": poses.get("n", metrics["n_frames"]["train"]),
+        "selection": poses.get("selection", "all"),
+        "pose_seed": poses.get("seed", 0),
+        "test_mse": metrics["mse"].get("test", {}).get("overall", np.nan),
+        "test_lo": lo,
+        "test_hi": hi,
+        "n_test": int(np.isfinite(errors).sum()),
+        "every_mse": every.get("mse", {}).get("overall", np.nan),
+        "every_baseline": every.get("baseline_mse", {}).get("overall", np.nan),
+        "smooth_ratio": smooth.get("ratio", np.nan),
+        "fit_seconds": metrics.get("fit_seconds", np.nan),
+    }
+
+
+def load_runs(sources: list[Path]) -> pd.DataFrame:
+    rows = [run_row(r) for r in find_runs(sources)]
+    table = pd.DataFrame(rows)
+    order = {m: i for i, m in enumerate(MODEL_ORDER)}
+    table["_order"] = table["model"].map(lambda m: order.get(m, len(order)))
+    return table.sort_values(["session", "_order", "poses", "selection", "pose_seed"]).drop(columns="_order")
+
+
+# ---------------------------------------------------------------------------------------------- tables
+def _median_range_columns(group: pd.DataFrame, columns: list[str]) -> dict:
+    out = {}
+    for col in columns:
+        med, lo, hi = median_range(group[col].to_numpy(dtype=float))
+        out |= {col: med, f"{col}_min": lo, f"{col}_max": hi}
+    return out
+
+
+def families(table: pd.DataFrame) -> pd.DataFrame:
+    """Per session and model, at the session's largest pose count: medians over runs and their ranges, and
+    the bootstrap interval of the median-test-MSE run."""
+    rows = []
+    for session, part in table.groupby("session", sort=False):
+        full = part[part["poses"] == part["poses"].max()]
+        for model, group in full.groupby("model", sort=False):
+            mid = group.iloc[int(np.argsort(group["test_mse"].to_numpy())[len(group) // 2])]
+            rows.append(
+                {"session": session, "model": model, "poses": int(group["poses"].iloc[0]), "runs": len(group)}
+                | _median_range_columns(group, ["test_mse", "every_mse", "smooth_ratio", "fit_seconds"])
+                | {"test_lo": mid["test_lo"], "test_hi": mid["test_hi"], "n_test": int(mid["n_test"])}
+                | {"every_baseline": float(group["every_baseline"].median())}
+            )
+    return pd.DataFrame(rows)
+
+
+def pose_curves(table: pd.DataFrame) -> pd.DataFrame:
+    """Per session, model, selection and pose count: medians and ranges over the seeds."""
+    keys = ["session", "model", "selection", "poses"]
+    rows = [
+        dict(zip(keys, k)) | {"runs": len(g)} | _median_range_columns(g, ["test_mse", "every_mse", "smooth_ratio"])
+        for k, g in table.groupby(keys, sort=False)
+    ]
+    return pd.DataFrame(rows)
+
+
+def markdown(fam: pd.DataFrame, curves: pd.DataFrame) -> str:
+    lines = ["# Model families side by side", ""]
+    lines += [
+        "MSE in weight units. test: the labelled test frames (95 % bootstrap interval over frames of the median run);",
+        "every frame: all frames of the performance clips with truth; smoothness: predicted / true mean absolute",
+        "second difference (1 = as smooth as the truth). Medians over runs, [min, max] over runs where runs > 1.",
+        "",
+    ]
+    for session, part in fam.groupby("session", sort=False):
+        lines += [f"## {session} ({int(part['poses'].iloc[0])} training poses)", ""]
+        lines += [
+            "| model | runs | test MSE [95 % CI] | every-frame MSE | smoothness | fit s |",
+            "|---|---|---|---|---|---|",
+        ]
+        for _, r in part.iterrows():
+            lines.append(
+                f"| {r['model']} | {r['runs']} | {r['test_mse']:.5f} [{r['test_lo']:.5f}, {r['test_hi']:.5f}] "
+                f"(n={r['n_test']}) | {r['every_mse']:.5f}{_spread(r, 'every_mse')} | "
+                f"{r['smooth_ratio']:.1f} | {r['fit_seconds']:.2f} |"
+            )
+        lines += [f"| mean pose (baseline) | | | {part['every_baseline'].median():.5f} | | |", ""]
+    if curves["poses"].nunique() > 1:
+        lines += ["## Every-frame MSE against the number of training poses (median [min, max] over seeds)", ""]
+        for (session, selection), part in curves.groupby(["session", "selection"], sort=False):
+            sizes = sorted(part["poses"].unique())
+            lines += [f"### {session}, {selection} poses", ""]
+            lines += ["| model | " + " | ".join(str(n) for n in sizes) + " |", "|---" * (len(sizes) + 1) + "|"]
+            for model, g in part.groupby("model", sort=False):
+                cells = {int(r["poses"]): f"{r['every_mse']:.4f}{_spread(r, 'every_mse', 4)}" for _, r in g.iterrows()}
+                lines.append(f"| {model} | " + " | ".join(cells.get(int(n), "") for n in sizes) + " |")
+            lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def _spread(row, col: str, digits: int = 5) -> str:
+    lo, hi = row.get(f"{col}_min"), row.get(f"{col}_max")
+    if lo is None or not np.isfinite(lo) or lo == hi:
+        return ""
+    return f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+# ---------------------------------------------------------------------------------------------- figures
+def plot_mse_vs_poses(curves: pd.DataFrame, path: Path) -> Path | None:
+    if curves["poses"].nunique() < 2:
+        return None
+    sessions = list(dict.fromkeys(curves["session"]))
+    fig, axes = plt.subplots(len(sessions), 2, figsize=(11, 4 * len(sessions)), squeeze=False)
+    colors = {m: f"C{i}" for i, m in enumerate(MODEL_ORDER)}
+    for row, session in zip(axes, sessions):
+        part = curves[curves["session"] == session]
+        for ax, col, title in zip(
+            row, ("every_mse", "test_mse"), ("every frame of the clips", "9 labelled test frames")
+        ):
+            for (model, selection), g in part.groupby(["model", "selection"], sort=False):
+                g = g.sort_values("poses")
+                style = "-" if selection == "farthest" else "--"
+                ax.plot(
+                    g["poses"], g[col], style, marker="o", ms=3, color=colors.get(model), label=f"{model} {selection}"
+                )
+                ax.fill_between(g["poses"], g[f"{col}_min"], g[f"{col}_max"], color=colors.get(model), alpha=0.12)
+            ax.set(xlabel="training poses", ylabel="MSE (weight units)", title=f"{session}: {title}", yscale="log")
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=7, ncol=2)
+    fig.suptitle("MSE against the number of labelled poses (median over seeds; band: min-max)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_every_frame(fam: pd.DataFrame, path: Path) -> Path:
+    sessions = list(dict.fromkeys(fam["session"]))
+    fig, axes = plt.subplots(len(sessions), 2, figsize=(11, 3.6 * len(sessions)), squeeze=False)
+    for row, session in zip(axes, sessions):
+        part = fam[fam["session"] == session]
+        x = np.arange(len(part))
+        ax = row[0]
+        err = np.vstack([part["test_mse"] - part["test_lo"], part["test_hi"] - part["test_mse"]]).clip(min=0)
+        ax.bar(x - 0.2, part["test_mse"], 0.4, yerr=err, capsize=3, label="labelled test frames (95 % CI)")
+        ax.bar(x + 0.2, part["every_mse"], 0.4, label="every frame of the clips")
+        ax.axhline(part["every_baseline"].median(), color="0.4", ls=":", label="mean pose, every frame")
+        ax.set(xticks=x, xticklabels=part["model"], ylabel="MSE (weight units)", title=f"{session}: error")
+        ax.legend(fontsize=7)
+        ax = row[1]
+        ax.bar(x, part["smooth_ratio"], 0.6, color="C2")
+        ax.axhline(1.0, color="0.4", ls=":")
+        ax.set(xticks=x, xticklabels=part["model"], ylabel="predicted / true |2nd difference|",
+               title=f"{session}: jitter (1 = as smooth as the truth)", yscale="log")  # fmt: skip
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------- the command
+def compare(sources: list[Path], out: Path) -> list[Path]:
+    """Load the runs, write the tables, compare.md and the figures into `out`; returns the paths written."""
+    table = load_runs(sources)
+    fam, curves = families(table), pose_curves(table)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, frame in (("runs.csv", table), ("families.csv", fam), ("poses.csv", curves)):
+        write_csv(out / name, frame)
+        written.append(out / name)
+    (out / "compare.md").write_text(markdown(fam, curves))
+    written.append(out / "compare.md")
+    written.append(plot_every_frame(fam, out / "figures" / "every_frame.png"))
+    figure = plot_mse_vs_poses(curves, out / "figures" / "mse_vs_poses.png")
+    return written + ([figure] if figure else [])
+
+
+@exit_on_error
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="retarget-lab-compare", description=__doc__.split("\n\n")[0])
+    p.add_argument("sources", nargs="+", type=Path, metavar="DIR", help="run or sweep folders (searched recursively)")
+    p.add_argument("--out", type=Path, default=Path("compare"), help="output folder (default ./compare)")
+    args = p.parse_args(argv)
+    for path in compare(args.sources, args.out):
+        print(path)
+
+
+if __name__ == "__main__":
+    main()
