@@ -53,7 +53,7 @@ def model_label(config: dict) -> str:
     return "gp-iso" if name == "gp" and model.get("ard") is False else name
 
 
-def test_frame_errors(run: Path) -> np.ndarray:
+def labelled_test_errors(run: Path) -> np.ndarray:
     """Squared error per labelled test frame, averaged over its shapes (uncertainty.frame_errors' "overall")."""
     table = pd.read_csv(run / "predictions.csv")
     test = table[table["split"] == "test"]
@@ -61,7 +61,9 @@ def test_frame_errors(run: Path) -> np.ndarray:
         return np.array([])
     err = (test["prediction"] - test["label"]) ** 2
     # a frame with a NaN prediction in any shape is NaN, as uncertainty.frame_errors makes it
-    per_frame = err.groupby([test["take"], test["frame"]]).agg(lambda e: e.mean() if e.notna().all() else np.nan)
+    per_frame = err.groupby([test["take"], test["frame"]], sort=False).agg(  # the split's frame order
+        lambda e: e.mean() if e.notna().all() else np.nan
+    )
     return per_frame.to_numpy(dtype=float)
 
 
@@ -69,7 +71,7 @@ def run_row(run: Path) -> dict:
     metrics = json.loads((run / "metrics.json").read_text())
     config = json.loads((run / "config.json").read_text())
     poses = metrics.get("poses") or {}
-    errors = test_frame_errors(run)
+    errors = labelled_test_errors(run)
     lo, hi = bootstrap_interval(errors)
     every = metrics.get("every_frame") or {}
     smooth = every.get("smoothness") or {}
