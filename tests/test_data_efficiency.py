@@ -101,9 +101,10 @@ def test_the_comparison_report(embedded_session, krr8, tmp_path):
     runs = {"rbfn": run_experiment(embedded_session, model={"name": "rbfn"}), "krr8": krr8}
     for name, result in runs.items():
         config = {"model": {"name": result.metrics["model"]}, "curves_format": "csv"}
+        config["data"] = {"_target_": "retarget_lab.synthetic.make_session", "seed": 0}
         save_run(result, config, tmp_path / "runs" / name, embedded_session)
-    written = compare([tmp_path / "runs"], tmp_path / "out")
-    assert {p.name for p in written} >= {"runs.csv", "compare.md", "every_frame.png", "mse_vs_poses.png"}
+    written = compare([tmp_path / "runs"], tmp_path / "out", curves="jawOpen")
+    assert {p.name for p in written} >= {"runs.csv", "compare.md", "every_frame.png", "mse_vs_poses.png", "curves.png"}
     table = pd.read_csv(tmp_path / "out" / "runs.csv").set_index("model")
     result = runs["rbfn"]
     test = labelled_splits(embedded_session)["test"]

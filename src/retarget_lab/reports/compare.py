@@ -10,7 +10,10 @@ sweep folders and writes into OUT:
 - poses.csv and figures/mse_vs_poses.png: every-frame and test MSE against the number of training poses, per
   model and selection, median over seeds with a band from the lowest to the highest seed;
 - figures/every_frame.png: per session, the 9-frame test MSE beside the every-frame MSE, and the smoothness
-  ratio, per model.
+  ratio, per model;
+- with --curves SHAPE: figures/curves.png, that shape's predicted curve of every model (runs on all poses)
+  beside the truth over 8 s of the performance take where the truth moves it most (each session is rebuilt
+  from its run's config.json data section, each model loaded from the run's model/ folder).
 """
 
 from __future__ import annotations
@@ -233,21 +236,68 @@ def plot_every_frame(fam: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+def _session_of(run: Path):
+    """The run's session, rebuilt from config.json's data section (its factory called with the other keys)."""
+    import importlib
+
+    spec = dict(json.loads((run / "config.json").read_text())["data"])
+    module, _, name = spec.pop("_target_").rpartition(".")
+    return getattr(importlib.import_module(module), name)(**spec)
+
+
+def plot_clip_curves(table: pd.DataFrame, shape: str, path: Path, seconds: float = 8.0) -> Path:
+    from retarget_lab.every_frame import performance_truth
+    from retarget_lab.model_io import load_retargeter
+
+    runs = table[table["selection"] == "all"].drop_duplicates(["session", "model"])
+    if runs.empty:
+        raise RetargetError("--curves", "no run on all training poses to draw")
+    sessions = list(dict.fromkeys(runs["session"]))
+    fig, axes = plt.subplots(len(sessions), 1, figsize=(11, 3.4 * len(sessions)), squeeze=False)
+    for ax, session_name in zip(axes[:, 0], sessions):
+        part = runs[runs["session"] == session_name]
+        session = _session_of(Path(part["run"].iloc[0]))
+        if shape not in session.shape_names:
+            raise RetargetError("--curves", f"session {session_name!r} has no blendshape {shape!r}")
+        j = session.shape_names.index(shape)
+        parts = performance_truth(session)
+        take = max(parts, key=lambda t: np.var(parts[t][0][:, j]))
+        truth, mask = parts[take]
+        start = int(np.argmax(mask))
+        frames = np.arange(start, min(len(truth), start + int(seconds * session.rate)))
+        t = frames / session.rate
+        ax.plot(t, truth[frames, j], color="k", lw=2.0, label="truth")
+        for _, r in part.iterrows():
+            pred = load_retargeter(Path(r["run"]) / "model").predict(session.takes[take][frames])
+            ax.plot(t, pred[:, j], lw=0.9, label=r["model"])
+        ax.set(xlabel=f"{take}: seconds", ylabel=f"{shape} weight", title=f"{session_name}: {shape}, every frame")
+        ax.legend(fontsize=7, ncol=len(part) + 1)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 # ---------------------------------------------------------------------------------------------- the command
-def compare(sources: list[Path], out: Path) -> list[Path]:
+def compare(sources: list[Path], out: Path, curves: str | None = None) -> list[Path]:
     """Load the runs, write the tables, compare.md and the figures into `out`; returns the paths written."""
     table = load_runs(sources)
-    fam, curves = families(table), pose_curves(table)
+    fam, curve_table = families(table), pose_curves(table)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, frame in (("runs.csv", table), ("families.csv", fam), ("poses.csv", curves)):
+    for name, frame in (("runs.csv", table), ("families.csv", fam), ("poses.csv", curve_table)):
         write_csv(out / name, frame)
         written.append(out / name)
-    (out / "compare.md").write_text(markdown(fam, curves))
+    (out / "compare.md").write_text(markdown(fam, curve_table))
     written.append(out / "compare.md")
     written.append(plot_every_frame(fam, out / "figures" / "every_frame.png"))
-    figure = plot_mse_vs_poses(curves, out / "figures" / "mse_vs_poses.png")
-    return written + ([figure] if figure else [])
+    figure = plot_mse_vs_poses(curve_table, out / "figures" / "mse_vs_poses.png")
+    written += [figure] if figure else []
+    if curves is not None:
+        written.append(plot_clip_curves(table, curves, out / "figures" / "curves.png"))
+    return written
 
 
 @exit_on_error
@@ -255,8 +305,9 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="retarget-lab-compare", description=__doc__.split("\n\n")[0])
     p.add_argument("sources", nargs="+", type=Path, metavar="DIR", help="run or sweep folders (searched recursively)")
     p.add_argument("--out", type=Path, default=Path("compare"), help="output folder (default ./compare)")
+    p.add_argument("--curves", metavar="SHAPE", default=None, help="also draw SHAPE's curves (figures/curves.png)")
     args = p.parse_args(argv)
-    for path in compare(args.sources, args.out):
+    for path in compare(args.sources, args.out, args.curves):
         print(path)
 
 
