@@ -98,7 +98,8 @@ def test_suggest_cli(krr8, embedded_session, tmp_path, capsys):
 
 
 def test_the_comparison_report(embedded_session, krr8, tmp_path):
-    runs = {"rbfn": run_experiment(embedded_session, model={"name": "rbfn"}), "krr8": krr8}
+    krr16 = run_experiment(select_poses(embedded_session, 16, "farthest"), model={"name": "krr"})
+    runs = {"rbfn": run_experiment(embedded_session, model={"name": "rbfn"}), "krr8": krr8, "krr16": krr16}
     for name, result in runs.items():
         config = {"model": {"name": result.metrics["model"]}, "curves_format": "csv"}
         config["data"] = {"_target_": "retarget_lab.synthetic.make_session", "seed": 0}
@@ -114,6 +115,8 @@ def test_the_comparison_report(embedded_session, krr8, tmp_path):
     assert (row["test_lo"], row["test_hi"]) == pytest.approx((lo, hi), rel=1e-6)
     assert row["test_mse"] == pytest.approx(np.nanmean(errors), rel=1e-9)
     assert row["every_mse"] == pytest.approx(result.metrics["every_frame"]["mse"]["overall"])
-    assert table.loc["krr", "poses"] == 8 and table.loc["krr", "selection"] == "farthest"
+    assert sorted(table.loc["krr", "poses"]) == [8, 16] and set(table.loc["krr", "selection"]) == {"farthest"}
+    curves = pd.read_csv(tmp_path / "out" / "poses.csv")
+    assert set(zip(curves["model"], curves["poses"])) == {("rbfn", 33), ("krr", 8), ("krr", 16)}
     text = (tmp_path / "out" / "compare.md").read_text()
     assert "| rbfn |" in text and "synthetic-0" in text

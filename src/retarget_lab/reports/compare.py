@@ -183,27 +183,28 @@ def _spread(row, col: str, digits: int = 5) -> str:
 
 # ---------------------------------------------------------------------------------------------- figures
 def plot_mse_vs_poses(curves: pd.DataFrame, path: Path) -> Path | None:
-    if curves["poses"].nunique() < 2:
+    """Sessions with more than one pose count; the runs on all poses (no selection) are left out of it."""
+    curves = curves[curves["selection"] != "all"]
+    sessions = [s for s, g in curves.groupby("session", sort=False) if g["poses"].nunique() > 1]
+    if not sessions:
         return None
-    sessions = list(dict.fromkeys(curves["session"]))
     fig, axes = plt.subplots(len(sessions), 2, figsize=(11, 4 * len(sessions)), squeeze=False)
     colors = {m: f"C{i}" for i, m in enumerate(MODEL_ORDER)}
+    titles = ("every frame of the performance", "labelled test frames")
     for row, session in zip(axes, sessions):
         part = curves[curves["session"] == session]
-        for ax, col, title in zip(
-            row, ("every_mse", "test_mse"), ("every frame of the clips", "9 labelled test frames")
-        ):
+        for ax, col, title in zip(row, ("every_mse", "test_mse"), titles):
             for (model, selection), g in part.groupby(["model", "selection"], sort=False):
                 g = g.sort_values("poses")
                 style = "-" if selection == "farthest" else "--"
-                ax.plot(
-                    g["poses"], g[col], style, marker="o", ms=3, color=colors.get(model), label=f"{model} {selection}"
-                )
-                ax.fill_between(g["poses"], g[f"{col}_min"], g[f"{col}_max"], color=colors.get(model), alpha=0.12)
+                label = f"{model} {selection}"
+                ax.plot(g["poses"], g[col], style, marker="o", ms=3, color=colors.get(model), label=label)
+                ax.fill_between(g["poses"], g[f"{col}_min"], g[f"{col}_max"], color=colors.get(model), alpha=0.1)
             ax.set(xlabel="training poses", ylabel="MSE (weight units)", title=f"{session}: {title}", yscale="log")
             ax.grid(alpha=0.3)
         row[0].legend(fontsize=7, ncol=2)
-    fig.suptitle("MSE against the number of labelled poses (median over seeds; band: min-max)")
+    fig.suptitle("MSE against the number of labelled poses (solid: farthest-first, dashed: random; median over seeds, "
+                 "band: min-max)")  # fmt: skip
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
