@@ -157,3 +157,13 @@ def test_the_app_runs_a_new_model(tmp_path):
     assert (out / "model" / "model.json").is_file()
     bad = run_cli("retarget-lab", "model=gp", "model.noise_bounds=[0,1]", f"hydra.run.dir={tmp_path / 'bad'}")
     assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith("error: model.noise_bounds:")
+
+
+def test_the_declared_choices_are_the_models():
+    """options.py repeats the names so that the app checks them without importing scipy or scikit-learn."""
+    from retarget_lab import experiment, options, poses
+    from retarget_lab.models.rbfi import RBFI_KERNELS
+
+    assert options.RBFI_KERNEL_NAMES == tuple(RBFI_KERNELS)
+    assert options.POSE_SELECTIONS == poses.SELECTIONS
+    assert options.MODEL_NAMES == experiment.MODEL_NAMES

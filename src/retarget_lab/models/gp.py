@@ -38,7 +38,8 @@ class GPRegressor(RegressorMixin, BaseEstimator):
     Parameters
     ----------
     ard : one length scale per input dimension (True) or one for all (False).
-    n_restarts : extra optimiser starts from random hyper-parameters (0: only the initial ones).
+    n_restarts : extra optimiser starts from random hyper-parameters (0, scikit-learn's default: only the
+        initial ones; conf/model/gp.yaml uses 2).
     length_scale_bounds, noise_bounds : (low, high) of every length scale and of the noise variance
         (in the targets' units squared).
     seed : random state of the restarts.
@@ -50,7 +51,7 @@ class GPRegressor(RegressorMixin, BaseEstimator):
     def __init__(
         self,
         ard: bool = True,
-        n_restarts: int = 2,
+        n_restarts: int = 0,
         length_scale_bounds: tuple = (1e-2, 1e3),
         noise_bounds: tuple = (1e-6, 1.0),
         seed: int = 0,
