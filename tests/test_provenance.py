@@ -97,7 +97,7 @@ def test_version_and_help(tmp_path):
     assert done.returncode == 0, done.stderr
     text = done.stdout
     assert text.startswith(f"retarget-lab {retarget_lab.__version__}:") and "powered by Hydra" not in text
-    assert "  data: embedded*, rig, session" in text and "  model: ann, rbfn*" in text
+    assert "  data: embedded*, rig, session" in text and "  model: ann, gp, krr, rbfi, rbfn*" in text
     for path in sorted((ROOT / "sweeps").rglob("*.yaml")):
         first = next(line[1:].strip() for line in path.read_text().splitlines()
                      if line.startswith("#") and "@package" not in line)  # fmt: skip
@@ -105,7 +105,7 @@ def test_version_and_help(tmp_path):
         rows = [line.split(maxsplit=1) for line in text.splitlines()]
         assert [name, first] in rows, name
     assert "my_grid" in text and "My own grid." in text
-    for command in ("report", "retarget", "preview", "export-session"):
+    for command in ("report", "retarget", "preview", "export-session", "compare", "suggest-poses"):
         command = f"retarget-lab-{command}"
         assert f"  {command}" in text, command
 
