@@ -50,9 +50,10 @@ def main() -> None:
     suggested = suggest_poses(base.retargeter, {"facs": take}, session.rate, n=args.add)["frame"].tolist()
     complete = [f for f in np.flatnonzero(np.isfinite(take).all(axis=(1, 2))) if f not in used]
     rng = np.random.default_rng(0)
-    randoms = [every_frame_mse(with_labels(session, "facs", sorted(rng.choice(complete, args.add, replace=False).tolist())), model)
-               for _ in range(args.draws)]  # fmt: skip
-    print(f"{args.model}: {args.start} farthest poses: every-frame MSE {base.metrics['every_frame']['mse']['overall']:.5f}")
+    draws = [sorted(rng.choice(complete, args.add, replace=False).tolist()) for _ in range(args.draws)]
+    randoms = [every_frame_mse(with_labels(session, "facs", frames), model) for frames in draws]
+    start = base.metrics["every_frame"]["mse"]["overall"]
+    print(f"{args.model}: {args.start} farthest poses: every-frame MSE {start:.5f}")
     print(f"  + {args.add} suggested frames: {every_frame_mse(with_labels(session, 'facs', suggested), model):.5f}")
     print(f"  + {args.add} random frames ({args.draws} draws): median {np.median(randoms):.5f} "
           f"[{min(randoms):.5f}, {max(randoms):.5f}]")  # fmt: skip
