@@ -18,7 +18,9 @@ from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluate import mean_baseline, region_mse
+from retarget_lab.every_frame import every_frame_metrics
 from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
 from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
@@ -27,7 +29,8 @@ from retarget_lab.uncertainty import frame_errors
 
 log = logging.getLogger(__name__)
 
-MODEL_NAMES = ("rbfn", "ann")
+MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)
+
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
 
 
@@ -111,7 +114,10 @@ def run_experiment(
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     add_frame_errors(metrics, rt, splits, predicted, fit_regions)
     add_warnings(metrics, selection)
+    if model["name"] in KERNEL_MODELS:
+        metrics[model["name"]] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
+    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
 
@@ -180,6 +186,8 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     name = spec.get("name")
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
+    if name in KERNEL_MODELS:
+        return kernel_model(spec)
     if name == "rbfn":
         return RBFNRegressor(
             kernel=spec.get("kernel", "multiquadric"),
@@ -441,6 +449,21 @@ def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> st
     if np.isclose(epsilon, grid.min()):
         return "lower"
     return "upper" if np.isclose(epsilon, grid.max()) else None
+
+
+def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions) -> pd.DataFrame:
+    """docs/beyond_paper.md: every-frame MSE and smoothness where the session has per-frame truth (metrics
+    key "every_frame"), and a model's predictive std beside each prediction (column "std", model=gp)."""
+    if "pose_selection" in session.meta:
+        metrics["poses"] = session.meta["pose_selection"]
+    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1])
+    if every is not None:
+        metrics["every_frame"] = every
+    if not rt.has_std:
+        return predictions
+    cols = np.flatnonzero(np.isin([rt.layout.shape_regions[n] for n in rt.layout.shape_names], fit_regions))
+    std = [rt.predict_std(frames)[:, cols].T.ravel() for frames, _ in splits.values()]  # _predictions' order
+    return predictions.assign(std=np.concatenate(std))
 
 
 def _check_preprocess(options: dict) -> dict:
