@@ -205,6 +205,10 @@ class OptunaSweep:
             raise RetargetError("hydra.sweeper.console", f"must be one of {', '.join(MODES)}, got '{conf.console}'")
         if not conf.progress_every > 0:
             raise RetargetError("hydra.sweeper.progress_every", f"must be > 0 seconds, got {conf.progress_every}")
+        if conf.population_size is not None and (isinstance(conf.population_size, bool) or conf.population_size < 1):
+            raise RetargetError(
+                "hydra.sweeper.population_size", f"must be at least 1 (or null), got {conf.population_size}"
+            )
         if conf.resume not in ("auto", "force"):
             raise RetargetError("hydra.sweeper.resume", f"must be auto or force, got '{conf.resume}'")
 
@@ -484,7 +488,7 @@ class OptunaSweep:
             composed = tuple(p.to_override(asked.params[n]) for n, p in self.space.params.items() if n not in in_job)
             groups.setdefault(composed, []).append(asked)
         jobs = []
-        for composed, members in groups.items():
+        for composed, members in self._split_populations(groups):
             entries = [
                 {
                     "id": a.trial_id,
@@ -500,6 +504,17 @@ class OptunaSweep:
                 f"{key}.{BATCH_KEY}={hydra_text(json.dumps(entries, separators=(',', ':')))}",
             ]
             jobs.append((overrides + self._subdir_override(f"batch_{members[0].number}"), members))
+        return jobs
+
+    def _split_populations(self, groups: dict[tuple[str, ...], list[Asked]]) -> list[tuple[tuple, list[Asked]]]:
+        """Each group's trials in jobs of at most hydra.sweeper.population_size trials (all in one if null), in
+        near-equal parts: 344 trials at size 172 are 2 jobs of 172, at size 100 4 jobs of 86."""
+        size = self.conf.population_size
+        jobs = []
+        for composed, members in groups.items():
+            parts = 1 if size is None else math.ceil(len(members) / size)
+            bounds = [round(i * len(members) / parts) for i in range(parts + 1)]
+            jobs += [(composed, members[a:b]) for a, b in zip(bounds, bounds[1:])]
         return jobs
 
     def _tell_batch(self, members: list[Asked], ret: JobReturn) -> list[str | None]:

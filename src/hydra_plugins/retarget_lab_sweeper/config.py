@@ -74,6 +74,10 @@ class RetargetOptunaSweeperConf:
     # returns each trial's outcome; Hydra's per-job overhead is paid per batch. Config-group params (model=...,
     # +group@pkg=...) cannot be applied inside a job: trials that differ in them go to separate jobs.
     population: bool = False
+    # Population mode: at most this many trials per job, so that a batch (a grid) is split into several jobs
+    # that a cluster launcher (hydra/launcher=slurm) runs at once on several nodes or CPUs (docs/cluster.md).
+    # null: the whole batch in one job (one per set of config-group params).
+    population_size: Optional[int] = None  # noqa: UP045
     # A re-run of a sweep whose stored configuration (everything but the swept params and `hydra`) differs
     # stops with exit 2 naming the keys (docs/sweeps.md): auto. force: add to the stored study anyway.
     resume: str = "auto"
