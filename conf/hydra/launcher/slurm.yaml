@@ -1,11 +1,13 @@
 # @package hydra.launcher
-# Run sweep jobs as SLURM jobs: `retarget-lab -m +sweeps=ann_search hydra/launcher=slurm`.
-# Needs `pip install hydra-submitit-launcher` (not a project dependency; not installed by default).
+# Run sweep jobs as SLURM jobs: `retarget-lab -m +sweeps=ann_search hydra/launcher=slurm` (docs/cluster.md).
+# Needs `pip install "retarget-lab[cluster]"` (hydra-submitit-launcher; not installed by default). retarget_slurm is
+# Hydra's submitit_slurm launcher that also reads the results of the jobs after one that did not finish
+# (hydra_plugins/retarget_lab_sweeper/slurm_launcher.py).
 # Every job reaches its Optuna trial through the storage, so the study must be on storage every node can
 # open: a shared filesystem path for SQLite/journal, or better a PostgreSQL URL (docs/sweeps.md).
 # Set hydra.sweeper.n_jobs to the number of jobs to keep in flight (one launcher call = one batch).
 defaults:
-  - submitit_slurm
+  - retarget_slurm
 
 partition: null            # your cluster's partition, e.g. cpu
 account: null

@@ -35,6 +35,7 @@ from ._ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, sur
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
 from .config import RetargetOptunaSweeperConf
+from .slurm_launcher import JobNotFinished
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +43,10 @@ JOB_DIR = "job_dir"  # user attr: the job's output directory
 DEFAULT_SUBDIR = "${hydra.job.num}"
 BATCH_KEY = "batch"  # population mode: the trial block's key that receives the batch (JSON)
 _ABSENT = object()
+
+
+# A job that raised one of these did not fail on its own: its storage went away (a restarted database server).
+STORAGE_ERRORS = (optuna.exceptions.StorageInternalError, SQLAlchemyError)
 
 
 class Interrupted(Exception):
@@ -346,10 +351,18 @@ class OptunaSweep:
                 batch = self._drop_surplus(batch)
                 if not batch:
                     continue
+                self.unfinished: list[tuple[str, str]] = []  # (where, why) of the jobs without a result
                 failed = [reason for reason in self._launch(batch) if reason is not None]
                 told += len(batch)
                 failures += len(failed)
                 self.console.update()
+                if self.unfinished:
+                    where, why = self.unfinished[0]
+                    raise RetargetError(
+                        where,
+                        f"{why}; its trials are marked FAIL (interrupted) and the others of the batch are kept: "
+                        "re-run the same command to train them",
+                    )
                 if failures > self.conf.max_failure_rate * budget:
                     raise RetargetError(
                         "hydra.sweeper.max_failure_rate",
@@ -524,6 +537,9 @@ class OptunaSweep:
         try:
             outcomes = ret.return_value  # re-raises the job's exception
             job_reason = None if isinstance(outcomes, dict) else f"the batch job returned {outcomes!r}, not a dict"
+        except (JobNotFinished, *STORAGE_ERRORS) as err:
+            self._unfinished(members, err)
+            return []
         except Exception as err:
             outcomes, job_reason = {}, f"{type(err).__name__}: {one_line(err)}"
         attrs, tells = [], []  # the trials' job_dir / fail_reason attrs go in one transaction, then each tell
@@ -556,6 +572,9 @@ class OptunaSweep:
         self.storage.set_trial_user_attr(asked.trial_id, JOB_DIR, str(job_dir))
         try:
             value = ret.return_value  # re-raises the job's exception
+        except (JobNotFinished, *STORAGE_ERRORS) as err:
+            self._unfinished([asked], err)
+            return None
         except optuna.TrialPruned:
             self._finish(asked, state=TrialState.PRUNED)
             return None
@@ -570,6 +589,20 @@ class OptunaSweep:
         self._finish(asked, state=TrialState.FAIL)
         self.console.say(f"trial #{asked.number} failed: {reason}")
         return reason
+
+    def _unfinished(self, members: list[Asked], err: BaseException) -> None:
+        """A job that ended without a result (scancel, a failed node, its time limit) or lost the storage (a
+        database restart): its trials did not run out, so they are marked FAIL as interrupted (with the reason,
+        not counted) for a re-run to train them; the sweep stops after telling the rest of the batch."""
+        if isinstance(err, JobNotFinished):
+            where, why = "hydra.launcher", str(err)
+        else:
+            where, why = "hydra.sweeper.storage", f"a job lost the storage ({type(err).__name__}: {one_line(err)})"
+        why = scrub(why, self.url)
+        for asked in members:
+            self._discard(asked.number, f"interrupted: {why}")
+            self.console.say(f"trial #{asked.number} failed: interrupted: {why}")
+        self.unfinished.append((where, why))
 
     def _finish(self, asked: Asked, **outcome: Any) -> None:
         try:

@@ -1,0 +1,87 @@
+"""`hydra/launcher=slurm` (conf/hydra/launcher/slurm.yaml): Hydra's submitit SLURM launcher, except for a job that
+does not finish.
+
+Hydra's launcher collects the results of a batch's jobs in order and raises at the first job that produced none
+(cancelled with `scancel`, killed by a node failure or its time limit): the results of the jobs after it are
+never read, although those jobs ran (or still run) and wrote their trials' values. This launcher waits for every
+job and returns each its own JobReturn; one that did not finish returns a FAILED JobReturn whose value is a
+`JobNotFinished` error naming the job and its SLURM state. The sweeper tells the trials of the jobs that finished
+and marks those of a job that did not finish FAIL (interrupted, not counted), so that a re-run trains exactly
+those (docs/cluster.md).
+
+Registered only where hydra-submitit-launcher is installed (`pip install "retarget-lab[cluster]"`).
+"""
+
+# No `from __future__ import annotations`: Hydra's plugin scan runs this module before it is in sys.modules, where
+# dataclasses cannot resolve string annotations (as in config.py).
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from hydra.core.config_store import ConfigStore
+from hydra.core.utils import JobReturn, JobStatus
+
+log = logging.getLogger(__name__)
+
+
+class JobNotFinished(RuntimeError):
+    """A launched job ended without a result (cancelled, failed node, time limit): its trials did not run out."""
+
+
+try:
+    from hydra_plugins.hydra_submitit_launcher.config import SlurmQueueConf
+    from hydra_plugins.hydra_submitit_launcher.submitit_launcher import SlurmLauncher
+except ImportError:  # the [cluster] extra is not installed: there is no SLURM launcher to offer
+    SlurmLauncher = None
+
+if SlurmLauncher is not None:
+
+    class RetargetSlurmLauncher(SlurmLauncher):
+        def launch(self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int) -> Sequence[JobReturn]:
+            import submitit
+            from hydra.core.singleton import Singleton
+            from hydra.core.utils import filter_overrides
+            from hydra_plugins.hydra_submitit_launcher.config import BaseQueueConf
+            from omegaconf import OmegaConf
+
+            # As SlurmLauncher.launch (hydra-submitit-launcher 1.2): the executor and its parameters.
+            assert self.config is not None and len(job_overrides) > 0
+            init_keys = {"max_num_timeout", "submitit_folder"}
+            executor = submitit.AutoExecutor(
+                cluster=self._EXECUTOR,
+                folder=self.params["submitit_folder"],
+                **{f"{self._EXECUTOR}_max_num_timeout": v for k, v in self.params.items() if k == "max_num_timeout"},
+            )
+            base = set(OmegaConf.structured(BaseQueueConf).keys())
+            queue = {k: v for k, v in self.params.items() if k not in init_keys}
+            executor.update_parameters(**{(k if k in base else f"{self._EXECUTOR}_{k}"): v for k, v in queue.items()})
+            sweep_dir = Path(str(self.config.hydra.sweep.dir))
+            sweep_dir.mkdir(parents=True, exist_ok=True)
+            params = []
+            for idx, overrides in enumerate(job_overrides, start=initial_job_idx):
+                log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
+                params.append((list(overrides), "hydra.sweep.dir", idx, f"job_id_for_{idx}", Singleton.get_state()))
+            jobs = executor.map_array(self, *zip(*params))
+            # Every job's outcome, not only those before the first that did not finish.
+            return [_outcome(job, overrides, sweep_dir) for job, overrides in zip(jobs, job_overrides)]
+
+    def _outcome(job, overrides: Sequence[str], sweep_dir: Path) -> JobReturn:
+        from submitit.core.utils import UncompletedJobError
+
+        try:
+            return job.results()[0]
+        except UncompletedJobError:
+            state = job.state
+            subdir = next((o.split("=", 1)[1] for o in overrides if o.startswith("hydra.sweep.subdir=")), "")
+            ret = JobReturn(overrides=list(overrides), working_dir=str(sweep_dir / subdir), status=JobStatus.FAILED)
+            ret.return_value = JobNotFinished(f"SLURM job {job.job_id} ended without a result (state: {state})")
+            return ret
+
+    @dataclass
+    class RetargetSlurmConf(SlurmQueueConf):
+        _target_: str = "hydra_plugins.retarget_lab_sweeper.slurm_launcher.RetargetSlurmLauncher"
+
+    ConfigStore.instance().store(
+        group="hydra/launcher", name="retarget_slurm", node=RetargetSlurmConf, provider="retarget_lab"
+    )
