@@ -48,8 +48,8 @@ def _script(command: str) -> subprocess.CompletedProcess:
     return subprocess.run(["bash", str(SCRIPT), command], capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="session")
-def cluster():
+@pytest.fixture(scope="session", name="cluster")
+def cluster_fixture():  # a test module imports this (pytest finds it there) and asks for `cluster`
     if os.geteuid() != 0:
         _cannot("scripts/cluster.sh runs the daemons as root")
     running = _script("status").returncode == 0

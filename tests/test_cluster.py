@@ -16,16 +16,14 @@ import json
 import math
 import os
 import shutil
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import optuna
 import pandas as pd
 import pytest
-from cluster import ROOT, Cluster, cluster, pg_ctl, slurm  # noqa: F401 - cluster is the fixture
+from cluster import ROOT, Cluster, cluster_fixture, pg_ctl, slurm  # noqa: F401 - the fixture `cluster`
 from conftest import BIN, run_cli
 from optuna.trial import TrialState
 from sqlalchemy import event
@@ -148,11 +146,10 @@ def test_batched_writes_on_postgresql_store_what_optunas_setters_store(cluster: 
         attrs = cluster.psql(
             f"SELECT trial_id, key, value_json FROM trial_user_attributes WHERE trial_id IN ({sql}) ORDER BY 1, 2"
         )
-        swap = (
-            lambda text: sorted(  # noqa: E731
-                (where[int(r.split("|")[0])], *r.split("|")[1:]) for r in text.splitlines()
-            )
-        )
+
+        def swap(text: str) -> list:  # trial ids -> positions in ids[name]
+            return sorted((where[int(r.split("|")[0])], *r.split("|")[1:]) for r in text.splitlines())
+
         return swap(values), swap(attrs)
 
     ours, theirs = raw(names[0]), raw(names[1])
@@ -167,7 +164,10 @@ def test_batched_writes_on_postgresql_are_one_transaction(cluster: Cluster) -> N
     ids = [study.ask()._trial_id for _ in range(3)]
     commits = []
     engine = storage.engine
-    listener = lambda conn: commits.append(1)  # noqa: E731
+
+    def listener(conn) -> None:
+        commits.append(1)
+
     event.listen(engine, "commit", listener)
     try:
         write_trials(storage, *_rows(ids))
