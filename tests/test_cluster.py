@@ -249,3 +249,158 @@ def test_report_from_the_database_with_the_job_folders_elsewhere(
         assert "retarget-throwaway" not in result.stdout + result.stderr  # the password is never shown
     finally:
         shutil.move(elsewhere, search["dir"])
+
+
+# ---------------------------------------------------------------------------------------------- two login nodes
+GRID = ("model.hidden=[5],[10],[15]", "preprocess.pca_variance=0.8,0.85,0.9")  # 9 points
+
+
+@pytest.mark.parametrize("sampler", ["grid", "tpe"])
+def test_two_sweepers_on_one_study_end_with_exactly_n_trials(cluster: Cluster, tmp_path: Path, sampler: str) -> None:
+    """Two sweeper processes (two login nodes) on one PostgreSQL study, each its own sampler seed: exactly
+    n_trials trials count, no grid point twice; with TPE every trial has its own params too."""
+    name = cluster.study(f"two_{sampler}")
+    space = GRID if sampler == "grid" else ("model.learning_rate=interval(0.001, 0.05)",)
+    common = (
+        *CHEAP,
+        *space,
+        "hydra.sweeper.n_trials=8",
+        "hydra.sweeper.n_jobs=2",
+        f"hydra.sweeper.sampler.type={sampler}",
+    )
+    procs = []
+    for k in (1, 2):
+        args = sweep_on(
+            cluster, name, tmp_path / f"node{k}", *common, f"hydra.sweeper.sampler.seed={k}", slurm_jobs=False
+        )
+        procs.append(start(args, tmp_path / f"node{k}.log"))
+    for proc in procs:
+        assert proc.wait(timeout=300) == 0, (tmp_path / "node1.log").read_text()[-2000:]
+    study = study_of(cluster.url, name)
+    kept = counted(study)
+    assert len(kept) == 8 and all(t.state == TrialState.COMPLETE for t in kept)
+    assert len({point(t) for t in kept}) == 8  # no point twice
+    assert not [t for t in study.get_trials() if t.state == TrialState.RUNNING]
+    owners = {t.user_attrs["sweeper"] for t in kept}
+    assert len(owners) == 2  # both processes ran trials
+
+
+# ---------------------------------------------------------------------------------------------- faults
+def test_scancel_fails_the_jobs_trials_and_a_rerun_trains_exactly_those(cluster: Cluster, tmp_path: Path) -> None:
+    """The second SLURM job of the batch waits in its setup line until it is cancelled: its two trials end FAIL
+    with the reason (not counted), the first job's are told, the sweep stops with one line; a re-run (without
+    the setup line, which is launcher config, not the trials') trains exactly the cancelled trials."""
+    name = cluster.study("scancel")
+    stall = "hydra.launcher.setup=['if [ \"$SLURM_ARRAY_TASK_ID\" = 1 ]; then sleep 600; fi']"
+    args = sweep_on(cluster, name, tmp_path / "sweep", *SEARCH, "hydra.sweeper.population_size=2")
+    proc = start([*args, stall], tmp_path / "first.log")
+    try:
+        wait_for(lambda: any(j[0].endswith("_1") and j[1] == "RUNNING" for j in jobs()), 120, "the stalled job")
+        stalled = next(j[0] for j in jobs() if j[0].endswith("_1"))
+        wait_for(lambda: [j[0] for j in jobs()] == [stalled], 120, "the first job's end")
+        slurm("scancel", stalled)
+        assert proc.wait(timeout=120) == 2
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for job in jobs():
+            slurm("scancel", job[0])
+    log = (tmp_path / "first.log").read_text()
+    assert last_line(log).startswith(
+        f"error: hydra.launcher: SLURM job {stalled} ended without a result (state: CANCELLED"
+    )
+    study = study_of(cluster.url, name)
+    cancelled = [t for t in study.get_trials() if "discarded" in t.user_attrs]
+    assert len(cancelled) == 2 and all(t.state == TrialState.FAIL for t in cancelled)
+    assert all("CANCELLED" in t.user_attrs["fail_reason"] for t in cancelled)
+    done = {t.number: point(t) for t in counted(study)}
+    assert len(done) == 2
+
+    rerun = run_cli(*args)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert "2/4 trials done or running, 2 to go" in rerun.stderr
+    study = study_of(cluster.url, name)
+    kept = counted(study)
+    new = [t for t in kept if t.number not in done]
+    assert len(kept) == 4 and {point(t) for t in new} == {point(t) for t in cancelled}
+    assert {point(t) for t in kept if t.number in done} == set(done.values())  # the first job's trials kept
+
+
+def test_postgresql_restarted_mid_sweep_loses_no_trial_and_counts_none_twice(cluster: Cluster, tmp_path: Path) -> None:
+    """The database server restarts while a sweep runs: the sweep either carries on or stops with one line; a
+    re-run completes it. Exactly n_trials count, no grid point twice, every counted trial COMPLETE."""
+    name = cluster.study("restart")
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, "model.epochs=3000", "hydra.sweeper.n_trials=9",
+                    "hydra.sweeper.n_jobs=1", slurm_jobs=False)  # fmt: skip
+    proc = start(args, tmp_path / "first.log")
+    try:
+        wait_for(lambda: len(counted(study_of(cluster.url, name))) >= 2, 180, "two trials")
+        pg_ctl("stop")
+        time.sleep(3)  # down long enough for the sweeper and its job to notice
+        pg_ctl("start")
+        rc = proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = (tmp_path / "first.log").read_text()
+    if rc != 0:
+        assert rc == 2 and last_line(log).startswith("error: hydra.sweeper.storage: "), log[-3000:]
+        assert "Traceback" not in log and "retarget-throwaway" not in log
+        rerun = run_cli(*args)
+        assert rerun.returncode == 0, rerun.stderr[-3000:]
+    study = study_of(cluster.url, name)
+    kept = counted(study)
+    assert len(kept) == 9 and all(t.state == TrialState.COMPLETE for t in kept)
+    assert len({point(t) for t in kept}) == 9
+    assert not [t for t in study.get_trials() if t.state == TrialState.RUNNING]
+
+
+def test_a_drained_node_makes_the_jobs_wait(cluster: Cluster, tmp_path: Path) -> None:
+    """The only node is drained: the job stays PENDING with SLURM's reason and the sweep waits for it (its
+    trials RUNNING); once the node is resumed, the job runs and the sweep completes."""
+    node = slurm("sinfo", "-h", "-o", "%n").split()[0]
+    name = cluster.study("drain")
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, "model.hidden=[5],[10]", "hydra.sweeper.n_trials=2",
+                    "hydra.sweeper.n_jobs=2")  # fmt: skip
+    slurm("scontrol", "update", f"nodename={node}", "state=drain", "reason=retarget_lab test")
+    proc = None
+    try:
+        proc = start(args, tmp_path / "sweep.log")
+        wait_for(lambda: any(j[1] == "PENDING" for j in jobs()), 120, "a pending job")
+        time.sleep(3)
+        (job_id, state, reason) = jobs()[0]
+        assert state == "PENDING" and ("ReqNodeNotAvail" in reason or "Nodes" in reason), reason
+        assert proc.poll() is None  # the sweep waits
+        trials = study_of(cluster.url, name).get_trials()
+        assert len(trials) == 2 and all(t.state == TrialState.RUNNING for t in trials)
+    finally:
+        slurm("scontrol", "update", f"nodename={node}", "state=resume")
+    assert proc.wait(timeout=180) == 0, (tmp_path / "sweep.log").read_text()[-3000:]
+    assert len(counted(study_of(cluster.url, name))) == 2
+
+
+def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path) -> None:
+    """SIGKILL to the sweeper (its login node rebooted): a re-run of the same command adopts the study: the
+    finished trials stay, the trial it was running is freed (FAIL, discarded) and run again."""
+    name = cluster.study("killed")
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, "model.epochs=3000", "hydra.sweeper.n_trials=9",
+                    "hydra.sweeper.n_jobs=1", slurm_jobs=False)  # fmt: skip
+    proc = start(args, tmp_path / "first.log")
+    try:
+        wait_for(lambda: len(counted(study_of(cluster.url, name))) >= 2, 180, "two trials")
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    before = study_of(cluster.url, name).get_trials()
+    done = {t.number for t in before if t.state == TrialState.COMPLETE}
+    assert 2 <= len(done) < 9
+    rerun = run_cli(*args)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    assert f"{len(done)}/9 trials done or running, {9 - len(done)} to go" in rerun.stderr.splitlines()[0]
+    study = study_of(cluster.url, name)
+    kept = counted(study)
+    assert len(kept) == 9 and len({point(t) for t in kept}) == 9 and done <= {t.number for t in kept}
+    freed = [t for t in study.get_trials() if "discarded" in t.user_attrs]
+    assert all("its sweeper" in t.user_attrs["discarded"] for t in freed)
