@@ -66,6 +66,14 @@ def counted(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
     return [t for t in study.get_trials() if t.state.is_finished() and "discarded" not in t.user_attrs]
 
 
+def n_counted(url: str, name: str) -> int:
+    """How many trials of study `name` count so far (0 before the sweep created it)."""
+    try:
+        return len(counted(study_of(url, name)))
+    except KeyError:
+        return 0
+
+
 def point(trial: optuna.trial.FrozenTrial) -> str:
     return json.dumps(trial.params, sort_keys=True)
 
@@ -253,6 +261,8 @@ def test_report_from_the_database_with_the_job_folders_elsewhere(
 
 # ---------------------------------------------------------------------------------------------- two login nodes
 GRID = ("model.hidden=[5],[10],[15]", "preprocess.pca_variance=0.8,0.85,0.9")  # 9 points
+# One trial per batch, each a few seconds: a fault can land in the middle of the sweep.
+SLOW = ("model.epochs=3000", "trial.report_every=100", "hydra.sweeper.n_trials=5", "hydra.sweeper.n_jobs=1")
 
 
 @pytest.mark.parametrize("sampler", ["grid", "tpe"])
@@ -330,11 +340,10 @@ def test_postgresql_restarted_mid_sweep_loses_no_trial_and_counts_none_twice(clu
     """The database server restarts while a sweep runs: the sweep either carries on or stops with one line; a
     re-run completes it. Exactly n_trials count, no grid point twice, every counted trial COMPLETE."""
     name = cluster.study("restart")
-    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, "model.epochs=3000", "hydra.sweeper.n_trials=9",
-                    "hydra.sweeper.n_jobs=1", slurm_jobs=False)  # fmt: skip
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, *SLOW, slurm_jobs=False)  # fmt: skip
     proc = start(args, tmp_path / "first.log")
     try:
-        wait_for(lambda: len(counted(study_of(cluster.url, name))) >= 2, 180, "two trials")
+        wait_for(lambda: n_counted(cluster.url, name) >= 2, 180, "two trials")
         pg_ctl("stop")
         time.sleep(3)  # down long enough for the sweeper and its job to notice
         pg_ctl("start")
@@ -350,8 +359,8 @@ def test_postgresql_restarted_mid_sweep_loses_no_trial_and_counts_none_twice(clu
         assert rerun.returncode == 0, rerun.stderr[-3000:]
     study = study_of(cluster.url, name)
     kept = counted(study)
-    assert len(kept) == 9 and all(t.state == TrialState.COMPLETE for t in kept)
-    assert len({point(t) for t in kept}) == 9
+    assert len(kept) == 5 and all(t.state == TrialState.COMPLETE for t in kept)
+    assert len({point(t) for t in kept}) == 5
     assert not [t for t in study.get_trials() if t.state == TrialState.RUNNING]
 
 
@@ -383,11 +392,10 @@ def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path
     """SIGKILL to the sweeper (its login node rebooted): a re-run of the same command adopts the study: the
     finished trials stay, the trial it was running is freed (FAIL, discarded) and run again."""
     name = cluster.study("killed")
-    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, "model.epochs=3000", "hydra.sweeper.n_trials=9",
-                    "hydra.sweeper.n_jobs=1", slurm_jobs=False)  # fmt: skip
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, *SLOW, slurm_jobs=False)  # fmt: skip
     proc = start(args, tmp_path / "first.log")
     try:
-        wait_for(lambda: len(counted(study_of(cluster.url, name))) >= 2, 180, "two trials")
+        wait_for(lambda: n_counted(cluster.url, name) >= 2, 180, "two trials")
         proc.kill()
         proc.wait(timeout=30)
     finally:
@@ -395,12 +403,12 @@ def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path
             proc.kill()
     before = study_of(cluster.url, name).get_trials()
     done = {t.number for t in before if t.state == TrialState.COMPLETE}
-    assert 2 <= len(done) < 9
+    assert 2 <= len(done) < 5
     rerun = run_cli(*args)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
-    assert f"{len(done)}/9 trials done or running, {9 - len(done)} to go" in rerun.stderr.splitlines()[0]
+    assert f"{len(done)}/5 trials done or running, {5 - len(done)} to go" in rerun.stderr.splitlines()[0]
     study = study_of(cluster.url, name)
     kept = counted(study)
-    assert len(kept) == 9 and len({point(t) for t in kept}) == 9 and done <= {t.number for t in kept}
+    assert len(kept) == 5 and len({point(t) for t in kept}) == 5 and done <= {t.number for t in kept}
     freed = [t for t in study.get_trials() if "discarded" in t.user_attrs]
     assert all("its sweeper" in t.user_attrs["discarded"] for t in freed)

@@ -137,8 +137,10 @@ def open_storage(url: str) -> BaseStorage:
 def _open_storage(url: str) -> BaseStorage:
     if storage_kind(url) == "journal":
         return JournalStorage(JournalFileBackend(journal_path(url)))
-    # SQLite serialises writers; wait for a concurrent sweep's write instead of failing at once.
-    engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else None
+    # SQLite serialises writers; wait for a concurrent sweep's write instead of failing at once. A database
+    # server's pooled connections die when it restarts: check each before use (pre-ping), so that a server that
+    # is back serves the next call instead of failing it (docs/cluster.md).
+    engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {"pool_pre_ping": True}
     return RDBStorage(url, engine_kwargs=engine_kwargs)
 
 

@@ -147,7 +147,7 @@ class OptunaSweep:
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
             raise RetargetError(
                 "hydra.sweeper.storage",
-                f"lost {self.shown} during the sweep ({type(err).__name__}: {scrub(one_line(err), self.url)}); "
+                f"lost {self.shown} during the sweep ({scrub(cause(err), self.url)}); "
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
         finally:
@@ -597,7 +597,7 @@ class OptunaSweep:
         if isinstance(err, JobNotFinished):
             where, why = "hydra.launcher", str(err)
         else:
-            where, why = "hydra.sweeper.storage", f"a job lost the storage ({type(err).__name__}: {one_line(err)})"
+            where, why = "hydra.sweeper.storage", f"a job lost the storage ({cause(err)})"
         why = scrub(why, self.url)
         for asked in members:
             self._discard(asked.number, f"interrupted: {why}")
@@ -613,6 +613,14 @@ class OptunaSweep:
             # study.optimize() after the trial is stored; nothing is lost.
             if "Study.stop" not in str(err):
                 raise
+
+
+def cause(err: BaseException) -> str:
+    """What went wrong, in one line: Optuna's StorageInternalError says only "an exception is raised during the
+    commit"; the database driver's error it wraps says why (a refused connection, a terminated session)."""
+    root = err.__cause__ if isinstance(err, optuna.exceptions.StorageInternalError) and err.__cause__ else err
+    root = getattr(root, "orig", None) or root  # SQLAlchemy's DBAPIError: the driver's error, without the SQL
+    return f"{type(root).__name__}: {one_line(root)}"
 
 
 def say(message: str) -> None:
