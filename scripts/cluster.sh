@@ -4,7 +4,8 @@
 #     accounting (slurmdbd on a MariaDB server): submitit learns from `sacct` that a job was cancelled or failed;
 #   - a PostgreSQL server on 127.0.0.1 only, with a throwaway database and user.
 #
-#   scripts/cluster.sh up        # install (Debian packages) where needed, start both; idempotent
+#   scripts/cluster.sh install   # the Debian packages only (slurm-wlm, slurmdbd, munge, mariadb-server, postgresql)
+#   scripts/cluster.sh up        # install where needed, start both; idempotent
 #   scripts/cluster.sh status    # what runs; the storage URL; exit 0 only when both answer
 #   scripts/cluster.sh down      # stop both and remove their state (under $RETARGET_LAB_CLUSTER_DIR)
 #   scripts/cluster.sh url       # the PostgreSQL URL alone
@@ -54,10 +55,12 @@ install_packages() {
     say "installing ${missing[*]} (apt-get)"
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -q >/dev/null && apt-get install -y -q "${PACKAGES[@]}" >/dev/null
-    # Debian's package starts a cluster of its own on port 5432; this script uses its own server.
-    command -v pg_ctlcluster >/dev/null && pg_lsclusters -h 2>/dev/null | while read -r ver name _; do
-        pg_ctlcluster "$ver" "$name" stop 2>/dev/null || true
-    done
+    # Debian's package may start a server of its own on port 5432; this script runs its own, on $PG_PORT.
+    if command -v pg_lsclusters >/dev/null; then
+        pg_lsclusters -h 2>/dev/null | while read -r ver name _; do
+            pg_ctlcluster "$ver" "$name" stop 2>/dev/null || true
+        done
+    fi
 }
 
 # ---------------------------------------------------------------------------------------------- munge
@@ -304,9 +307,10 @@ status() {
 }
 
 case "${1:-}" in
+    install) install_packages ;;
     up) up ;;
     down) down ;;
     status) status ;;
     url) url ;;
-    *) echo "usage: scripts/cluster.sh up|down|status|url" >&2; exit 2 ;;
+    *) echo "usage: scripts/cluster.sh install|up|down|status|url" >&2; exit 2 ;;
 esac

@@ -259,6 +259,26 @@ def test_report_from_the_database_with_the_job_folders_elsewhere(
         shutil.move(elsewhere, search["dir"])
 
 
+def test_population_size_splits_a_batch_into_near_equal_jobs(tmp_path: Path) -> None:
+    """No cluster needed: with the basic launcher, 4 trials at population_size=3 are 2 jobs of 2 (not 3 + 1)."""
+    out = tmp_path / "sweep"
+    grid = ("model.hidden=[5],[10]", "preprocess.pca_variance=0.8,0.9")
+    result = run_cli("retarget-lab", "-m", *CHEAP, *grid, "hydra.sweeper.n_trials=4", "hydra.sweeper.n_jobs=4",
+                     "hydra.sweeper.population_size=3", f"hydra.sweep.dir={out}")  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    batches = sorted(p for p in out.iterdir() if p.name.startswith("batch_"))
+    assert [len(list(b.glob("trial_*"))) for b in batches] == [2, 2]
+
+
+@pytest.mark.parametrize("size", ["0", "-2"])
+def test_a_population_size_below_one_is_refused(tmp_path: Path, size: str) -> None:
+    result = run_cli(
+        "retarget-lab", "-m", *CHEAP, f"hydra.sweeper.population_size={size}", f"hydra.sweep.dir={tmp_path}"
+    )
+    assert result.returncode == 2
+    assert last_line(result.stderr) == f"error: hydra.sweeper.population_size: must be at least 1 (or null), got {size}"
+
+
 # ---------------------------------------------------------------------------------------------- two login nodes
 GRID = ("model.hidden=[5],[10],[15]", "preprocess.pca_variance=0.8,0.85,0.9")  # 9 points
 # One trial per batch, each a few seconds: a fault can land in the middle of the sweep.
