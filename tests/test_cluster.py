@@ -296,6 +296,7 @@ def test_two_sweepers_on_one_study_end_with_exactly_n_trials(cluster: Cluster, t
         *space,
         "hydra.sweeper.n_trials=6",
         "hydra.sweeper.n_jobs=3",
+        "model.epochs=2000",  # batches of a few seconds: the two processes overlap whatever their start-up
         f"hydra.sweeper.sampler.type={sampler}",
     )
     procs = []
