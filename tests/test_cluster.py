@@ -251,6 +251,10 @@ def test_report_from_the_database_with_the_job_folders_elsewhere(
         trials = pd.read_parquet(out / "trials.parquet")
         assert len(trials) == 4 and set(trials["state"]) == {"COMPLETE"}
         assert sorted(trials["value"]) == sorted(by_point(search["local"]).values())
+        # each trial's resolved config, stored with it by its job (not the job folder's config.json)
+        assert set(trials["config/model.name"]) == {"ann"} and set(trials["config/model.epochs"]) == {40}
+        assert (trials["config/region"] == trials["region"]).all()
+        assert (trials["config/model.hidden"] == trials["model.hidden"].map(lambda h: str(h).replace(" ", ""))).all()
         curves = pd.read_parquet(out / "curves.parquet")
         assert set(curves["source"]) == {"optuna"} and len(curves) == 4 * 4  # 4 trials x epochs 10..40
         assert (out / "summary.md").read_text().count("|") > 0

@@ -120,7 +120,9 @@ def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> di
     save_result(result, out_dir, config.get("curves_format", "parquet"))  # last: metrics.json marks the run complete
     log.info("%s", summary(result.metrics, session))
     log.info("outputs: %s", out_dir)
-    return trial_attrs(result.metrics)
+    from retarget_lab.reports.tables import config_attrs
+
+    return trial_attrs(result.metrics) | config_attrs(config)  # config/<key>: reports without the job folder
 
 
 def trial_attrs(metrics: dict) -> dict:

@@ -192,8 +192,8 @@ class JobDir:
     def of(cls, trial: FrozenTrial) -> JobDir:
         text = trial.user_attrs.get("job_dir")
         path = Path(text) if text else None
-        if path is None or not path.is_dir():
-            return cls(None, None, None)
+        if path is None or not path.is_dir():  # gone, or on another machine: the config the job stored with it
+            return cls(None, stored_config(trial), None)
         return cls(path, _job_config(path), _read_json(path / "metrics.json"))
 
     def csv(self, name: str) -> pd.DataFrame | None:
@@ -286,6 +286,25 @@ def _need_columns(frame: pd.DataFrame | list[str], columns: Sequence[str], path:
     missing = [c for c in columns if c not in present and c not in added]
     if missing:
         raise RetargetError(str(path), f"missing columns: {few(missing)} (has {few(present)})")
+
+
+def config_attrs(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The trial attrs `config/<key>` a job stores for CONFIG_KEYS (resolved, as plain scalars), so that a report
+    from the database alone (job folders on another machine) still names each trial's model, topology, epochs..."""
+    return {f"config/{key}": _config_value(config, {}, key) for key in CONFIG_KEYS}
+
+
+def stored_config(trial: FrozenTrial) -> dict[str, Any] | None:
+    """The nested config of the trial's `config/<key>` attrs (config_attrs), or None for a trial without them."""
+    config: dict[str, Any] = {}
+    for key, value in trial.user_attrs.items():
+        if key.startswith("config/"):
+            *parents, leaf = key[len("config/") :].split(".")
+            node = config
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+    return config or None
 
 
 def _job_config(path: Path) -> dict[str, Any] | None:
