@@ -55,7 +55,9 @@ install_packages() {
     say "installing ${missing[*]} (apt-get)"
     export DEBIAN_FRONTEND=noninteractive
     apt-get update -q >/dev/null && apt-get install -y -q "${PACKAGES[@]}" >/dev/null
-    # Debian's package may start a server of its own on port 5432; this script runs its own, on $PG_PORT.
+    # Debian's packages may start servers of their own (PostgreSQL on 5432, MariaDB on 3306); this script runs
+    # its own, with their state under $DIR.
+    if command -v service >/dev/null; then service mariadb stop >/dev/null 2>&1 || true; fi
     if command -v pg_lsclusters >/dev/null; then
         pg_lsclusters -h 2>/dev/null | while read -r ver name _; do
             pg_ctlcluster "$ver" "$name" stop 2>/dev/null || true
