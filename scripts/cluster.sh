@@ -10,8 +10,10 @@
 #   scripts/cluster.sh down      # stop both and remove their state (under $RETARGET_LAB_CLUSTER_DIR)
 #   scripts/cluster.sh url       # the PostgreSQL URL alone
 #
-# Everything listens on and talks to loopback only: the SLURM node and controller are addressed as 127.0.0.1,
-# PostgreSQL and MariaDB listen on 127.0.0.1 (and sockets in the state folder). State, spool, logs and the database live in
+# Everything talks to loopback only: the SLURM node, controller and slurmdbd are addressed as 127.0.0.1, and
+# slurmctld, slurmd, PostgreSQL and MariaDB listen on 127.0.0.1 only (and sockets in the state folder). Slurm
+# 22.05's slurmdbd cannot be bound to one address: it listens on port 6819 of every interface and answers
+# munge-authenticated requests only (the key is this machine's). State, spools, logs and the databases live in
 # $RETARGET_LAB_CLUSTER_DIR (default /tmp/retarget-lab-cluster). SLURM's commands (sbatch, squeue, ...) read
 # /etc/slurm/slurm.conf (and slurmdbd.conf), which `up` writes (only if absent or written by this script) and
 # `down` removes.
