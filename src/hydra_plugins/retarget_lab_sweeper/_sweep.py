@@ -35,6 +35,7 @@ from ._ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, sur
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
 from .config import RetargetOptunaSweeperConf
+from .slurm_launcher import JobNotFinished
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +43,10 @@ JOB_DIR = "job_dir"  # user attr: the job's output directory
 DEFAULT_SUBDIR = "${hydra.job.num}"
 BATCH_KEY = "batch"  # population mode: the trial block's key that receives the batch (JSON)
 _ABSENT = object()
+
+
+# A job that raised one of these did not fail on its own: its storage went away (a restarted database server).
+STORAGE_ERRORS = (optuna.exceptions.StorageInternalError, SQLAlchemyError)
 
 
 class Interrupted(Exception):
@@ -142,7 +147,7 @@ class OptunaSweep:
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
             raise RetargetError(
                 "hydra.sweeper.storage",
-                f"lost {self.shown} during the sweep ({type(err).__name__}: {scrub(one_line(err), self.url)}); "
+                f"lost {self.shown} during the sweep ({scrub(cause(err), self.url)}); "
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
         finally:
@@ -205,6 +210,10 @@ class OptunaSweep:
             raise RetargetError("hydra.sweeper.console", f"must be one of {', '.join(MODES)}, got '{conf.console}'")
         if not conf.progress_every > 0:
             raise RetargetError("hydra.sweeper.progress_every", f"must be > 0 seconds, got {conf.progress_every}")
+        if conf.population_size is not None and (isinstance(conf.population_size, bool) or conf.population_size < 1):
+            raise RetargetError(
+                "hydra.sweeper.population_size", f"must be at least 1 (or null), got {conf.population_size}"
+            )
         if conf.resume not in ("auto", "force"):
             raise RetargetError("hydra.sweeper.resume", f"must be auto or force, got '{conf.resume}'")
 
@@ -342,10 +351,18 @@ class OptunaSweep:
                 batch = self._drop_surplus(batch)
                 if not batch:
                     continue
+                self.unfinished: list[tuple[str, str]] = []  # (where, why) of the jobs without a result
                 failed = [reason for reason in self._launch(batch) if reason is not None]
                 told += len(batch)
                 failures += len(failed)
                 self.console.update()
+                if self.unfinished:
+                    where, why = self.unfinished[0]
+                    raise RetargetError(
+                        where,
+                        f"{why}; its trials are marked FAIL (interrupted) and the others of the batch are kept: "
+                        "re-run the same command to train them",
+                    )
                 if failures > self.conf.max_failure_rate * budget:
                     raise RetargetError(
                         "hydra.sweeper.max_failure_rate",
@@ -484,7 +501,7 @@ class OptunaSweep:
             composed = tuple(p.to_override(asked.params[n]) for n, p in self.space.params.items() if n not in in_job)
             groups.setdefault(composed, []).append(asked)
         jobs = []
-        for composed, members in groups.items():
+        for composed, members in self._split_populations(groups):
             entries = [
                 {
                     "id": a.trial_id,
@@ -502,6 +519,17 @@ class OptunaSweep:
             jobs.append((overrides + self._subdir_override(f"batch_{members[0].number}"), members))
         return jobs
 
+    def _split_populations(self, groups: dict[tuple[str, ...], list[Asked]]) -> list[tuple[tuple, list[Asked]]]:
+        """Each group's trials in jobs of at most hydra.sweeper.population_size trials (all in one if null), in
+        near-equal parts: 344 trials at size 172 are 2 jobs of 172, at size 100 4 jobs of 86."""
+        size = self.conf.population_size
+        jobs = []
+        for composed, members in groups.items():
+            parts = 1 if size is None else math.ceil(len(members) / size)
+            bounds = [round(i * len(members) / parts) for i in range(parts + 1)]
+            jobs += [(composed, members[a:b]) for a, b in zip(bounds, bounds[1:])]
+        return jobs
+
     def _tell_batch(self, members: list[Asked], ret: JobReturn) -> list[str | None]:
         """Tell each trial of a population job the outcome the job returned for it: {number: {"state",
         "value", "reason", "job_dir"}}. A job that failed as a whole fails every trial with its reason."""
@@ -509,6 +537,9 @@ class OptunaSweep:
         try:
             outcomes = ret.return_value  # re-raises the job's exception
             job_reason = None if isinstance(outcomes, dict) else f"the batch job returned {outcomes!r}, not a dict"
+        except (JobNotFinished, *STORAGE_ERRORS) as err:
+            self._unfinished(members, err)
+            return []
         except Exception as err:
             outcomes, job_reason = {}, f"{type(err).__name__}: {one_line(err)}"
         attrs, tells = [], []  # the trials' job_dir / fail_reason attrs go in one transaction, then each tell
@@ -541,6 +572,9 @@ class OptunaSweep:
         self.storage.set_trial_user_attr(asked.trial_id, JOB_DIR, str(job_dir))
         try:
             value = ret.return_value  # re-raises the job's exception
+        except (JobNotFinished, *STORAGE_ERRORS) as err:
+            self._unfinished([asked], err)
+            return None
         except optuna.TrialPruned:
             self._finish(asked, state=TrialState.PRUNED)
             return None
@@ -556,6 +590,20 @@ class OptunaSweep:
         self.console.say(f"trial #{asked.number} failed: {reason}")
         return reason
 
+    def _unfinished(self, members: list[Asked], err: BaseException) -> None:
+        """A job that ended without a result (scancel, a failed node, its time limit) or lost the storage (a
+        database restart): its trials did not run out, so they are marked FAIL as interrupted (with the reason,
+        not counted) for a re-run to train them; the sweep stops after telling the rest of the batch."""
+        if isinstance(err, JobNotFinished):
+            where, why = "hydra.launcher", str(err)
+        else:
+            where, why = "hydra.sweeper.storage", f"a job lost the storage ({cause(err)})"
+        why = scrub(why, self.url)
+        for asked in members:
+            self._discard(asked.number, f"interrupted: {why}")
+            self.console.say(f"trial #{asked.number} failed: interrupted: {why}")
+        self.unfinished.append((where, why))
+
     def _finish(self, asked: Asked, **outcome: Any) -> None:
         try:
             self.study.tell(asked.number, **outcome)
@@ -565,6 +613,14 @@ class OptunaSweep:
             # study.optimize() after the trial is stored; nothing is lost.
             if "Study.stop" not in str(err):
                 raise
+
+
+def cause(err: BaseException) -> str:
+    """What went wrong, in one line: Optuna's StorageInternalError says only "an exception is raised during the
+    commit"; the database driver's error it wraps says why (a refused connection, a terminated session)."""
+    root = err.__cause__ if isinstance(err, optuna.exceptions.StorageInternalError) and err.__cause__ else err
+    root = getattr(root, "orig", None) or root  # SQLAlchemy's DBAPIError: the driver's error, without the SQL
+    return f"{type(root).__name__}: {one_line(root)}"
 
 
 def say(message: str) -> None:
