@@ -24,10 +24,12 @@ from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_
 from retarget_lab.options import check_ann_memory, check_grid_memory, check_model, check_preprocess, check_top
 from retarget_lab.pipeline import Retargeter
 from retarget_lab.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
+from retarget_lab.results import TRIAL_WARNINGS_LOGGER
 from retarget_lab.session import SPLITS, CaptureSession, Layout
 from retarget_lab.uncertainty import frame_errors
 
 log = logging.getLogger(__name__)
+warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console
 
 MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)
 
@@ -435,7 +437,7 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
             warnings.append(f"region {region}: the {split} MSE is lowest at the last epoch ({trained}); the network "
                             "was still improving, more epochs may help")  # fmt: skip
     for text in warnings:
-        log.warning("%s", text)
+        warn_log.warning("%s", text)
     metrics["warnings"] = warnings
 
 

@@ -21,6 +21,10 @@ CURVES = "curves.parquet"  # a run's ANN curves; curves.csv with curves_format=c
 CURVE_FORMATS = ("parquet", "csv")
 PREDICTIONS = "predictions.csv"
 SHAPE_SEARCH = "shape_search.csv"
+# The logger of a run's warnings (shape parameter on its grid's edge, epoch minimum at the last epoch). A sweep
+# sends it to each job's log file only and prints one count instead (hydra_plugins' _quiet_jobs): one line per
+# trial would flood its console. A name without dots, so that a Hydra override can address it.
+TRIAL_WARNINGS_LOGGER = "retarget_lab_warnings"
 
 
 def current_umask() -> int:

@@ -31,6 +31,7 @@ from tqdm import tqdm
 from ._ledger import DISCARDED, counts
 
 MODES = ("progress", "quiet", "verbose")
+WARNINGS_ATTR = "warnings"  # the trial attr app.frame_error_attrs writes
 REGION_PARAM = "region"  # a study whose trials differ in this param shows the best trial of each value
 STEPS_ATTR = "steps_total"  # trial user attr: the steps a job will report in all (population jobs write it)
 BAR_POLL_S = 1.0  # the shortest time between two reads of the study for the bar
@@ -47,6 +48,7 @@ class Stats:
     pruned: int
     progress: float  # done + the reported share of the running trials that know their total steps
     best: str  # "0.00783 (#3)" or "upper 0.012 (#5), eyes ...", "-" before any complete trial
+    warned: int = 0  # complete trials whose run warned (their user attr `warnings`; the texts: job logs)
 
 
 def stats(trials: Sequence[FrozenTrial], maximize: bool = False) -> Stats:
@@ -64,7 +66,14 @@ def stats(trials: Sequence[FrozenTrial], maximize: bool = False) -> Stats:
         pruned=sum(t.state == TrialState.PRUNED for t in trials),
         progress=done + share,
         best=best_text(trials, maximize),
+        warned=warned(trials),
     )
+
+
+def warned(trials: Sequence[FrozenTrial]) -> int:
+    """How many complete trials stored warnings (shape parameter on its grid's edge, epoch minimum at the last
+    epoch): one count on the display rather than one console line per trial."""
+    return sum(t.state == TrialState.COMPLETE and bool(t.user_attrs.get(WARNINGS_ATTR)) for t in trials)
 
 
 def best_text(trials: Sequence[FrozenTrial], maximize: bool = False) -> str:
@@ -102,7 +111,7 @@ def line(s: Stats, total: int, elapsed: float, eta: float | None) -> str:
     return (
         f"trials {s.done}/{total} done, {s.running} running, {s.failed} failed, {s.pruned} pruned | "
         f"best {s.best} | {clock(elapsed)} elapsed, {left} left"
-    )
+    ) + (f" | {s.warned} with warnings (their metrics.json, job logs; retarget-lab-report)" if s.warned else "")
 
 
 def clock(seconds: float) -> str:

@@ -26,7 +26,7 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.provenance import record_study_provenance
-from retarget_lab.results import unwritable_dir
+from retarget_lab.results import TRIAL_WARNINGS_LOGGER, unwritable_dir
 from retarget_lab.trial import PRUNER_ATTR, STORAGE_ENV, make_pruner, mask_url, memory_storage, scrub, write_trials
 
 from ._console import MODES, Console
@@ -193,6 +193,11 @@ class OptunaSweep:
             return
         with open_dict(self.config.hydra):
             self.config.hydra.overrides.hydra.append("++hydra.job_logging.handlers.console.level=WARNING")
+            if OmegaConf.select(self.config, "hydra.job_logging.handlers.file") is not None:
+                # a run's warnings go to its log file only (and metrics.json): the display counts the trials
+                # that warned, instead of one console line per trial
+                key = f"++hydra.job_logging.loggers.{TRIAL_WARNINGS_LOGGER}"
+                self.config.hydra.overrides.hydra += [f"{key}.handlers=[file]", f"{key}.propagate=false"]
 
     def _check_options(self) -> None:
         conf = self.conf

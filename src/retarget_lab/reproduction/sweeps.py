@@ -8,8 +8,15 @@ search, how far a selection on the validation frames can be trusted (val-to-test
 Recognised studies (by what their trials hold, not by name):
 - an RBFN kernel study (`+sweeps=rbf_kernels`): RBFN trials over all seven kernels, with the shape parameter
   selected on test and/or val, at PCA variance 0.85 among others -> P12, P13 (and P12v when selected on val);
-- an ANN search (`+sweeps=ann_search`): ANN trials each restricted to one region -> P17 and the selection noise.
-A sweep that holds neither, or a kernel study that lacks a kernel or the 0.85 variance, is an error naming it.
+- an ANN search (`+sweeps=ann_search`): ANN trials each restricted to one region -> P17 and the selection noise;
+  with its tanh half (`+sweeps=ann_search_tanh`, given beside it) -> P11 (sigmoid [0,1] versus tanh [-1,1]);
+- a preprocessing study (`+sweeps=preprocessing_rbfn`, `+sweeps=preprocessing_ann`): trials over whitening,
+  scaling and regions at PCA 0.85 -> P7 (RBFN), P8 (ANN, from the trials' test curves), and with both models
+  P2 (regions versus the whole face) and P9 (whitening without scaling);
+- an epoch study (`+sweeps=ann_epochs`): ANN trials per region over model.epochs -> P6 (the test MSE against
+  the epochs trained) and P14 (at 1500 epochs, when the grid holds it).
+A sweep that holds none of these, or a study that lacks what its claims need (a kernel, the 0.85 variance, a
+preprocessing variant, the test curves), is an error naming it, before any experiment runs.
 """
 
 from __future__ import annotations
@@ -146,20 +153,220 @@ def _doc(rule) -> str:
 
 
 def sweep_claims(sources: Sequence[str]) -> list[SweepClaim]:
-    """Every claim the given sweeps can speak to; an error for a sweep that holds nothing the report reads."""
+    """Every claim the given sweeps can speak to; an error for a sweep that holds nothing the report reads.
+    Claims that pool studies (P11: a sigmoid and a tanh search; P2, P9: an RBFN and an ANN preprocessing study)
+    come after every sweep has been read and checked."""
     out: list[SweepClaim] = []
+    searches: list[tuple[str, str, pd.DataFrame]] = []
+    prep: dict[str, tuple[str, dict[str, pd.Series]]] = {}  # model -> (where, variant -> trial)
     for source in sources:
         tables: SweepTables = load_sweep(source)
-        found = []
+        found, read = [], False
         for study, trials in tables.trials.groupby("study", sort=False):
             kernels, search = kernel_trials(trials), ann_region_trials(trials)
             if _col(kernels, "model.kernel").nunique() > 1:
                 found += kernel_claims(str(source), str(study), kernels)
+            elif is_preprocessing_study(trials):
+                model, where, picks, claims = preprocessing_claims(str(source), str(study), trials, tables.curves)
+                found += claims
+                prep[model] = (where, picks)
+                read = True
+            elif len(search) and _col(search, "model.epochs").nunique() > 1:
+                found += epoch_claims(str(source), str(study), search)
             elif len(search) and _col(search, "region").nunique() > 1:
                 found += search_claims(str(source), str(study), search)
-        if not found:
+                searches.append((str(source), str(study), search))
+        if not found and not read:
             raise RetargetError(str(source), "holds no study the paper report reads: an RBFN kernel study (complete "
-                                "trials over model.kernel, like +sweeps=rbf_kernels) or an ANN search (complete "
-                                "trials over region, like +sweeps=ann_search)")  # fmt: skip
+                                "trials over model.kernel, like +sweeps=rbf_kernels), an ANN search (complete "
+                                "trials over region, like +sweeps=ann_search), a preprocessing study (over "
+                                "preprocess.whiten and the scale, like +sweeps=preprocessing_rbfn) or an epoch "
+                                "study (over model.epochs, like +sweeps=ann_epochs)")  # fmt: skip
         out += found
+    out += activation_claims(searches)
+    if {"rbfn", "ann"} <= set(prep):
+        out += pooled_preprocessing_claims(prep["rbfn"], prep["ann"])
     return out
+
+
+# ============================================================================================== preprocessing
+# (regions, whiten, scale) of the variants the claims compare, as the trials' config/ columns spell them
+PREP_VARIANTS = {
+    "paper": ("true", "true", "[0,1]"),  # regions, whitened, scaled to [0, 1]: the paper's preprocessing
+    "face": ("false", "true", "[0,1]"),  # the whole face as one region
+    "raw": ("true", "false", "none"),  # neither whitened nor scaled (P7, P8)
+    "whiten only": ("true", "true", "none"),  # whitened, not scaled (P9)
+}
+
+
+def _prep_key(trials: pd.DataFrame) -> pd.Series:
+    parts = [_col(trials, k).astype(str).str.lower().str.replace(" ", "") for k in
+             ("preprocess.regions", "preprocess.whiten", "preprocess.scale")]  # fmt: skip
+    return parts[0] + "|" + parts[1] + "|" + parts[2]
+
+
+def is_preprocessing_study(trials: pd.DataFrame) -> bool:
+    """Complete trials of one model that differ in whitening or scaling (and not in kernel or epochs)."""
+    done = trials[trials["state"] == "COMPLETE"]
+    varies = any(_col(done, k).astype(str).nunique() > 1 for k in ("preprocess.whiten", "preprocess.scale"))
+    return bool(len(done)) and varies and _col(done, "model.name").nunique() == 1
+
+
+def check_preprocessing_study(source: str, study: str, trials: pd.DataFrame) -> tuple[str, dict[str, pd.Series]]:
+    """(model, variant -> its trial at PCA 0.85: the one with the lowest val MSE when several), after checking
+    the study holds every variant of PREP_VARIANTS."""
+    done = trials[trials["state"] == "COMPLETE"]
+    model = str(_col(done, "model.name").iloc[0])
+    variance = pd.to_numeric(_col(done, "preprocess.pca_variance"), errors="coerce")
+    at = done[np.isclose(variance, PAPER_VARIANCE)]
+    if not len(at):
+        found = ", ".join(f"{v:g}" for v in sorted(variance.dropna().unique()))
+        raise RetargetError(source, f"study {study}: no trial at PCA variance {PAPER_VARIANCE} (has {found})")
+    keys = _prep_key(at)
+    picks, missing = {}, []
+    for name, (regions, whiten, scale) in PREP_VARIANTS.items():
+        mine = at[keys == f"{regions}|{whiten}|{scale}"]
+        if not len(mine):
+            missing.append(f"regions={regions} whiten={whiten} scale={scale}")
+            continue
+        criterion = "mse/val/overall" if "mse/val/overall" in mine else "value"
+        picks[name] = mine.loc[mine[criterion].idxmin()]
+    if missing:
+        raise RetargetError(source, f"study {study}: the preprocessing claims need {few(missing)} at PCA "
+                            f"{PAPER_VARIANCE}")  # fmt: skip
+    return model, picks
+
+
+def _regions_of(row: pd.Series) -> list[str]:
+    return [r for r in REGIONS if pd.notna(row.get(f"mse/test/{r}"))]
+
+
+def _test_curve(curves: pd.DataFrame, row: pd.Series, region: str) -> np.ndarray:
+    mine = curves[(curves["study"] == row["study"]) & (curves["trial"] == row["number"])
+                  & (curves["region"] == region) & (curves["split"] == "test")]  # fmt: skip
+    return mine.sort_values("epoch")["mse"].to_numpy(dtype=float)
+
+
+def preprocessing_claims(source: str, study: str, trials: pd.DataFrame, curves: pd.DataFrame):
+    """(model, where, variant -> trial, claims): P7 for an RBFN study, P8 for an ANN one (from the test
+    curves: the trials' final MSE says nothing of the curve staying above 0.1)."""
+    model, picks = check_preprocessing_study(source, study, trials)
+    where = f"`{source}` (study {study}, PCA {PAPER_VARIANCE}, one run per variant)"
+    paper, raw = picks["paper"], picks["raw"]
+    regions = _regions_of(paper)
+    if model == "rbfn":
+        with_ws = {r: float(paper[f"mse/test/{r}"]) for r in regions}
+        without = {r: float(raw[f"mse/test/{r}"]) for r in regions}
+        shown = (f"test MSE with whitening and [0,1] {' / '.join(_interval(paper, r) for r in regions)}; without "
+                 f"{' / '.join(_interval(raw, r) for r in regions)}")  # fmt: skip
+        claim = SweepClaim("P7", "RBFN almost the same without whitening and scaling, the eyes worse",
+                           "0.072 / 1.75 / 0.022 (from 0.076 / 0.043 / 0.018)", where, shown,
+                           R.rule_p7_rbfn_raw(with_ws, without), _doc(R.rule_p7_rbfn_raw),
+                           {"with": with_ws, "without": without})  # fmt: skip
+        return model, where, picks, [claim]
+    tests = {name: {r: _test_curve(curves, row, r) for r in regions} for name, row in (("paper", paper), ("raw", raw))}
+    short = [f"{name} {r}" for name, per in tests.items() for r, c in per.items() if not len(c)]
+    if short:
+        raise RetargetError(source, f"study {study}: P8 reads the trials' test curves; none for {few(short)} "
+                            "(curves.parquet in their job folders)")  # fmt: skip
+    median = {r: float(np.median(tests["raw"][r])) for r in regions}
+    raw_min = {r: float(tests["raw"][r].min()) for r in regions}
+    with_min = {r: float(tests["paper"][r].min()) for r in regions}
+    shown = (f"without whitening and scaling: median over epochs {' / '.join(f'{median[r]:.3g}' for r in regions)}, "
+             f"min {' / '.join(f'{raw_min[r]:.3g}' for r in regions)}; with: min "
+             f"{' / '.join(f'{with_min[r]:.3g}' for r in regions)} (one run each, over its "
+             f"{len(tests['raw'][regions[0]])} epochs)")  # fmt: skip
+    claim = SweepClaim("P8", "ANN test MSE without whitening and scaling increases and stays above 0.1",
+                       "> 0.1 in all three regions", where, shown, R.rule_p8_ann_raw(median, raw_min, with_min),
+                       _doc(R.rule_p8_ann_raw), {"median": median, "raw_min": raw_min,
+                                                 "with_min": with_min})  # fmt: skip
+    return model, where, picks, [claim]
+
+
+def _overall(row: pd.Series) -> str:
+    return _interval(row, "overall")
+
+
+def pooled_preprocessing_claims(rbfn: tuple[str, dict], ann: tuple[str, dict]) -> list[SweepClaim]:
+    """P2 and P9 from an RBFN and an ANN preprocessing study: each trial's overall test MSE (for the ANN at its
+    last epoch: a trial stores no per-region minimum of its overall curve)."""
+    (rw, r), (aw, a) = rbfn, ann
+    where = f"{rw} and {aw}"
+    num = {k: {m: float(v[k]["mse/test/overall"]) for m, v in (("rbfn", r), ("ann", a))} for k in PREP_VARIANTS}
+    p2 = (num["paper"]["rbfn"], num["face"]["rbfn"], num["paper"]["ann"], num["face"]["ann"])
+    p9 = (num["paper"]["rbfn"], num["whiten only"]["rbfn"], num["paper"]["ann"], num["whiten only"]["ann"])
+    shown2 = (f"overall test MSE, regions vs face: RBFN {_overall(r['paper'])} vs {_overall(r['face'])}; ANN "
+              f"{_overall(a['paper'])} vs {_overall(a['face'])}")  # fmt: skip
+    shown9 = (f"overall test MSE, [0,1] vs whitening only: RBFN {_overall(r['paper'])} vs "
+              f"{_overall(r['whiten only'])}; ANN (last epoch, not the curve's minimum) {_overall(a['paper'])} vs "
+              f"{_overall(a['whiten only'])}")  # fmt: skip
+    return [
+        SweepClaim("P2", "regions beat the whole face", "'poor compared to using regions' (no number)", where,
+                   shown2, R.rule_p2_regions_better(*p2), _doc(R.rule_p2_regions_better), {"args": p2}),
+        SweepClaim("P9", "whitening without scaling: RBFN unaffected, ANN still poor", "no number", where, shown9,
+                   R.rule_p9_whiten_no_scale(*p9), _doc(R.rule_p9_whiten_no_scale), {"args": p9}),
+    ]  # fmt: skip
+
+
+# ============================================================================================== epochs, activation
+def _best(trials: pd.DataFrame, region: str) -> pd.Series:
+    """The trial of `region` with the lowest val MSE (the sweeps' objective), else the lowest objective value."""
+    mine = trials[_col(trials, "region") == region]
+    column = f"mse/val/{region}"
+    criterion = column if column in mine and mine[column].notna().any() else "value"
+    return mine.loc[mine[criterion].idxmin()]
+
+
+def epoch_claims(source: str, study: str, trials: pd.DataFrame) -> list[SweepClaim]:
+    """P6 from the test MSE against the epochs trained (one run per epoch count and region: with the same
+    initial weights, the run of N epochs is the first N epochs of the longest one); P14 at 1500 epochs."""
+    epochs = pd.to_numeric(_col(trials, "model.epochs"), errors="coerce")
+    trials = trials.assign(epochs=epochs)
+    regions = [r for r in REGIONS if (_col(trials, "region") == r).any()]
+    low, min_mse, end_mse, lines = {}, {}, {}, []
+    for r in regions:
+        mine = trials[_col(trials, "region") == r].groupby("epochs")[f"mse/test/{r}"].min().sort_index()
+        if len(mine) < 2:
+            raise RetargetError(source, f"study {study}: region {r} has one epoch count; P6 needs several")
+        low[r], min_mse[r], end_mse[r] = int(mine.idxmin()), float(mine.min()), float(mine.iloc[-1])
+        lines.append(f"{r}: lowest {min_mse[r]:.3g} at {low[r]}, {end_mse[r]:.3g} at {int(mine.index[-1])}")
+    where = f"`{source}` (study {study}, epochs {', '.join(str(int(e)) for e in sorted(epochs.dropna().unique()))})"
+    out = [SweepClaim("P6", "ANN test MSE starts rising at ~1000-1500 epochs in every region",
+                      "minimum at ~1000-1500, rising to 5000", where, "test MSE against epochs trained: " +
+                      "; ".join(lines), R.rule_p6_rises(low, min_mse, end_mse), _doc(R.rule_p6_rises),
+                      {"min_epoch": low, "min_mse": min_mse, "end_mse": end_mse})]  # fmt: skip
+    at = trials[np.isclose(trials["epochs"], 1500)]
+    if all((_col(at, "region") == r).any() for r in regions):
+        rows = {r: _best(at, r) for r in regions}
+        values = {r: float(rows[r][f"mse/test/{r}"]) for r in regions}
+        shown = "test MSE at 1500 epochs: " + " / ".join(_interval(rows[r], r) for r in regions)
+        out.append(SweepClaim("P14", "final ANN test MSE at 1500 epochs", "about 0.04 / 0.03 / 0.01", where, shown,
+                              R.rule_p14_ann_scale(values), _doc(R.rule_p14_ann_scale),
+                              {"at_1500": values}))  # fmt: skip
+    return out
+
+
+def activation_claims(searches: list[tuple[str, str, pd.DataFrame]]) -> list[SweepClaim]:
+    """P11 from ANN searches given together, one with sigmoid on [0,1] and one with tanh on [-1,1] (the paper's
+    pairing, figure 9): per region the test MSE of each one's val pick."""
+    if len(searches) < 2:
+        return []
+    pooled = pd.concat([t for _, _, t in searches], ignore_index=True)
+    scale = _col(pooled, "preprocess.scale").astype(str).str.replace(" ", "")
+    pairs = _col(pooled, "model.activation").astype(str) + " " + scale
+    sig, tanh = pooled[pairs == "sigmoid [0,1]"], pooled[pairs == "tanh [-1,1]"]
+    if not len(sig) or not len(tanh):
+        return []
+    regions = [r for r in REGIONS if (_col(sig, "region") == r).any() and (_col(tanh, "region") == r).any()]
+    rows = {name: {r: _best(t, r) for r in regions} for name, t in (("sigmoid", sig), ("tanh", tanh))}
+    values = {name: {r: float(rows[name][r][f"mse/test/{r}"]) for r in regions} for name in rows}
+    other = sorted({c.removeprefix("config/") for c in pooled.columns if c.startswith("config/")
+                    and c not in ("config/model.activation", "config/preprocess.scale", "config/region",
+                                  "config/model.hidden") and pooled[c].astype(str).nunique() > 1})  # fmt: skip
+    where = ", ".join(f"`{s}` (study {st})" for s, st, _ in searches)
+    each = {name: " / ".join(_interval(rows[name][r], r) for r in regions) for name in rows}
+    shown = (f"test MSE of the val pick per region: sigmoid [0,1] {each['sigmoid']}; tanh [-1,1] {each['tanh']}"
+             + (f"; the pooled trials also differ in {', '.join(other)}" if other else ""))  # fmt: skip
+    return [SweepClaim("P11", "sigmoid lower test MSE than tanh", "sigmoid [0,1] < tanh [-1,1]", where, shown,
+                       R.rule_p11_sigmoid_beats_tanh(values["sigmoid"], values["tanh"]),
+                       _doc(R.rule_p11_sigmoid_beats_tanh), values)]  # fmt: skip
