@@ -11,8 +11,13 @@ from conftest import run_cli
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.reproduction import rules as R
-from retarget_lab.reproduction.sweeps import sweep_claims
+from retarget_lab.reproduction.sweeps import check_preprocessing_study, sweep_claims
 
+PREP = [
+    "preprocess.regions=choice(true, false)",
+    "preprocess.whiten=choice(true, false)",
+    "+sweeps/scale@preprocess=choice(unit, none)",
+]
 NETWORKS = ", ".join(
     f"{{region: {r}, hidden: {h}}}" for r in ("upper", "eyes", "lower") for h in ("[5]", "[10]", "[10,5]")
 )
@@ -28,12 +33,23 @@ def sweeps(tmp_path_factory) -> dict[str, Path]:
                     "model.kernel=choice(multiquadric, linear)", "model.shape_step=0.2"],
         "search": ["+sweeps=ann_search", "preprocess.pca_variance=choice(0.85)", f"network=choice({NETWORKS})",
                    "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
+        "tanh": ["+sweeps=ann_search_tanh", "preprocess.pca_variance=choice(0.85)", f"network=choice({NETWORKS})",
+                 "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
+        # the four variants the preprocessing claims compare (and 4 more): 8 of the 48 jobs
+        "prep_rbfn": ["+sweeps=preprocessing_rbfn", "preprocess.pca_variance=choice(0.85)", *PREP,
+                      "hydra.sweeper.n_trials=8", "model.shape_step=0.5"],
+        "prep_ann": ["+sweeps=preprocessing_ann", "preprocess.pca_variance=choice(0.85)", *PREP,
+                     "hydra.sweeper.n_trials=8", "hydra.sweeper.n_jobs=8", "model.epochs=30",
+                     "trial.report_every=10"],
+        "epochs": ["+sweeps=ann_epochs", "model.epochs=choice(500, 1500)", "hydra.sweeper.n_trials=6",
+                   "hydra.sweeper.n_jobs=6", "trial.report_every=100"],
     }  # fmt: skip
     out = {}
     for name, args in runs.items():
         out[name] = root / name
         done = run_cli("retarget-lab", *args, f"hydra.sweep.dir={out[name]}", cwd=root)
         assert done.returncode == 0, done.stderr[-2000:]
+        out[f"{name}.console"] = done.stdout + done.stderr
     return out
 
 
@@ -73,3 +89,49 @@ def test_the_report_section_of_the_sweeps(sweeps) -> None:
     assert "## From the sweeps given" in text
     for c in claims:
         assert f"| {c.id} | {c.claim} |" in text and f"**{c.verdict}**" in text
+
+
+def test_claims_from_preprocessing_epoch_and_activation_sweeps(sweeps) -> None:
+    names = ("prep_rbfn", "prep_ann", "epochs", "search", "tanh")
+    claims = {c.id: c for c in sweep_claims([str(sweeps[n]) for n in names])}
+    assert {"P7", "P8", "P2", "P9", "P6", "P14", "P11"} <= set(claims)
+    p7 = claims["P7"]
+    assert p7.verdict == R.rule_p7_rbfn_raw(p7.values["with"], p7.values["without"])
+    assert p7.shown.count("over frames]") == 6  # each MSE of the one run carries its interval over the frames
+    p8 = claims["P8"].values
+    assert claims["P8"].verdict == R.rule_p8_ann_raw(p8["median"], p8["raw_min"], p8["with_min"])
+    assert "over its 30 epochs" in claims["P8"].shown
+    assert claims["P2"].verdict == R.rule_p2_regions_better(*claims["P2"].values["args"])
+    rbfn_with, rbfn_whiten, ann_with, ann_whiten = claims["P9"].values["args"]
+    assert rbfn_with == claims["P2"].values["args"][0] and ann_with == claims["P2"].values["args"][2]
+    assert claims["P9"].verdict == R.rule_p9_whiten_no_scale(rbfn_with, rbfn_whiten, ann_with, ann_whiten)
+    p6 = claims["P6"].values
+    assert set(p6["min_epoch"].values()) <= {500, 1500}
+    assert claims["P6"].verdict == R.rule_p6_rises(p6["min_epoch"], p6["min_mse"], p6["end_mse"])
+    assert claims["P14"].verdict == R.rule_p14_ann_scale(claims["P14"].values["at_1500"])
+    assert set(claims["P14"].values["at_1500"]) == {"upper", "eyes", "lower"}
+    p11 = claims["P11"]
+    assert p11.verdict == R.rule_p11_sigmoid_beats_tanh(p11.values["sigmoid"], p11.values["tanh"])
+    assert "study ann_search_tanh" in p11.sweep and "over frames]" in p11.shown
+    # one search alone says nothing of sigmoid versus tanh; one preprocessing model alone nothing of P2 / P9
+    alone = {c.id for c in sweep_claims([str(sweeps["search"]), str(sweeps["prep_rbfn"])])}
+    assert not {"P11", "P2", "P9", "P8"} & alone and "P7" in alone
+
+
+def test_a_preprocessing_study_without_a_variant_is_an_error(sweeps) -> None:
+    from retarget_lab.reports.tables import load_sweep
+
+    trials = load_sweep(sweeps["prep_rbfn"]).trials
+    whitened = trials[trials["config/preprocess.whiten"].astype(str).str.lower() == "true"]
+    with pytest.raises(RetargetError, match="need regions=true whiten=false scale=none at PCA 0.85"):
+        check_preprocessing_study("sweep", "preprocessing_rbfn", whitened)
+
+
+def test_a_sweep_keeps_its_runs_warnings_off_the_console(sweeps) -> None:
+    """The RBFN's shape parameter lands on its grid's edge in some jobs here: each such job's log and metrics.json
+    hold the warning, the console only the count on its last line."""
+    logs = "".join(p.read_text() for p in sweeps["prep_rbfn"].glob("*/app.log"))
+    assert "edge of its grid" in logs
+    console = sweeps["prep_rbfn.console"]
+    assert "edge of its grid" not in console
+    assert console.splitlines()[-1].endswith("with warnings (their metrics.json, job logs; retarget-lab-report)")

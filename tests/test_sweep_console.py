@@ -15,7 +15,7 @@ import pytest
 from conftest import ROOT
 from optuna.trial import TrialState, create_trial
 
-from hydra_plugins.retarget_lab_sweeper._console import best_text, shorten_batches, stats
+from hydra_plugins.retarget_lab_sweeper._console import best_text, line, shorten_batches, stats
 from hydra_plugins.retarget_lab_sweeper._params import hydra_text
 
 APP = ROOT / "tests" / "sweeper_app" / "app.py"
@@ -139,3 +139,12 @@ def test_best_per_region_of_a_swept_network_dict() -> None:
               trial(3, 0.02, network="{hidden: [5], region: lower}")]  # fmt: skip
     assert best_text(trials) == "upper 0.03 (#2), eyes 0.01 (#1), lower 0.02 (#3)"
     assert best_text([trial(0, 0.5, network="{hidden: [5]}")]) == "0.5 (#0)"
+
+
+def test_the_display_counts_the_trials_that_warned() -> None:
+    warned = create_trial(state=TrialState.COMPLETE, value=0.1, user_attrs={"warnings": ["region eyes: ..."]})
+    quiet = create_trial(state=TrialState.COMPLETE, value=0.2, user_attrs={"warnings": []})
+    s = stats([warned, quiet, trial(2, 0.3)])
+    assert s.warned == 1
+    assert line(s, 3, 10.0, 0.0).endswith(" | 1 with warnings (their metrics.json, job logs; retarget-lab-report)")
+    assert "warnings" not in line(stats([quiet]), 1, 10.0, 0.0)  # no count when none warned
