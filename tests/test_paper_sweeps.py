@@ -4,6 +4,7 @@ needs is a one-line error before any experiment runs."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -37,7 +38,7 @@ def sweeps(tmp_path_factory) -> dict[str, Path]:
                  "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
         # the four variants the preprocessing claims compare (and 4 more): 8 of the 48 jobs
         "prep_rbfn": ["+sweeps=preprocessing_rbfn", "preprocess.pca_variance=choice(0.85)", *PREP,
-                      "hydra.sweeper.n_trials=8", "model.shape_step=0.5"],
+                      "hydra.sweeper.n_trials=8", "model.shape_search=false"],
         "prep_ann": ["+sweeps=preprocessing_ann", "preprocess.pca_variance=choice(0.85)", *PREP,
                      "hydra.sweeper.n_trials=8", "hydra.sweeper.n_jobs=8", "model.epochs=30",
                      "trial.report_every=10"],
@@ -128,10 +129,39 @@ def test_a_preprocessing_study_without_a_variant_is_an_error(sweeps) -> None:
 
 
 def test_a_sweep_keeps_its_runs_warnings_off_the_console(sweeps) -> None:
-    """The RBFN's shape parameter lands on its grid's edge in some jobs here: each such job's log and metrics.json
-    hold the warning, the console only the count on its last line."""
-    logs = "".join(p.read_text() for p in sweeps["prep_rbfn"].glob("*/app.log"))
+    """The RBFN's shape parameter lands on its grid's edge in some jobs of the kernel study: each such job's log
+    and metrics.json hold the warning, the console only the count on its last line."""
+    logs = "".join(p.read_text() for p in sweeps["kernels"].glob("*/app.log"))
     assert "edge of its grid" in logs
-    console = sweeps["prep_rbfn.console"]
+    warned = [json.loads(p.read_text())["warnings"] for p in sweeps["kernels"].glob("*/metrics.json")]
+    assert sum(bool(w) for w in warned) == int(sweeps["kernels.console"].split(" | ")[-1].split()[0])
+    console = sweeps["kernels.console"]
     assert "edge of its grid" not in console
     assert console.splitlines()[-1].endswith("with warnings (their metrics.json, job logs; retarget-lab-report)")
+
+
+def test_sweep_figures_carry_the_bootstrap_intervals(sweeps, tmp_path) -> None:
+    """The kernel figure's error bars are each picked trial's interval over the test frames, on its own bar."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+
+    from retarget_lab.reports import figures as F
+    from retarget_lab.reports.tables import load_sweep
+
+    tables = load_sweep(sweeps["kernels"])
+    table = F.kernel_table(tables.trials)
+    lo, hi = F.kernel_intervals(tables.trials, table)
+    assert lo.notna().all().all() and (lo <= table).all().all() and (table <= hi).all().all()
+    ax = Figure().subplots()
+    F._bars(ax, table)
+    F._bar_intervals(ax, table, lo, hi)
+    bars = [(p.get_x() + p.get_width() / 2, p.get_height()) for p in ax.patches]
+    segments = [s for c in ax.collections if isinstance(c, LineCollection) for s in c.get_segments()]
+    assert len(segments) == len(bars) == table.size
+    for (x, height), seg in zip(bars, segments):  # bars and bars' intervals drawn column by column, in order
+        assert seg[0][0] == pytest.approx(x) and seg[0][1] <= height <= seg[1][1]
+    assert {(round(s[0][1], 12), round(s[1][1], 12)) for s in segments} == {
+        (round(lo.loc[k, c], 12), round(hi.loc[k, c], 12)) for c in table.columns for k in table.index
+    }
+    paths = F.write_figures(tables, tmp_path)
+    assert tmp_path / "kernels.png" in paths

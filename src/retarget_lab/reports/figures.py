@@ -122,8 +122,11 @@ def plot_kernels(tables: SweepTables, out_dir: Path) -> Path | None:
         return None
     fig, axes = _panels(1, width=max(6.0, 1.2 * len(table)))
     _bars(axes[0], table)
+    lo, hi = kernel_intervals(rbfn, table)
+    _bar_intervals(axes[0], table, lo, hi)
     _style(axes[0], "", "kernel", "testing MSE", log=bool((table.to_numpy() > 0).all()))
     fig.suptitle(f"Testing MSE per RBF kernel and region (trial selected on {objective_split(trials)})")
+    _interval_note(fig, rbfn, lo)
     return _save(fig, out_dir / "kernels.png")
 
 
@@ -198,8 +201,10 @@ def plot_epochs(tables: SweepTables, out_dir: Path) -> Path | None:
         for name in ("train", "test"):
             color, style = SPLIT_STYLE[name]
             ax.plot(best[column], best[f"mse/{name}/{region}"], marker="o", color=color, linestyle=style, label=name)
+        _point_intervals(ax, best[column], best, region, SPLIT_STYLE["test"][0])
         _style(ax, region, "epochs", "MSE", log=True)
     fig.suptitle("MSE after training for N epochs")
+    _interval_note(fig, trials)
     return _save(fig, out_dir / "epochs.png")
 
 
@@ -230,13 +235,75 @@ def _compare(tables: SweepTables, columns: list[str], path: Path, title: str) ->
                 ]
                 if len(line):
                     ax.plot(line["epoch"], line["mse"], label=label(row, columns))
+                    _point_intervals(ax, [line["epoch"].max()], best.loc[[row.name]], region, ax.lines[-1].get_color())
             _style(ax, region, "epoch", "testing MSE", log=True)
         else:
             heights = best.set_index(best.apply(lambda r: label(r, columns), axis=1))[f"mse/test/{region}"]
             _bars(ax, pd.DataFrame({region: heights}))
+            _bar_intervals(ax, pd.DataFrame({region: heights}), *_row_intervals(best, region, heights.index))
             _style(ax, region, "", "testing MSE")
     fig.suptitle(f"{title} (best trial of each on {split})")
+    _interval_note(fig, trials, last_epoch=bool(with_curves))
     return _save(fig, path)
+
+
+# ---------------------------------------------------------------------------- interval bars
+# Each trial's test MSE rests on a handful of frames (9 in the paper): the error bars are its 95 % bootstrap
+# interval over those frames (mse_lo / mse_hi, tables.frame_intervals). A trial without per-frame errors (an
+# older sweep) gets no bar rather than a made-up one.
+
+
+def kernel_intervals(trials: pd.DataFrame, table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """kernel x region: mse_lo / mse_hi of the test MSE of the trials `kernel_table` picked (NaN: none)."""
+    split = objective_split(trials)
+    lo, hi = {}, {}
+    for region in table.columns:
+        best = best_per(trials, region, split, "config/model.kernel").set_index("config/model.kernel")
+        for name, out in ((f"mse_lo/test/{region}", lo), (f"mse_hi/test/{region}", hi)):
+            out[region] = best[name] if name in best else pd.Series(np.nan, index=best.index)
+    return pd.DataFrame(lo).reindex_like(table), pd.DataFrame(hi).reindex_like(table)
+
+
+def _row_intervals(rows: pd.DataFrame, region: str, index) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """One-column lo / hi tables of `rows` (in order), indexed like the bars they go on."""
+    out = []
+    for name in (f"mse_lo/test/{region}", f"mse_hi/test/{region}"):
+        values = rows[name].to_numpy(float) if name in rows else np.full(len(rows), np.nan)
+        out.append(pd.DataFrame({region: values}, index=index))
+    return out[0], out[1]
+
+
+def _bar_intervals(ax, table: pd.DataFrame, lo: pd.DataFrame, hi: pd.DataFrame) -> None:
+    """Error bars from lo to hi on the bars `_bars` drew for `table` (same positions)."""
+    x = np.arange(len(table))
+    width = 0.8 / max(len(table.columns), 1)
+    for i, column in enumerate(table.columns):
+        _errorbar(ax, x + (i - (len(table.columns) - 1) / 2) * width, table[column], lo[column], hi[column], "black")
+
+
+def _point_intervals(ax, x, rows: pd.DataFrame, region: str, color: str) -> None:
+    """Error bars on points at `x` whose heights are the rows' test MSE."""
+    lo, hi = _row_intervals(rows, region, rows.index)
+    _errorbar(ax, np.asarray(x, dtype=float), rows[f"mse/test/{region}"], lo[region], hi[region], color)
+
+
+def _errorbar(ax, x: np.ndarray, value: pd.Series, lo: pd.Series, hi: pd.Series, color: str) -> None:
+    value, lo, hi = (np.asarray(v, dtype=float) for v in (value, lo, hi))
+    ok = np.isfinite(value) & np.isfinite(lo) & np.isfinite(hi)
+    if ok.any():  # the interval holds the MSE itself; clip round-off so matplotlib gets non-negative lengths
+        below, above = np.clip(value[ok] - lo[ok], 0, None), np.clip(hi[ok] - value[ok], 0, None)
+        ax.errorbar(x[ok], value[ok], yerr=[below, above], fmt="none", ecolor=color, elinewidth=1, capsize=3)
+
+
+def _interval_note(fig: Figure, trials: pd.DataFrame, lo: pd.DataFrame | None = None, last_epoch=False) -> None:
+    """Say what the error bars are, under the title (nothing when no trial has intervals)."""
+    if not any(c.startswith("mse_lo/test/") for c in trials.columns) or (lo is not None and lo.isna().all().all()):
+        return
+    frames = pd.to_numeric(trials.get("n_frames/test", pd.Series(dtype=float)), errors="coerce").dropna()
+    n = f"{int(frames.median())} " if len(frames) and frames.nunique() == 1 else ""
+    where = " (at each curve's last epoch)" if last_epoch else ""
+    text = fig.get_suptitle()
+    fig.suptitle(f"{text}\nerror bars{where}: 95 % bootstrap interval of the test MSE over the {n}test frames")
 
 
 def _network(row: pd.Series) -> str:
