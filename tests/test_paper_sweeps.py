@@ -24,29 +24,31 @@ NETWORKS = ", ".join(
 )
 
 
+RUNS = {  # name: the sweep's overrides
+    "kernels": ["+sweeps=rbf_kernels", "preprocess.pca_variance=choice(0.85)", "hydra.sweeper.n_trials=14",
+                "model.shape_step=0.2"],
+    "missing": ["+sweeps=rbf_kernels", "preprocess.pca_variance=choice(0.85)", "hydra.sweeper.n_trials=4",
+                "model.kernel=choice(multiquadric, linear)", "model.shape_step=0.2"],
+    "search": ["+sweeps=ann_search", "preprocess.pca_variance=choice(0.85)", f"network=choice({NETWORKS})",
+               "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
+    "tanh": ["+sweeps=ann_search_tanh", "preprocess.pca_variance=choice(0.85)", f"network=choice({NETWORKS})",
+             "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
+    # the four variants the preprocessing claims compare (and 4 more): 8 of the 48 jobs
+    "prep_rbfn": ["+sweeps=preprocessing_rbfn", "preprocess.pca_variance=choice(0.85)", *PREP,
+                  "hydra.sweeper.n_trials=8", "model.shape_search=false"],
+    "prep_ann": ["+sweeps=preprocessing_ann", "preprocess.pca_variance=choice(0.85)", *PREP,
+                 "hydra.sweeper.n_trials=8", "hydra.sweeper.n_jobs=8", "model.epochs=30",
+                 "trial.report_every=10"],
+    "epochs": ["+sweeps=ann_epochs", "model.epochs=choice(500, 1500)", "hydra.sweeper.n_trials=6",
+               "hydra.sweeper.n_jobs=6", "trial.report_every=100"],
+}  # fmt: skip
+
+
 @pytest.fixture(scope="module")
 def sweeps(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("paper_sweeps")
-    runs = {
-        "kernels": ["+sweeps=rbf_kernels", "preprocess.pca_variance=choice(0.85)", "hydra.sweeper.n_trials=14",
-                    "model.shape_step=0.2"],
-        "missing": ["+sweeps=rbf_kernels", "preprocess.pca_variance=choice(0.85)", "hydra.sweeper.n_trials=4",
-                    "model.kernel=choice(multiquadric, linear)", "model.shape_step=0.2"],
-        "search": ["+sweeps=ann_search", "preprocess.pca_variance=choice(0.85)", f"network=choice({NETWORKS})",
-                   "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
-        "tanh": ["+sweeps=ann_search_tanh", "preprocess.pca_variance=choice(0.85)", f"network=choice({NETWORKS})",
-                 "hydra.sweeper.n_trials=9", "hydra.sweeper.n_jobs=9", "model.epochs=30", "trial.report_every=10"],
-        # the four variants the preprocessing claims compare (and 4 more): 8 of the 48 jobs
-        "prep_rbfn": ["+sweeps=preprocessing_rbfn", "preprocess.pca_variance=choice(0.85)", *PREP,
-                      "hydra.sweeper.n_trials=8", "model.shape_search=false"],
-        "prep_ann": ["+sweeps=preprocessing_ann", "preprocess.pca_variance=choice(0.85)", *PREP,
-                     "hydra.sweeper.n_trials=8", "hydra.sweeper.n_jobs=8", "model.epochs=30",
-                     "trial.report_every=10"],
-        "epochs": ["+sweeps=ann_epochs", "model.epochs=choice(500, 1500)", "hydra.sweeper.n_trials=6",
-                   "hydra.sweeper.n_jobs=6", "trial.report_every=100"],
-    }  # fmt: skip
     out = {}
-    for name, args in runs.items():
+    for name, args in RUNS.items():
         out[name] = root / name
         done = run_cli("retarget-lab", *args, f"hydra.sweep.dir={out[name]}", cwd=root)
         assert done.returncode == 0, done.stderr[-2000:]
