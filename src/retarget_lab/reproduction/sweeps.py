@@ -275,7 +275,7 @@ def preprocessing_claims(source: str, study: str, trials: pd.DataFrame, curves: 
     shown = (f"without whitening and scaling: median over epochs {' / '.join(f'{median[r]:.3g}' for r in regions)}, "
              f"min {' / '.join(f'{raw_min[r]:.3g}' for r in regions)}; with: min "
              f"{' / '.join(f'{with_min[r]:.3g}' for r in regions)} (one run each, over its "
-             f"{len(tests['raw'][regions[0]])} epochs)")  # fmt: skip
+             f"{len(tests['raw'][regions[0]])} epochs; points of a curve, no interval over frames)")  # fmt: skip
     claim = SweepClaim("P8", "ANN test MSE without whitening and scaling increases and stays above 0.1",
                        "> 0.1 in all three regions", where, shown, R.rule_p8_ann_raw(median, raw_min, with_min),
                        _doc(R.rule_p8_ann_raw), {"median": median, "raw_min": raw_min,
@@ -325,11 +325,14 @@ def epoch_claims(source: str, study: str, trials: pd.DataFrame) -> list[SweepCla
     regions = [r for r in REGIONS if (_col(trials, "region") == r).any()]
     low, min_mse, end_mse, lines = {}, {}, {}, []
     for r in regions:
-        mine = trials[_col(trials, "region") == r].groupby("epochs")[f"mse/test/{r}"].min().sort_index()
-        if len(mine) < 2:
+        rows = trials[_col(trials, "region") == r]
+        rows = rows.loc[rows.groupby("epochs")[f"mse/test/{r}"].idxmin()].sort_values("epochs")  # one per count
+        if len(rows) < 2:
             raise RetargetError(source, f"study {study}: region {r} has one epoch count; P6 needs several")
-        low[r], min_mse[r], end_mse[r] = int(mine.idxmin()), float(mine.min()), float(mine.iloc[-1])
-        lines.append(f"{r}: lowest {min_mse[r]:.3g} at {low[r]}, {end_mse[r]:.3g} at {int(mine.index[-1])}")
+        lowest, last = rows.loc[rows[f"mse/test/{r}"].idxmin()], rows.iloc[-1]
+        low[r], column = int(lowest["epochs"]), f"mse/test/{r}"
+        min_mse[r], end_mse[r] = float(lowest[column]), float(last[column])
+        lines.append(f"{r}: lowest {_interval(lowest, r)} at {low[r]}, {_interval(last, r)} at {int(last['epochs'])}")
     where = f"`{source}` (study {study}, epochs {', '.join(str(int(e)) for e in sorted(epochs.dropna().unique()))})"
     out = [SweepClaim("P6", "ANN test MSE starts rising at ~1000-1500 epochs in every region",
                       "minimum at ~1000-1500, rising to 5000", where, "test MSE against epochs trained: " +
