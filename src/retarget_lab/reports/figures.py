@@ -235,7 +235,9 @@ def _compare(tables: SweepTables, columns: list[str], path: Path, title: str) ->
                 ]
                 if len(line):
                     ax.plot(line["epoch"], line["mse"], label=label(row, columns))
-                    _point_intervals(ax, [line["epoch"].max()], best.loc[[row.name]], region, ax.lines[-1].get_color())
+                    # at the last epoch, each curve's bar a little to the right of the previous one's
+                    end = line["epoch"].max() * (1 + 0.015 * (len(ax.lines) - 1))
+                    _point_intervals(ax, [end], best.loc[[row.name]], region, ax.lines[-1].get_color())
             _style(ax, region, "epoch", "testing MSE", log=True)
         else:
             heights = best.set_index(best.apply(lambda r: label(r, columns), axis=1))[f"mse/test/{region}"]
