@@ -16,6 +16,7 @@ from optuna.trial import TrialState
 
 from retarget_lab.app import load_data
 from retarget_lab.experiment import run_experiment
+from retarget_lab.poses import select_poses
 from retarget_lab.provenance import session_fingerprint
 from retarget_lab.reports.tables import storage_url
 from retarget_lab.trial import open_storage
@@ -93,24 +94,51 @@ def test_every_trial_is_told_with_its_own_curve_attrs_and_folder(grid_sweep: Pat
     assert len({tuple(t.intermediate_values.values()) for t in trials}) == 6
 
 
+def assert_equals_single_run(job: Path) -> dict:
+    """The trial's metrics.json equals run_experiment of its config.json on the same poses (app.py's
+    select_poses), the every-frame metrics included; returns ours."""
+    config = json.loads((job / "config.json").read_text())
+    session = select_poses(load_data(OmegaConf.create(config["data"])), **config["poses"])
+    single = run_experiment(
+        session,
+        model=config["model"],
+        preprocess=config["preprocess"],
+        objective=config["objective"],
+        region=config["region"],
+    )
+    ours = json.loads((job / "metrics.json").read_text())
+    theirs = json.loads(json.dumps(single.metrics, default=lambda v: v.tolist() if hasattr(v, "tolist") else v))
+    ours.pop("fit_seconds"), theirs.pop("fit_seconds")
+    assert ours.pop("provenance")["data"]["sha256"] == session_fingerprint(session)  # saved runs only
+    assert_close(ours, theirs)
+    return ours
+
+
 def test_metrics_equal_a_single_run_of_the_same_config(grid_sweep: Path) -> None:
     study = load(grid_sweep)
     for t in study.get_trials()[:2]:
-        job = Path(t.user_attrs["job_dir"])
-        config = json.loads((job / "config.json").read_text())
-        session = load_data(OmegaConf.create(config["data"]))
-        single = run_experiment(
-            session,
-            model=config["model"],
-            preprocess=config["preprocess"],
-            objective=config["objective"],
-            region=config["region"],
-        )
-        ours = json.loads((job / "metrics.json").read_text())
-        theirs = json.loads(json.dumps(single.metrics, default=lambda v: v.tolist() if hasattr(v, "tolist") else v))
-        ours.pop("fit_seconds"), theirs.pop("fit_seconds")
-        assert ours.pop("provenance")["data"]["sha256"] == session_fingerprint(session)  # saved runs only
-        assert_close(ours, theirs)
+        ours = assert_equals_single_run(Path(t.user_attrs["job_dir"]))
+        assert ours["every_frame"]["n_frames"] > 0 and "poses" not in ours  # the embedded clips; every pose
+
+
+def test_pose_subsets_in_one_population_equal_single_runs(tmp_path: Path) -> None:
+    """poses.* swept in a population job (sweeps/data_efficiency's question): each trial fits on its own
+    poses, with preprocessing fitted on them (not shared with another subset's), and its metrics, every-frame
+    MSE and smoothness included, equal a single run on the same poses."""
+    study = sweep(
+        tmp_path / "sweep", "model.epochs=20", "trial.report_every=10", "hydra.sweeper.population=true",
+        "region=upper", "model.hidden=[5]", "preprocess.pca_variance=0.9", "poses.n=8,16",
+        "poses.selection=random,farthest", "hydra.sweeper.n_trials=4", "hydra.sweeper.n_jobs=4",
+    )  # fmt: skip
+    trials = study.get_trials()
+    assert len(trials) == 4 and all(t.state == TrialState.COMPLETE for t in trials)
+    assert len({Path(t.user_attrs["job_dir"]).parent for t in trials}) == 1  # one population job
+    seen = set()
+    for t in trials:
+        ours = assert_equals_single_run(Path(t.user_attrs["job_dir"]))
+        assert ours["poses"]["n"] == t.params["poses.n"] and ours["poses"]["selection"] == t.params["poses.selection"]
+        seen.add(ours["every_frame"]["mse"]["overall"])
+    assert len(seen) == 4
 
 
 def test_resume_tops_up_in_a_new_batch(grid_sweep: Path) -> None:

@@ -67,9 +67,6 @@ def experiment(cfg: DictConfig) -> float | dict:
     if cfg.trial.get("batch") is not None:
         from retarget_lab.population_task import run_batch
 
-        if (cfg.get("poses") or {}).get("n") is not None:
-            raise RetargetError("poses.n", "population jobs (hydra.sweeper.population=true) fit on every pose")
-
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
     check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
     with claim_run_dir(out_dir, bool(cfg.get("overwrite", False)), HydraConfig.get().mode == RunMode.RUN):

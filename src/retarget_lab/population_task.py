@@ -3,7 +3,8 @@
 
 A population job gets the trials of one batch in `trial.batch` (JSON: each trial's Optuna id, number and the
 `key: value` params the job applies to its own config). Every trial's config is the job config with its params
-applied (`OmegaConf.update`, as Hydra applies a `key=value` override). ANN trials are then prepared as
+applied (`OmegaConf.update`, as Hydra applies a `key=value` override), and its `poses.*` choose its training
+poses as a single run's do (`select_poses`). ANN trials are then prepared as
 `run_experiment` would prepare them, the preprocessing is fitted once per (data, preprocess) group, and the
 networks of *all* trials train together in one `train_population` call (one per device and set of eval splits).
 Each trial still reports its own curve to its own Optuna trial (one deferred `TrialReporter` each, their
@@ -36,6 +37,7 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.experiment import (
     ExperimentResult,
     _ann_summary,
+    _beyond_paper,
     _check_preprocess,
     _curves,
     _evaluate,
@@ -53,6 +55,7 @@ from retarget_lab.experiment import (
 from retarget_lab.models.population import NetSpec, PopulationResult, train_population
 from retarget_lab.models.topology import huang_topology
 from retarget_lab.pipeline import Retargeter
+from retarget_lab.poses import select_poses
 from retarget_lab.results import write_json
 from retarget_lab.session import SPLITS, CaptureSession
 from retarget_lab.trial import NullReporter, flush, interrupted_by, open_reporter
@@ -162,6 +165,7 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
             try:
                 trial.config = trial_config(base, trial_params, trial.trial_id)
                 trial.session = _session(trial.config["data"], sessions, load_data)
+                trial.session = select_poses(trial.session, **(trial.config.get("poses") or {}))  # as a single run
                 if trial.config["model"].get("name") != "ann":
                     single.append(trial)  # what the population cannot train: run_experiment, in this job
                     continue
@@ -272,8 +276,8 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
         raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
     trial.rt, trial.fit_regions = rt, [region] if region else rt.regions
 
-    # The preprocessing is fitted once per (data, preprocess) and shared: it does not depend on the model.
-    key = json.dumps([config["data"], preprocess], sort_keys=True, default=list)
+    # The preprocessing is fitted once per (data, poses, preprocess) and shared: it does not depend on the model.
+    key = json.dumps([config["data"], config.get("poses"), preprocess], sort_keys=True, default=list)
     if key not in encodings:
         splits = labelled_splits(session)
         rt.fit_preprocessing(splits["train"][0])
@@ -384,6 +388,7 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         add_frame_errors(metrics, rt, splits, predicted, fit_regions)
         add_warnings(metrics, pd.DataFrame())
         predictions = _predictions(rt, splits, predicted, session, fit_regions)
+        predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions)  # every_frame, poses
         result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
         trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))
     except Exception as err:
