@@ -53,10 +53,22 @@ def performance_truth(session: CaptureSession) -> dict[str, tuple[np.ndarray, np
     return out
 
 
+def truth_inputs(rt: Retargeter, session: CaptureSession) -> dict[str, dict[str, np.ndarray]]:
+    """take -> rt.encode(its frames), for the takes every_frame_metrics measures. Encoding (stabilising and
+    reducing every frame) is most of the pass's cost and depends on the preprocessing only, so a caller that
+    measures many models fitted on one preprocessing (a population job's trials) encodes once and passes it."""
+    return {take: rt.encode(session.takes[take]) for take in performance_truth(session)}
+
+
 def every_frame_metrics(
-    rt: Retargeter, session: CaptureSession, fit_regions: list[str], train_weights: np.ndarray
+    rt: Retargeter,
+    session: CaptureSession,
+    fit_regions: list[str],
+    train_weights: np.ndarray,
+    inputs: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> dict | None:
-    """The "every_frame" entry of metrics.json (see the module docstring), or None without per-frame truth."""
+    """The "every_frame" entry of metrics.json (see the module docstring), or None without per-frame truth.
+    `inputs`: the takes' encoded frames (`truth_inputs`) when the caller already has them."""
     parts = performance_truth(session)
     if not parts:
         return None
@@ -65,7 +77,8 @@ def every_frame_metrics(
     preds, truths, d2_pred, d2_truth, stds = [], [], [], [], []
     for take, (truth, mask) in parts.items():
         pred = np.full_like(truth, np.nan)
-        pred[:, cols] = rt.predict(session.takes[take])[:, cols]
+        encoded = rt.encode(session.takes[take]) if inputs is None else inputs[take]
+        pred[:, cols] = rt.decode_weights(rt.predict_encoded(encoded), len(pred))[:, cols]  # = rt.predict(frames)
         preds.append(pred[mask])
         truths.append(truth[mask])
         p2, t2 = _second_differences(pred[:, cols], truth[:, cols], mask)

@@ -451,12 +451,13 @@ def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> st
     return "upper" if np.isclose(epsilon, grid.max()) else None
 
 
-def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions) -> pd.DataFrame:
+def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs=None) -> pd.DataFrame:
     """docs/beyond_paper.md: every-frame MSE and smoothness where the session has per-frame truth (metrics
-    key "every_frame"), and a model's predictive std beside each prediction (column "std", model=gp)."""
+    key "every_frame"; `inputs`: the takes' encoded frames, if the caller has them), and a model's predictive
+    std beside each prediction (column "std", model=gp)."""
     if "pose_selection" in session.meta:
         metrics["poses"] = session.meta["pose_selection"]
-    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1])
+    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1], inputs)
     if every is not None:
         metrics["every_frame"] = every
     if not rt.has_std:

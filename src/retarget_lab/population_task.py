@@ -3,8 +3,7 @@
 
 A population job gets the trials of one batch in `trial.batch` (JSON: each trial's Optuna id, number and the
 `key: value` params the job applies to its own config). Every trial's config is the job config with its params
-applied (`OmegaConf.update`, as Hydra applies a `key=value` override), and its `poses.*` choose its training
-poses as a single run's do (`select_poses`). ANN trials are then prepared as
+applied (`OmegaConf.update`, as Hydra applies a `key=value` override). ANN trials are then prepared as
 `run_experiment` would prepare them, the preprocessing is fitted once per (data, preprocess) group, and the
 networks of *all* trials train together in one `train_population` call (one per device and set of eval splits).
 Each trial still reports its own curve to its own Optuna trial (one deferred `TrialReporter` each, their
@@ -12,6 +11,8 @@ writes batched into one transaction per reported epoch and one for all metrics; 
 networks through the population's stop mask), and writes into `<job dir>/trial_<number>/` exactly the
 files a single run writes. Trials the population cannot train (the RBFN) run `run_experiment` one by one in the
 same job. The job returns {trial number: {"state", "value", "reason", "job_dir"}} for the sweeper to tell.
+A trial's `poses.*` choose its training poses as a single run's do (`select_poses`, so a group is also per
+poses), and its every-frame metrics encode the clips once per group.
 
 No Hydra here: the app passes the composed job config, its output folder and two callables.
 """
@@ -34,6 +35,7 @@ from omegaconf import DictConfig, OmegaConf
 from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.every_frame import truth_inputs
 from retarget_lab.experiment import (
     ExperimentResult,
     _ann_summary,
@@ -180,9 +182,10 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
                 trial.decide("PRUNED")
             except Exception as err:
                 trial.fail(err)
+        takes: dict = {}  # the every-frame pass's encoded takes, once per preprocessing group
         for trial in trials:
             if trial.outcome is None:
-                _finish(trial, save)
+                _finish(trial, save, takes)
     finally:
         try:  # every trial's last step and metrics, in one transaction
             for trial in trials:
@@ -370,8 +373,10 @@ def _install(trial: _Trial, trained: list[tuple[_Net, PopulationResult]]) -> Non
             trial.reporter.report(step, float(curve[-1]) / rt.target_gain**2)
 
 
-def _finish(trial: _Trial, save: SaveRun) -> None:
-    """The metrics, curves and predictions run_experiment returns for the trial, saved as a single run saves."""
+def _finish(trial: _Trial, save: SaveRun, takes: dict) -> None:
+    """The metrics, curves and predictions run_experiment returns for the trial, saved as a single run saves.
+    `takes`: the every-frame takes' encoded frames per preprocessing group (the trials of a group share
+    `trial.encoded`), filled as the groups' first trials finish."""
     try:
         config, session, rt, fit_regions = trial.config, trial.session, trial.rt, trial.fit_regions
         objective, region = config["objective"], config["region"]
@@ -388,7 +393,9 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         add_frame_errors(metrics, rt, splits, predicted, fit_regions)
         add_warnings(metrics, pd.DataFrame())
         predictions = _predictions(rt, splits, predicted, session, fit_regions)
-        predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions)  # every_frame, poses
+        if id(trial.encoded) not in takes:
+            takes[id(trial.encoded)] = truth_inputs(rt, session)
+        predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, takes[id(trial.encoded)])
         result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
         trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))
     except Exception as err:

@@ -1,0 +1,75 @@
+"""What the every-frame pass costs a population job: the paper's ANN search grid (sweeps/ann_search, 344
+networks, population=true) at a few epochs, in this process, with the CPU seconds spent in
+`population_task._beyond_paper` (every_frame_metrics: predict every frame of the six embedded clips, MSE and
+smoothness) counted beside the whole sweep's and beside the rest of each trial's finishing (`_finish`:
+labelled-frame metrics, predictions, saving its folder).
+
+    .venv/bin/python benchmarks/population_every_frame.py              # 344 trials x 5 epochs
+    .venv/bin/python benchmarks/population_every_frame.py --epochs 20
+
+The timers wrap the two functions by module attribute (run_batch calls them by name); nothing else changes.
+CPU seconds are time.process_time (all threads of this process).
+"""
+
+from __future__ import annotations
+
+import _common
+
+_common.clean_blas_env()
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from retarget_lab import app, population_task  # noqa: E402
+
+SPENT = {"_beyond_paper": 0.0, "_finish": 0.0}
+CALLS = {"_beyond_paper": 0, "_finish": 0}
+
+
+def timed(name: str):
+    inner = getattr(population_task, name)
+
+    def wrapper(*args, **kwargs):
+        started = time.process_time()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            SPENT[name] += time.process_time() - started
+            CALLS[name] += 1
+
+    setattr(population_task, name, wrapper)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--epochs", type=int, default=5)
+    args = parser.parse_args()
+    _common.print_machine()
+    timed("_beyond_paper")
+    timed("_finish")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "sweep"
+        sys.argv = ["retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}",
+                    f"model.epochs={args.epochs}"]  # fmt: skip
+        cpu, wall = time.process_time(), time.perf_counter()
+        try:
+            app.main()
+        except SystemExit as done:
+            if done.code:
+                sys.exit(f"the sweep failed (exit {done.code})")
+        cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+        done = len(list(out.glob("batch_*/trial_*/metrics.json")))
+    n = CALLS["_beyond_paper"]
+    every, finish = SPENT["_beyond_paper"], SPENT["_finish"]
+    print(f"sweep: {done} trials finished, {args.epochs} epochs, {wall:.1f} s wall, {cpu:.1f} s CPU")
+    print(f"every-frame pass: {every:.1f} s CPU in {n} calls ({1e3 * every / max(n, 1):.1f} ms per trial), "
+          f"{100 * every / cpu:.1f} % of the sweep's CPU")  # fmt: skip
+    print(f"rest of _finish (metrics, predictions, saving): {finish - every:.1f} s CPU "
+          f"({1e3 * (finish - every) / max(CALLS['_finish'], 1):.1f} ms per trial)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
