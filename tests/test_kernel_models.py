@@ -8,10 +8,20 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from sklearn.kernel_ridge import KernelRidge
 from sklearn.utils.estimator_checks import parametrize_with_checks
+from threadpoolctl import threadpool_limits
 
 from retarget_lab.models.gp import GPRegressor
 from retarget_lab.models.krr import KRRRegressor, median_distance
 from retarget_lab.models.rbfi import RBFIRegressor, feasible_degree
+
+
+@pytest.fixture(autouse=True)
+def one_blas_thread():
+    """One BLAS thread for these fits: check_estimator's data has 200 samples, and a 200 x 200 Cholesky split
+    over OpenBLAS's 2 threads on a loaded 2-core machine mostly waits (the default GP's fit on it: 0.5-0.6 s
+    CPU with 1 thread, 1.8-4.4 s with 2, the same 39 likelihood evaluations). Same estimators, checks and data."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 @parametrize_with_checks([KRRRegressor(), GPRegressor(), RBFIRegressor()])
