@@ -11,6 +11,8 @@ writes batched into one transaction per reported epoch and one for all metrics; 
 networks through the population's stop mask), and writes into `<job dir>/trial_<number>/` exactly the
 files a single run writes. Trials the population cannot train (the RBFN) run `run_experiment` one by one in the
 same job. The job returns {trial number: {"state", "value", "reason", "job_dir"}} for the sweeper to tell.
+A trial's `poses.*` choose its training poses as a single run's do (`select_poses`, so a group is also per
+poses), and its every-frame metrics encode the clips once per group.
 
 No Hydra here: the app passes the composed job config, its output folder and two callables.
 """
@@ -33,9 +35,11 @@ from omegaconf import DictConfig, OmegaConf
 from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.every_frame import truth_inputs
 from retarget_lab.experiment import (
     ExperimentResult,
     _ann_summary,
+    _beyond_paper,
     _check_preprocess,
     _curves,
     _evaluate,
@@ -53,6 +57,7 @@ from retarget_lab.experiment import (
 from retarget_lab.models.population import NetSpec, PopulationResult, train_population
 from retarget_lab.models.topology import huang_topology
 from retarget_lab.pipeline import Retargeter
+from retarget_lab.poses import select_poses
 from retarget_lab.results import write_json
 from retarget_lab.session import SPLITS, CaptureSession
 from retarget_lab.trial import NullReporter, flush, interrupted_by, open_reporter
@@ -162,6 +167,7 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
             try:
                 trial.config = trial_config(base, trial_params, trial.trial_id)
                 trial.session = _session(trial.config["data"], sessions, load_data)
+                trial.session = select_poses(trial.session, **(trial.config.get("poses") or {}))  # as a single run
                 if trial.config["model"].get("name") != "ann":
                     single.append(trial)  # what the population cannot train: run_experiment, in this job
                     continue
@@ -176,9 +182,10 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
                 trial.decide("PRUNED")
             except Exception as err:
                 trial.fail(err)
+        takes: dict = {}  # the every-frame pass's encoded takes, once per preprocessing group
         for trial in trials:
             if trial.outcome is None:
-                _finish(trial, save)
+                _finish(trial, save, takes)
     finally:
         try:  # every trial's last step and metrics, in one transaction
             for trial in trials:
@@ -272,8 +279,8 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
         raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
     trial.rt, trial.fit_regions = rt, [region] if region else rt.regions
 
-    # The preprocessing is fitted once per (data, preprocess) and shared: it does not depend on the model.
-    key = json.dumps([config["data"], preprocess], sort_keys=True, default=list)
+    # The preprocessing is fitted once per (data, poses, preprocess) and shared: it does not depend on the model.
+    key = json.dumps([config["data"], config.get("poses"), preprocess], sort_keys=True, default=list)
     if key not in encodings:
         splits = labelled_splits(session)
         rt.fit_preprocessing(splits["train"][0])
@@ -366,8 +373,10 @@ def _install(trial: _Trial, trained: list[tuple[_Net, PopulationResult]]) -> Non
             trial.reporter.report(step, float(curve[-1]) / rt.target_gain**2)
 
 
-def _finish(trial: _Trial, save: SaveRun) -> None:
-    """The metrics, curves and predictions run_experiment returns for the trial, saved as a single run saves."""
+def _finish(trial: _Trial, save: SaveRun, takes: dict) -> None:
+    """The metrics, curves and predictions run_experiment returns for the trial, saved as a single run saves.
+    `takes`: the every-frame takes' encoded frames per preprocessing group (the trials of a group share
+    `trial.encoded`), filled as the groups' first trials finish."""
     try:
         config, session, rt, fit_regions = trial.config, trial.session, trial.rt, trial.fit_regions
         objective, region = config["objective"], config["region"]
@@ -384,6 +393,9 @@ def _finish(trial: _Trial, save: SaveRun) -> None:
         add_frame_errors(metrics, rt, splits, predicted, fit_regions)
         add_warnings(metrics, pd.DataFrame())
         predictions = _predictions(rt, splits, predicted, session, fit_regions)
+        if id(trial.encoded) not in takes:
+            takes[id(trial.encoded)] = truth_inputs(rt, session)
+        predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, takes[id(trial.encoded)])
         result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
         trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))
     except Exception as err:
