@@ -384,17 +384,29 @@ def _predictions(
     keys = ("split", "take", "frame", "shape", "region", "label", "prediction", "baseline")
     columns: dict[str, list] = {k: [] for k in keys}
     for split, (_, weights) in splits.items():
-        labels = session.labels[session.labels["split"] == split].iloc[splits[split].index]
+        take, frame = _label_keys(session, split, splits[split])
         n = len(weights)
         columns["split"].append(np.full(n * len(cols), split, dtype=object))
-        columns["take"].append(np.tile(labels["take"].to_numpy(dtype=object), len(cols)))
-        columns["frame"].append(np.tile(labels["frame"].to_numpy(), len(cols)))
+        columns["take"].append(np.tile(take, len(cols)))
+        columns["frame"].append(np.tile(frame, len(cols)))
         columns["shape"].append(np.repeat(names[cols], n))
         columns["region"].append(np.repeat(regions[cols], n))
         columns["label"].append(weights[:, cols].T.ravel())
         columns["prediction"].append(predicted[split][:, cols].T.ravel())
         columns["baseline"].append(np.repeat(train_mean[cols], n))
     return pd.DataFrame({k: np.concatenate(v) for k, v in columns.items()})
+
+
+def _label_keys(session: CaptureSession, split: str, part: Labelled) -> tuple[np.ndarray, np.ndarray]:
+    """The take and frame of each of `part`'s frames (its rows of session.labels). Kept on `part`: the trials of
+    a population job share their splits, and selecting the rows again for each of 344 trials took ~1 s."""
+    cached = getattr(part, "_label_keys", None)
+    if cached is not None and cached[0] is session.labels:
+        return cached[1], cached[2]
+    labels = session.labels[session.labels["split"] == split].iloc[part.index]
+    take, frame = labels["take"].to_numpy(dtype=object), labels["frame"].to_numpy()
+    part._label_keys = (session.labels, take, frame)
+    return take, frame
 
 
 # ---------------------------------------------------------------------------- per-frame errors and warnings

@@ -218,16 +218,23 @@ class JobDir:
         if path is None:
             return None
         try:
-            columns = pq.read_schema(path).names if path == parquet else list(pd.read_csv(path, nrows=0).columns)
+            if path == parquet:  # region and split as categories: what CurveParts keeps (~5x faster to read)
+                file = pq.ParquetFile(parquet, read_dictionary=["region", "split"])
+                columns = file.schema_arrow.names
+            else:
+                columns = list(pd.read_csv(path, nrows=0).columns)
         except (OSError, ValueError, pa.ArrowException):
             return None
-        _need_columns(columns, JOB_CURVE_COLUMNS, path, added=())
         try:
-            if path == parquet:
-                return pd.read_parquet(parquet, columns=JOB_CURVE_COLUMNS)
+            _need_columns(columns, JOB_CURVE_COLUMNS, path, added=())
+            if path == parquet:  # one thread: 344 small files, where a pool's start-up costs more than it saves
+                return file.read(columns=JOB_CURVE_COLUMNS, use_threads=False).to_pandas(use_threads=False)
             return pd.read_csv(csv, usecols=JOB_CURVE_COLUMNS)
         except (OSError, ValueError, pa.ArrowException):
             return None
+        finally:
+            if path == parquet:
+                file.close()
 
 
 def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
@@ -253,9 +260,11 @@ def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
 def trial_curves(study: str, trial: FrozenTrial, job: JobDir) -> pd.DataFrame:
     """The job's curves file, or else the trial's intermediate values mapped back to (region, epoch)."""
     curves = job.curves()
-    if curves is not None and len(curves):
-        curves = curves.assign(study=study, trial=trial.number, source="job")
-        return curves[CURVE_COLUMNS]
+    if curves is not None and len(curves):  # study and source constant: one-category columns, cheap to build
+        constant = {"study": _constant(study, len(curves)), "source": _constant("job", len(curves))}
+        return pd.DataFrame({"trial": np.full(len(curves), trial.number), **constant, **curves}, copy=False)[
+            CURVE_COLUMNS
+        ]
     if not trial.intermediate_values:
         return pd.DataFrame(columns=CURVE_COLUMNS)
     regions = _regions(job, trial)
@@ -465,7 +474,7 @@ class CurveParts:
         first = frame.iloc[0]
         self.keys.append((str(first["study"]), int(first["trial"]), str(first["source"])))
         for c in ("region", "split"):
-            self.columns[c].append(pd.Categorical(frame[c].astype(str)))
+            self.columns[c].append(_string_categories(frame[c]))
         self.columns["epoch"].append(frame["epoch"].to_numpy(np.int32))
         self.columns["mse"].append(frame["mse"].to_numpy(np.float64))
 
@@ -485,6 +494,21 @@ class CurveParts:
         for c in ("epoch", "mse"):
             out[c] = np.concatenate(self.columns.pop(c))
         return pd.DataFrame(out, copy=False)[CURVE_COLUMNS]
+
+
+def _constant(value: str, n: int) -> pd.Categorical:
+    return pd.Categorical.from_codes(np.zeros(n, dtype=np.int8), [value])
+
+
+def _string_categories(column: pd.Series) -> pd.Categorical:
+    """`column` as a Categorical of strings. A column read as categories already (a job's curves.parquet) is kept
+    as it is, less unused categories: the same values and categories as converting its strings."""
+    if isinstance(column.dtype, pd.CategoricalDtype) and pd.api.types.is_string_dtype(column.dtype.categories.dtype):
+        values = column.array
+        counts = np.bincount(values.codes + 1, minlength=len(values.categories) + 1)
+        if counts[0] == 0:  # no missing value (it would become the string "nan" below)
+            return values if counts.all() else values.remove_unused_categories()
+    return pd.Categorical(column.astype(str))
 
 
 def _repeated_category(values: list[str], sizes: np.ndarray) -> pd.Categorical:
