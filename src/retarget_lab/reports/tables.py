@@ -217,6 +217,7 @@ class JobDir:
         path = parquet if parquet.is_file() else csv if csv.is_file() else None
         if path is None:
             return None
+        file = None
         try:
             if path == parquet:  # region and split as categories: what CurveParts keeps (~5x faster to read)
                 file = pq.ParquetFile(parquet, read_dictionary=["region", "split"])
@@ -226,14 +227,16 @@ class JobDir:
         except (OSError, ValueError, pa.ArrowException):
             return None
         try:
+            # outside the try below: RetargetError is a ValueError, and a file without the columns is an error
             _need_columns(columns, JOB_CURVE_COLUMNS, path, added=())
-            if path == parquet:  # one thread: 344 small files, where a pool's start-up costs more than it saves
-                return file.read(columns=JOB_CURVE_COLUMNS, use_threads=False).to_pandas(use_threads=False)
-            return pd.read_csv(csv, usecols=JOB_CURVE_COLUMNS)
-        except (OSError, ValueError, pa.ArrowException):
-            return None
+            try:
+                if file is not None:  # one thread: 344 small files, where a pool's start-up costs more than it saves
+                    return file.read(columns=JOB_CURVE_COLUMNS, use_threads=False).to_pandas(use_threads=False)
+                return pd.read_csv(csv, usecols=JOB_CURVE_COLUMNS)
+            except (OSError, ValueError, pa.ArrowException):
+                return None
         finally:
-            if path == parquet:
+            if file is not None:
                 file.close()
 
 
