@@ -38,9 +38,9 @@ import numpy as np  # noqa: E402
 from sklearn.exceptions import ConvergenceWarning  # noqa: E402
 from sklearn.neural_network import MLPRegressor  # noqa: E402
 
-import retarget_lab.search as search  # noqa: E402
-from retarget_lab.search import PAPER_VARIANCES, encode_session, paper_ann_search  # noqa: E402
-from retarget_lab.synthetic import make_session  # noqa: E402
+import retarget_lab.experiments.search as search  # noqa: E402
+from retarget_lab.data.embedded import make_session  # noqa: E402
+from retarget_lab.experiments.search import PAPER_VARIANCES, encode_session, paper_ann_search  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PYBRAIN = ROOT / ".pybrain-venv" / "bin" / "python"

@@ -29,8 +29,8 @@ import numpy as np  # noqa: E402
 from sklearn.exceptions import ConvergenceWarning  # noqa: E402
 from sklearn.neural_network import MLPRegressor  # noqa: E402
 
-from retarget_lab.search import PAPER_VARIANCES, encode_session, paper_ann_search  # noqa: E402
-from retarget_lab.synthetic import make_session  # noqa: E402
+from retarget_lab.data.embedded import make_session  # noqa: E402
+from retarget_lab.experiments.search import PAPER_VARIANCES, encode_session, paper_ann_search  # noqa: E402
 
 
 def sklearn_net(hidden: tuple[int, ...], n: int, epochs: int) -> MLPRegressor:

@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from retarget_lab.search import paper_ann_search
-from retarget_lab.synthetic import make_session
+from retarget_lab.data.embedded import make_session
+from retarget_lab.experiments.search import paper_ann_search
 
 
 def spikes(curves, ratio: float = 1.5) -> dict[str, int]:

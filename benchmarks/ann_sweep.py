@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 
 import optuna  # noqa: E402
 
-from retarget_lab.trial import open_storage  # noqa: E402
+from retarget_lab.sweep.trial import open_storage  # noqa: E402
 
 BIN = Path(sys.executable).parent
 STUDY = "ann_search"
@@ -78,7 +78,7 @@ def write_cost(storage_dir: Path, writes: int = 200) -> tuple[float, float]:
 def batched_write_cost(storage_dir: Path, trials: int = 360, values: int = 21, attrs: int = 16) -> float:
     """Seconds per row when `trials` trials' values and attrs go through `write_trials` (one transaction per
     call, as a population job writes them: one call per reported epoch, one for all attrs)."""
-    from retarget_lab.trial import write_trials
+    from retarget_lab.sweep.trial import write_trials
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     path = storage_dir / "batched_cost.db"

@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 
 import optuna  # noqa: E402
 
-from retarget_lab.trial import open_storage  # noqa: E402
+from retarget_lab.sweep.trial import open_storage  # noqa: E402
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]

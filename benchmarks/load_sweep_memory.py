@@ -43,8 +43,8 @@ def build(sweep: Path, trials: int, epochs: int, fmt: str) -> None:
     from optuna.distributions import CategoricalDistribution
     from optuna.trial import TrialState, create_trial
 
-    from retarget_lab.results import write_csv, write_json, write_parquet
-    from retarget_lab.trial import open_storage
+    from retarget_lab.io.run_files import write_csv, write_json, write_parquet
+    from retarget_lab.sweep.trial import open_storage
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sweep.mkdir(parents=True)
@@ -74,7 +74,7 @@ def old_load(sweep: Path) -> pd.DataFrame:
     """The peer: how load_sweep built its curves table before (every column of each curves.csv, one concat)."""
     import optuna
 
-    from retarget_lab.trial import open_storage
+    from retarget_lab.sweep.trial import open_storage
 
     storage = open_storage(f"journal:{sweep / 'optuna.journal'}")
     frames = []
@@ -89,7 +89,7 @@ def measure(sweep: Path, how: str) -> dict:
     import optuna  # noqa: F401 - imported before the baseline, as load_sweep imports it
 
     from retarget_lab.reports.tables import load_sweep
-    from retarget_lab.trial import open_storage  # noqa: F401
+    from retarget_lab.sweep.trial import open_storage  # noqa: F401
 
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     started = time.perf_counter()

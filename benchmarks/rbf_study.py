@@ -19,9 +19,9 @@ import warnings  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.interpolate import Rbf  # noqa: E402
 
+from retarget_lab.data.embedded import make_session  # noqa: E402
+from retarget_lab.experiments.search import PAPER_VARIANCES, encode_session, rbf_kernel_study  # noqa: E402
 from retarget_lab.models import KERNELS, SHAPED_KERNELS, shape_grid  # noqa: E402
-from retarget_lab.search import PAPER_VARIANCES, encode_session, rbf_kernel_study  # noqa: E402
-from retarget_lab.synthetic import make_session  # noqa: E402
 
 MAX_COND = 1e8  # rounding noise ~ cond * 1e-16 stays below the 1e-8 being asserted
 

@@ -1,4 +1,4 @@
-"""The cost of the plausibility checks in retargeting (retarget_lab.plausibility), side by side in one run.
+"""The cost of the plausibility checks in retargeting (retarget_lab.inference.plausibility), side by side in one run.
 
     .venv/bin/python benchmarks/retarget_checks.py
 
@@ -18,9 +18,9 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from retarget_lab.experiment import run_experiment  # noqa: E402
-from retarget_lab.retarget import retarget_take  # noqa: E402
-from retarget_lab.synthetic import make_session  # noqa: E402
+from retarget_lab.data.embedded import make_session  # noqa: E402
+from retarget_lab.experiments.run import run_experiment  # noqa: E402
+from retarget_lab.inference.retarget import retarget_take  # noqa: E402
 
 
 def main() -> None:

@@ -19,9 +19,9 @@ import tracemalloc  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from retarget_lab.experiment import make_models  # noqa: E402
-from retarget_lab.pipeline import Retargeter  # noqa: E402
-from retarget_lab.synthetic import make_session  # noqa: E402
+from retarget_lab.data.embedded import make_session  # noqa: E402
+from retarget_lab.experiments.run import make_models  # noqa: E402
+from retarget_lab.pipeline.retargeter import Retargeter  # noqa: E402
 
 FINAL_ANN = {"name": "ann", "hidden": None, "region_hidden": {"upper": [10, 10], "eyes": [15, 10], "lower": [25]},
              "activation": "sigmoid", "learning_rate": 0.01, "epochs": 1500, "seed": 0}  # fmt: skip

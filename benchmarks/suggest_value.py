@@ -15,10 +15,10 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
-from retarget_lab.experiment import run_experiment
-from retarget_lab.poses import select_poses
-from retarget_lab.suggest import suggest_poses
-from retarget_lab.synthetic import make_session
+from retarget_lab.data.embedded import make_session
+from retarget_lab.data.poses import select_poses
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.inference.suggest import suggest_poses
 
 
 def with_labels(session, take: str, frames: list[int]):

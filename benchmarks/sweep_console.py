@@ -29,7 +29,7 @@ BIN = Path(sys.executable).parent
 # The app's entry point with every redraw of the display timed; the totals go to the file in argv[1].
 TIMED = """
 import atexit, json, sys, time
-import hydra_plugins.retarget_lab_sweeper._console as console
+import retarget_lab.sweep.console as console
 out, spent = sys.argv.pop(1), {"redraws": 0, "seconds": 0.0}
 update = console.Console.update
 def timed(self, trials=None):
@@ -41,7 +41,7 @@ def timed(self, trials=None):
         spent["seconds"] += time.perf_counter() - start
 console.Console.update = timed
 atexit.register(lambda: open(out, "w").write(json.dumps(spent)))
-from retarget_lab.app import main
+from retarget_lab.cli.app import main
 main()
 """
 

@@ -7,7 +7,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # The workspace's raw third-party files (OBJ rig, CSV take); RETARGET_LAB_SHARED=EMPTY_DIR hides them, as on a fresh
-# clone: the packed rig (retarget_lab.rig_asset) is all the rig tests need, only comparisons with the raw files skip.
+# clone: the packed rig (data.rig_asset) is all the rig tests need, only comparisons with the raw files skip.
 SHARED_DATA = Path(os.environ.get("RETARGET_LAB_SHARED") or ROOT.parent / "shared") / "data"
 BIN = Path(sys.executable).parent
 
@@ -28,7 +28,7 @@ def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None, timeou
 
 @pytest.fixture(scope="session")
 def embedded_session():
-    from retarget_lab.synthetic import make_session
+    from retarget_lab.data.embedded import make_session
 
     return make_session(seed=0)
 

@@ -10,11 +10,11 @@ import pytest
 from conftest import run_cli
 
 from retarget_lab import io
+from retarget_lab.cli.retarget import main as retarget_main
 from retarget_lab.errors import RetargetError
-from retarget_lab.every_frame import every_frame_metrics, performance_truth
-from retarget_lab.experiment import run_experiment
-from retarget_lab.model_io import load_retargeter, save_retargeter
-from retarget_lab.retarget_cli import main as retarget_main
+from retarget_lab.evaluation.every_frame import every_frame_metrics, performance_truth
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.io.model_files import load_retargeter, save_retargeter
 
 MODELS = {
     "krr": {"name": "krr"},
@@ -161,7 +161,9 @@ def test_the_app_runs_a_new_model(tmp_path):
 
 def test_the_declared_choices_are_the_models():
     """options.py repeats the names so that the app checks them without importing scipy or scikit-learn."""
-    from retarget_lab import experiment, options, poses
+    from retarget_lab.data import poses
+    from retarget_lab.experiments import options
+    from retarget_lab.experiments import run as experiment
     from retarget_lab.models.rbfi import RBFI_KERNELS
 
     assert options.RBFI_KERNEL_NAMES == tuple(RBFI_KERNELS)

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from retarget_lab.retarget import BLENDER_SCRIPT, TakeResult, write_take
-from retarget_lab.shapes import ARKIT_SHAPES
+from retarget_lab.data.shapes import ARKIT_SHAPES
+from retarget_lab.inference.retarget import BLENDER_SCRIPT, TakeResult, write_take
 
 BLENDER = shutil.which("blender")
 RATE, SECONDS = 120.0, 60.0

@@ -15,12 +15,12 @@ import pytest
 from capped import run_capped
 
 from retarget_lab.io import save_session
-from retarget_lab.model_io import save_retargeter
+from retarget_lab.io.model_files import save_retargeter
 
 SETUP = (
     "from retarget_lab.errors import RetargetError\n"
     "from retarget_lab.io import load_session\n"
-    "from retarget_lab.model_io import load_retargeter\n"
+    "from retarget_lab.io.model_files import load_retargeter\n"
 )
 LOAD = "try:\n    {call}\n    print('loaded')\nexcept RetargetError as err:\n    print(err)\n"
 
@@ -95,7 +95,7 @@ def test_a_fifo_or_a_device_is_refused_at_once(copy, name: str) -> None:
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory, embedded_session) -> Path:
-    from retarget_lab.experiment import run_experiment
+    from retarget_lab.experiments.run import run_experiment
 
     rt = run_experiment(embedded_session, model={"name": "rbfn", "shape_search": False}).retargeter
     return save_retargeter(rt, tmp_path_factory.mktemp("model") / "model")

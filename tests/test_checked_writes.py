@@ -15,8 +15,8 @@ import pytest
 EXPORT = """
 import resource, signal, sys
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead of killing us
-from retarget_lab.export_cli import main
-import retarget_lab.synthetic, retarget_lab.io, ezc3d  # imported before the limit
+from retarget_lab.cli.export_session import main
+import retarget_lab.data.embedded, retarget_lab.io, ezc3d  # imported before the limit
 resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit}))
 main(sys.argv[1:])
 """

@@ -29,7 +29,7 @@ from optuna.trial import TrialState
 from sqlalchemy import event
 from test_trial_writes import _rows, _same, _stored
 
-from retarget_lab.trial import open_storage, write_trials
+from retarget_lab.sweep.trial import open_storage, write_trials
 
 pytestmark = pytest.mark.slow
 optuna.logging.set_verbosity(optuna.logging.WARNING)

@@ -4,8 +4,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from retarget_lab.app import CONF_DIR, load_data
-from retarget_lab.experiment import run_experiment
+from retarget_lab.cli.app import CONF_DIR, load_data
+from retarget_lab.experiments.run import run_experiment
 
 
 def _compose(*overrides):

@@ -6,16 +6,16 @@ import pandas as pd
 import pytest
 
 from retarget_lab import io
-from retarget_lab.app import save_run
+from retarget_lab.cli.app import save_run
+from retarget_lab.cli.suggest_poses import main as suggest_main
+from retarget_lab.data.poses import pose_features, select_poses
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiment import labelled_splits, run_experiment
-from retarget_lab.model_io import save_retargeter
-from retarget_lab.options import check_config
-from retarget_lab.poses import pose_features, select_poses
+from retarget_lab.evaluation.uncertainty import bootstrap_interval, frame_errors
+from retarget_lab.experiments.options import check_config
+from retarget_lab.experiments.run import labelled_splits, run_experiment
+from retarget_lab.inference.suggest import suggest_poses, training_inputs
+from retarget_lab.io.model_files import save_retargeter
 from retarget_lab.reports.compare import compare
-from retarget_lab.suggest import main as suggest_main
-from retarget_lab.suggest import suggest_poses, training_inputs
-from retarget_lab.uncertainty import bootstrap_interval, frame_errors
 
 
 def _train(session):
@@ -102,7 +102,7 @@ def test_the_comparison_report(embedded_session, krr8, tmp_path):
     runs = {"rbfn": run_experiment(embedded_session, model={"name": "rbfn"}), "krr8": krr8, "krr16": krr16}
     for name, result in runs.items():
         config = {"model": {"name": result.metrics["model"]}, "curves_format": "csv"}
-        config["data"] = {"_target_": "retarget_lab.synthetic.make_session", "seed": 0}
+        config["data"] = {"_target_": "retarget_lab.data.embedded.make_session", "seed": 0}
         save_run(result, config, tmp_path / "runs" / name, embedded_session)
     written = compare([tmp_path / "runs"], tmp_path / "out", curves="jawOpen")
     assert {p.name for p in written} >= {"runs.csv", "compare.md", "every_frame.png", "mse_vs_poses.png", "curves.png"}

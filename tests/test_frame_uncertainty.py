@@ -9,12 +9,12 @@ import optuna
 import pandas as pd
 import pytest
 
-from retarget_lab.app import trial_attrs
-from retarget_lab.experiment import add_warnings, grid_edge, run_experiment
+from retarget_lab.cli.app import trial_attrs
+from retarget_lab.data.embedded import make_session
+from retarget_lab.evaluation.uncertainty import bootstrap_interval
+from retarget_lab.experiments.run import add_warnings, grid_edge, run_experiment
 from retarget_lab.reports.summary import summary_markdown
 from retarget_lab.reports.tables import load_sweep, rank_agreement
-from retarget_lab.synthetic import make_session
-from retarget_lab.uncertainty import bootstrap_interval
 
 
 @pytest.fixture(scope="module")

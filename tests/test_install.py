@@ -9,7 +9,7 @@ import zipfile
 
 from conftest import ROOT, run_cli
 
-from retarget_lab.configs import CONF_DIR, sweeps_root
+from retarget_lab.cli.configs import CONF_DIR, sweeps_root
 
 
 def test_wheel_carries_configs_sweeps_and_assets(tmp_path):

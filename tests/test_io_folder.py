@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 import yaml
 
+from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, save_session, write_c3d, write_trc
-from retarget_lab.session import CaptureSession
 
 FLOAT32 = 2.0**-24  # C3D stores float32: relative error at most half an ulp
 
@@ -111,7 +111,7 @@ def test_rate_mismatch(tmp_path):
 def test_data_config_loads_a_folder(tmp_path):
     from omegaconf import OmegaConf
 
-    from retarget_lab.app import load_data
+    from retarget_lab.cli.app import load_data
 
     save_session(small_session(), tmp_path / "s")
     cfg = OmegaConf.load(ROOT / "conf" / "data" / "session.yaml")
@@ -122,7 +122,7 @@ def test_data_config_loads_a_folder(tmp_path):
 
 
 def test_export_command(tmp_path, capsys):
-    from retarget_lab.export_cli import main
+    from retarget_lab.cli.export_session import main
 
     main([str(tmp_path / "out"), "--seed", "1"])
     assert capsys.readouterr().out.startswith("wrote ")

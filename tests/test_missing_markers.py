@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from retarget_lab.app import frame_counts
+from retarget_lab.cli.app import frame_counts
+from retarget_lab.data.embedded import make_session
 from retarget_lab.errors import RetargetError
-from retarget_lab.evaluate import mean_baseline, region_mse
-from retarget_lab.experiment import run_experiment
-from retarget_lab.synthetic import make_session
+from retarget_lab.evaluation.mse import mean_baseline, region_mse
+from retarget_lab.experiments.run import run_experiment
 
 MODELS = {"rbfn": {"name": "rbfn"}, "ann": {"name": "ann", "hidden": [5], "epochs": 20}}
 

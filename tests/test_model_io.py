@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.model_io import ARRAYS, MODEL_JSON, load_retargeter, read_manifest, save_retargeter
+from retarget_lab.io.model_files import ARRAYS, MODEL_JSON, load_retargeter, read_manifest, save_retargeter
 from retarget_lab.models import ANNRegressor, RBFNRegressor
-from retarget_lab.pipeline import Retargeter
+from retarget_lab.pipeline.retargeter import Retargeter
 
 VARIANTS = {
     "rbfn": (lambda: RBFNRegressor(), {}),
@@ -59,7 +59,7 @@ def test_round_trip_predicts_identically(embedded_session, tmp_path, variant):
 
 
 def test_experiment_retargeter_round_trip(embedded_session, tmp_path):
-    from retarget_lab.experiment import run_experiment
+    from retarget_lab.experiments.run import run_experiment
 
     rt = run_experiment(embedded_session, model={"name": "rbfn"}, preprocess={}).retargeter
     loaded = load_retargeter(save_retargeter(rt, tmp_path / "model", meta={"units": "mm", "rate": 120.0}))

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiment import run_experiment
-from retarget_lab.model_io import ARRAYS, MODEL_JSON, load_retargeter, save_retargeter
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.io.model_files import ARRAYS, MODEL_JSON, load_retargeter, save_retargeter
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from retarget_lab.errors import RetargetError
-from retarget_lab.naming import (
+from retarget_lab.data.naming import (
     ARKIT_52,
     convert,
     detect_convention,
@@ -16,7 +15,8 @@ from retarget_lab.naming import (
     to_camel,
     to_ict,
 )
-from retarget_lab.shapes import ARKIT_SHAPES
+from retarget_lab.data.shapes import ARKIT_SHAPES
+from retarget_lab.errors import RetargetError
 
 ICT_53 = [to_ict(s) for s in ARKIT_SHAPES if s not in ("browInnerUp", "cheekPuff")] + [
     "browInnerUp_L", "browInnerUp_R", "cheekPuff_L", "cheekPuff_R"]  # fmt: skip

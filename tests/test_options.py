@@ -1,13 +1,13 @@
-"""Typed options (retarget_lab.options): every model.*, preprocess.* and top-level value is checked by type and
+"""Typed options (experiments.options): every model.*, preprocess.* and top-level value is checked by type and
 range before any work, in run_experiment (notebooks) as in the app; sizes that cost memory are bounded."""
 
 from __future__ import annotations
 
 import pytest
 
-from retarget_lab import options
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiment import run_experiment
+from retarget_lab.experiments import options
+from retarget_lab.experiments.run import run_experiment
 from retarget_lab.models import ann, rbfn
 
 ANN = {"name": "ann", "hidden": [3], "epochs": 2}

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from conftest import BIN, ROOT, run_cli
 
-from retarget_lab.results import atomic_write, current_umask, shared_mode, write_csv, write_json
+from retarget_lab.io.run_files import atomic_write, current_umask, shared_mode, write_csv, write_json
 
 
 def _modes(root: Path) -> dict[str, int]:
@@ -47,9 +47,9 @@ def test_atomic_writes_follow_the_umask(tmp_path, umask, mask):
     write_csv(tmp_path / "a" / "t.csv", pd.DataFrame({"x": [1.0]}))
     atomic_write(tmp_path / "a" / "b.txt", lambda tmp: tmp.write_text("b"))
 
-    from retarget_lab.experiment import run_experiment
-    from retarget_lab.model_io import save_retargeter
-    from retarget_lab.synthetic import make_session
+    from retarget_lab.data.embedded import make_session
+    from retarget_lab.experiments.run import run_experiment
+    from retarget_lab.io.model_files import save_retargeter
 
     save_retargeter(run_experiment(make_session(seed=0), model={"name": "rbfn"}).retargeter, tmp_path / "a" / "model")
     modes = _modes(tmp_path / "a")
@@ -103,9 +103,9 @@ def test_sweep_tables_read_either_format_compactly(tmp_path, embedded_session):
     from optuna.distributions import CategoricalDistribution
     from optuna.trial import TrialState, create_trial
 
-    from retarget_lab.experiment import run_experiment
+    from retarget_lab.experiments.run import run_experiment
+    from retarget_lab.io.run_files import save_result
     from retarget_lab.reports.tables import CURVE_COLUMNS, load_sweep
-    from retarget_lab.results import save_result
 
     result = run_experiment(embedded_session, model={"name": "ann", "hidden": [5], "epochs": 12}, region="upper")
     study = optuna.create_study(study_name="s", storage=f"sqlite:///{tmp_path / 'optuna.db'}")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from matplotlib.image import imread
 
-from retarget_lab.reports.paper import CLAIMS, FIGURES
+from retarget_lab.reproduction.report import CLAIMS, FIGURES
 from retarget_lab.reproduction.rules import QUOTES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,7 +21,7 @@ VERDICTS = ("holds", "partly", "does not hold", "skipped")
 
 
 def _run(out: Path, env: dict[str, str], *extra: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "--quick", "--out", str(out), *extra]
+    cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--paper", "--quick", "--out", str(out), *extra]
     return subprocess.run(cmd, cwd=out.parent, env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -92,15 +92,15 @@ def test_paper_report_quick_without_rig(tmp_path: Path) -> None:
 
 
 def test_paper_flags_only_with_paper(tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--quick"]
+    cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--quick"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "--quick" in done.stderr and "Traceback" not in done.stderr
-    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "some_sweep"]  # read before anything runs
+    cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--paper", "some_sweep"]  # read before anything runs
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.strip() == "error: some_sweep: no such sweep directory"
-    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "--storage", "sqlite:///x.db"]
+    cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--paper", "--storage", "sqlite:///x.db"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "--paper" in done.stderr
-    cmd = [sys.executable, "-m", "retarget_lab.reports.cli", "--paper", "--seeds", "0"]
+    cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--paper", "--seeds", "0"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.strip() == "error: --seeds: must be at least 1, got 0"

@@ -1,4 +1,4 @@
-"""Plausibility in retargeting (retarget_lab.plausibility): marker data unlike the training frames never turns
+"""Plausibility in retargeting (retarget_lab.inference.plausibility): marker data unlike the training frames never turns
 into confident weights. Implausible samples are missing (gap-filled or flagged implausible_<region>); a take in
 other units, or with swapped labels, is refused with one line; the default threshold never trips on real
 motion (the embedded clips of two actors, the rig session)."""
@@ -8,12 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from retarget_lab.data.embedded import make_session
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiment import run_experiment
-from retarget_lab.model_io import load_retargeter, save_retargeter
-from retarget_lab.plausibility import DEFAULT_THRESHOLD
-from retarget_lab.retarget import retarget_take
-from retarget_lab.synthetic import make_session
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
+from retarget_lab.inference.retarget import retarget_take
+from retarget_lab.io.model_files import load_retargeter, save_retargeter
 
 
 def fitted(session):
@@ -43,7 +43,7 @@ def test_the_default_never_trips_on_the_embedded_clips(seed: int, embedded_sessi
 
 
 def test_the_default_never_trips_on_the_rig_session(shared_data) -> None:
-    from retarget_lab.rig_session import load_rig_session
+    from retarget_lab.data.rig_session import load_rig_session
 
     session = load_rig_session(shared_data / "ict-facekit", shared_data / "livelinkface" / "alex_rom_3.csv")
     assert _no_implausible(fitted(session), session) > 1000

@@ -14,12 +14,12 @@ from conftest import run_cli
 from omegaconf import OmegaConf
 from optuna.trial import TrialState
 
-from retarget_lab.app import load_data
-from retarget_lab.experiment import run_experiment
-from retarget_lab.poses import select_poses
-from retarget_lab.provenance import session_fingerprint
+from retarget_lab.cli.app import load_data
+from retarget_lab.data.poses import select_poses
+from retarget_lab.experiments.provenance import session_fingerprint
+from retarget_lab.experiments.run import run_experiment
 from retarget_lab.reports.tables import storage_url
-from retarget_lab.trial import open_storage
+from retarget_lab.sweep.trial import open_storage
 
 pytestmark = pytest.mark.slow
 optuna.logging.set_verbosity(optuna.logging.WARNING)

@@ -7,7 +7,7 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.preprocess import PCAReducer, RangeScaler, Standardizer, make_region_transform
+from retarget_lab.pipeline.preprocess import PCAReducer, RangeScaler, Standardizer, make_region_transform
 
 rng = np.random.default_rng(0)
 

@@ -5,8 +5,8 @@ import pytest
 from conftest import run_cli
 from matplotlib import image
 
-from retarget_lab.experiment import run_experiment
-from retarget_lab.retarget import retarget_take, write_take
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.inference.retarget import retarget_take, write_take
 
 
 @pytest.fixture(scope="module")

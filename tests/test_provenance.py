@@ -12,8 +12,8 @@ import pytest
 from conftest import BIN, ROOT, run_cli
 
 import retarget_lab
-from retarget_lab.provenance import PACKAGES, data_fingerprint, git_state, session_fingerprint
-from retarget_lab.synthetic import make_session
+from retarget_lab.data.embedded import make_session
+from retarget_lab.experiments.provenance import PACKAGES, data_fingerprint, git_state, session_fingerprint
 
 
 def _git(*args: str) -> str:
@@ -60,7 +60,7 @@ def test_data_fingerprint_hashes_the_files_a_config_names(tmp_path):
     assert data_fingerprint(config) == first
     (folder / "takes" / "a.c3d").write_bytes(b"two")
     assert data_fingerprint(config) != first
-    packed = {"_target_": "retarget_lab.rig_session.load_rig_session", "rig": "ict", "curves": "alex_rom_3"}
+    packed = {"_target_": "retarget_lab.data.rig_session.load_rig_session", "rig": "ict", "curves": "alex_rom_3"}
     assert data_fingerprint(packed) != data_fingerprint(packed | {"seed": 1})
 
 
@@ -79,7 +79,7 @@ def test_study_records_provenance_at_creation_and_at_each_sweep(tmp_path):
     attrs = optuna.load_study(study_name="rbf_kernels", storage=storage).user_attrs
     created = attrs["provenance"]
     _check_code_and_environment(created)
-    assert created["data"]["config"]["_target_"] == "retarget_lab.synthetic.make_session"
+    assert created["data"]["config"]["_target_"] == "retarget_lab.data.embedded.make_session"
     assert created["data"]["sha256"] == data_fingerprint(created["data"]["config"])
     assert attrs["provenance_last"] == created
     done = run_cli("retarget-lab", *args, "hydra.sweeper.n_trials=2", cwd=tmp_path)  # resume: one more trial

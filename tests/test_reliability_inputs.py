@@ -28,13 +28,13 @@ from conftest import run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from retarget_lab.cli.preview import read_weights_csv
+from retarget_lab.data.embedded import make_session
+from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
-from retarget_lab.model_io import load_retargeter
-from retarget_lab.preview_cli import read_weights_csv
-from retarget_lab.results import METRICS, atomic_write, save_result, write_json
-from retarget_lab.session import CaptureSession
-from retarget_lab.synthetic import make_session
+from retarget_lab.io.model_files import load_retargeter
+from retarget_lab.io.run_files import METRICS, atomic_write, save_result, write_json
 
 CASES_FILE = Path(__file__).parent / "bad_inputs" / "cases.yaml"
 CASES: list[dict[str, Any]] = yaml.safe_load(CASES_FILE.read_text(encoding="utf-8"))
@@ -72,9 +72,9 @@ def compact_session() -> CaptureSession:
 def valid_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The session folder, plus what the other commands take: a model trained on it (model/, RBFN) and the
     weights it gives for the neutral take (weights.csv). load_session ignores both."""
-    from retarget_lab.experiment import run_experiment
-    from retarget_lab.model_io import save_retargeter
-    from retarget_lab.retarget import retarget_take, write_weights_csv
+    from retarget_lab.experiments.run import run_experiment
+    from retarget_lab.inference.retarget import retarget_take, write_weights_csv
+    from retarget_lab.io.model_files import save_retargeter
 
     session = compact_session()
     folder = save_session(session, tmp_path_factory.mktemp("valid") / "session")
@@ -420,7 +420,7 @@ def test_interrupted_save_result_leaves_no_metrics(tmp_path: Path, monkeypatch: 
     """metrics.json marks a run complete, so it is written last: a failure before leaves none."""
     import pandas as pd
 
-    import retarget_lab.results as results
+    import retarget_lab.io.run_files as results
 
     class Result:
         metrics = {"objective": 0.5}

@@ -14,10 +14,10 @@ from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState, create_trial
 from PIL import Image
 
-from retarget_lab.app import CONF_DIR, trial_attrs
-from retarget_lab.experiment import run_experiment
+from retarget_lab.cli.app import CONF_DIR, trial_attrs
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.io.run_files import save_result, write_json
 from retarget_lab.reports import load_sweep
-from retarget_lab.results import save_result, write_json
 
 EPOCHS = 15
 HIDDEN = CategoricalDistribution(("[5]", "[10,10]"))
@@ -117,7 +117,7 @@ def test_tables_of_a_half_finished_study(half_finished: Path) -> None:
 def test_report_cli_on_a_half_finished_study(half_finished: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     db = (half_finished / "optuna.db").read_bytes()
-    result = run_cli("python", "-m", "retarget_lab.reports.cli", "--storage",
+    result = run_cli("python", "-m", "retarget_lab.cli.report", "--storage",
                      f"sqlite:///{half_finished / 'optuna.db'}", "--study", "half", "--out", str(out))  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     assert (half_finished / "optuna.db").read_bytes() == db  # reading changes nothing
@@ -142,6 +142,6 @@ def test_report_cli_on_a_half_finished_study(half_finished: Path, tmp_path: Path
 )
 def test_bad_input_is_one_line_exit_2(half_finished: Path, tmp_path: Path, args: list[str], message: str) -> None:
     fill = {"tmp": str(tmp_path), "half": str(half_finished)}
-    result = run_cli("python", "-m", "retarget_lab.reports.cli", *(a.format(**fill) for a in args))
+    result = run_cli("python", "-m", "retarget_lab.cli.report", *(a.format(**fill) for a in args))
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert result.returncode == 2 and len(lines) == 1 and lines[0].startswith(message.format(**fill)), result.stderr

@@ -10,16 +10,16 @@ import pandas as pd
 import pytest
 from conftest import ROOT
 
+from retarget_lab.cli.retarget import main
 from retarget_lab.errors import RetargetError
-from retarget_lab.gaps import fill_gaps, max_gap_frames
-from retarget_lab.model_io import save_retargeter
-from retarget_lab.retarget import BLENDER_SCRIPT, retarget_take, runs, weights_table, write_take
-from retarget_lab.retarget_cli import main
+from retarget_lab.inference.gaps import fill_gaps, max_gap_frames
+from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, runs, weights_table, write_take
+from retarget_lab.io.model_files import save_retargeter
 
 
 @pytest.fixture(scope="module")
 def rt(embedded_session):
-    from retarget_lab.experiment import run_experiment
+    from retarget_lab.experiments.run import run_experiment
 
     return run_experiment(embedded_session, model={"name": "rbfn"}, preprocess={}).retargeter
 
@@ -277,7 +277,7 @@ def test_cli_subprocess_errors(model_dir, tmp_path):
         ([str(tmp_path), str(other)], f"error: {tmp_path / 'model.json'}: not found"),
     ):
         proc = subprocess.run(
-            [sys.executable, "-m", "retarget_lab.retarget_cli", *args, "--out", str(tmp_path / "w.csv")],
+            [sys.executable, "-m", "retarget_lab.cli.retarget", *args, "--out", str(tmp_path / "w.csv")],
             capture_output=True, text=True, cwd=ROOT, timeout=120,
         )  # fmt: skip
         assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and proc.stderr.startswith(message)

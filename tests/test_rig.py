@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from retarget_lab.data.rig import load_obj_rig, procedural_face_rig
+from retarget_lab.data.rig_asset import load_packed_rig, load_packed_take
+from retarget_lab.data.rig_session import make_rig_session
+from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
-from retarget_lab.rig import load_obj_rig, procedural_face_rig
-from retarget_lab.rig_asset import load_packed_rig, load_packed_take
-from retarget_lab.rig_session import make_rig_session
-from retarget_lab.shapes import ARKIT_SHAPES
 
 
 def _obj(path, vertices, faces=()):
@@ -209,7 +209,7 @@ def test_proxy_model_beats_the_mean(ict_session):
     from sklearn.decomposition import PCA
     from sklearn.preprocessing import StandardScaler
 
-    from retarget_lab.stabilise import Stabiliser
+    from retarget_lab.pipeline.stabilise import Stabiliser
 
     s = ict_session
     x_train, y_train = s.labelled("train")
@@ -244,7 +244,7 @@ def test_other_training_poses(ict_rig, rom_take, train_poses):
 
 
 def test_load_rig_session_errors(tmp_path):
-    from retarget_lab.rig_session import load_rig_session
+    from retarget_lab.data.rig_session import load_rig_session
 
     with pytest.raises(RetargetError, match="^data.rig: rig folder not found"):
         load_rig_session(tmp_path / "nope", tmp_path / "x.csv")

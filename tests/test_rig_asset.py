@@ -1,4 +1,4 @@
-"""The packed real-rig benchmark (retarget_lab.rig_asset): it ships with the package, reproduces the shared OBJ rig
+"""The packed real-rig benchmark (retarget_lab.data.rig_asset): it ships with the package, reproduces the shared OBJ rig
 and Live Link Face CSV it was packed from, and `data=rig` / `--rig ict` run without any shared data."""
 
 import numpy as np
@@ -6,11 +6,11 @@ import pandas as pd
 import pytest
 from conftest import SHARED_DATA, run_cli
 
+from retarget_lab.data.naming import ARKIT_52, read_livelinkface
+from retarget_lab.data.rig import load_obj_rig
+from retarget_lab.data.rig_asset import RIG_FILE, TAKE_FILE, asset_path, load_packed_rig, load_packed_take, pack_rig
+from retarget_lab.data.rig_session import load_rig_session
 from retarget_lab.errors import RetargetError
-from retarget_lab.naming import ARKIT_52, read_livelinkface
-from retarget_lab.rig import load_obj_rig
-from retarget_lab.rig_asset import RIG_FILE, TAKE_FILE, asset_path, load_packed_rig, load_packed_take, pack_rig
-from retarget_lab.rig_session import load_rig_session
 
 needs_shared = pytest.mark.skipif(
     not (SHARED_DATA / "ict-facekit").is_dir(), reason=f"shared OBJ data not found at {SHARED_DATA}"
@@ -25,7 +25,7 @@ def test_asset_is_compact_and_carries_its_licences():
         text = asset_path(f"LICENSE.{name}").read_text()
         assert "MIT License" in text and holder in text
     provenance = asset_path("README.md").read_text()
-    assert "python -m retarget_lab.rig_asset" in provenance and "sha256" in provenance
+    assert "python -m retarget_lab.data.rig_asset" in provenance and "sha256" in provenance
 
 
 def test_packed_rig_without_shared_data():

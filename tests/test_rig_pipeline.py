@@ -1,5 +1,5 @@
 """The full path on a real rig: build a capture session from the packed ICT-FaceKit rig and the Live Link Face
-performance (retarget_lab.rig_asset, no shared data needed), train the project's pipeline, save it, export a take
+performance (retarget_lab.data.rig_asset, no shared data needed), train the project's pipeline, save it, export a take
 to C3D and retarget it with the CLI."""
 
 import json
@@ -9,14 +9,14 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from retarget_lab.experiment import run_experiment
+from retarget_lab.experiments.run import run_experiment
 from retarget_lab.io import save_session
-from retarget_lab.model_io import save_retargeter
+from retarget_lab.io.model_files import save_retargeter
 
 
 @pytest.fixture(scope="module")
 def rig_session():
-    from retarget_lab.rig_session import load_rig_session
+    from retarget_lab.data.rig_session import load_rig_session
 
     return load_rig_session("ict", "alex_rom_3", seed=0)
 

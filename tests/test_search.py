@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from retarget_lab.experiments.search import encode_session, paper_ann_search, rbf_kernel_study, search_start
 from retarget_lab.models import KERNELS, select_shape, shape_grid, shrink_topologies
-from retarget_lab.search import encode_session, paper_ann_search, rbf_kernel_study, search_start
 
 
 def test_ann_search_tiny(embedded_session):

@@ -3,7 +3,7 @@ import pytest
 from sklearn.base import clone
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.stabilise import Stabiliser, apply_rigid, kabsch
+from retarget_lab.pipeline.stabilise import Stabiliser, apply_rigid, kabsch
 
 rng = np.random.default_rng(0)
 

@@ -15,8 +15,8 @@ import pytest
 from conftest import ROOT
 from optuna.trial import TrialState, create_trial
 
-from hydra_plugins.retarget_lab_sweeper._console import best_text, line, shorten_batches, stats
 from hydra_plugins.retarget_lab_sweeper._params import hydra_text
+from retarget_lab.sweep.console import best_text, line, shorten_batches, stats
 
 APP = ROOT / "tests" / "sweeper_app" / "app.py"
 BIN = Path(sys.executable).parent

@@ -17,7 +17,7 @@ import pytest
 from conftest import ROOT
 from optuna.trial import TrialState
 
-from hydra_plugins.retarget_lab_sweeper._identity import differences, fingerprint, identity
+from retarget_lab.sweep.identity import differences, fingerprint, identity
 
 BIN = Path(sys.executable).parent
 GRID = [

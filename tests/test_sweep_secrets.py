@@ -17,12 +17,12 @@ from conftest import ROOT, run_cli
 from optuna.trial import TrialState
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.trial import mask_url, scrub, unmask_url
+from retarget_lab.sweep.trial import mask_url, scrub, unmask_url
 
 FIXTURES = ROOT / "tests" / "fixtures"
 PASSWORD = "hunter2"
 # The real app's entry point, in a process that knows the sqlitepw dialect.
-MAIN = "import sys, sqlitepw; from retarget_lab.app import main; main()"
+MAIN = "import sys, sqlitepw; from retarget_lab.cli.app import main; main()"
 GRID = ["hydra/sweeper=retarget_optuna", "hydra.sweeper.sampler.type=grid", "model.kernel=choice(linear,cubic)",
         "model.shape_search=false", "hydra.sweeper.study_name=secret"]  # fmt: skip
 

@@ -16,10 +16,10 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
 from optuna.trial import FrozenTrial, TrialState, create_trial
 
-from hydra_plugins.retarget_lab_sweeper._ledger import surplus
 from hydra_plugins.retarget_lab_sweeper._params import hydra_text, parse_search_space
 from retarget_lab.errors import RetargetError
-from retarget_lab.trial import NullReporter, TrialReporter, open_reporter
+from retarget_lab.sweep.ledger import surplus
+from retarget_lab.sweep.trial import NullReporter, TrialReporter, open_reporter
 
 APP = Path(__file__).parent / "sweeper_app" / "app.py"
 STUDY = "app"  # the default study name: ${hydra.job.name}

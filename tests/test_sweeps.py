@@ -14,11 +14,11 @@ from conftest import ROOT, run_cli
 from hydra import compose, initialize_config_dir
 from PIL import Image
 
-from retarget_lab.app import CONF_DIR
+from retarget_lab.cli.app import CONF_DIR
+from retarget_lab.experiments.search import ann_search_grid, paper_ann_search
 from retarget_lab.models.topology import shrink_topologies
 from retarget_lab.reports.tables import storage_url
-from retarget_lab.search import ann_search_grid, paper_ann_search
-from retarget_lab.trial import open_storage
+from retarget_lab.sweep.trial import open_storage
 
 SWEEPS = ROOT / "sweeps"
 SWEEP_FILES = sorted(p.stem for p in SWEEPS.glob("*.yaml"))
@@ -36,7 +36,7 @@ def sweep(tmp_path: Path, name: str, *overrides: str, sub: str | None = None) ->
 
 def report(*sources: Path, out: Path) -> dict[str, pd.DataFrame]:
     """Run the report CLI; returns its tables (read back from Parquet, and checked against the CSVs)."""
-    result = run_cli("python", "-m", "retarget_lab.reports.cli", *map(str, sources), "--out", str(out))
+    result = run_cli("python", "-m", "retarget_lab.cli.report", *map(str, sources), "--out", str(out))
     assert result.returncode == 0, result.stderr[-3000:]
     tables = {}
     for name in ("trials", "curves", "shape_search"):

@@ -1,4 +1,4 @@
-"""Batched Optuna writes (`retarget_lab.trial.write_trials`, deferred reporters): the same stored trials as
+"""Batched Optuna writes (`retarget_lab.sweep.trial.write_trials`, deferred reporters): the same stored trials as
 Optuna's own setters, in one transaction, and the same errors."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from sqlalchemy import event
 
-from retarget_lab.trial import flush, open_reporter, open_storage, write_trials
+from retarget_lab.sweep.trial import flush, open_reporter, open_storage, write_trials
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -144,7 +144,7 @@ def test_deferred_reporters_write_on_flush_and_prune_on_the_stored_curve(tmp_pat
     assert _stored(study)[2:] == expected
 
 
-# ---- the private structures, row by row against Optuna's public setters (retarget_lab.optuna_private)
+# ---- the private structures, row by row against Optuna's public setters (retarget_lab.sweep.optuna_private)
 
 
 def _sqlite_rows(path: Path, ids: list[int]) -> tuple[list, list]:
@@ -204,8 +204,8 @@ def test_private_writers_store_the_rows_optunas_setters_store(tmp_path: Path, ba
 def test_the_fallback_writes_the_same_and_logs_once(tmp_path: Path, monkeypatch, caplog) -> None:
     """An Optuna whose tables changed: the batched writer refuses (optuna_private.Unsupported), every row goes
     through the public setters instead, and the log says so once."""
-    import retarget_lab.optuna_private as private
-    import retarget_lab.trial as trial
+    import retarget_lab.sweep.optuna_private as private
+    import retarget_lab.sweep.trial as trial
 
     monkeypatch.setitem(private.RDB_COLUMNS, "trial_user_attributes", {"trial_user_attribute_id", "trial_id", "key"})
     private._rdb_models.cache_clear()
@@ -225,7 +225,7 @@ def test_the_fallback_writes_the_same_and_logs_once(tmp_path: Path, monkeypatch,
 
 
 def test_the_journal_check_refuses_records_unlike_optunas(monkeypatch) -> None:
-    import retarget_lab.optuna_private as private
+    import retarget_lab.sweep.optuna_private as private
 
     private._check_journal.cache_clear()
     monkeypatch.setattr(private, "_journal_records", lambda storage, values, attrs: [{"op_code": 99}])

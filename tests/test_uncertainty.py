@@ -1,8 +1,8 @@
 import numpy as np
 
-from retarget_lab.evaluate import region_mse
-from retarget_lab.session import Layout
-from retarget_lab.uncertainty import bootstrap_interval, frame_errors, median_range
+from retarget_lab.data.session import Layout
+from retarget_lab.evaluation.mse import region_mse
+from retarget_lab.evaluation.uncertainty import bootstrap_interval, frame_errors, median_range
 
 
 def _layout() -> Layout:

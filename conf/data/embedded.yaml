@@ -1,5 +1,5 @@
-# The embedded virtual capture session (retarget_lab.synthetic): generated in about a second, no files.
-_target_: retarget_lab.synthetic.make_session
+# The embedded virtual capture session (retarget_lab.data.embedded): generated in about a second, no files.
+_target_: retarget_lab.data.embedded.make_session
 seed: 0                   # the actor, the performance and the noise
 n_poses: 33               # training poses: the paper's 25 AUs + 8 combinations, then documented extras
 noise_mm: 0.2             # per-marker measurement noise (standard deviation, mm)

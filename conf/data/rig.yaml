@@ -1,10 +1,10 @@
-# A virtual capture session on a real rig (retarget_lab.rig_session): the ICT-FaceKit head performs a real
+# A virtual capture session on a real rig (retarget_lab.data.rig_session): the ICT-FaceKit head performs a real
 # Live Link Face take; an actor with another identity wears 52 face + 6 rigid markers. Loads in about 3 s.
-# Both ship packed inside the package (retarget_lab.rig_asset, MIT-licensed, see retarget_lab/assets/).
+# Both ship packed inside the package (retarget_lab.data.rig_asset, MIT-licensed, see retarget_lab/assets/).
 # rig: "ict" (the packed ICT-FaceKit cut), an OBJ rig folder (ICT layout, e.g. the full kit) or "procedural";
 # curves: "alex_rom_3" (the packed take) or one Live Link Face CSV or a list (one take each). Paths are
 # relative to the working directory.
-_target_: retarget_lab.rig_session.load_rig_session
+_target_: retarget_lab.data.rig_session.load_rig_session
 rig: ict
 curves: alex_rom_3
 seed: 0

@@ -1,7 +1,7 @@
 # The bad-input corpus: one broken input per case, with the exact one-line error it must give.
 #
 # tests/test_reliability_inputs.py builds a small valid capture-session folder at test time
-# (retarget_lab.synthetic.make_session(seed=0), every take cut down to its labelled frames plus every 40th frame,
+# (retarget_lab.data.embedded.make_session(seed=0), every take cut down to its labelled frames plus every 40th frame,
 # saved with retarget_lab.io.save_session), applies the case's `recipe` to a copy, and checks that
 #   - `retarget-lab data=session data.path=DIR hydra.run.dir=OUT [overrides]` exits with status 2, prints exactly
 #     one stderr line `error: <where>: <problem>`, no traceback, and leaves no metrics.json in OUT;
@@ -403,7 +403,7 @@
   option: model.trainer
   problem: unknown value 'minibatch' (choose from online, batch)
 
-# typed options (retarget_lab.options): checked by type and range before the data is loaded
+# typed options (retarget_lab.experiments.options): checked by type and range before the data is loaded
 - id: config-boolean-as-text
   overrides: [preprocess.regions=off]
   option: preprocess.regions

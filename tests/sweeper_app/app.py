@@ -9,9 +9,9 @@ import hydra
 import optuna
 from omegaconf import DictConfig
 
-from hydra_plugins.retarget_lab_sweeper.cli import check_overrides
+from retarget_lab.cli.overrides import check_overrides
 from retarget_lab.errors import exit_on_error
-from retarget_lab.trial import open_reporter
+from retarget_lab.sweep.trial import open_reporter
 
 
 def loss_at(cfg: DictConfig, epoch: int) -> float:

@@ -17,7 +17,7 @@ from optuna.samplers import BaseSampler, BruteForceSampler, CmaEsSampler, GridSa
 from optuna.storages import BaseStorage
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.trial import JOURNAL_PREFIX, open_storage, scrub, storage_kind
+from retarget_lab.sweep.trial import JOURNAL_PREFIX, open_storage, scrub, storage_kind
 
 from ._params import one_line
 from .config import SAMPLER_DEFAULTS, SamplerConf

@@ -25,13 +25,21 @@ from optuna.trial import TrialState
 from sqlalchemy.exc import SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.provenance import record_study_provenance
-from retarget_lab.results import TRIAL_WARNINGS_LOGGER, unwritable_dir
-from retarget_lab.trial import PRUNER_ATTR, STORAGE_ENV, make_pruner, mask_url, memory_storage, scrub, write_trials
+from retarget_lab.experiments.provenance import record_study_provenance
+from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER, unwritable_dir
+from retarget_lab.sweep.console import MODES, Console
+from retarget_lab.sweep.identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
+from retarget_lab.sweep.ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, surplus
+from retarget_lab.sweep.trial import (
+    PRUNER_ATTR,
+    STORAGE_ENV,
+    make_pruner,
+    mask_url,
+    memory_storage,
+    scrub,
+    write_trials,
+)
 
-from ._console import MODES, Console
-from ._identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
-from ._ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, surplus
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
 from .config import RetargetOptunaSweeperConf
@@ -118,7 +126,7 @@ class OptunaSweep:
         self._check_stored_space()
         self.study.set_user_attr(PRUNER_ATTR, pruner_spec)  # the jobs build their pruner from it
         data = OmegaConf.to_container(self.config.data, resolve=True) if "data" in self.config else None
-        record_study_provenance(self.study, data)  # retarget_lab.provenance: code, environment, data
+        record_study_provenance(self.study, data)  # retarget_lab.experiments.provenance: code, environment, data
         try:
             sweep_dir.mkdir(parents=True, exist_ok=True)
             OmegaConf.save(self.config, sweep_dir / "multirun.yaml")

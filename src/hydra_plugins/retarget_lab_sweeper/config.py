@@ -27,7 +27,7 @@ SAMPLER_DEFAULTS = {k: v.default for k, v in SamplerConf.__dataclass_fields__.it
 
 @dataclass
 class PrunerConf:
-    """Which Optuna pruner stops hopeless trials, judging the values jobs report (retarget_lab.trial)."""
+    """Which Optuna pruner stops hopeless trials, judging the values jobs report (retarget_lab.sweep.trial)."""
 
     type: str = "none"  # median | hyperband | none (grids usually want full curves, hence off by default)
     n_startup_trials: int = 5  # median: trials that finish before any trial is pruned

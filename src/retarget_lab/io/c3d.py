@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.results import atomic_write
+from retarget_lab.io.run_files import atomic_write
 
 BLOCK = 512
 PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian integers), MIPS (big-endian)

@@ -23,14 +23,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from retarget_lab.data.session import RIGID, CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import read_c3d, write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
+from retarget_lab.io.run_files import atomic_write
+from retarget_lab.io.safefile import load_yaml, read_text
 from retarget_lab.io.trc import read_trc
 from retarget_lab.io.truth import TRUTH, read_truth, write_truth
-from retarget_lab.results import atomic_write
-from retarget_lab.safefile import load_yaml, read_text
-from retarget_lab.session import RIGID, CaptureSession
 
 LAYOUT = "session.yaml"
 TAKES = "takes"

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from retarget_lab.csvfile import read_csv_rows
+from retarget_lab.data.session import SPLITS
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.results import write_csv
-from retarget_lab.session import SPLITS
+from retarget_lab.io.csvfile import read_csv_rows
+from retarget_lab.io.run_files import write_csv
 
 KEYS = ["take", "frame", "split"]
 TOLERANCE = 0.05

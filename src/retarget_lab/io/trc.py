@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.experiments.options import memory_budget
 from retarget_lab.io.c3d import check_markers
-from retarget_lab.options import memory_budget
-from retarget_lab.results import atomic_write
-from retarget_lab.safefile import read_text
+from retarget_lab.io.run_files import atomic_write
+from retarget_lab.io.safefile import read_text
 
 
 def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:

@@ -1,6 +1,6 @@
 """Optional per-frame truth of a session folder (docs/session_format.md): `truth/<take>.csv`, the true weights
 of every frame of a take (from a synthetic performance or a trusted solve), for the every-frame evaluation
-(retarget_lab.every_frame).
+(retarget_lab.evaluation.every_frame).
 
     frame,split,jawOpen,browInnerUp,...     frame: 0..T-1, every frame once, in order
     0,val,0.0,0.12,...                      split: optional, the frame's block (train|val|test); frames of
@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from retarget_lab.data.session import SPLITS, CaptureSession
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.results import atomic_write
-from retarget_lab.session import SPLITS, CaptureSession
+from retarget_lab.io.run_files import atomic_write
 
 TRUTH = "truth"
 

@@ -12,7 +12,7 @@ as much as one that moves fully, and on the embedded session it makes the lower 
 `ard=False` uses one length scale for every input (isotropic).
 
 The std is that of a new observation (it includes the fitted noise), as scikit-learn's predict(return_std=True)
-gives it. The fitted state is arrays and numbers only (X_train_, alpha_, L_, ...), so retarget_lab.model_io
+gives it. The fitted state is arrays and numbers only (X_train_, alpha_, L_, ...), so retarget_lab.io.model_files
 saves it without pickle, and `predict` / `predict_std` are the formulas above.
 """
 

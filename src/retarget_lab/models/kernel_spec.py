@@ -1,7 +1,7 @@
 """The `model.*` configs of the three models beyond the paper (krr, gp, rbfi): estimator and summary.
 
 Their config keys are exactly their estimators' parameters (conf/model/krr.yaml, gp.yaml, rbfi.yaml), so a
-saved model's get_params() is checked by the same options (retarget_lab.options) as a config.
+saved model's get_params() is checked by the same options (retarget_lab.experiments.options) as a config.
 """
 
 from __future__ import annotations

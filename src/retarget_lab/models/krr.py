@@ -4,7 +4,7 @@ cross-validation on the training poses (never on validation or test frames).
     f(x) = mean(Y) + sum_n c_n exp(-gamma |x - x_n|^2),   (K + alpha I) c = Y - mean(Y)
 
 The final fit is scikit-learn's `KernelRidge`; the fitted state is plain arrays (X_fit_, dual_coef_, y_mean_,
-gamma_, alpha_), so retarget_lab.model_io saves it without pickle and `predict` needs nothing else.
+gamma_, alpha_), so retarget_lab.io.model_files saves it without pickle and `predict` needs nothing else.
 """
 
 from __future__ import annotations

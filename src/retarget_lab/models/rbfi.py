@@ -5,7 +5,7 @@
 
 with the smoothing (and, for the kernels that have one, the shape parameter eps) chosen by leave-one-out
 cross-validation on the training poses. scipy fits; the fitted state is its arrays (centres, coefficients,
-monomial powers, shift and scale), saved without pickle by retarget_lab.model_io; `predict` evaluates the
+monomial powers, shift and scale), saved without pickle by retarget_lab.io.model_files; `predict` evaluates the
 formula above from them, and `fit` checks that it reproduces scipy's own evaluation.
 """
 

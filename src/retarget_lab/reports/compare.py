@@ -3,7 +3,7 @@
 Reads every finished run (a folder with metrics.json, config.json and predictions.csv) under the given run or
 sweep folders and writes into OUT:
 - runs.csv: one row per run: session, model, poses (n, selection, seed), the labelled test frames' MSE with its
-  95 % bootstrap interval over those frames (retarget_lab.uncertainty), the every-frame MSE and its baseline,
+  95 % bootstrap interval over those frames (retarget_lab.evaluation.uncertainty), the every-frame MSE and its baseline,
   the smoothness ratio (predicted over true mean absolute second difference), the fit time;
 - families.csv and compare.md: per session and model, at each session's largest number of poses: the median
   over the runs (seeds) of each number, with the test interval of the median run and the range over runs;
@@ -18,7 +18,6 @@ sweep folders and writes into OUT:
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -29,9 +28,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from retarget_lab.errors import RetargetError, exit_on_error  # noqa: E402
-from retarget_lab.results import write_csv  # noqa: E402
-from retarget_lab.uncertainty import bootstrap_interval, median_range  # noqa: E402
+from retarget_lab.errors import RetargetError  # noqa: E402
+from retarget_lab.evaluation.uncertainty import bootstrap_interval, median_range  # noqa: E402
+from retarget_lab.io.run_files import write_csv  # noqa: E402
 
 MODEL_ORDER = ("rbfn", "ann", "krr", "gp", "gp-iso", "rbfi")
 
@@ -247,8 +246,8 @@ def _session_of(run: Path):
 
 
 def plot_clip_curves(table: pd.DataFrame, shape: str, path: Path, seconds: float = 8.0) -> Path:
-    from retarget_lab.every_frame import performance_truth
-    from retarget_lab.model_io import load_retargeter
+    from retarget_lab.evaluation.every_frame import performance_truth
+    from retarget_lab.io.model_files import load_retargeter
 
     runs = table[table["selection"] == "all"].drop_duplicates(["session", "model"])
     if runs.empty:
@@ -299,18 +298,3 @@ def compare(sources: list[Path], out: Path, curves: str | None = None) -> list[P
     if curves is not None:
         written.append(plot_clip_curves(table, curves, out / "figures" / "curves.png"))
     return written
-
-
-@exit_on_error
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="retarget-lab-compare", description=__doc__.split("\n\n")[0])
-    p.add_argument("sources", nargs="+", type=Path, metavar="DIR", help="run or sweep folders (searched recursively)")
-    p.add_argument("--out", type=Path, default=Path("compare"), help="output folder (default ./compare)")
-    p.add_argument("--curves", metavar="SHAPE", default=None, help="also draw SHAPE's curves (figures/curves.png)")
-    args = p.parse_args(argv)
-    for path in compare(args.sources, args.out, args.curves):
-        print(path)
-
-
-if __name__ == "__main__":
-    main()

@@ -22,13 +22,13 @@ import pandas as pd
 from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
 
-from retarget_lab.configs import sweeps_root
-from retarget_lab.experiment import ExperimentResult, run_experiment
+from retarget_lab.cli.configs import sweeps_root
+from retarget_lab.data.session import CaptureSession
+from retarget_lab.experiments.run import ExperimentResult, run_experiment
+from retarget_lab.inference.retarget import TakeResult, retarget_take
 from retarget_lab.models import PAPER_ANN
-from retarget_lab.reports.paper import FINAL_TOPOLOGIES, REGIONS, plot_epoch_curves, plot_kernel_bars
 from retarget_lab.reports.tables import SweepTables
-from retarget_lab.retarget import TakeResult, retarget_take
-from retarget_lab.session import CaptureSession
+from retarget_lab.reproduction.report import FINAL_TOPOLOGIES, REGIONS, plot_epoch_curves, plot_kernel_bars
 
 DPI = 100
 PREPROCESSING_VARIANTS: dict[str, dict] = {
@@ -61,7 +61,7 @@ __all__ = [
 
 def project_root() -> Path:
     """The folder whose sweeps/ the sweeps come from: $RETARGET_LAB_ROOT, else the shipped sweeps' root (the
-    checkout in an editable install, retarget_lab/conf in a wheel; see retarget_lab.configs.sweeps_root)."""
+    checkout in an editable install, retarget_lab/conf in a wheel; see retarget_lab.cli.configs.sweeps_root)."""
     return Path(os.environ.get("RETARGET_LAB_ROOT") or sweeps_root())
 
 
@@ -69,7 +69,7 @@ def run_sweep(name: str, sweep_dir: str | Path, overrides: Sequence[str] = (), t
     """Run `retarget-lab -m +sweeps=NAME hydra.sweep.dir=SWEEP_DIR OVERRIDES...` in a child process and return
     the sweep directory. Re-running the same call resumes (finished trials are kept)."""
     sweep_dir = Path(sweep_dir).absolute()
-    cmd = [sys.executable, "-m", "retarget_lab.app", "-m", f"+sweeps={name}", f"hydra.sweep.dir={sweep_dir}",
+    cmd = [sys.executable, "-m", "retarget_lab.cli.app", "-m", f"+sweeps={name}", f"hydra.sweep.dir={sweep_dir}",
            *overrides]  # fmt: skip
     env = {**os.environ, "RETARGET_LAB_ROOT": str(project_root())}
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)

@@ -27,8 +27,9 @@ from optuna.trial import FrozenTrial
 from scipy.stats import spearmanr
 
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.results import CURVES, SHAPE_SEARCH, write_csv, write_parquet
-from retarget_lab.trial import (
+from retarget_lab.evaluation.uncertainty import bootstrap_interval
+from retarget_lab.io.run_files import CURVES, SHAPE_SEARCH, write_csv, write_parquet
+from retarget_lab.sweep.trial import (
     JOURNAL_PREFIX,
     JOURNAL_SUFFIXES,
     journal_path,
@@ -37,7 +38,6 @@ from retarget_lab.trial import (
     scrub,
     storage_kind,
 )
-from retarget_lab.uncertainty import bootstrap_interval
 
 DB_NAME = "optuna.db"
 JOURNAL_NAME = "optuna.journal"  # the journal-file storage's name in a sweep directory (docs/population_sweeps.md)

@@ -6,5 +6,5 @@
 - `sweeps`: the claims a user's finished sweeps speak to (`--paper SWEEP_DIR...`);
 - `figures`: the analogues of figures 5-12; `render`: report.md.
 
-`retarget_lab.reports.paper.paper_report` runs them all (`retarget-lab-report --paper`).
+`retarget_lab.reproduction.report.paper_report` runs them all (`retarget-lab-report --paper`).
 """

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from retarget_lab.io.run_files import atomic_write
 from retarget_lab.models import KERNELS
 from retarget_lab.reproduction import rules as R
 from retarget_lab.reproduction.claims import (
@@ -29,7 +30,6 @@ from retarget_lab.reproduction.runs import (
     REGIONS,
     Measurements,
 )
-from retarget_lab.results import atomic_write
 
 DPI = 110
 LEGEND = 9  # pt: legends must read on their own

@@ -10,12 +10,12 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
-from retarget_lab.experiment import run_experiment
+from retarget_lab.data.session import CaptureSession
+from retarget_lab.experiments.run import run_experiment
+from retarget_lab.experiments.search import encode_session, rbf_kernel_study, search_topologies
 from retarget_lab.models import huang_topology
 from retarget_lab.models.population import NetSpec, train_population
 from retarget_lab.reproduction import rules as R
-from retarget_lab.search import encode_session, rbf_kernel_study, search_topologies
-from retarget_lab.session import CaptureSession
 
 REGIONS = ("upper", "eyes", "lower")
 FINAL_TOPOLOGIES = {"upper": (10, 10), "eyes": (15, 10), "lower": (25,)}  # section 5.3 / 5.4

@@ -1,0 +1,1 @@
+"""Every entry point: the Hydra app and the argparse commands, thin over the packages above."""

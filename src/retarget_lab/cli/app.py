@@ -1,0 +1,245 @@
+"""`retarget-lab`: the Hydra app. One run = one experiment; `-m` sweeps.
+
+Thin on purpose: compose the config, build the session, call `run_experiment`, save what it returns. All the
+work happens in plain functions that a notebook can call without Hydra.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import inspect
+import logging
+import os
+import shutil
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from hydra.utils import get_method
+from omegaconf import DictConfig, OmegaConf
+
+from retarget_lab import __version__
+from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
+from retarget_lab.cli.overrides import check_overrides
+from retarget_lab.data.session import CaptureSession
+from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
+from retarget_lab.experiments.options import check_config
+from retarget_lab.io.run_files import (
+    CURVES,
+    METRICS,
+    PREDICTIONS,
+    SHAPE_SEARCH,
+    check_curves_format,
+    save_result,
+    unwritable_dir,
+    write_json,
+)
+
+log = logging.getLogger("retarget_lab")
+
+
+def load_data(data: DictConfig) -> CaptureSession:
+    """Call the `data._target_` factory with the other `data.*` keys (not `hydra.utils.instantiate`, which would
+    wrap our one-line errors in its own exception)."""
+    spec = OmegaConf.to_container(data, resolve=True)
+    target = spec.pop("_target_")
+    try:
+        factory = get_method(target)
+    except Exception:
+        raise RetargetError("data._target_", f"cannot import {target!r}") from None
+    try:
+        inspect.signature(factory).bind(**spec)
+    except TypeError as err:
+        raise RetargetError("data", f"{target}: {err}") from None
+    return factory(**spec)
+
+
+def experiment(cfg: DictConfig) -> float | dict:
+    """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper, or, for a population
+    job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    check_curves_format(cfg.get("curves_format", "parquet"))  # before training, not after
+    # population_task is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
+    # that stops at its data (a bad file, a missing folder) should say so at once.
+    if cfg.trial.get("batch") is not None:
+        from retarget_lab.experiments.sweep_jobs import run_batch
+
+        return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
+    check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
+    with claim_run_dir(out_dir, bool(cfg.get("overwrite", False)), HydraConfig.get().mode == RunMode.RUN):
+        session = load_data(cfg.data)
+        from retarget_lab.data.poses import select_poses  # the poses.* options: which training labels to fit on
+        from retarget_lab.experiments.sweep_jobs import run_trial
+
+        session = select_poses(session, **OmegaConf.to_container(cfg.get("poses") or {}, resolve=True))
+
+        return run_trial(OmegaConf.to_container(cfg, resolve=True), session, out_dir, save_run)
+
+
+RUN_FILES = ("config.json", METRICS, CURVES, "curves.csv", PREDICTIONS, SHAPE_SEARCH)
+LOCK = ".runlock"  # not ".*.*": the temporary names of atomic writes
+
+
+@contextmanager
+def claim_run_dir(out_dir: Path, overwrite: bool, plain_run: bool = True):
+    """One run per run dir: a run still going (it holds an flock on LOCK) always stops this one; a finished one
+    (metrics.json) does unless `overwrite=true`, which first removes its results so no file of it is left
+    beside the new run's. Sweep jobs have their own dirs (the sweeper's), and are not checked."""
+    if not plain_run:
+        yield
+        return
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / LOCK, "a") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RetargetError("hydra.run.dir", f"{out_dir} is in use by a run still going") from None
+        if (out_dir / METRICS).exists():
+            if not overwrite:
+                raise RetargetError(
+                    "hydra.run.dir", f"{out_dir} holds a finished run; choose another folder or pass overwrite=true"
+                )
+            for name in RUN_FILES:  # metrics.json first: the folder no longer looks complete
+                (out_dir / name).unlink(missing_ok=True)
+            shutil.rmtree(out_dir / "model", ignore_errors=True)
+        yield
+
+
+def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> dict:
+    """Write a run's files (config.json, model/, then save_result's, metrics.json last); its trial attrs."""
+    from retarget_lab.experiments.provenance import provenance
+    from retarget_lab.io.model_files import save_retargeter
+
+    result.metrics["provenance"] = provenance(session)  # code, environment and data behind the numbers
+    write_json(out_dir / "config.json", config)
+    save_retargeter(
+        result.retargeter,
+        out_dir / "model",
+        meta={"units": session.units, "rate": session.rate, "session": session.name},
+    )
+    save_result(result, out_dir, config.get("curves_format", "parquet"))  # last: metrics.json marks the run complete
+    log.info("%s", summary(result.metrics, session))
+    log.info("outputs: %s", out_dir)
+    from retarget_lab.reports.tables import config_attrs
+
+    return trial_attrs(result.metrics) | config_attrs(config)  # config/<key>: reports without the job folder
+
+
+def trial_attrs(metrics: dict) -> dict:
+    """The flat metrics a sweep stores with each trial: mse/<split>/<region>, baseline and PCA counts."""
+    attrs = {f"mse/{split}/{region}": v for split, table in metrics["mse"].items() for region, v in table.items()}
+    attrs |= {f"baseline_mse/{s}/{r}": v for s, t in metrics["baseline_mse"].items() for r, v in t.items()}
+    attrs |= {f"pca_components/{r}": n for r, n in metrics["pca_components"].items()}
+    attrs["fit_seconds"] = metrics["fit_seconds"]
+    return attrs | frame_error_attrs(metrics)
+
+
+def frame_error_attrs(metrics: dict) -> dict:
+    """frame_errors/<split>/<region>: the per-frame squared errors (lists) behind mse/<split>/<region>, so the
+    report can put a bootstrap interval on a trial's MSE when its job folder is out of reach; the warnings."""
+    attrs = {f"frame_errors/{s}/{r}": list(v) for s, t in metrics.get("frame_errors", {}).items() for r, v in t.items()}
+    if metrics.get("warnings"):
+        attrs["warnings"] = list(metrics["warnings"])
+    return attrs
+
+
+@hydra.main(version_base="1.3", config_path=f"pkg://{CONF_PACKAGE}", config_name="config")
+def _hydra_entry(cfg: DictConfig) -> float:
+    try:
+        return experiment(cfg)
+    except RetargetError as err:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            raise  # the sweeper records it as the trial's failure reason and goes on
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(EXIT_USAGE)
+
+
+@exit_on_error
+def main() -> None:
+    # --version and --help are ours (Hydra's would print Hydra's version and "app is powered by Hydra"); Hydra's
+    # own help stays at --hydra-help
+    if "--version" in sys.argv[1:]:
+        print(f"retarget-lab {__version__}")
+        return
+    if {"--help", "-h"} & set(sys.argv[1:]):
+        print(help_text(sys.argv[1:]))
+        return
+    check_overrides(sys.argv[1:])  # a malformed sweep expression: one line and exit 2, before Hydra starts
+    check_run_dir(sys.argv[1:])
+    # conf/config.yaml adds ${oc.env:RETARGET_LAB_ROOT} to the search path: default it to the shipped sweeps' root
+    # so that `retarget-lab -m +sweeps=...` works from any working directory, in any install.
+    os.environ.setdefault("RETARGET_LAB_ROOT", str(sweeps_root()))
+    try:
+        _hydra_entry()
+    except KeyboardInterrupt:  # Ctrl-C outside a sweep's loop (which ends with its own line): no traceback
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+
+
+def check_run_dir(argv: list[str]) -> None:
+    """A `hydra.run.dir=` that cannot be created (below a regular file, in a read-only folder) as one line and exit
+    status 2: Hydra creates the folder before the app runs and reports a failure as a traceback."""
+    if "-m" in argv or "--multirun" in argv:
+        return  # the sweeper checks hydra.sweep.dir
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+") != "hydra.run.dir" or not value:
+            continue
+        path = Path(value.split("${", 1)[0] or ".").expanduser().absolute()
+        problem = unwritable_dir(path)
+        if problem:
+            raise RetargetError("hydra.run.dir", f"cannot create {value}: {problem}")
+        # Before Hydra writes .hydra/ into it: a finished run there stops here (claim_run_dir checks again).
+        if "${" not in value and (path / METRICS).exists() and "overwrite=true" not in argv:
+            raise RetargetError(
+                "hydra.run.dir", f"{path} holds a finished run; choose another folder or pass overwrite=true"
+            )
+
+
+def frame_counts(metrics: dict) -> str:
+    """'33 train, 9 val, 8 of 9 test frames; 1 test frame unstable: neutral:802' (frames with a missing marker
+    are left out of every metric, the baseline's included, and named)."""
+    counts, notes = [], []
+    for split, n in metrics["n_frames"].items():
+        total = metrics.get("n_labelled", {}).get(split, n)
+        counts.append(f"{n} {split}" if n == total else f"{n} of {total} {split}")
+        left_out = metrics.get("unstable_frames", {}).get(split) or []
+        if left_out:
+            notes.append(f"{len(left_out)} {split} frame{'s' * (len(left_out) > 1)} unstable: {few(left_out)}")
+    return "; ".join([", ".join(counts) + " frames", *notes])
+
+
+def summary(metrics: dict, session: CaptureSession) -> str:
+    """A table a reader can check at a glance: the model's MSE beside the mean predictor's."""
+    splits = [s for s in ("train", "val", "test") if s in metrics["mse"]]
+    regions = [*metrics["regions"], "overall"] if len(metrics["regions"]) > 1 else metrics["regions"]
+    head = (
+        f"{'region':<10}"
+        + "".join(f"{s:>11}" for s in splits)
+        + "".join(f"{'mean ' + s:>13}" for s in splits if s != "train")
+    )
+    lines = [f"{metrics['model']} on {session.name!r}: {frame_counts(metrics)} (MSE in weight units)", head]
+    for r in regions:
+        key = r if r in metrics["mse"][splits[0]] else "overall"
+        lines.append(
+            f"{r:<10}"
+            + "".join(f"{metrics['mse'][s][key]:>11.5f}" for s in splits)
+            + "".join(f"{metrics['baseline_mse'][s][key]:>13.5f}" for s in splits if s != "train")
+        )
+    if "shape" in metrics:
+        eps = ", ".join(f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None)
+        if eps:
+            on = next(iter(metrics["shape"].values()))["selected_on"]
+            lines.append(f"shape parameter (selected on {on}{', optimistic' if on == 'test' else ''}): {eps}")
+    if "ann" in metrics:
+        lines.append("hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items()))
+    lines.append("PCA components: " + ", ".join(f"{r} {n}" for r, n in metrics["pca_components"].items()))
+    lines.append(f"objective ({metrics['objective_split']} MSE): {metrics['objective']:.5f}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,131 @@
+"""`retarget-lab-retarget MODEL_DIR TAKE [TAKE ...] --out OUT`: weight curves for captured takes.
+
+For every take (C3D or TRC, by suffix) writes a CSV (frame, time, one column per blendshape, then the flag
+columns), a JSON file with the same curves, and `apply_weights.py`, a Blender script that keys them as
+shape-key animation. With one take, OUT is the CSV file (e.g. weights.csv) or a folder; with several, OUT is a
+folder and each take's files are named after it (happy.csv, happy.json). See retarget_lab.inference.retarget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from retarget_lab.errors import RetargetError, exit_on_error
+from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S
+from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
+
+UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+
+
+def read_take_file(path: Path) -> tuple[list[str], np.ndarray, float, str]:
+    """(labels, positions, rate, units) of a .c3d or .trc take."""
+    from retarget_lab.io import read_c3d, read_trc
+
+    readers = {".c3d": read_c3d, ".trc": read_trc}
+    reader = readers.get(path.suffix.lower())
+    if reader is None:
+        raise RetargetError(str(path), "unknown take format (use .c3d or .trc)")
+    if not path.is_file():
+        raise RetargetError(str(path), "file not found")
+    return reader(path)
+
+
+def output_paths(takes: list[Path], out: Path) -> list[Path]:
+    """The CSV path of every take: OUT itself for one take named *.csv, else OUT/<take name>.csv."""
+    if len(takes) == 1 and out.suffix.lower() == ".csv":
+        return [out]
+    if out.suffix.lower() == ".csv":
+        raise RetargetError("--out", f"with {len(takes)} takes, --out must be a folder, not {out}")
+    paths = [out / f"{take.stem}.csv" for take in takes]
+    seen: dict[Path, Path] = {}
+    for take, path in zip(takes, paths):
+        if path in seen:
+            raise RetargetError(str(take), f"has the same name as {seen[path]}; both would write {path}")
+        seen[path] = take
+    return paths
+
+
+def unit_scale(take_units: str, model_units: str | None, path: Path) -> float:
+    """Factor that converts the take's lengths into the model's (1 when the model does not say)."""
+    take_units = take_units.strip()
+    if model_units is None or take_units == model_units:
+        return 1.0
+    if take_units not in UNITS_MM or model_units not in UNITS_MM:
+        raise RetargetError(str(path), f"units {take_units!r} differ from the model's {model_units!r}")
+    return UNITS_MM[take_units] / UNITS_MM[model_units]
+
+
+@exit_on_error
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="retarget-lab-retarget", description=__doc__.splitlines()[0])
+    parser.add_argument("model_dir", metavar="MODEL_DIR", type=Path, help="a saved model folder (model.json)")
+    parser.add_argument("takes", metavar="TAKE", type=Path, nargs="+", help="C3D or TRC takes")
+    parser.add_argument("--out", required=True, type=Path, help="weights.csv for one take, or a folder")
+    parser.add_argument("--smooth", type=float, metavar="HZ", default=None,
+                        help="zero-phase Butterworth low-pass cutoff in Hz (default: no filter, as in the paper)")
+    parser.add_argument("--no-clip", action="store_true", help="keep weights outside [0, 1] (default: clip)")
+    parser.add_argument("--max-gap", type=float, metavar="SECONDS", default=DEFAULT_MAX_GAP_S,
+                        help=f"fill occlusion gaps up to this long (default {DEFAULT_MAX_GAP_S} s; 0: no filling)")
+    parser.add_argument("--plausibility", type=float, metavar="K", default=DEFAULT_THRESHOLD,
+                        help="a marker sample farther than K times the training frames' range of motion from "
+                        f"its training mean is missing (default {DEFAULT_THRESHOLD}; see inference.plausibility)")
+    parser.add_argument("--uncertainty", type=float, metavar="STD", default=None,
+                        help="flag frames where a shape's predictive std (weight units) exceeds STD: column "
+                        "'uncertain' (models with a std only, model=gp; docs/beyond_paper.md)")
+    args = parser.parse_args(argv)
+    if not (np.isfinite(args.plausibility) and args.plausibility > 0):
+        raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
+    if args.uncertainty is not None and not (np.isfinite(args.uncertainty) and args.uncertainty > 0):
+        raise RetargetError("--uncertainty", f"must be a std > 0 in weight units, got {args.uncertainty}")
+    if not args.max_gap >= 0:
+        raise RetargetError("--max-gap", f"must be a number of seconds >= 0, got {args.max_gap}")
+    if args.smooth is not None and not args.smooth > 0:
+        raise RetargetError("--smooth", f"must be a cutoff frequency > 0 Hz, got {args.smooth}")
+
+    from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, write_blender_script, write_take
+    from retarget_lab.io.model_files import load_retargeter, read_manifest
+
+    rt = load_retargeter(args.model_dir)
+    if args.uncertainty is not None and not rt.has_std:
+        raise RetargetError("--uncertainty", f"{args.model_dir} gives no predictive std (only model=gp does)")
+    model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
+    csv_paths = output_paths(args.takes, args.out)
+    for take, csv_path in zip(args.takes, csv_paths):
+        labels, positions, rate, units = read_take_file(take)
+        positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, take)
+        started = time.perf_counter()
+        result = retarget_take(
+            rt,
+            positions,
+            labels,
+            rate,
+            fill_max_gap_s=args.max_gap,
+            smooth=args.smooth,
+            clip=not args.no_clip,
+            name=str(take),
+            plausibility=args.plausibility,
+            units=units,
+            uncertainty=args.uncertainty,
+        )
+        seconds = time.perf_counter() - started
+        write_take(result, csv_path, script=False)
+        counts = ", ".join(f"{flag} {int(mask.sum())}" for flag, mask in result.flags.items() if mask.any())
+        if result.uncertain is not None:
+            counts = ", ".join([c for c in (counts, f"uncertain {int(result.uncertain.sum())}") if c])
+        print(
+            f"{take}: {result.n_frames} frames, {result.n_frames / rate:.2f} s at {rate:g} Hz, "
+            f"{int(result.flagged.sum())} frames flagged{f' ({counts})' if counts else ''}, "
+            f"{int(result.filled.sum())} samples gap-filled, retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
+        )
+
+    # One script per folder: it keys the first take's curves, or the JSON named after "--" on Blender's command line.
+    script = write_blender_script(csv_paths[0].parent / BLENDER_SCRIPT, csv_paths[0].with_suffix(".json").name)
+    print(f"Blender: blender scene.blend --python {script}")
+
+
+if __name__ == "__main__":
+    main()

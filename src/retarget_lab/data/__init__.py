@@ -1,0 +1,1 @@
+"""Capture sessions and rigs: the embedded and rig sessions, shapes and naming, training-pose selection."""

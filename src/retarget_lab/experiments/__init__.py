@@ -1,0 +1,1 @@
+"""One run, the paper's searches, the job side of sweeps, the option declarations and provenance."""

@@ -1,0 +1,492 @@
+"""One experiment as a plain function: fit on the training poses, evaluate on every labelled split.
+
+`run_experiment(session, model={...}, preprocess={...})` is what the Hydra app calls, and what a notebook calls
+directly. The dictionaries are the `model.*` and `preprocess.*` config groups, so a config file, a command-line
+override and a notebook cell all speak the same names.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from sklearn.base import clone
+
+from retarget_lab.data.session import SPLITS, CaptureSession, Layout
+from retarget_lab.errors import RetargetError, few
+from retarget_lab.evaluation.every_frame import every_frame_metrics
+from retarget_lab.evaluation.mse import mean_baseline, region_mse
+from retarget_lab.evaluation.uncertainty import frame_errors
+from retarget_lab.experiments.options import (
+    check_ann_memory,
+    check_grid_memory,
+    check_model,
+    check_preprocess,
+    check_top,
+)
+from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
+from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
+from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
+from retarget_lab.pipeline.retargeter import Retargeter
+
+log = logging.getLogger(__name__)
+warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console
+
+MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)
+
+SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
+
+
+@dataclass
+class ExperimentResult:
+    metrics: dict
+    curves: pd.DataFrame  # epoch, region, split, mse (weight units); empty for the RBFN
+    predictions: pd.DataFrame  # split, take, frame, shape, region, label, prediction, baseline
+    retargeter: Retargeter
+    selection: pd.DataFrame = field(default_factory=pd.DataFrame)  # region, epsilon, mse (RBFN shape search)
+
+    @property
+    def objective(self) -> float:
+        return self.metrics["objective"]
+
+
+def run_experiment(
+    session: CaptureSession,
+    model: Mapping,
+    preprocess: Mapping | None = None,
+    objective: str = "val",
+    region: str | None = None,
+    report: Callable[[int, float], bool] | None = None,
+) -> ExperimentResult:
+    """Fit the pipeline on the "train" frames and measure MSE on train, val and test.
+
+    `objective` names the split whose overall MSE is returned (a sweeper optimises it); `region` restricts the
+    experiment to one region (the paper's ANN search trains each region on its own). `report(step, mse)` is
+    called with the objective split's MSE during ANN training and may return True to stop (pruning).
+    """
+    session.validate()
+    model = check_model(model)
+    preprocess = _check_preprocess(dict(preprocess or {}))
+    check_top({"objective": objective, "region": region})
+    if objective not in SPLITS:
+        raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
+    if not session.has_split(objective):
+        raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
+
+    splits = labelled_splits(session)
+    started = time.perf_counter()
+    layout = session.layout
+    rt = Retargeter(
+        layout,
+        make_models(model, layout, regions=preprocess.get("regions", True)),
+        **preprocess,
+    )
+    if region is not None and region not in rt.regions:
+        raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
+    fit_regions = [region] if region else rt.regions
+
+    rt.fit_preprocessing(splits["train"][0])
+    splits = drop_implausible(rt, splits)
+    encoded = {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
+    inputs, targets = encoded["train"]
+    if model["name"] == "ann":
+        _check_ann_sizes(rt, encoded, fit_regions)
+    metrics: dict = {"model": model["name"], "objective_split": objective}
+
+    selection = pd.DataFrame()
+    if model["name"] == "rbfn":
+        selection, chosen = _select_shapes(rt, model, encoded, fit_regions)
+        metrics["shape"] = chosen
+    evals = {s: e for s, e in encoded.items() if s != "train"}
+    callback = _pruning_callback(report, rt, fit_regions, objective) if report else None
+    rt.fit_models(
+        {r: inputs[r] for r in fit_regions},
+        {r: targets[r] for r in fit_regions},
+        {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
+        callback,
+    )
+    metrics["fit_seconds"] = time.perf_counter() - started
+
+    predicted = _predicted(rt, encoded, splits)
+    metrics.update(_evaluate(rt, splits, predicted, fit_regions))
+    metrics.update(exclusion_metrics(splits))
+    metrics["pca_components"] = {r: int(inputs[r].shape[1]) for r in fit_regions}  # model inputs (PCA count)
+    metrics["objective"] = metrics["mse"][objective][region or "overall"]
+    curves = _curves(rt, fit_regions)
+    if model["name"] == "ann":
+        metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+    add_frame_errors(metrics, rt, splits, predicted, fit_regions)
+    add_warnings(metrics, selection)
+    if model["name"] in KERNEL_MODELS:
+        metrics[model["name"]] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+    predictions = _predictions(rt, splits, predicted, session, fit_regions)
+    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions)
+    return ExperimentResult(metrics, curves, predictions, rt, selection)
+
+
+# ---------------------------------------------------------------------------- labelled frames
+class Labelled(tuple):
+    """One split's usable labelled frames: unpacks as (frames, weights); `.index` their positions among the
+    split's label rows, `.names` their `take:frame`, `.left_out` the names of the labelled frames left out."""
+
+    def __new__(cls, frames: np.ndarray, weights: np.ndarray, index: np.ndarray, names: list, left_out: list):
+        self = super().__new__(cls, (frames, weights))
+        self.index, self.names, self.left_out = index, names, left_out
+        return self
+
+
+def labelled_splits(session: CaptureSession) -> dict[str, Labelled]:
+    """Every split's labelled frames with all markers visible: one rule for both models, every split, every
+    metric and the mean baseline. A split left with no frame is an error that names it."""
+    splits = {}
+    for split in (s for s in SPLITS if session.has_split(s)):
+        frames, weights, ok = session.complete_labelled(split)
+        every = Labelled(frames, weights, np.arange(len(ok)), session.frame_names(split), [])
+        splits[split] = _keep(split, every, ok, "missing markers")
+    return splits
+
+
+def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: float = DEFAULT_THRESHOLD) -> dict:
+    """The splits with the val and test frames that have a marker sample the training frames make implausible
+    also left out (retarget_lab.inference.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
+    out = dict(splits)
+    for split, part in splits.items():
+        if split == "train":  # the training frames are what defines plausible
+            continue
+        frames = part[0]
+        bad = zero_samples(frames) | far_samples(frames, rt.marker_mean_)
+        if rt.stabilise:  # unstabilised coordinates carry each take's head pose: no distribution to compare to
+            aligned = rt.align(np.where(bad[..., None], np.nan, frames))
+            bad |= implausible_samples(aligned, rt.marker_mean_, rt.marker_spread_, threshold)
+        out[split] = _keep(split, part, ~bad.any(axis=1), "missing or implausible markers")
+    return out
+
+
+def _keep(split: str, part: Labelled, ok: np.ndarray, why: str) -> Labelled:
+    left_out = part.left_out + [n for n, good in zip(part.names, ok) if not good]
+    if not ok.any():
+        raise RetargetError(
+            "data", f"no {split!r} frame left: all {len(left_out)} labelled {split} frames have {why} ({few(left_out)})"
+        )
+    if ok.all():
+        return part
+    names = [n for n, good in zip(part.names, ok) if good]
+    return Labelled(part[0][ok], part[1][ok], part.index[ok], names, left_out)
+
+
+def exclusion_metrics(splits: dict[str, Labelled]) -> dict:
+    """n_labelled (frames labelled per split) and unstable_frames (the names of those left out)."""
+    return {
+        "n_labelled": {s: len(p[0]) + len(p.left_out) for s, p in splits.items()},
+        "unstable_frames": {s: list(p.left_out) for s, p in splits.items()},
+    }
+
+
+# ---------------------------------------------------------------------------- models
+def make_models(spec: Mapping, layout: Layout, regions: bool = True):
+    """Estimators from a `model.*` config: one for every region, or a mapping region -> estimator."""
+    spec = check_model(spec)
+    name = spec.get("name")
+    if name not in MODEL_NAMES:
+        raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
+    if name in KERNEL_MODELS:
+        return kernel_model(spec)
+    if name == "rbfn":
+        return RBFNRegressor(
+            kernel=spec.get("kernel", "multiquadric"),
+            epsilon=spec.get("epsilon"),
+            smooth=spec.get("smooth", 0.0),
+        )
+    # Keys the config leaves out take the paper's preset (conf/model/ann.yaml names them all), not
+    # ANNRegressor()'s scikit-learn defaults.
+    params = {k: v for k, v in PAPER_ANN.items() if k != "hidden"} | {
+        k: spec[k]
+        for k in (
+            "activation",
+            "trainer",
+            "optimizer",
+            "learning_rate",
+            "epochs",
+            "loss_reduction",
+            "init",
+            "seed",
+            "device",
+        )
+        if k in spec
+    }
+    hidden = spec.get("hidden", "huang")
+    if hidden is not None:
+        return ANNRegressor(hidden=_topology(hidden), **params)
+    # One topology per region, as in the paper's final system; regions it does not name get Huang's.
+    per_region = dict(spec.get("region_hidden") or {})
+    unknown = sorted(set(per_region) - set(layout.regions) - {"face"})
+    if unknown:
+        raise RetargetError(
+            "model.region_hidden", f"unknown region {unknown[0]!r} (regions: {', '.join(layout.regions)})"
+        )
+    region_names = layout.regions if regions else ["face"]
+    return {r: ANNRegressor(hidden=_topology(per_region.get(r, "huang")), **params) for r in region_names}
+
+
+def _check_ann_sizes(rt: Retargeter, encoded: dict, fit_regions: list[str]) -> None:
+    """Each region's network against the memory budget, with its real input, output and sample counts."""
+    models = _per_region(rt.models, rt.regions)
+    n_samples = sum(len(x[fit_regions[0]]) for x, _ in encoded.values())
+    for r in fit_regions:
+        x, y = encoded["train"][0][r], encoded["train"][1][r]
+        hidden = models[r].hidden
+        if not isinstance(hidden, str):
+            where = "model.hidden" if not isinstance(rt.models, Mapping) else f"model.region_hidden.{r}"
+            check_ann_memory(tuple(hidden), x.shape[1], y.shape[1], n_samples, where)
+
+
+def _topology(hidden):
+    return hidden if isinstance(hidden, str) else tuple(int(h) for h in hidden)
+
+
+def _per_region(models, regions):
+    return dict(models) if isinstance(models, Mapping) else {r: models for r in regions}
+
+
+# ---------------------------------------------------------------------------- RBF shape search
+def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: list[str]):
+    """The paper's shape-parameter grid (section 5.2), selected on validation frames by default.
+
+    Selecting on the test frames (as the paper did) is available as `model.select_on=test`; the metrics then
+    say `optimistic: true`, because the test error is no longer an unbiased estimate.
+    """
+    kernel = spec.get("kernel", "multiquadric")
+    select_on = spec.get("select_on", "val")
+    search = spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
+    chosen, rows = {}, []
+    if search and select_on not in ("val", "test"):
+        raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
+    if search and select_on not in encoded:
+        raise RetargetError(
+            "model.select_on",
+            f"the session has no {select_on!r} frames; label some frames '{select_on}' or set model.shape_search=false",
+        )
+    models = {r: clone(m) for r, m in _per_region(rt.models, rt.regions).items()}
+    for region in fit_regions:
+        if not search:
+            chosen[region] = {"epsilon": spec.get("epsilon"), "selected_on": None, "optimistic": False}
+            continue
+        x, y = encoded["train"][0][region], encoded["train"][1][region]
+        grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
+        if len(grid) == 0:
+            raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
+        n_eval = max(len(encoded[s][0][region]) for s in encoded if s != "train")
+        check_grid_memory(len(grid), len(x), n_eval, y.shape[1])
+        # The MSE curve over the grid on every labelled split (the paper's figure plots the test curve);
+        # the choice itself looks at `select_on` only.
+        for split in (s for s in encoded if s != "train"):
+            xs, ys = encoded[split][0][region], encoded[split][1][region]
+            eps, mse = select_shape(x, y, xs, ys, kernel, grid, smooth=spec.get("smooth", 0.0))
+            rows.append(
+                pd.DataFrame(
+                    {"region": region, "epsilon": grid, "split": split, "mse": np.asarray(mse) / rt.target_gain**2}
+                )
+            )
+            if split == select_on:
+                best = eps
+        models[region].set_params(epsilon=float(best))
+        chosen[region] = {"epsilon": float(best), "selected_on": select_on, "optimistic": select_on == "test"}
+    rt.models = models
+    return (pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()), chosen
+
+
+# ---------------------------------------------------------------------------- ANN curves and pruning
+def _pruning_callback(report, rt: Retargeter, fit_regions: list[str], objective: str):
+    """Report the objective split's MSE (weight units) to the sweeper. Regions train one after the other, so
+    the step is the epoch counted across regions (region k starts after the epochs of regions 0..k-1)."""
+    models = _per_region(rt.models, rt.regions)
+    offsets = dict(zip(fit_regions, np.cumsum([0] + [getattr(models[r], "epochs", 0) for r in fit_regions])))
+
+    def callback(region, epoch, train_mse, eval_mse):
+        value = eval_mse.get(objective) if isinstance(eval_mse, Mapping) else eval_mse
+        if value is None:
+            return False
+        return bool(report(int(offsets[region]) + epoch, float(value) / rt.target_gain**2))
+
+    return callback
+
+
+def _curves(rt: Retargeter, fit_regions: list[str]) -> pd.DataFrame:
+    """One row per (region, split, epoch): the MSE in weight units, epochs counted from 1."""
+    g2 = rt.target_gain**2
+    parts = []  # (region, split, curve)
+    for region in fit_regions:
+        m = rt.models_[region]
+        curves = {"train": getattr(m, "train_curve_", None), **(getattr(m, "eval_curves_", None) or {})}
+        parts += [(region, split, np.asarray(c, dtype=float)) for split, c in curves.items() if c is not None]
+    if not parts:
+        return pd.DataFrame(columns=["epoch", "region", "split", "mse"])
+    lengths = [len(c) for _, _, c in parts]
+    return pd.DataFrame(
+        {
+            "epoch": np.concatenate([np.arange(1, n + 1) for n in lengths]),
+            "region": np.repeat(np.array([r for r, _, _ in parts], dtype=object), lengths),
+            "split": np.repeat(np.array([s for _, s, _ in parts], dtype=object), lengths),
+            "mse": np.concatenate([c for _, _, c in parts]) / g2,
+        }
+    )
+
+
+def _ann_summary(model, gain2: float) -> dict:
+    """The network's layers and epochs, and each curve's best epoch (the first minimum) and MSE (weight units)."""
+    out = {
+        "hidden_layers": [int(h) for h in model.hidden_layers_],
+        "epochs_trained": int(model.n_epochs_trained_),
+    }
+    curves = {"train": getattr(model, "train_curve_", None), **(getattr(model, "eval_curves_", None) or {})}
+    for split in sorted(k for k, c in curves.items() if c is not None):
+        curve = np.asarray(curves[split], dtype=float)
+        if not np.isfinite(curve).any():
+            continue
+        best = int(np.nanargmin(curve))
+        out[f"best_{split}_epoch"] = best + 1
+        out[f"best_{split}_mse"] = float(curve[best] / gain2)
+    return out
+
+
+# ---------------------------------------------------------------------------- evaluation
+def _predicted(rt: Retargeter, encoded: dict, splits: dict) -> dict[str, np.ndarray]:
+    """Each split's predicted weights, from its already encoded inputs (= rt.predict(frames), without encoding
+    the frames again)."""
+    return {s: rt.decode_weights(rt.predict_encoded(encoded[s][0]), len(frames)) for s, (frames, _) in splits.items()}
+
+
+def _evaluate(rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> dict:
+    train_weights = splits["train"][1]
+    layout = rt.layout
+    mse, base, counts = {}, {}, {}
+    for split, (frames, weights) in splits.items():
+        mse[split] = _restrict(region_mse(predicted[split], weights, layout), fit_regions, rt)
+        base[split] = _restrict(
+            region_mse(mean_baseline(train_weights, len(weights)), weights, layout), fit_regions, rt
+        )
+        counts[split] = len(frames)
+    return {"mse": mse, "baseline_mse": base, "n_frames": counts, "regions": fit_regions}
+
+
+def _restrict(table: dict, fit_regions: list[str], rt: Retargeter) -> dict:
+    if fit_regions == rt.regions:
+        return table
+    return {r: table[r] for r in fit_regions} | {"overall": table[fit_regions[0]]}
+
+
+def _predictions(
+    rt: Retargeter, splits: dict, predicted: dict, session: CaptureSession, fit_regions: list[str]
+) -> pd.DataFrame:
+    """One row per (split, shape of a fitted region, labelled frame): label, prediction and the train-mean
+    baseline; rows grouped by split, then shape, then frame."""
+    train_mean = splits["train"][1].mean(axis=0)
+    names = np.asarray(rt.layout.shape_names, dtype=object)
+    regions = np.array([rt.layout.shape_regions[n] for n in names], dtype=object)
+    cols = np.flatnonzero(np.isin(regions, fit_regions))
+    keys = ("split", "take", "frame", "shape", "region", "label", "prediction", "baseline")
+    columns: dict[str, list] = {k: [] for k in keys}
+    for split, (_, weights) in splits.items():
+        take, frame = _label_keys(session, split, splits[split])
+        n = len(weights)
+        columns["split"].append(np.full(n * len(cols), split, dtype=object))
+        columns["take"].append(np.tile(take, len(cols)))
+        columns["frame"].append(np.tile(frame, len(cols)))
+        columns["shape"].append(np.repeat(names[cols], n))
+        columns["region"].append(np.repeat(regions[cols], n))
+        columns["label"].append(weights[:, cols].T.ravel())
+        columns["prediction"].append(predicted[split][:, cols].T.ravel())
+        columns["baseline"].append(np.repeat(train_mean[cols], n))
+    return pd.DataFrame({k: np.concatenate(v) for k, v in columns.items()})
+
+
+def _label_keys(session: CaptureSession, split: str, part: Labelled) -> tuple[np.ndarray, np.ndarray]:
+    """The take and frame of each of `part`'s frames (its rows of session.labels). Kept on `part`: the trials of
+    a population job share their splits, and selecting the rows again for each of 344 trials took ~1 s."""
+    cached = getattr(part, "_label_keys", None)
+    if cached is not None and cached[0] is session.labels:
+        return cached[1], cached[2]
+    labels = session.labels[session.labels["split"] == split].iloc[part.index]
+    take, frame = labels["take"].to_numpy(dtype=object), labels["frame"].to_numpy()
+    part._label_keys = (session.labels, take, frame)
+    return take, frame
+
+
+# ---------------------------------------------------------------------------- per-frame errors and warnings
+def add_frame_errors(metrics: dict, rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> None:
+    """metrics["frame_errors"][split][region]: the squared error of each usable labelled val / test frame,
+    averaged over the region's shapes (`uncertainty.frame_errors`; their mean is metrics["mse"]), so a report
+    can put a bootstrap interval over the frames on each MSE. NaN (a frame with no prediction) is None."""
+    out = {}
+    for split in (s for s in ("val", "test") if s in splits):
+        errors = frame_errors(predicted[split], splits[split][1], rt.layout)
+        errors = {r: errors[r] for r in fit_regions} | {"overall": errors["overall" if fit_regions == rt.regions
+                                                                          else fit_regions[0]]}  # fmt: skip
+        out[split] = {r: [float(v) if np.isfinite(v) else None for v in e] for r, e in errors.items()}
+    metrics["frame_errors"] = out
+
+
+def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
+    """Choices a reader should not trust without a look, logged and listed in metrics["warnings"]: a shape
+    parameter at the edge of its grid (the best value may lie outside it), and an ANN whose objective curve is
+    lowest at its last epoch (it was still improving: more epochs may help). Each is also marked beside the
+    choice: metrics["shape"][region]["at_grid_edge"], metrics["ann"][region]["min_at_last_epoch"]."""
+    warnings = []
+    for region, chosen in (metrics.get("shape") or {}).items():
+        edge = grid_edge(chosen.get("epsilon"), selection, region)
+        chosen["at_grid_edge"] = edge
+        if edge:
+            grid = selection[selection["region"] == region]["epsilon"]
+            lo, hi = float(grid.min()), float(grid.max())
+            warnings.append(
+                f"region {region}: shape parameter {chosen['epsilon']:.4g} chosen on the {edge} edge of its grid "
+                f"[{lo:.4g}, {hi:.4g}]; the best value may lie outside it"
+            )
+    split = metrics.get("objective_split", "val")
+    for region, summary in (metrics.get("ann") or {}).items():
+        best, trained = summary.get(f"best_{split}_epoch"), summary.get("epochs_trained")
+        summary["min_at_last_epoch"] = bool(best is not None and best == trained)
+        if summary["min_at_last_epoch"]:
+            warnings.append(f"region {region}: the {split} MSE is lowest at the last epoch ({trained}); the network "
+                            "was still improving, more epochs may help")  # fmt: skip
+    for text in warnings:
+        warn_log.warning("%s", text)
+    metrics["warnings"] = warnings
+
+
+def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> str | None:
+    """'lower' or 'upper' when `epsilon` is the smallest or largest value of the region's searched grid."""
+    if epsilon is None or not len(selection):
+        return None
+    grid = selection[selection["region"] == region]["epsilon"].to_numpy(dtype=float)
+    if len(grid) < 2:
+        return None
+    if np.isclose(epsilon, grid.min()):
+        return "lower"
+    return "upper" if np.isclose(epsilon, grid.max()) else None
+
+
+def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs=None) -> pd.DataFrame:
+    """docs/beyond_paper.md: every-frame MSE and smoothness where the session has per-frame truth (metrics
+    key "every_frame"; `inputs`: the takes' encoded frames, if the caller has them), and a model's predictive
+    std beside each prediction (column "std", model=gp)."""
+    if "pose_selection" in session.meta:
+        metrics["poses"] = session.meta["pose_selection"]
+    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1], inputs)
+    if every is not None:
+        metrics["every_frame"] = every
+    if not rt.has_std:
+        return predictions
+    cols = np.flatnonzero(np.isin([rt.layout.shape_regions[n] for n in rt.layout.shape_names], fit_regions))
+    std = [rt.predict_std(frames)[:, cols].T.ravel() for frames, _ in splits.values()]  # _predictions' order
+    return predictions.assign(std=np.concatenate(std))
+
+
+def _check_preprocess(options: dict) -> dict:
+    """The `preprocess.*` options, typed and range-checked by retarget_lab.experiments.options (the one declaration)."""
+    return check_preprocess(options)

@@ -1,0 +1,1 @@
+"""Using a fitted model on takes: retargeting, gap filling, plausibility checks, previews, pose suggestions."""

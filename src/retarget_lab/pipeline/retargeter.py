@@ -1,0 +1,212 @@
+"""The retargeting pipeline: markers in, blendshape weights out.
+
+    frames (n, M, 3) --stabilise--> aligned --split by region--> (n, 3 m_r) per region
+        --standardise, PCA, whiten, scale--> X_r --model_r--> Y_r --unscale--> weights of region r
+    regions re-assembled --> (n, B) weights
+
+Every transform is fitted on the training frames only and then applied unchanged to validation frames, test
+frames and whole clips, as in the paper (section 4.1). One model is fitted per region.
+
+Targets are scaled with the *known* range of a blendshape weight, [0, 1] -> `scale`, not with the training
+minimum and maximum: a shape that peaks at 0.6 in the training poses is not stretched, a shape that never moves
+in training does not divide by zero, and an MSE in model units is the MSE in weight units times a constant
+(`target_gain ** 2`), so curves and selections can be read in weight units.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping
+
+import numpy as np
+from sklearn.base import clone
+
+from retarget_lab.data.session import Layout
+from retarget_lab.errors import RetargetError
+from retarget_lab.inference.plausibility import fit_plausibility
+from retarget_lab.pipeline.preprocess import make_region_transform
+from retarget_lab.pipeline.stabilise import Stabiliser
+
+MIN_RIGID = 3
+
+
+class Retargeter:
+    """Stabilisation, per-region transforms and per-region models, fitted together on training frames.
+
+    `models` is one estimator (cloned for every region) or a mapping region -> estimator (the paper's final
+    system uses a different ANN topology per region). Preprocessing keywords are the `preprocess.*` options.
+    """
+
+    def __init__(
+        self,
+        layout: Layout,
+        models,
+        *,
+        regions: bool = True,
+        stabilise: bool = True,
+        refine_iterations: int = 0,
+        standardise: bool = True,
+        pca_variance: float | None = 0.85,
+        pca_components: int | None = None,
+        whiten: bool = True,
+        scale: tuple[float, float] | None = (0.0, 1.0),
+    ) -> None:
+        self.layout = layout if regions else layout.whole_face()
+        self.models = models
+        self.stabilise = stabilise
+        self.refine_iterations = refine_iterations
+        self.transform_options = dict(
+            standardise=standardise,
+            pca_variance=pca_variance,
+            pca_components=pca_components,
+            whiten=whiten,
+            scale=None if scale is None else tuple(scale),
+        )
+        self.scale = None if scale is None else (float(scale[0]), float(scale[1]))
+        self._check_layout()
+
+    # ------------------------------------------------------------------ layout
+    def _check_layout(self) -> None:
+        if not self.layout.marker_names:
+            raise RetargetError("data", "the marker set is empty")
+        for region in self.layout.regions:
+            if not self.layout.markers_in(region):
+                raise RetargetError("preprocess.regions", f"region {region!r} has blendshapes but no markers")
+        self.rigid_index_ = self.layout.marker_index(list(self.layout.rigid_markers))
+        self.region_markers_ = {r: self.layout.marker_index(self.layout.markers_in(r)) for r in self.layout.regions}
+        self.region_shapes_ = {r: self.layout.shape_index(self.layout.shapes_in(r)) for r in self.layout.regions}
+
+    @property
+    def regions(self) -> list[str]:
+        return self.layout.regions
+
+    @property
+    def target_gain(self) -> float:
+        """Model-space units per weight unit: MSE_model = target_gain**2 * MSE_weights."""
+        return 1.0 if self.scale is None else self.scale[1] - self.scale[0]
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, frames: np.ndarray, weights: np.ndarray, eval_sets=None, callback=None) -> Retargeter:
+        self.fit_preprocessing(frames)
+        inputs = self.encode(frames)
+        targets = self.encode_weights(weights)
+        evals = {k: (self.encode(f), self.encode_weights(w)) for k, (f, w) in (eval_sets or {}).items()}
+        self.fit_models(inputs, targets, evals, callback)
+        return self
+
+    def fit_preprocessing(self, frames: np.ndarray) -> Retargeter:
+        """Fit the stabiliser and every region's input transform on training frames (no NaN allowed)."""
+        frames = np.asarray(frames, dtype=float)
+        bad = ~np.isfinite(frames).all(axis=(1, 2))
+        if bad.any():
+            raise RetargetError("data", f"NaN in {bad.sum()} training frame(s) (first: #{np.flatnonzero(bad)[0]})")
+        self.stabiliser_ = None
+        if self.stabilise:
+            self.stabiliser_ = Stabiliser(
+                rigid_index=list(self.rigid_index_),
+                refine_iterations=self.refine_iterations,
+                min_rigid=MIN_RIGID,
+            ).fit(frames)
+        aligned = self.align(frames)
+        # What the training frames make plausible (inference.plausibility): checked on every retargeted take.
+        self.marker_mean_, self.marker_spread_ = fit_plausibility(aligned)
+        self.transforms_ = {}
+        for region, idx in self.region_markers_.items():
+            x = aligned[:, idx].reshape(len(aligned), -1)
+            self.transforms_[region] = make_region_transform(**self.transform_options).fit(x)
+        return self
+
+    def fit_models(
+        self, inputs: dict, targets: dict, evals: Mapping | None = None, callback: Callable | None = None
+    ) -> Retargeter:
+        """Fit one model per region on encoded inputs and targets; `evals` = {split: (inputs, targets)}."""
+        self.models_ = {}
+        for region in inputs:  # usually every region; the paper's ANN search fits one at a time
+            model = clone(self.models[region] if isinstance(self.models, Mapping) else self.models)
+            kwargs = {}
+            accepts = inspect.signature(model.fit).parameters
+            if evals and "eval_set" in accepts:
+                kwargs["eval_set"] = {k: (x[region], y[region]) for k, (x, y) in evals.items()}
+            if callback is not None and "callback" in accepts:
+                kwargs["callback"] = _bind_region(callback, region)
+            self.models_[region] = model.fit(inputs[region], targets[region], **kwargs)
+        return self
+
+    # ------------------------------------------------------------------ encoding
+    def align(self, frames: np.ndarray) -> np.ndarray:
+        """Stabilised frames; frames with fewer than 3 visible rigid markers come back all-NaN."""
+        frames = np.asarray(frames, dtype=float)
+        if self.stabiliser_ is None:
+            return frames.copy()
+        return self.stabiliser_.transform(frames)
+
+    def unstable_frames(self, frames: np.ndarray) -> np.ndarray:
+        """Boolean mask of frames that cannot be stabilised (fewer than 3 visible rigid markers)."""
+        visible = np.isfinite(np.asarray(frames)[:, self.rigid_index_]).all(axis=-1).sum(axis=-1)
+        return visible < MIN_RIGID if self.stabilise else np.zeros(len(frames), dtype=bool)
+
+    def encode(self, frames: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-region model inputs; a row is NaN where any of the region's markers is missing."""
+        aligned = self.align(frames)
+        return {
+            r: self.transforms_[r].transform(aligned[:, idx].reshape(len(aligned), -1))
+            for r, idx in self.region_markers_.items()
+        }
+
+    def encode_weights(self, weights: np.ndarray) -> dict[str, np.ndarray]:
+        weights = np.asarray(weights, dtype=float)
+        lo = 0.0 if self.scale is None else self.scale[0]
+        return {r: lo + self.target_gain * weights[:, idx] for r, idx in self.region_shapes_.items()}
+
+    def decode_weights(self, outputs: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+        lo = 0.0 if self.scale is None else self.scale[0]
+        weights = np.full((n, len(self.layout.shape_names)), np.nan)
+        for region, idx in self.region_shapes_.items():
+            weights[:, idx] = (outputs[region] - lo) / self.target_gain
+        return weights
+
+    # ------------------------------------------------------------------ prediction
+    def predict_encoded(self, inputs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Model outputs per region; rows whose inputs are not finite stay NaN (never invented), and so does a
+        region without a fitted model (an experiment that fitted one region only)."""
+        outputs = {}
+        for region, x in inputs.items():
+            n_out = len(self.region_shapes_[region])
+            y = np.full((len(x), n_out), np.nan)
+            ok = np.isfinite(x).all(axis=1)
+            if ok.any() and region in self.models_:
+                y[ok] = np.asarray(self.models_[region].predict(x[ok])).reshape(ok.sum(), n_out)
+            outputs[region] = y
+        return outputs
+
+    @property
+    def has_std(self) -> bool:
+        """Whether every fitted region's model gives a predictive standard deviation (the GP's predict_std)."""
+        return bool(self.models_) and all(hasattr(m, "predict_std") for m in self.models_.values())
+
+    def predict_std(self, frames: np.ndarray) -> np.ndarray:
+        """(n, B) predictive standard deviations in weight units (models with predict_std only; NaN where the
+        prediction is NaN). A std scales with the targets' gain, without their offset."""
+        if not self.has_std:
+            raise RetargetError("model", "only a model with a predictive std (model=gp) gives one")
+        inputs = self.encode(np.asarray(frames, dtype=float))
+        std = np.full((len(frames), len(self.layout.shape_names)), np.nan)
+        for region, x in inputs.items():
+            ok = np.isfinite(x).all(axis=1)
+            idx = self.region_shapes_[region]
+            if ok.any() and region in self.models_:
+                rows = np.flatnonzero(ok)
+                std[np.ix_(rows, idx)] = np.asarray(self.models_[region].predict_std(x[ok])).reshape(ok.sum(), -1)
+        return std / self.target_gain
+
+    def predict(self, frames: np.ndarray) -> np.ndarray:
+        """(n, M, 3) marker frames -> (n, B) blendshape weights (NaN for a region whose markers are missing)."""
+        frames = np.asarray(frames, dtype=float)
+        return self.decode_weights(self.predict_encoded(self.encode(frames)), len(frames))
+
+
+def _bind_region(callback: Callable, region: str) -> Callable:
+    def region_callback(epoch, train_mse, eval_mse=None):
+        return callback(region, epoch, train_mse, eval_mse)
+
+    return region_callback
