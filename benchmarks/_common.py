@@ -38,8 +38,10 @@ def print_machine() -> None:
     unset = os.environ.get("BENCH_UNSET_BLAS_VARS")
     print(f"unset for this process: {unset or 'nothing (neither OPENBLAS_CORETYPE nor OPENBLAS_L2_SIZE was set)'}")
     for pool in threadpool_info():
-        print(f"  threadpool: {pool['internal_api']} {pool.get('version')} {pool.get('architecture', '')} "
-              f"threads={pool['num_threads']}")  # fmt: skip
+        print(
+            f"  threadpool: {pool['internal_api']} {pool.get('version')} {pool.get('architecture', '')} "
+            f"threads={pool['num_threads']}"
+        )
 
 
 def peak_rss_mb() -> float:

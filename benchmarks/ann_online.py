@@ -57,8 +57,13 @@ def sklearn_online(hidden: tuple[int, ...], epochs: int) -> MLPRegressor:
 
 def old_train_population():
     """train_population as of BEFORE, loaded from git into its own module."""
-    source = subprocess.run(["git", "show", f"{BEFORE}:src/retarget_lab/models/population.py"], cwd=ROOT,
-                            capture_output=True, text=True, check=True).stdout  # fmt: skip
+    source = subprocess.run(
+        ["git", "show", f"{BEFORE}:src/retarget_lab/models/population.py"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     path = Path(tempfile.mkdtemp()) / "population_before.py"
     path.write_text(source)
     spec = importlib.util.spec_from_file_location("population_before", path)
@@ -110,9 +115,11 @@ def main() -> None:
         result = paper_ann_search(session, epochs=args.epochs, workers=args.workers)
         ours, ours_cpu = time.perf_counter() - started, time.process_time() - cpu
         nets = result.networks
-        print(f"ours (online, pybrain init), workers={args.workers}: {len(nets)} networks x {args.epochs} epochs, "
-              f"{len(result.curves):,} curve rows: {ours:.2f} s wall, {ours_cpu:.2f} s CPU (all threads), "
-              f"peak RSS {_common.peak_rss_mb():.0f} MB")  # fmt: skip
+        print(
+            f"ours (online, pybrain init), workers={args.workers}: {len(nets)} networks x {args.epochs} epochs, "
+            f"{len(result.curves):,} curve rows: {ours:.2f} s wall, {ours_cpu:.2f} s CPU (all threads), "
+            f"peak RSS {_common.peak_rss_mb():.0f} MB"
+        )
     if args.only_ours:
         return
 
@@ -131,20 +138,26 @@ def main() -> None:
             sk_cpu.append((time.process_time() - cpu) / args.peer_epochs)
             blobs |= {f"X{k}": x, f"Y{k}": y, f"sizes{k}": [x.shape[1], *hidden, y.shape[1]]}
     sk, sk_c = sum(sk_per_epoch) * scale, sum(sk_cpu) * scale
-    print(f"sklearn MLPRegressor sgd batch_size=1 (fit, no curves): {np.mean(sk_per_epoch) * 1e3:.2f} ms/epoch "
-          f"on {len(picked)} networks -> {sk:.0f} s wall ({sk_c:.0f} s CPU) for the search; ours {sk / ours:.0f}x "
-          f"wall, {sk_c / ours_cpu:.0f}x CPU")  # fmt: skip
+    print(
+        f"sklearn MLPRegressor sgd batch_size=1 (fit, no curves): {np.mean(sk_per_epoch) * 1e3:.2f} ms/epoch "
+        f"on {len(picked)} networks -> {sk:.0f} s wall ({sk_c:.0f} s CPU) for the search; ours {sk / ours:.0f}x "
+        f"wall, {sk_c / ours_cpu:.0f}x CPU"
+    )
     if PYBRAIN.exists():
         with tempfile.TemporaryDirectory() as tmp:
             np.savez(Path(tmp) / "in.npz", **blobs)
-            subprocess.run([str(PYBRAIN), str(ROOT / "benchmarks" / "pybrain_epochs.py"), f"{tmp}/in.npz",
-                            f"{tmp}/out.npz"], check=True)  # fmt: skip
+            subprocess.run(
+                [str(PYBRAIN), str(ROOT / "benchmarks" / "pybrain_epochs.py"), f"{tmp}/in.npz", f"{tmp}/out.npz"],
+                check=True,
+            )
             with np.load(f"{tmp}/out.npz") as out:
                 pb_per_epoch, pb_cpu = out["per_epoch"], out["cpu_per_epoch"]
         pb, pb_c = pb_per_epoch.sum() * scale, pb_cpu.sum() * scale
-        print(f"PyBrain BackpropTrainer (train(), no curves): {pb_per_epoch.mean() * 1e3:.2f} ms/epoch on "
-              f"{len(picked)} networks -> {pb:.0f} s wall ({pb_c:.0f} s CPU) for the search; ours {pb / ours:.0f}x "
-              f"wall, {pb_c / ours_cpu:.0f}x CPU")  # fmt: skip
+        print(
+            f"PyBrain BackpropTrainer (train(), no curves): {pb_per_epoch.mean() * 1e3:.2f} ms/epoch on "
+            f"{len(picked)} networks -> {pb:.0f} s wall ({pb_c:.0f} s CPU) for the search; ours {pb / ours:.0f}x "
+            f"wall, {pb_c / ours_cpu:.0f}x CPU"
+        )
     else:
         print(f"PyBrain: no side venv at {PYBRAIN} (see .ci/run): skipped")
 
@@ -153,8 +166,9 @@ def main() -> None:
 
         def train_before(specs, *rest, **options):  # the old module's own NetSpec (it has no trainer field)
             fields = before.NetSpec.__dataclass_fields__
-            return before.train_population([before.NetSpec(**{f: getattr(s, f) for f in fields}) for s in specs],
-                                           *rest, **options)  # fmt: skip
+            return before.train_population(
+                [before.NetSpec(**{f: getattr(s, f) for f in fields}) for s in specs], *rest, **options
+            )
 
         for label, trainer in [("after", after), ("before", train_before)] * 2:
             search.train_population = trainer

@@ -48,8 +48,13 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=None, help="epochs per network (default 2000; quick 300)")
     parser.add_argument("--every", type=int, default=None, help="sklearn on every k-th network (default 8)")
     parser.add_argument("--threads", type=int, default=1, help="BLAS threads for our trainer (default 1)")
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2],
-                        help="our trainer's bucket threads; each value is one timed run (default: 1 2)")  # fmt: skip
+    parser.add_argument(
+        "--workers",
+        type=int,
+        nargs="+",
+        default=[1, 2],
+        help="our trainer's bucket threads; each value is one timed run (default: 1 2)",
+    )
     args = parser.parse_args()
     epochs = args.epochs or (300 if args.quick else 2000)
     variances = PAPER_VARIANCES[1:2] if args.quick else PAPER_VARIANCES
@@ -61,14 +66,23 @@ def main() -> None:
     times = {}
     for workers in args.workers:
         started = time.perf_counter()
-        result = paper_ann_search(session, variances=variances, epochs=epochs, threads=args.threads, workers=workers,
-                                  trainer="batch", init="uniform")  # fmt: skip
+        result = paper_ann_search(
+            session,
+            variances=variances,
+            epochs=epochs,
+            threads=args.threads,
+            workers=workers,
+            trainer="batch",
+            init="uniform",
+        )
         times[workers] = time.perf_counter() - started
         nets = result.networks
         rss_ours = _common.peak_rss_mb()
-        print(f"ours, workers={workers}: {len(nets)} networks ({nets.groupby('region').size().to_dict()}), "
-              f"{epochs} epochs, {len(result.curves):,} curve rows (train/val/test every epoch): "
-              f"{times[workers]:.2f} s, peak RSS {rss_ours:.0f} MB")  # fmt: skip
+        print(
+            f"ours, workers={workers}: {len(nets)} networks ({nets.groupby('region').size().to_dict()}), "
+            f"{epochs} epochs, {len(result.curves):,} curve rows (train/val/test every epoch): "
+            f"{times[workers]:.2f} s, peak RSS {rss_ours:.0f} MB"
+        )
 
     # The peer, on the same encoded data and topologies.
     encoded = {v: encode_session(session, v)[1] for v in variances}

@@ -42,8 +42,10 @@ def main() -> None:
         result = paper_ann_search(session, epochs=args.epochs, workers=args.workers, **options)
         counts = spikes(result.curves)
         seconds = time.perf_counter() - started
-        print(f"{label}: {len(result.networks)} networks x {args.epochs} epochs ({seconds:.0f} s): "
-              f"a > 50 % one-epoch jump in {counts}")  # fmt: skip
+        print(
+            f"{label}: {len(result.networks)} networks x {args.epochs} epochs ({seconds:.0f} s): "
+            f"a > 50 % one-epoch jump in {counts}"
+        )
 
 
 if __name__ == "__main__":

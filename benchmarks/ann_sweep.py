@@ -52,8 +52,14 @@ def storage_url(storage_dir: Path, name: str, journal: bool) -> str:
 
 
 def sweep(out: Path, storage: str, *overrides: str) -> float:
-    return run("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}",
-               f"hydra.sweeper.storage={storage}", *overrides)  # fmt: skip
+    return run(
+        "retarget-lab",
+        "-m",
+        "+sweeps=ann_search",
+        f"hydra.sweep.dir={out}",
+        f"hydra.sweeper.storage={storage}",
+        *overrides,
+    )
 
 
 def write_cost(storage_dir: Path, writes: int = 200) -> tuple[float, float]:
@@ -101,8 +107,7 @@ def main() -> None:
     parser.add_argument("--report-every", type=int, default=None, help="trial.report_every (default: the sweep's)")
     parser.add_argument("--subset", type=int, default=12, help="trials of the population-off comparison (0: skip)")
     parser.add_argument("--storage-dir", type=Path, default=None, help="folder of the storage files (default: tmp)")
-    parser.add_argument("--sqlite", action="store_true",
-                        help="SQLite storage instead of the sweep file's journal file")  # fmt: skip
+    parser.add_argument("--sqlite", action="store_true", help="SQLite storage instead of the sweep file's journal file")
     args = parser.parse_args()
     _common.print_machine()
     work = Path(tempfile.mkdtemp(prefix="ann_sweep_"))
@@ -115,39 +120,51 @@ def main() -> None:
     pop = work / "population"
     url = storage_url(storage_dir, "population", journal=not args.sqlite)
     ours = sweep(pop, url, *extra)
-    report = run("retarget-lab-report", "--storage", url,
-                 "--out", str(work / "report"))  # fmt: skip
+    report = run("retarget-lab-report", "--storage", url, "--out", str(work / "report"))
     rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     study = optuna.load_study(study_name=STUDY, storage=open_storage(url))
     trials = study.get_trials(deepcopy=False)
     states = {s: sum(t.state.name == s for t in trials) for s in ("COMPLETE", "PRUNED", "FAIL")}
     values = sum(len(t.intermediate_values) for t in trials) / len(trials)
     attrs = sum(len(t.user_attrs) for t in trials) / len(trials)
-    print(f"population sweep: {len(trials)} trials {states}: {ours:.1f} s; report {report:.1f} s; "
-          f"together {ours + report:.1f} s (target <= 60 s, issue 11); peak RSS of a child {rss:.0f} MB")  # fmt: skip
+    print(
+        f"population sweep: {len(trials)} trials {states}: {ours:.1f} s; report {report:.1f} s; "
+        f"together {ours + report:.1f} s (target <= 60 s, issue 11); peak RSS of a child {rss:.0f} MB"
+    )
 
     per_report, per_attr = write_cost(storage_dir)
     batched = batched_write_cost(storage_dir, len(trials), round(values), round(attrs))
-    print(f"storage: {values:.0f} intermediate values + {attrs:.0f} user attrs per trial. One at a time (a "
-          f"single-trial job): one report {per_report * 1e3:.2f} ms, one user attr {per_attr * 1e3:.2f} ms on "
-          f"{storage_dir}: ~{(values * per_report + attrs * per_attr) * 1e3:.0f} ms per trial "
-          f"(~{(values * per_report + attrs * per_attr) * len(trials):.0f} s for the sweep). Batched (a "
-          f"population job): {batched * 1e3:.3f} ms per row, ~{batched * (values + attrs) * len(trials):.1f} s "
-          "for the sweep; besides both, the sweeper's ask and tell")  # fmt: skip
+    print(
+        f"storage: {values:.0f} intermediate values + {attrs:.0f} user attrs per trial. One at a time (a "
+        f"single-trial job): one report {per_report * 1e3:.2f} ms, one user attr {per_attr * 1e3:.2f} ms on "
+        f"{storage_dir}: ~{(values * per_report + attrs * per_attr) * 1e3:.0f} ms per trial "
+        f"(~{(values * per_report + attrs * per_attr) * len(trials):.0f} s for the sweep). Batched (a "
+        f"population job): {batched * 1e3:.3f} ms per row, ~{batched * (values + attrs) * len(trials):.1f} s "
+        "for the sweep; besides both, the sweeper's ask and tell"
+    )
     epochs = args.epochs or 5000
     for every in (1, 10, 50, 250):
         n = -(-epochs // every) + (epochs % every != 0)
-        print(f"  report_every={every:<4} {n:5d} values per trial: {n * per_report:7.2f} s per trial, "
-              f"{n * per_report * len(trials) / 60:6.1f} min for {len(trials)} trials")  # fmt: skip
+        print(
+            f"  report_every={every:<4} {n:5d} values per trial: {n * per_report:7.2f} s per trial, "
+            f"{n * per_report * len(trials) / 60:6.1f} min for {len(trials)} trials"
+        )
 
     if args.subset:
         single = work / "single"
-        peer = sweep(single, storage_url(storage_dir, "single", journal=not args.sqlite), *extra,
-                     "hydra.sweeper.population=false", "hydra.sweeper.n_jobs=1",
-                     f"hydra.sweeper.n_trials={args.subset}")  # fmt: skip
+        peer = sweep(
+            single,
+            storage_url(storage_dir, "single", journal=not args.sqlite),
+            *extra,
+            "hydra.sweeper.population=false",
+            "hydra.sweeper.n_jobs=1",
+            f"hydra.sweeper.n_trials={args.subset}",
+        )
         scaled = peer * len(trials) / args.subset
-        print(f"population off (one job per trial): {args.subset} trials {peer:.1f} s, scaled to {len(trials)}: "
-              f"{scaled:.0f} s; ratio {scaled / ours:.1f}x")  # fmt: skip
+        print(
+            f"population off (one job per trial): {args.subset} trials {peer:.1f} s, scaled to {len(trials)}: "
+            f"{scaled:.0f} s; ratio {scaled / ours:.1f}x"
+        )
     if not os.environ.get("KEEP"):
         shutil.rmtree(work, ignore_errors=True)
         for db in ("population.db", "single.db", "population.journal", "single.journal"):

@@ -68,8 +68,15 @@ def run(folder: Path, seconds: float, peer: bool) -> dict:
         assert ours in text
         script.write_text(text.replace(ours, PEER_LOOP))
     args = {"script": str(script), "shapes": SHAPES, "out": str(folder / "time.json")}
-    cmd = ["blender", "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr",
-           f"ARGS = {json.dumps(args)!r}\n{DRIVER}"]  # fmt: skip
+    cmd = [
+        "blender",
+        "-b",
+        "--factory-startup",
+        "--python-exit-code",
+        "1",
+        "--python-expr",
+        f"ARGS = {json.dumps(args)!r}\n{DRIVER}",
+    ]
     subprocess.run(cmd, cwd=folder, capture_output=True, check=True, timeout=3600)
     return json.loads((folder / "time.json").read_text())
 
@@ -91,8 +98,10 @@ def main() -> None:
     print(f"Blender {ours['version']}, {len(SHAPES)} shapes at {RATE:g} Hz")
     print(f"ours (F-curves, foreach_set): {args.seconds:g} s take, {ours['keys']} keys in {ours['seconds']:.2f} s")
     scaled = peer["seconds"] * scale
-    print(f"peer (keyframe_insert per key): {args.peer_seconds:g} s take, {peer['keys']} keys in "
-          f"{peer['seconds']:.2f} s -> {scaled:.1f} s scaled x{scale:g} to {args.seconds:g} s")  # fmt: skip
+    print(
+        f"peer (keyframe_insert per key): {args.peer_seconds:g} s take, {peer['keys']} keys in "
+        f"{peer['seconds']:.2f} s -> {scaled:.1f} s scaled x{scale:g} to {args.seconds:g} s"
+    )
     print(f"ratio (peer scaled / ours): {scaled / ours['seconds']:.0f}x")
 
 

@@ -50,9 +50,18 @@ def cluster_url() -> str:
 
 
 def sweep(url: str, study: str, out: Path, epochs: int, extra: tuple[str, ...]) -> float:
-    args = [str(BIN / "retarget-lab"), "-m", "+sweeps=ann_search", "hydra/launcher=slurm",
-            f"hydra.sweeper.storage={url}", f"hydra.sweeper.study_name={study}", f"hydra.sweep.dir={out}",
-            f"model.epochs={epochs}", "hydra.sweeper.console=quiet", *extra]  # fmt: skip
+    args = [
+        str(BIN / "retarget-lab"),
+        "-m",
+        "+sweeps=ann_search",
+        "hydra/launcher=slurm",
+        f"hydra.sweeper.storage={url}",
+        f"hydra.sweeper.study_name={study}",
+        f"hydra.sweep.dir={out}",
+        f"model.epochs={epochs}",
+        "hydra.sweeper.console=quiet",
+        *extra,
+    ]
     started = time.perf_counter()
     done = subprocess.run(args, capture_output=True, text=True)
     seconds = time.perf_counter() - started
@@ -65,8 +74,11 @@ def spans(out: Path) -> list[str]:
     """Each SLURM job of the sweep: id, CPUs, start, end (from the accounting, a moment after the results)."""
     ids = sorted({p.name.split("_")[0] for p in (out / ".submitit").iterdir() if not p.name.startswith(".")})
     for _ in range(60):
-        rows = subprocess.run(["sacct", "-n", "-X", "-P", "-o", "JobID,AllocCPUS,Start,End", *[f"-j{i}" for i in ids]],
-                              capture_output=True, text=True).stdout.split()  # fmt: skip
+        rows = subprocess.run(
+            ["sacct", "-n", "-X", "-P", "-o", "JobID,AllocCPUS,Start,End", *[f"-j{i}" for i in ids]],
+            capture_output=True,
+            text=True,
+        ).stdout.split()
         if rows and all("Unknown" not in r for r in rows):
             return rows
         time.sleep(1)

@@ -61,13 +61,20 @@ def build(sweep: Path, trials: int, epochs: int, fmt: str) -> None:
         mse = {split: 0.05 * np.exp(-epoch / 2000) + 0.01 * rng.random(epochs) for split in SPLITS}
         parts = [pd.DataFrame({"epoch": epoch, "region": region, "split": s, "mse": mse[s]}) for s in SPLITS]
         write(job / f"curves.{fmt}", pd.concat(parts, ignore_index=True))
-        config = {"model": {"name": "ann", "hidden": [10, 10], "epochs": epochs}, "region": region,
-                  "preprocess": {"pca_variance": 0.85}, "objective": "val"}  # fmt: skip
+        config = {
+            "model": {"name": "ann", "hidden": [10, 10], "epochs": epochs},
+            "region": region,
+            "preprocess": {"pca_variance": 0.85},
+            "objective": "val",
+        }
         write_json(job / "config.json", config)
         write_json(job / "metrics.json", {"regions": [region]})
         attrs = {"job_dir": str(job), f"mse/test/{region}": 0.02, f"mse/val/{region}": 0.02}
-        study.add_trial(create_trial(state=TrialState.COMPLETE, value=0.02, params={"region": region},
-                                     distributions=dist, user_attrs=attrs))  # fmt: skip
+        study.add_trial(
+            create_trial(
+                state=TrialState.COMPLETE, value=0.02, params={"region": region}, distributions=dist, user_attrs=attrs
+            )
+        )
 
 
 def old_load(sweep: Path) -> pd.DataFrame:
@@ -133,25 +140,33 @@ def main() -> None:
             t = time.perf_counter()
             build(root / fmt, args.trials, args.epochs, fmt)
             files = list((root / fmt).glob(f"*/curves.{fmt}"))
-            print(f"built {args.trials} jobs with curves.{fmt} in {time.perf_counter() - t:.0f} s: "
-                  f"{du(files):.0f} MB of job curves")  # fmt: skip
+            print(
+                f"built {args.trials} jobs with curves.{fmt} in {time.perf_counter() - t:.0f} s: "
+                f"{du(files):.0f} MB of job curves"
+            )
         results = {
             "ours, jobs' curves.parquet": child(root / "parquet", "ours"),
             "ours, jobs' curves.csv": child(root / "csv", "ours"),
             "peer (the loader before), jobs' curves.csv": child(root / "csv", "old"),
         }
         for name, r in results.items():
-            print(f"{name}: {r['curve_rows']} curve rows, tables hold {r['held_mb']:.0f} MB, peak RSS growth "
-                  f"{r['peak_rss_growth_mb']:.0f} MB, {r['seconds']:.1f} s")  # fmt: skip
+            print(
+                f"{name}: {r['curve_rows']} curve rows, tables hold {r['held_mb']:.0f} MB, peak RSS growth "
+                f"{r['peak_rss_growth_mb']:.0f} MB, {r['seconds']:.1f} s"
+            )
         ours, peer = results["ours, jobs' curves.parquet"], results["peer (the loader before), jobs' curves.csv"]
-        print(f"held: peer / ours = {peer['held_mb'] / ours['held_mb']:.1f}x; peak RSS growth: "
-              f"{peer['peak_rss_growth_mb'] / ours['peak_rss_growth_mb']:.1f}x")  # fmt: skip
+        print(
+            f"held: peer / ours = {peer['held_mb'] / ours['held_mb']:.1f}x; peak RSS growth: "
+            f"{peer['peak_rss_growth_mb'] / ours['peak_rss_growth_mb']:.1f}x"
+        )
         from retarget_lab.reports.tables import load_sweep
 
         out = root / "report"
         load_sweep(root / "parquet").write(out, curves_csv=True)
-        print(f"report: curves.parquet {du([out / 'curves.parquet']):.0f} MB, curves.csv (only with --curves-csv) "
-              f"{du([out / 'curves.csv']):.0f} MB")  # fmt: skip
+        print(
+            f"report: curves.parquet {du([out / 'curves.parquet']):.0f} MB, curves.csv (only with --curves-csv) "
+            f"{du([out / 'curves.csv']):.0f} MB"
+        )
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

@@ -52,8 +52,7 @@ def main() -> None:
     timed("_finish")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "sweep"
-        sys.argv = ["retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}",
-                    f"model.epochs={args.epochs}"]  # fmt: skip
+        sys.argv = ["retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", f"model.epochs={args.epochs}"]
         cpu, wall = time.process_time(), time.perf_counter()
         try:
             app.main()
@@ -65,10 +64,14 @@ def main() -> None:
     n = CALLS["_beyond_paper"]
     every, finish = SPENT["_beyond_paper"], SPENT["_finish"]
     print(f"sweep: {done} trials finished, {args.epochs} epochs, {wall:.1f} s wall, {cpu:.1f} s CPU")
-    print(f"every-frame pass: {every:.1f} s CPU in {n} calls ({1e3 * every / max(n, 1):.1f} ms per trial), "
-          f"{100 * every / cpu:.1f} % of the sweep's CPU")  # fmt: skip
-    print(f"rest of _finish (metrics, predictions, saving): {finish - every:.1f} s CPU "
-          f"({1e3 * (finish - every) / max(CALLS['_finish'], 1):.1f} ms per trial)")  # fmt: skip
+    print(
+        f"every-frame pass: {every:.1f} s CPU in {n} calls ({1e3 * every / max(n, 1):.1f} ms per trial), "
+        f"{100 * every / cpu:.1f} % of the sweep's CPU"
+    )
+    print(
+        f"rest of _finish (metrics, predictions, saving): {finish - every:.1f} s CPU "
+        f"({1e3 * (finish - every) / max(CALLS['_finish'], 1):.1f} ms per trial)"
+    )
 
 
 if __name__ == "__main__":

@@ -39,8 +39,10 @@ def scipy_study(session) -> list[tuple]:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")  # ill-conditioned systems at some grid values
                         rbf = Rbf(*x.T, y, function=kernel, epsilon=eps, mode="N-D")
-                    mse = [np.mean((rbf(*encoded[s][region][0].T) - encoded[s][region][1]) ** 2) / g2
-                           for s in ("val", "test")]  # fmt: skip
+                    mse = [
+                        np.mean((rbf(*encoded[s][region][0].T) - encoded[s][region][1]) ** 2) / g2
+                        for s in ("val", "test")
+                    ]
                     rows.append((kernel, region, variance, *mse, np.linalg.cond(rbf.A)))
     return rows
 

@@ -23,8 +23,15 @@ from retarget_lab.data.embedded import make_session  # noqa: E402
 from retarget_lab.experiments.run import make_models  # noqa: E402
 from retarget_lab.pipeline.retargeter import Retargeter  # noqa: E402
 
-FINAL_ANN = {"name": "ann", "hidden": None, "region_hidden": {"upper": [10, 10], "eyes": [15, 10], "lower": [25]},
-             "activation": "sigmoid", "learning_rate": 0.01, "epochs": 1500, "seed": 0}  # fmt: skip
+FINAL_ANN = {
+    "name": "ann",
+    "hidden": None,
+    "region_hidden": {"upper": [10, 10], "eyes": [15, 10], "lower": [25]},
+    "activation": "sigmoid",
+    "learning_rate": 0.01,
+    "epochs": 1500,
+    "seed": 0,
+}
 
 
 def best_of(f, repeats: int) -> float:
@@ -44,8 +51,10 @@ def main() -> None:
     rt.fit(frames, weights)
     clip = session.takes["monologue"]
     seconds = len(clip) / session.rate
-    print(f"clip: monologue, {len(clip)} frames at {session.rate:.0f} Hz = {seconds:.1f} s, "
-          f"{int(np.isnan(clip).any(axis=2).any(axis=1).sum())} frames with gaps")  # fmt: skip
+    print(
+        f"clip: monologue, {len(clip)} frames at {session.rate:.0f} Hz = {seconds:.1f} s, "
+        f"{int(np.isnan(clip).any(axis=2).any(axis=1).sum())} frames with gaps"
+    )
 
     out = rt.predict(clip)
     ours = best_of(lambda: rt.predict(clip), 7)

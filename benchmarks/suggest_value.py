@@ -55,8 +55,10 @@ def main() -> None:
     start = base.metrics["every_frame"]["mse"]["overall"]
     print(f"{args.model}: {args.start} farthest poses: every-frame MSE {start:.5f}")
     print(f"  + {args.add} suggested frames: {every_frame_mse(with_labels(session, 'facs', suggested), model):.5f}")
-    print(f"  + {args.add} random frames ({args.draws} draws): median {np.median(randoms):.5f} "
-          f"[{min(randoms):.5f}, {max(randoms):.5f}]")  # fmt: skip
+    print(
+        f"  + {args.add} random frames ({args.draws} draws): median {np.median(randoms):.5f} "
+        f"[{min(randoms):.5f}, {max(randoms):.5f}]"
+    )
 
 
 if __name__ == "__main__":

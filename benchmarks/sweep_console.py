@@ -48,9 +48,18 @@ main()
 
 def sweep(out: Path, console: str, storage: str, epochs: int, spent: Path) -> float:
     """Wall-clock seconds of one sweep; `progress` runs with stderr on a pseudo-terminal (the bar), timed."""
-    command = [sys.executable, "-c", TIMED, str(spent), "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}",
-               f"hydra.sweeper.storage={storage}", f"model.epochs={epochs}",
-               f"hydra.sweeper.console={console}"]  # fmt: skip
+    command = [
+        sys.executable,
+        "-c",
+        TIMED,
+        str(spent),
+        "-m",
+        "+sweeps=ann_search",
+        f"hydra.sweep.dir={out}",
+        f"hydra.sweeper.storage={storage}",
+        f"model.epochs={epochs}",
+        f"hydra.sweeper.console={console}",
+    ]
     main, child = pty.openpty()
     started = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=child if console == "progress" else None)

@@ -72,11 +72,20 @@ def _take(seed: int = 0) -> TakeResult:
 
 
 def _blender(folder: Path, samples: list[int]) -> dict:
-    args = {"script": str(folder / BLENDER_SCRIPT), "mesh_shapes": SHAPES[:-1], "samples": samples,
-            "out": str(folder / "keyed.json")}  # fmt: skip
+    args = {
+        "script": str(folder / BLENDER_SCRIPT),
+        "mesh_shapes": SHAPES[:-1],
+        "samples": samples,
+        "out": str(folder / "keyed.json"),
+    }
     expr = f"ARGS = {json.dumps(args)!r}\n{DRIVER}"
-    done = subprocess.run([BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr", expr],
-                          cwd=folder, capture_output=True, text=True, timeout=600)  # fmt: skip
+    done = subprocess.run(
+        [BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python-expr", expr],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     keyed = json.loads((folder / "keyed.json").read_text())
     keyed["stdout"] = done.stdout
@@ -143,6 +152,8 @@ def test_a_minute_of_52_shapes_is_keyed_fast(linear):
     """The time goes into benchmarks/README.md, not into an assert (target: <= 5 s); printed with -s."""
     folder, result, samples, keyed = linear
     frames = int(RATE * SECONDS)
-    print(f"\nBlender {keyed['version']}: apply_weights.py keyed {len(keyed['curves'])} shapes x {frames} frames "
-          f"({sum(len(c['frames']) for c in keyed['curves'].values())} keys) in {keyed['seconds']:.2f} s")  # fmt: skip
+    print(
+        f"\nBlender {keyed['version']}: apply_weights.py keyed {len(keyed['curves'])} shapes x {frames} frames "
+        f"({sum(len(c['frames']) for c in keyed['curves'].values())} keys) in {keyed['seconds']:.2f} s"
+    )
     assert len(keyed["curves"]) == 52 and keyed["seconds"] > 0

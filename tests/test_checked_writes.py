@@ -23,13 +23,16 @@ main(sys.argv[1:])
 
 
 def export(out: Path, *args: str, limit: int = 1 << 40) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", EXPORT.format(limit=limit), str(out), *args],
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-c", EXPORT.format(limit=limit), str(out), *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def snapshot(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(folder.rglob("*"))}  # fmt: skip
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        for p in sorted(folder.rglob("*"))
+    }
 
 
 @pytest.fixture(scope="module")

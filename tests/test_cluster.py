@@ -201,8 +201,13 @@ def search(cluster: Cluster, tmp_path_factory: pytest.TempPathFactory) -> dict:
     result = run_cli(*args)
     assert result.returncode == 0, result.stderr[-3000:]
     journal = f"{base / 'local' / 'optuna.journal'}"
-    return {"local": study_of(journal, "ann_search"), "slurm": study_of(cluster.url, name), "name": name,
-            "dir": base / "slurm", "stderr": result.stderr}  # fmt: skip
+    return {
+        "local": study_of(journal, "ann_search"),
+        "slurm": study_of(cluster.url, name),
+        "name": name,
+        "dir": base / "slurm",
+        "stderr": result.stderr,
+    }
 
 
 def test_the_search_on_slurm_and_postgresql_equals_the_single_machine_run(search: dict) -> None:
@@ -267,8 +272,16 @@ def test_population_size_splits_a_batch_into_near_equal_jobs(tmp_path: Path) -> 
     """No cluster needed: with the basic launcher, 4 trials at population_size=3 are 2 jobs of 2 (not 3 + 1)."""
     out = tmp_path / "sweep"
     grid = ("model.hidden=[5],[10]", "preprocess.pca_variance=0.8,0.9")
-    result = run_cli("retarget-lab", "-m", *CHEAP, *grid, "hydra.sweeper.n_trials=4", "hydra.sweeper.n_jobs=4",
-                     "hydra.sweeper.population_size=3", f"hydra.sweep.dir={out}")  # fmt: skip
+    result = run_cli(
+        "retarget-lab",
+        "-m",
+        *CHEAP,
+        *grid,
+        "hydra.sweeper.n_trials=4",
+        "hydra.sweeper.n_jobs=4",
+        "hydra.sweeper.population_size=3",
+        f"hydra.sweep.dir={out}",
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     batches = sorted(p for p in out.iterdir() if p.name.startswith("batch_"))
     assert [len(list(b.glob("trial_*"))) for b in batches] == [2, 2]
@@ -365,7 +378,7 @@ def test_postgresql_restarted_mid_sweep_loses_no_trial_and_counts_none_twice(clu
     """The database server restarts while a sweep runs: the sweep either carries on or stops with one line; a
     re-run completes it. Exactly n_trials count, no grid point twice, every counted trial COMPLETE."""
     name = cluster.study("restart")
-    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, *SLOW, slurm_jobs=False)  # fmt: skip
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, *SLOW, slurm_jobs=False)
     proc = start(args, tmp_path / "first.log")
     try:
         wait_for(lambda: n_counted(cluster.url, name) >= 2, 180, "two trials")
@@ -394,8 +407,15 @@ def test_a_drained_node_makes_the_jobs_wait(cluster: Cluster, tmp_path: Path) ->
     trials RUNNING); once the node is resumed, the job runs and the sweep completes."""
     node = slurm("sinfo", "-h", "-o", "%n").split()[0]
     name = cluster.study("drain")
-    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, "model.hidden=[5],[10]", "hydra.sweeper.n_trials=2",
-                    "hydra.sweeper.n_jobs=2")  # fmt: skip
+    args = sweep_on(
+        cluster,
+        name,
+        tmp_path / "sweep",
+        *CHEAP,
+        "model.hidden=[5],[10]",
+        "hydra.sweeper.n_trials=2",
+        "hydra.sweeper.n_jobs=2",
+    )
     slurm("scontrol", "update", f"nodename={node}", "state=drain", "reason=retarget_lab test")
     proc = None
     try:
@@ -417,7 +437,7 @@ def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path
     """SIGKILL to the sweeper (its login node rebooted): a re-run of the same command adopts the study: the
     finished trials stay, the trial it was running is freed (FAIL, discarded) and run again."""
     name = cluster.study("killed")
-    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, *SLOW, slurm_jobs=False)  # fmt: skip
+    args = sweep_on(cluster, name, tmp_path / "sweep", *CHEAP, *GRID, *SLOW, slurm_jobs=False)
     proc = start(args, tmp_path / "first.log")
     try:
         wait_for(lambda: n_counted(cluster.url, name) >= 2, 180, "two trials")

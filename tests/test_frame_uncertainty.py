@@ -53,12 +53,19 @@ def test_shape_on_the_grid_edge_is_warned(rbfn_run, caplog) -> None:
 
 
 def test_epoch_minimum_at_the_last_epoch_is_warned() -> None:
-    metrics = {"objective_split": "val", "ann": {"eyes": {"best_val_epoch": 40, "epochs_trained": 40},
-                                                 "lower": {"best_val_epoch": 12, "epochs_trained": 40}}}  # fmt: skip
+    metrics = {
+        "objective_split": "val",
+        "ann": {
+            "eyes": {"best_val_epoch": 40, "epochs_trained": 40},
+            "lower": {"best_val_epoch": 12, "epochs_trained": 40},
+        },
+    }
     add_warnings(metrics, pd.DataFrame())
     assert metrics["ann"]["eyes"]["min_at_last_epoch"] and not metrics["ann"]["lower"]["min_at_last_epoch"]
-    assert metrics["warnings"] == ["region eyes: the val MSE is lowest at the last epoch (40); the network was "
-                                   "still improving, more epochs may help"]  # fmt: skip
+    assert metrics["warnings"] == [
+        "region eyes: the val MSE is lowest at the last epoch (40); the network was "
+        "still improving, more epochs may help"
+    ]
     # a real short run: 20 epochs of a small network still improve at the end
     run = run_experiment(make_session(seed=0), model={"name": "ann", "hidden": [5], "epochs": 20}, region="eyes")
     summary = run.metrics["ann"]["eyes"]

@@ -13,16 +13,35 @@ from retarget_lab.cli.configs import CONF_DIR, sweeps_root
 
 
 def test_wheel_carries_configs_sweeps_and_assets(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "-w",
-                           str(tmp_path), str(ROOT)], capture_output=True, text=True, timeout=300)  # fmt: skip
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(tmp_path),
+            str(ROOT),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     (wheel,) = tmp_path.glob("retarget_lab-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     shipped = {f"retarget_lab/conf/{p.relative_to(ROOT / 'conf').as_posix()}" for p in (ROOT / "conf").rglob("*.yaml")}
-    shipped |= {f"retarget_lab/conf/sweeps/{p.relative_to(ROOT / 'sweeps').as_posix()}"
-                for p in (ROOT / "sweeps").rglob("*.yaml")}  # fmt: skip
-    shipped |= {f"retarget_lab/assets/{n}" for n in ("ict_facekit.npz", "alex_rom_3.npz", "LICENSE.ict-facekit",
-                                                     "LICENSE.livelinkface", "README.md")}  # fmt: skip
+    shipped |= {
+        f"retarget_lab/conf/sweeps/{p.relative_to(ROOT / 'sweeps').as_posix()}"
+        for p in (ROOT / "sweeps").rglob("*.yaml")
+    }
+    shipped |= {
+        f"retarget_lab/assets/{n}"
+        for n in ("ict_facekit.npz", "alex_rom_3.npz", "LICENSE.ict-facekit", "LICENSE.livelinkface", "README.md")
+    }
     shipped |= {"retarget_lab/conf/__init__.py", "hydra_plugins/retarget_lab_sweeper/config.py"}
     assert shipped <= names, sorted(shipped - names)
     assert not [n for n in names if n.endswith((".obj", ".csv"))]  # no raw third-party files

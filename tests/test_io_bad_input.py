@@ -102,7 +102,8 @@ def test_c3d_all_nan_marker(tmp_path):
     path = raw_c3d(tmp_path / "t.c3d", ["a", "b", "c"], positions)
     assert error(read_c3d, path) == f"{path}: marker 'b' is occluded in every frame"
     assert error(write_c3d, tmp_path / "w.c3d", ["a", "b", "c"], positions, 120.0) == (
-        f"{tmp_path / 'w.c3d'}: marker 'b' is occluded in every frame")
+        f"{tmp_path / 'w.c3d'}: marker 'b' is occluded in every frame"
+    )
     assert not (tmp_path / "w.c3d").exists()
 
 
@@ -118,8 +119,9 @@ def test_trc_ragged_row(tmp_path):
 
 def test_trc_not_trc(tmp_path):
     (tmp_path / "t.trc").write_text("hello\n")
-    assert error(read_trc, tmp_path / "t.trc").endswith("not a TRC file (line 1 must start with PathFileType, "
-                                                       "then 4 header lines)")
+    assert error(read_trc, tmp_path / "t.trc").endswith(
+        "not a TRC file (line 1 must start with PathFileType, then 4 header lines)"
+    )
 
 
 # ---------------------------------------------------------------------------------------------- labels CSV
@@ -145,19 +147,27 @@ def test_labels_good_any_column_order_and_clamped(tmp_path):
     "rows, header, problem",
     [
         (["angry,3,train,0.5,0.5"], None, "line 2: unknown take 'angry'"),
-        (["happy,3,train,0.5,0.5", "sad,5,train,0.5,0.5"], None,
-         "line 3: frame 5 out of range for take 'sad' (5 frames, counted from 0)"),
-        (["happy,3,train,0.5,0.5,0.1"], "take,frame,split,eyeBlinkLeft,jawOpen,tongueOut",
-         "unknown blendshapes: tongueOut"),
-        (["happy,3,train,0.5,0.5,0.5"], "take,frame,split,eyeBlinkLeft,jawOpen,jawOpen",
-         "duplicate columns: jawOpen"),
+        (
+            ["happy,3,train,0.5,0.5", "sad,5,train,0.5,0.5"],
+            None,
+            "line 3: frame 5 out of range for take 'sad' (5 frames, counted from 0)",
+        ),
+        (
+            ["happy,3,train,0.5,0.5,0.1"],
+            "take,frame,split,eyeBlinkLeft,jawOpen,tongueOut",
+            "unknown blendshapes: tongueOut",
+        ),
+        (["happy,3,train,0.5,0.5,0.5"], "take,frame,split,eyeBlinkLeft,jawOpen,jawOpen", "duplicate columns: jawOpen"),
         (["happy,3,train,0.5,wide"], None, "line 2, column 'jawOpen': 'wide' is not a number"),
         (["happy,3,train,NaN,0.5"], None, "line 2, column 'eyeBlinkLeft': 'NaN' is not a finite weight"),
         (["happy,3,train,,0.5"], None, "line 2, column 'eyeBlinkLeft': missing weight"),
         (["happy,3,train,0.5,3.0"], None, "line 2, column 'jawOpen': weight 3 is outside [0, 1]"),
         (["happy,3,holdout,0.5,0.5"], None, "line 2: unknown split 'holdout' (use train, val or test)"),
-        (["happy,3,train,0.5,0.5", "happy,3,val,0.1,0.1"], None,
-         "line 3: frame 3 of take 'happy' is already labelled on line 2"),
+        (
+            ["happy,3,train,0.5,0.5", "happy,3,val,0.1,0.1"],
+            None,
+            "line 3: frame 3 of take 'happy' is already labelled on line 2",
+        ),
         (["happy,3,train,0.5"], None, "line 2: 4 cells, the header has 5"),
         (["happy,3,train,0.5"], "take,frame,split,eyeBlinkLeft", "missing blendshape columns: jawOpen"),
     ],
@@ -203,7 +213,8 @@ def test_take_missing_a_marker(folder):
 def test_fewer_than_three_rigid_markers(folder):
     path = edit_layout(folder, lambda y: y["markers"].update(mk2="top"))
     assert error(load_session, folder) == (
-        f"{path}: needs at least 3 markers in region 'rigid' for stabilisation, has 2")
+        f"{path}: needs at least 3 markers in region 'rigid' for stabilisation, has 2"
+    )
 
 
 def test_yaml_unknown_key(folder):
@@ -223,8 +234,9 @@ def test_missing_folder(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- fuzz
-FUZZ = settings(max_examples=100, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture])
+FUZZ = settings(
+    max_examples=100, deadline=None, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 
 @pytest.fixture(scope="module")
@@ -261,9 +273,11 @@ def test_fuzz_random_bytes(tmp_path, kind, data):
 
 
 @FUZZ
-@given(kind=st.sampled_from(["c3d", "trc", "csv"]),
-       edits=st.lists(st.tuples(st.integers(0, 4000), st.integers(0, 255)), min_size=1, max_size=8),
-       cut=st.none() | st.integers(0, 4000))
+@given(
+    kind=st.sampled_from(["c3d", "trc", "csv"]),
+    edits=st.lists(st.tuples(st.integers(0, 4000), st.integers(0, 255)), min_size=1, max_size=8),
+    cut=st.none() | st.integers(0, 4000),
+)
 def test_fuzz_mutated_files(tmp_path, samples, kind, edits, cut):
     path = tmp_path / f"fuzz.{kind}"
     path.write_bytes(mutate(samples[kind], edits, cut))

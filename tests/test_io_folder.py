@@ -24,12 +24,22 @@ def small_session(n_markers: int = 7, rate: float = 90.0) -> CaptureSession:
     shapes = ["smile", "frown", "blink_L"]
     takes = {"b_take": rng.normal(0, 50, (30, n_markers, 3)), "a_take": rng.normal(0, 50, (12, n_markers, 3))}
     takes["b_take"][5:9, 4] = np.nan
-    labels = pd.DataFrame({"take": ["b_take", "a_take", "b_take"], "frame": [0, 11, 7],
-                           "split": ["train", "val", "train"]})
+    labels = pd.DataFrame(
+        {"take": ["b_take", "a_take", "b_take"], "frame": [0, 11, 7], "split": ["train", "val", "train"]}
+    )
     for s in shapes:
         labels[s] = rng.uniform(0, 1, len(labels))
-    return CaptureSession(markers, markers[:3], regions, shapes, {"smile": "bottom", "frown": "bottom",
-                          "blink_L": "top"}, takes, labels, rate=rate, name="tiny").validate()
+    return CaptureSession(
+        markers,
+        markers[:3],
+        regions,
+        shapes,
+        {"smile": "bottom", "frown": "bottom", "blink_L": "top"},
+        takes,
+        labels,
+        rate=rate,
+        name="tiny",
+    ).validate()
 
 
 def assert_same(a: CaptureSession, b: CaptureSession) -> None:
@@ -75,8 +85,13 @@ def test_markers_reordered_by_label_extra_markers_ignored(tmp_path):
     labels, positions, rate, units = read_c3d(tmp_path / "s" / "takes" / "a_take.c3d")
     order = [4, 0, 6, 2, 1, 5, 3]
     extra = np.ones((len(positions), 1, 3))
-    write_c3d(tmp_path / "s" / "takes" / "a_take.c3d", [labels[i] for i in order] + ["spare"],
-              np.concatenate([positions[:, order], extra], axis=1), rate, units)
+    write_c3d(
+        tmp_path / "s" / "takes" / "a_take.c3d",
+        [labels[i] for i in order] + ["spare"],
+        np.concatenate([positions[:, order], extra], axis=1),
+        rate,
+        units,
+    )
     assert_same(session, load_session(tmp_path / "s"))
 
 
@@ -84,8 +99,13 @@ def test_trc_take_in_other_units(tmp_path):
     session = small_session()
     save_session(session, tmp_path / "s")
     (tmp_path / "s" / "takes" / "a_take.c3d").unlink()
-    write_trc(tmp_path / "s" / "takes" / "a_take.trc", session.marker_names, session.takes["a_take"] / 1000,
-              session.rate, units="m")
+    write_trc(
+        tmp_path / "s" / "takes" / "a_take.trc",
+        session.marker_names,
+        session.takes["a_take"] / 1000,
+        session.rate,
+        units="m",
+    )
     loaded = load_session(tmp_path / "s")
     np.testing.assert_allclose(loaded.takes["a_take"], session.takes["a_take"], rtol=1e-12)
     assert loaded.units == "mm"
@@ -148,8 +168,9 @@ def test_cli_trains_on_exported_folder_as_on_embedded(embedded_session, tmp_path
         runs[name] = json.loads((tmp_path / name / "metrics.json").read_text())
     # the same data to float32 precision; the RBF shape search may pick a marginally different epsilon
     assert runs["folder"]["objective"] == pytest.approx(runs["embedded"]["objective"], rel=0.02)
-    assert runs["folder"]["mse"]["test"]["overall"] == pytest.approx(runs["embedded"]["mse"]["test"]["overall"],
-                                                                     rel=0.02)
+    assert runs["folder"]["mse"]["test"]["overall"] == pytest.approx(
+        runs["embedded"]["mse"]["test"]["overall"], rel=0.02
+    )
 
 
 def test_cli_bad_folder_is_one_line_exit_2(tmp_path):

@@ -19,7 +19,11 @@ from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
 
 ICT_53 = [to_ict(s) for s in ARKIT_SHAPES if s not in ("browInnerUp", "cheekPuff")] + [
-    "browInnerUp_L", "browInnerUp_R", "cheekPuff_L", "cheekPuff_R"]  # fmt: skip
+    "browInnerUp_L",
+    "browInnerUp_R",
+    "cheekPuff_L",
+    "cheekPuff_R",
+]
 
 
 @pytest.mark.parametrize(

@@ -21,8 +21,9 @@ def _modes(root: Path) -> dict[str, int]:
 
 def _run(*args: str, cwd: Path, umask: int) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "tests" / "fixtures")}
-    done = subprocess.run([str(BIN / args[0]), *args[1:]], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=300, umask=umask)  # fmt: skip
+    done = subprocess.run(
+        [str(BIN / args[0]), *args[1:]], cwd=cwd, env=env, capture_output=True, text=True, timeout=300, umask=umask
+    )
     assert done.returncode == 0, done.stderr
 
 
@@ -72,8 +73,16 @@ def test_commands_write_0644_under_umask_022(tmp_path):
     del modes["."]
     files = {k: v for k, v in modes.items() if (tmp_path / k).is_file()}
     folders = {k: v for k, v in modes.items() if k not in files}
-    expected = ["run/metrics.json", "run/curves.parquet", "run/predictions.csv", "run/config.json",
-                "run/model/arrays.npz", "out/weights.csv", "out/apply_weights.py", "session/session.yaml"]  # fmt: skip
+    expected = [
+        "run/metrics.json",
+        "run/curves.parquet",
+        "run/predictions.csv",
+        "run/config.json",
+        "run/model/arrays.npz",
+        "out/weights.csv",
+        "out/apply_weights.py",
+        "session/session.yaml",
+    ]
     assert set(expected) <= set(files), sorted(files)
     assert {k: v for k, v in files.items() if v != 0o644} == {}
     assert {k: v for k, v in folders.items() if v != 0o755} == {}
@@ -115,9 +124,15 @@ def test_sweep_tables_read_either_format_compactly(tmp_path, embedded_session):
         if fmt == "csv":
             extra = pd.read_csv(job / "curves.csv").assign(note="ignored")
             extra.to_csv(job / "curves.csv", index=False)
-        study.add_trial(create_trial(state=TrialState.COMPLETE, value=result.objective, params={"x": "a"},
-                                     distributions={"x": CategoricalDistribution(["a"])},
-                                     user_attrs={"job_dir": str(job)}))  # fmt: skip
+        study.add_trial(
+            create_trial(
+                state=TrialState.COMPLETE,
+                value=result.objective,
+                params={"x": "a"},
+                distributions={"x": CategoricalDistribution(["a"])},
+                user_attrs={"job_dir": str(job)},
+            )
+        )
     curves = load_sweep(tmp_path).curves
     assert list(curves.columns) == CURVE_COLUMNS and len(curves) == 2 * len(result.curves)
     a, b = (curves[curves["trial"] == n].drop(columns="trial").reset_index(drop=True) for n in (0, 1))
@@ -127,5 +142,11 @@ def test_sweep_tables_read_either_format_compactly(tmp_path, embedded_session):
     np.testing.assert_array_equal(got["mse"].to_numpy(), expected["mse"].to_numpy())
     assert list(got["region"]) == list(expected["region"]) and list(got["split"]) == list(expected["split"])
     assert {c: str(curves[c].dtype) for c in CURVE_COLUMNS} == {
-        "study": "category", "trial": "int32", "region": "category", "split": "category", "epoch": "int32",
-        "mse": "float64", "source": "category"}  # fmt: skip
+        "study": "category",
+        "trial": "int32",
+        "region": "category",
+        "split": "category",
+        "epoch": "int32",
+        "mse": "float64",
+        "source": "category",
+    }

@@ -60,8 +60,15 @@ def test_claims_from_a_kernel_study_and_an_ann_search(sweeps) -> None:
     claims = {c.id: c for c in sweep_claims([str(sweeps["kernels"]), str(sweeps["search"])])}
     assert set(claims) == {"P12", "P12v", "P13", "P17", "sel"}
     p12 = claims["P12"]
-    assert set(p12.values["mean_test"]) == {"multiquadric", "inverse", "gaussian", "linear", "cubic", "quintic",
-                                            "thin_plate"}  # fmt: skip
+    assert set(p12.values["mean_test"]) == {
+        "multiquadric",
+        "inverse",
+        "gaussian",
+        "linear",
+        "cubic",
+        "quintic",
+        "thin_plate",
+    }
     assert p12.verdict == R.rule_p12_good_kernels(p12.values["mean_test"])
     p13 = claims["P13"]
     assert p13.verdict == R.rule_p13_mq_like_linear(p13.values["multiquadric"], p13.values["linear"])

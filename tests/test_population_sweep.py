@@ -202,8 +202,9 @@ def test_a_journal_storage_sweep_and_its_report(tmp_path: Path) -> None:
     """sweeps/ann_search.yaml's storage, a journal file in the sweep dir: the population job's batched writes
     land in it as they do in SQLite, and `retarget-lab-report SWEEP_DIR` finds it."""
     out = tmp_path / "sweep"
-    result = run_cli("retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *SMALL,
-                     "hydra.sweeper.n_trials=3")  # fmt: skip
+    result = run_cli(
+        "retarget-lab", "-m", "+sweeps=ann_search", f"hydra.sweep.dir={out}", *SMALL, "hydra.sweeper.n_trials=3"
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert (out / "optuna.journal").is_file() and not (out / "optuna.db").exists()
     journal = optuna.storages.journal

@@ -29,9 +29,7 @@ def _expected_failed_checks(est):
     return {"check_estimators_pickle": "fit rejects NaN training frames by design (transform allows NaN)"}
 
 
-@parametrize_with_checks(
-    [Standardizer(), PCAReducer(), RangeScaler()], expected_failed_checks=_expected_failed_checks
-)
+@parametrize_with_checks([Standardizer(), PCAReducer(), RangeScaler()], expected_failed_checks=_expected_failed_checks)
 def test_sklearn_compatible(estimator, check):
     check(estimator)
 
@@ -131,8 +129,7 @@ def test_pca_errors():
     with pytest.raises(RetargetError) as err:
         PCAReducer(n_components=40).fit(X)
     assert str(err.value) == (
-        "preprocess.pca_components: asks for 40 components"
-        " but the region has only 33 training samples (at most 33)"
+        "preprocess.pca_components: asks for 40 components but the region has only 33 training samples (at most 33)"
     )
     with pytest.raises(RetargetError, match="only 12 features"):
         PCAReducer(n_components=13).fit(_data(100, 12))

@@ -57,9 +57,7 @@ def test_frame_beside_markers(tmp_path):
 def test_ict_frame(tmp_path):
     rig = load_packed_rig()
     pred = _weights(jawOpen=0.6, browInnerUp=1.0, eyeBlinkRight=1.0)
-    path = render_frame(
-        rig, pred, np.zeros(51), shape_names=ARKIT_SHAPES, path=tmp_path / "ict.png", size=(800, 400)
-    )
+    path = render_frame(rig, pred, np.zeros(51), shape_names=ARKIT_SHAPES, path=tmp_path / "ict.png", size=(800, 400))
     _assert_picture(path, (800, 400))
 
 
@@ -91,9 +89,7 @@ def test_weight_curves(tmp_path):
     truth = pd.DataFrame(np.clip(np.sin(np.outer(times, np.arange(1, 52))), 0, 1), columns=ARKIT_SHAPES)
     path = plot_weight_curves(times, truth * 0.9, truth=truth, path=tmp_path / "c.png", size=(900, 600))
     _assert_picture(path, (900, 600))
-    path = plot_weight_curves(
-        times, truth.to_numpy(), ARKIT_SHAPES, shapes=["jawOpen"], path=tmp_path / "one.png"
-    )
+    path = plot_weight_curves(times, truth.to_numpy(), ARKIT_SHAPES, shapes=["jawOpen"], path=tmp_path / "one.png")
     assert path.is_file()
     with pytest.raises(RetargetError, match="unknown blendshapes: nope"):
         plot_weight_curves(times, truth, shapes=["nope"], path=tmp_path / "x.png")

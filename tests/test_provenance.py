@@ -25,8 +25,10 @@ def _check_code_and_environment(record: dict) -> None:
     assert record["python"] == platform.python_version()
     assert record["packages"] == {name: metadata.version(name) for name in PACKAGES}
     if (ROOT / ".git").exists():  # a checkout (CI's fresh clone too): the commit it is at, and whether it is dirty
-        assert record["git"] == {"commit": _git("rev-parse", "HEAD"),
-                                 "dirty": bool(_git("status", "--porcelain", "--untracked-files=no"))}  # fmt: skip
+        assert record["git"] == {
+            "commit": _git("rev-parse", "HEAD"),
+            "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        }
 
 
 def test_run_records_code_environment_and_data(tmp_path):
@@ -99,8 +101,11 @@ def test_version_and_help(tmp_path):
     assert text.startswith(f"retarget-lab {retarget_lab.__version__}:") and "powered by Hydra" not in text
     assert "  data: embedded*, rig, session" in text and "  model: ann, gp, krr, rbfi, rbfn*" in text
     for path in sorted((ROOT / "sweeps").rglob("*.yaml")):
-        first = next(line[1:].strip() for line in path.read_text().splitlines()
-                     if line.startswith("#") and "@package" not in line)  # fmt: skip
+        first = next(
+            line[1:].strip()
+            for line in path.read_text().splitlines()
+            if line.startswith("#") and "@package" not in line
+        )
         name = path.relative_to(ROOT / "sweeps").with_suffix("").as_posix()
         rows = [line.split(maxsplit=1) for line in text.splitlines()]
         assert [name, first] in rows, name

@@ -69,9 +69,7 @@ def test_duplicate_inputs_raise_a_hint_not_linalg_error(data):
     X, Y, _ = data
     X = np.vstack([X, X[3]])
     Y = np.vstack([Y, Y[3]])
-    with pytest.raises(
-        RetargetError, match=r"^model\.kernel: .*inputs 3 and 33 are identical.*model\.smooth"
-    ):
+    with pytest.raises(RetargetError, match=r"^model\.kernel: .*inputs 3 and 33 are identical.*model\.smooth"):
         RBFNRegressor().fit(X, Y)
     RBFNRegressor(smooth=1e-3).fit(X, Y)  # smoothing makes the system regular again
 
@@ -104,9 +102,7 @@ def test_select_shape_picks_the_argmin(data):
 
     best, mse = select_shape(X, Y, X_sel, Y_sel, "linear", grid)
     assert best is None and mse.shape == (1,)
-    np.testing.assert_allclose(
-        mse[0], np.mean((RBFNRegressor("linear").fit(X, Y).predict(X_sel) - Y_sel) ** 2)
-    )
+    np.testing.assert_allclose(mse[0], np.mean((RBFNRegressor("linear").fit(X, Y).predict(X_sel) - Y_sel) ** 2))
 
 
 def test_select_shape_default_grid_and_singular_values(data):
@@ -117,7 +113,5 @@ def test_select_shape_default_grid_and_singular_values(data):
 
 def test_select_shape_gives_singular_values_infinite_mse():
     X = np.linspace(0, 1, 40)[:, None]
-    best, mse = select_shape(
-        X, np.sin(X), X[::3] + 0.01, np.sin(X[::3] + 0.01), "gaussian", np.array([0.1, 1e6])
-    )
+    best, mse = select_shape(X, np.sin(X), X[::3] + 0.01, np.sin(X[::3] + 0.01), "gaussian", np.array([0.1, 1e6]))
     assert best == 0.1 and np.isfinite(mse[0]) and mse[1] == np.inf

@@ -123,8 +123,12 @@ def replace_bytes(path: Path, old: str, new: str) -> None:
     path.write_bytes(path.read_bytes().replace(old.encode(), new.encode(), 1))
 
 
-def raw_c3d(path: Path, rename: dict[str, str] | None = None, nan_markers: list[str] | str | None = None,
-            rate: float | None = None) -> None:
+def raw_c3d(
+    path: Path,
+    rename: dict[str, str] | None = None,
+    nan_markers: list[str] | str | None = None,
+    rate: float | None = None,
+) -> None:
     labels, positions, take_rate, _ = read_c3d(path)
     labels = [(rename or {}).get(s, s) for s in labels]
     if nan_markers == "all":
@@ -137,12 +141,19 @@ def raw_c3d(path: Path, rename: dict[str, str] | None = None, nan_markers: list[
 def drop_marker(path: Path, marker: str) -> None:
     labels, positions, rate, units = read_c3d(path)
     i = labels.index(marker)
-    write_c3d(path, labels[:i] + labels[i + 1:], np.delete(positions, i, axis=1), rate, units)
+    write_c3d(path, labels[:i] + labels[i + 1 :], np.delete(positions, i, axis=1), rate, units)
 
 
-def trc_edit(path: Path, line: int | None = None, append: str | None = None, cut_cells: int | None = None,
-             cell: int | None = None, value: str | None = None, value_line: str | None = None,
-             empty: bool = False) -> None:
+def trc_edit(
+    path: Path,
+    line: int | None = None,
+    append: str | None = None,
+    cut_cells: int | None = None,
+    cell: int | None = None,
+    value: str | None = None,
+    value_line: str | None = None,
+    empty: bool = False,
+) -> None:
     """Replace the take's C3D by a TRC file (`path`), then break one line of it (lines count from 1)."""
     c3d = path.with_suffix(".c3d")
     write_trc(path, *read_c3d(c3d))
@@ -178,8 +189,14 @@ def _write_rows(path: Path, rows: list[list[str]]) -> None:
     path.write_text(out.getvalue())
 
 
-def labels_set(path: Path, column: str | None = None, value: str | None = None, row: int = 0,
-               copy_row: int | None = None, all_rows: bool = False) -> None:
+def labels_set(
+    path: Path,
+    column: str | None = None,
+    value: str | None = None,
+    row: int = 0,
+    copy_row: int | None = None,
+    all_rows: bool = False,
+) -> None:
     """Set one cell (data rows count from 0, i.e. row r is on line r + 2), or copy a whole row over another."""
     rows = _labels_rows(path)
     header, data = rows[0], rows[1:]
@@ -199,7 +216,7 @@ def labels_add_column(path: Path, name: str, value: str) -> None:
 def labels_drop_column(path: Path, name: str) -> None:
     rows = _labels_rows(path)
     i = rows[0].index(name)
-    _write_rows(path, [r[:i] + r[i + 1:] for r in rows])
+    _write_rows(path, [r[:i] + r[i + 1 :] for r in rows])
 
 
 def layout_set(path: Path, key: str, value: Any, name: str | list[str] | None = None) -> None:
@@ -259,10 +276,30 @@ def remove(path: Path) -> None:
     shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
-RECIPES: dict[str, Callable[..., None]] = {f.__name__: f for f in (
-    write_bytes, truncate, set_byte, set_u16, replace_bytes, raw_c3d, drop_marker, trc_edit, labels_set,
-    labels_add_column, labels_drop_column, layout_set, occlude_split, append_text, make_fifo, scale_take,
-    model_edit, weights_nan, remove)}
+RECIPES: dict[str, Callable[..., None]] = {
+    f.__name__: f
+    for f in (
+        write_bytes,
+        truncate,
+        set_byte,
+        set_u16,
+        replace_bytes,
+        raw_c3d,
+        drop_marker,
+        trc_edit,
+        labels_set,
+        labels_add_column,
+        labels_drop_column,
+        layout_set,
+        occlude_split,
+        append_text,
+        make_fifo,
+        scale_take,
+        model_edit,
+        weights_nan,
+        remove,
+    )
+}
 
 
 def build_case(case: dict[str, Any], valid: Path, root: Path) -> tuple[Path, str]:
@@ -298,9 +335,12 @@ def test_corpus_is_well_formed() -> None:
         assert "\n" not in case["problem"]
     kinds = {c["id"].split("-")[0] for c in CASES}
     assert {"c3d", "trc", "labels", "yaml", "config", "retarget", "model", "report", "preview"} <= kinds
-    reliability_counts(corpus_cases=len(CASES), corpus_file_cases=sum("file" in c for c in CASES),
-                       corpus_config_cases=sum("option" in c for c in CASES),
-                       corpus_loader_checks=sum(bool(c.get("loader")) for c in CASES))
+    reliability_counts(
+        corpus_cases=len(CASES),
+        corpus_file_cases=sum("file" in c for c in CASES),
+        corpus_config_cases=sum("option" in c for c in CASES),
+        corpus_loader_checks=sum(bool(c.get("loader")) for c in CASES),
+    )
 
 
 @pytest.mark.parametrize("case", [c for c in CASES if c.get("loader")], ids=lambda c: c["id"])
@@ -415,8 +455,9 @@ def test_atomic_write_into_a_path_below_a_file(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("fail_on", ["predictions.csv", "curves.parquet", "shape_search.csv"])
-def test_interrupted_save_result_leaves_no_metrics(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                   fail_on: str) -> None:
+def test_interrupted_save_result_leaves_no_metrics(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fail_on: str
+) -> None:
     """metrics.json marks a run complete, so it is written last: a failure before leaves none."""
     import pandas as pd
 
@@ -446,8 +487,12 @@ def test_interrupted_save_result_leaves_no_metrics(tmp_path: Path, monkeypatch: 
 
 
 # ---------------------------------------------------------------------------------------------- fuzz
-FUZZ = settings(max_examples=FUZZ_EXAMPLES, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=FUZZ_EXAMPLES,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 FUZZ_FILES = ["takes/neutral.c3d", "takes/facs.c3d", "labels.csv", "session.yaml"]
 _fuzz_outcomes = {"examples": 0, "retarget_errors": 0, "loaded": 0}
 
@@ -480,8 +525,16 @@ def _mutate(data: bytes, edits: list[tuple[int, int]], cut: int | None, splice: 
     cut=st.none() | st.integers(0, 2**20),
     splice=st.binary(max_size=16),
 )
-def test_fuzz_session_folders(valid_folder: Path, fuzz_base: dict[str, Any], tmp_path_factory: pytest.TempPathFactory,
-                              name: str, edits: list, header_edits: list, cut: int | None, splice: bytes) -> None:
+def test_fuzz_session_folders(
+    valid_folder: Path,
+    fuzz_base: dict[str, Any],
+    tmp_path_factory: pytest.TempPathFactory,
+    name: str,
+    edits: list,
+    header_edits: list,
+    cut: int | None,
+    splice: bytes,
+) -> None:
     """One file of a valid folder mutated (bytes changed, cut short, bytes appended): the file's own loader and
     load_session raise nothing but RetargetError. Header edits aim at the C3D header and parameter section."""
     folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
@@ -512,8 +565,9 @@ def test_fuzz_session_folders(valid_folder: Path, fuzz_base: dict[str, Any], tmp
 
 @FUZZ
 @given(kind=st.sampled_from(["c3d", "trc", "csv", "yaml"]), data=st.binary(max_size=4096))
-def test_fuzz_random_bytes_as_each_file(valid_folder: Path, tmp_path_factory: pytest.TempPathFactory, kind: str,
-                                        data: bytes) -> None:
+def test_fuzz_random_bytes_as_each_file(
+    valid_folder: Path, tmp_path_factory: pytest.TempPathFactory, kind: str, data: bytes
+) -> None:
     folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
     shutil.copytree(valid_folder, folder / "s")
     folder = folder / "s"
@@ -534,5 +588,9 @@ def test_fuzz_random_bytes_as_each_file(valid_folder: Path, tmp_path_factory: py
 def test_fuzz_counts() -> None:
     """Runs after the fuzz tests (file order): every loader call ended in a load or a RetargetError."""
     assert _fuzz_outcomes["examples"] == _fuzz_outcomes["retarget_errors"] + _fuzz_outcomes["loaded"]
-    reliability_counts(fuzz_loader_calls=_fuzz_outcomes["examples"], fuzz_examples_per_test=FUZZ_EXAMPLES,
-                       fuzz_retarget_errors=_fuzz_outcomes["retarget_errors"], fuzz_crashes=0)
+    reliability_counts(
+        fuzz_loader_calls=_fuzz_outcomes["examples"],
+        fuzz_examples_per_test=FUZZ_EXAMPLES,
+        fuzz_retarget_errors=_fuzz_outcomes["retarget_errors"],
+        fuzz_crashes=0,
+    )

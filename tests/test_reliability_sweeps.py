@@ -41,8 +41,13 @@ def reliability_counts(**counts: int) -> None:
 
 
 def sweep(cwd: Path, *args: str, sweep_dir: Path | None = None, wait: bool = True):
-    command = [str(BIN / "retarget-lab"), "-m", "hydra/sweeper=retarget_optuna",
-               f"hydra.sweep.dir={sweep_dir or cwd / 'sweep'}", *args]
+    command = [
+        str(BIN / "retarget-lab"),
+        "-m",
+        "hydra/sweeper=retarget_optuna",
+        f"hydra.sweep.dir={sweep_dir or cwd / 'sweep'}",
+        *args,
+    ]
     env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
     if not wait:
         return subprocess.Popen(command, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -83,7 +88,8 @@ def wait_for(study_url: str, done: int, deadline_s: float = 120, mid_trial: bool
             continue
         running = [t for t in trials if t.state == TrialState.RUNNING]
         if sum(t.state == TrialState.COMPLETE for t in trials) >= done and (
-                not mid_trial or (running and running[-1].intermediate_values)):
+            not mid_trial or (running and running[-1].intermediate_values)
+        ):
             return
     raise AssertionError(f"the sweep did not reach {done} complete trials in {deadline_s} s")
 
@@ -97,8 +103,14 @@ def one_error_line(result: subprocess.CompletedProcess, prefix: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------------- SIGKILL mid-trial
-KILL_GRID = [*ANN, "model.epochs=500", "model.learning_rate=choice(0.01,0.02,0.03,0.05)",
-             "model.hidden=choice([5],[10])", *GRID, "hydra.sweeper.n_trials=100"]
+KILL_GRID = [
+    *ANN,
+    "model.epochs=500",
+    "model.learning_rate=choice(0.01,0.02,0.03,0.05)",
+    "model.hidden=choice([5],[10])",
+    *GRID,
+    "hydra.sweeper.n_trials=100",
+]
 
 
 @pytest.mark.slow
@@ -130,15 +142,27 @@ def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) ->
     for trial in done:
         assert (Path(trial.user_attrs["job_dir"]) / "metrics.json").is_file()
     assert "trials 8/8" in result.stderr
-    reliability_counts(sigkills=1, kill_trials_expected=8, kill_trials_counted=len(done),
-                       trials_lost=8 - len({point(t) for t in done}),
-                       trials_counted_twice=len(done) - len({point(t) for t in done}))
+    reliability_counts(
+        sigkills=1,
+        kill_trials_expected=8,
+        kill_trials_counted=len(done),
+        trials_lost=8 - len({point(t) for t in done}),
+        trials_counted_twice=len(done) - len({point(t) for t in done}),
+    )
 
 
 # ---------------------------------------------------------------------------------------------- Ctrl-C mid-trial
 INTERRUPTED = "interrupted: {n} running trial{s} marked FAIL (interrupted); re-run the same command to resume"
-POPULATION = [*ANN, "model.epochs=5000", "trial.report_every=50", "model.learning_rate=choice(0.01,0.02)",
-              "model.hidden=choice([5],[10])", *GRID, "hydra.sweeper.population=true", "hydra.sweeper.n_jobs=4"]
+POPULATION = [
+    *ANN,
+    "model.epochs=5000",
+    "trial.report_every=50",
+    "model.learning_rate=choice(0.01,0.02)",
+    "model.hidden=choice([5],[10])",
+    *GRID,
+    "hydra.sweeper.population=true",
+    "hydra.sweeper.n_jobs=4",
+]
 
 
 @pytest.mark.slow
@@ -186,8 +210,14 @@ def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: s
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", [2, 3])
 def test_concurrent_workers_share_one_grid(tmp_path: Path, workers: int) -> None:
-    args = [*ANN, "model.epochs=60", "model.learning_rate=choice(0.01,0.02,0.05)",
-            "model.hidden=choice([4],[6],[8])", *GRID, "hydra.sweeper.n_trials=100"]
+    args = [
+        *ANN,
+        "model.epochs=60",
+        "model.learning_rate=choice(0.01,0.02,0.05)",
+        "model.hidden=choice([4],[6],[8])",
+        *GRID,
+        "hydra.sweeper.n_trials=100",
+    ]
     processes = [sweep(tmp_path, *args, wait=False) for _ in range(workers)]  # all start on a fresh storage
     for process in processes:
         _, err = process.communicate(timeout=300)
@@ -201,8 +231,13 @@ def test_concurrent_workers_share_one_grid(tmp_path: Path, workers: int) -> None
     assert all(t.state != TrialState.RUNNING for t in study.trials)
     assert all(t.user_attrs["discarded"].startswith("surplus") for t in study.trials if "discarded" in t.user_attrs)
     assert len({t.user_attrs["job_dir"] for t in done}) == 9
-    reliability_counts(concurrent_workers=workers, concurrent_trials_expected=9, concurrent_trials_counted=len(done),
-                       trials_lost=9 - len(points), trials_counted_twice=len(done) - len(points))
+    reliability_counts(
+        concurrent_workers=workers,
+        concurrent_trials_expected=9,
+        concurrent_trials_counted=len(done),
+        trials_lost=9 - len(points),
+        trials_counted_twice=len(done) - len(points),
+    )
 
 
 # ---------------------------------------------------------------------------------------------- unwritable output
@@ -214,8 +249,17 @@ def _digest(path: Path) -> str:
 def stored(tmp_path: Path) -> Path:
     """A study with one finished trial, in a storage outside the sweep folder."""
     db = tmp_path / "store" / "optuna.db"
-    ok(sweep(tmp_path, *ANN, "model.epochs=20", "model.learning_rate=choice(0.01,0.02)", *GRID,
-             "hydra.sweeper.n_trials=1", f"hydra.sweeper.storage={sqlite(db)}"))
+    ok(
+        sweep(
+            tmp_path,
+            *ANN,
+            "model.epochs=20",
+            "model.learning_rate=choice(0.01,0.02)",
+            *GRID,
+            "hydra.sweeper.n_trials=1",
+            f"hydra.sweeper.storage={sqlite(db)}",
+        )
+    )
     return db
 
 
@@ -223,9 +267,16 @@ def stored(tmp_path: Path) -> Path:
 def test_sweep_folder_that_cannot_be_created(tmp_path: Path, stored: Path) -> None:
     (tmp_path / "plain_file").write_text("not a folder")
     digest = _digest(stored)
-    result = sweep(tmp_path, *ANN, "model.epochs=20", "model.learning_rate=choice(0.01,0.02)", *GRID,
-                   "hydra.sweeper.n_trials=2", f"hydra.sweeper.storage={sqlite(stored)}",
-                   sweep_dir=tmp_path / "plain_file" / "sweep")
+    result = sweep(
+        tmp_path,
+        *ANN,
+        "model.epochs=20",
+        "model.learning_rate=choice(0.01,0.02)",
+        *GRID,
+        "hydra.sweeper.n_trials=2",
+        f"hydra.sweeper.storage={sqlite(stored)}",
+        sweep_dir=tmp_path / "plain_file" / "sweep",
+    )
     line = one_error_line(result, "error: hydra.sweep.dir: cannot create ")
     assert line.endswith(f"{tmp_path / 'plain_file'} is not a folder") and len(result.stderr.strip().splitlines()) == 1
     assert _digest(stored) == digest
@@ -238,8 +289,14 @@ def test_job_folder_that_cannot_be_created(tmp_path: Path, stored: Path) -> None
     refuse it): a clear error, the trial freed again, and a re-run completes the study."""
     (tmp_path / "sweep").mkdir(exist_ok=True)
     (tmp_path / "sweep" / "1").write_text("in the way")  # trial #1's job folder
-    args = [*ANN, "model.epochs=20", "model.learning_rate=choice(0.01,0.02)", *GRID, "hydra.sweeper.n_trials=2",
-            f"hydra.sweeper.storage={sqlite(stored)}"]
+    args = [
+        *ANN,
+        "model.epochs=20",
+        "model.learning_rate=choice(0.01,0.02)",
+        *GRID,
+        "hydra.sweeper.n_trials=2",
+        f"hydra.sweeper.storage={sqlite(stored)}",
+    ]
     one_error_line(sweep(tmp_path, *args), f"error: hydra.sweep.dir: cannot write {tmp_path / 'sweep' / '1'}")
     study = load(sqlite(stored))
     assert len(counted(study)) == 1 and all(t.state != TrialState.RUNNING for t in study.trials)
@@ -252,12 +309,18 @@ def test_job_folder_that_cannot_be_created(tmp_path: Path, stored: Path) -> None
 
 def test_run_folder_that_cannot_be_created(tmp_path: Path) -> None:
     (tmp_path / "plain_file").write_text("not a folder")
-    result = subprocess.run([str(BIN / "retarget-lab"), f"hydra.run.dir={tmp_path / 'plain_file' / 'run'}"],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [str(BIN / "retarget-lab"), f"hydra.run.dir={tmp_path / 'plain_file' / 'run'}"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 2
     assert result.stderr.splitlines() == [
         f"error: hydra.run.dir: cannot create {tmp_path / 'plain_file' / 'run'}: {tmp_path / 'plain_file'} "
-        "is not a folder"]
+        "is not a folder"
+    ]
 
 
 @pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes into read-only folders anyway")
@@ -266,13 +329,19 @@ def test_read_only_run_folder(tmp_path: Path) -> None:
     locked.mkdir()
     locked.chmod(0o555)
     try:
-        result = subprocess.run([str(BIN / "retarget-lab"), f"hydra.run.dir={locked / 'run'}"],
-                                cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        result = subprocess.run(
+            [str(BIN / "retarget-lab"), f"hydra.run.dir={locked / 'run'}"],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
     finally:
         locked.chmod(0o755)
     assert result.returncode == 2
     assert result.stderr.splitlines() == [
-        f"error: hydra.run.dir: cannot create {locked / 'run'}: {locked} is not writable"]
+        f"error: hydra.run.dir: cannot create {locked / 'run'}: {locked} is not writable"
+    ]
 
 
 # ---------------------------------------------------------------------------------------------- storage goes away
@@ -282,8 +351,15 @@ def test_storage_that_goes_away_mid_sweep(tmp_path: Path) -> None:
     once the folder is back, the stored trials are intact and a re-run completes the grid."""
     store, away = tmp_path / "store", tmp_path / "store_away"
     journal = store / "journal.log"
-    args = [*ANN, "model.epochs=400", "model.learning_rate=choice(0.01,0.02,0.03)", "model.hidden=choice([5],[10])",
-            *GRID, "hydra.sweeper.n_trials=100", f"hydra.sweeper.storage=journal:{journal}"]
+    args = [
+        *ANN,
+        "model.epochs=400",
+        "model.learning_rate=choice(0.01,0.02,0.03)",
+        "model.hidden=choice([5],[10])",
+        *GRID,
+        "hydra.sweeper.n_trials=100",
+        f"hydra.sweeper.storage=journal:{journal}",
+    ]
 
     def storage() -> optuna.storages.JournalStorage:
         return optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
@@ -324,8 +400,16 @@ def test_storage_that_goes_away_mid_sweep(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------------------- divergence
 @pytest.mark.slow
 def test_diverging_network_fails_its_trial_and_the_sweep_goes_on(tmp_path: Path) -> None:
-    ok(sweep(tmp_path, *ANN, "model.epochs=100", "model.learning_rate=choice(0.01,100)",
-             "model.hidden=choice([5],[10])", *GRID))  # the default max_failure_rate, 0.5, lets 2 of 4 fail
+    ok(
+        sweep(
+            tmp_path,
+            *ANN,
+            "model.epochs=100",
+            "model.learning_rate=choice(0.01,100)",
+            "model.hidden=choice([5],[10])",
+            *GRID,
+        )
+    )  # the default max_failure_rate, 0.5, lets 2 of 4 fail
     trials = counted(load(sqlite(tmp_path / "sweep" / "optuna.db")))
     assert len(trials) == 4
     diverged = [t for t in trials if t.params["model.learning_rate"] == 100]

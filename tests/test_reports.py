@@ -56,8 +56,10 @@ def half_finished(tmp_path_factory: pytest.TempPathFactory, embedded_session) ->
     )
     running = sweep / "1"
     (running / ".hydra").mkdir(parents=True)
-    OmegaConf.save(OmegaConf.create(job_config("model=ann", "model.hidden=[10,10]", "region=upper")),
-                   running / ".hydra" / "config.yaml")  # fmt: skip
+    OmegaConf.save(
+        OmegaConf.create(job_config("model=ann", "model.hidden=[10,10]", "region=upper")),
+        running / ".hydra" / "config.yaml",
+    )
     study.add_trial(
         create_trial(
             state=TrialState.RUNNING,
@@ -117,8 +119,17 @@ def test_tables_of_a_half_finished_study(half_finished: Path) -> None:
 def test_report_cli_on_a_half_finished_study(half_finished: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     db = (half_finished / "optuna.db").read_bytes()
-    result = run_cli("python", "-m", "retarget_lab.cli.report", "--storage",
-                     f"sqlite:///{half_finished / 'optuna.db'}", "--study", "half", "--out", str(out))  # fmt: skip
+    result = run_cli(
+        "python",
+        "-m",
+        "retarget_lab.cli.report",
+        "--storage",
+        f"sqlite:///{half_finished / 'optuna.db'}",
+        "--study",
+        "half",
+        "--out",
+        str(out),
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     assert (half_finished / "optuna.db").read_bytes() == db  # reading changes nothing
     summary = (out / "summary.md").read_text()

@@ -249,8 +249,20 @@ def test_cli_several_takes_into_a_folder_with_units(embedded_session, model_dir,
     positions, labels, rate = take(embedded_session, "sad")
     io.write_c3d(tmp_path / "sad.c3d", labels, positions, rate)
     io.write_trc(tmp_path / "sad_m.trc", labels, positions / 1000.0, rate, units="m")
-    main([str(model_dir), str(tmp_path / "sad.c3d"), str(tmp_path / "sad_m.trc"), "--out", str(tmp_path / "out"),
-          "--smooth", "8", "--no-clip", "--max-gap", "0.05"])  # fmt: skip
+    main(
+        [
+            str(model_dir),
+            str(tmp_path / "sad.c3d"),
+            str(tmp_path / "sad_m.trc"),
+            "--out",
+            str(tmp_path / "out"),
+            "--smooth",
+            "8",
+            "--no-clip",
+            "--max-gap",
+            "0.05",
+        ]
+    )
     assert len(capsys.readouterr().out.splitlines()) == 3
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == [BLENDER_SCRIPT, "sad.csv", "sad.json", "sad_m.csv", "sad_m.json"]

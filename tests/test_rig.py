@@ -53,9 +53,7 @@ def test_evaluate_is_linear_in_the_weights(ict_rig):
     w1, w2 = rng.uniform(0, 1, (2, 3, 53))
     n = ict_rig.neutral
     out = ict_rig.evaluate(0.3 * w1 + 0.7 * w2) - n
-    np.testing.assert_allclose(
-        out, 0.3 * (ict_rig.evaluate(w1) - n) + 0.7 * (ict_rig.evaluate(w2) - n), atol=1e-9
-    )
+    np.testing.assert_allclose(out, 0.3 * (ict_rig.evaluate(w1) - n) + 0.7 * (ict_rig.evaluate(w2) - n), atol=1e-9)
     assert ict_rig.evaluate(np.zeros(53)).shape == (11248, 3)
     np.testing.assert_allclose(ict_rig.evaluate(np.zeros((1, 53)))[0], n)
 
@@ -118,9 +116,7 @@ def test_procedural_rig_has_every_arkit_shape():
     assert (motion.max(1) > 0.1).all()  # every shape moves something by more than a millimetre
     assert (motion.max(0) == 0).sum() >= 10  # and some vertices stay put: rigid marker sites
     blink = rig.evaluate(np.eye(51)[ARKIT_SHAPES.index("eyeBlinkLeft")])
-    assert (blink - rig.neutral)[:, 1].min() < -0.5 and (blink - rig.neutral)[
-        rig.neutral[:, 0] < 0
-    ].max() == 0
+    assert (blink - rig.neutral)[:, 1].min() < -0.5 and (blink - rig.neutral)[rig.neutral[:, 0] < 0].max() == 0
     jaw = rig.evaluate(np.eye(51)[ARKIT_SHAPES.index("jawOpen")]) - rig.neutral
     assert jaw[:, 1].min() < -1.0 and jaw[rig.neutral[:, 1] > 0].max() == 0
     with pytest.raises(RetargetError, match="no procedural blendshape for 'wiggleEars'"):
@@ -130,12 +126,8 @@ def test_procedural_rig_has_every_arkit_shape():
 def test_procedural_session_from_embedded_curves(embedded_session):
     """No external data: the procedural face performs the embedded session's clips."""
     truth = embedded_session.meta["truth"]
-    curves = {
-        t: pd.DataFrame(w, columns=embedded_session.shape_names) for t, w in truth.items() if t != "facs"
-    }
-    s = make_rig_session(
-        procedural_face_rig(ARKIT_SHAPES), curves, curves_rate=120.0, block_seconds=2.0, n_train=20
-    )
+    curves = {t: pd.DataFrame(w, columns=embedded_session.shape_names) for t, w in truth.items() if t != "facs"}
+    s = make_rig_session(procedural_face_rig(ARKIT_SHAPES), curves, curves_rate=120.0, block_seconds=2.0, n_train=20)
     assert s.shape_names == ARKIT_SHAPES and all(s.has_split(x) for x in ("train", "val", "test"))
     assert set(s.meta["truth"]) == set(curves)
 

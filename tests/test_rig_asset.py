@@ -20,8 +20,10 @@ needs_shared = pytest.mark.skipif(
 def test_asset_is_compact_and_carries_its_licences():
     sizes = [asset_path(name).stat().st_size for name in (RIG_FILE, TAKE_FILE)]
     assert sum(sizes) < 5e6, sizes
-    for name, holder in (("ict-facekit", "USC Institute for Creative Technologies"),
-                         ("livelinkface", "Alexandre Donciu-Julin")):  # fmt: skip
+    for name, holder in (
+        ("ict-facekit", "USC Institute for Creative Technologies"),
+        ("livelinkface", "Alexandre Donciu-Julin"),
+    ):
         text = asset_path(f"LICENSE.{name}").read_text()
         assert "MIT License" in text and holder in text
     provenance = asset_path("README.md").read_text()
@@ -60,8 +62,11 @@ def test_packed_rig_reproduces_the_obj_rig():
     }
     # vertex positions of every shape and identity mode, to float32 precision (in fact they are exact)
     tol = np.finfo(np.float32).eps * np.abs(obj.neutral).max()
-    for packed, raw in ((rig.neutral, obj.neutral), (rig.neutral + rig.deltas, obj.neutral + obj.deltas),
-                        (rig.neutral + rig.identities, obj.neutral + obj.identities)):  # fmt: skip
+    for packed, raw in (
+        (rig.neutral, obj.neutral),
+        (rig.neutral + rig.deltas, obj.neutral + obj.deltas),
+        (rig.neutral + rig.identities, obj.neutral + obj.identities),
+    ):
         assert packed.shape == raw.shape
         assert np.abs(packed - raw).max() <= tol
 
@@ -88,8 +93,9 @@ def test_packing_is_reproducible(tmp_path):
 @needs_shared
 def test_packed_session_equals_the_obj_session():
     packed = load_rig_session("ict", "alex_rom_3", seed=0, gap_rate=0.5)
-    raw = load_rig_session(SHARED_DATA / "ict-facekit", SHARED_DATA / "livelinkface" / "alex_rom_3.csv", seed=0,
-                           gap_rate=0.5)  # fmt: skip
+    raw = load_rig_session(
+        SHARED_DATA / "ict-facekit", SHARED_DATA / "livelinkface" / "alex_rom_3.csv", seed=0, gap_rate=0.5
+    )
     assert packed.name == raw.name and list(packed.takes) == list(raw.takes)
     for take in raw.takes:
         np.testing.assert_array_equal(packed.takes[take], raw.takes[take])

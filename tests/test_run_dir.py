@@ -50,8 +50,13 @@ def _locked(path: Path) -> bool:
 def test_a_run_still_going_stops_the_second_even_with_overwrite(tmp_path) -> None:
     out = tmp_path / "run"
     args = ["model=ann", "model.epochs=4000", "model.hidden=[25,25]"]
-    running = subprocess.Popen([str(BIN / "retarget-lab"), f"hydra.run.dir={out}", *args], cwd=ROOT,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    running = subprocess.Popen(
+        [str(BIN / "retarget-lab"), f"hydra.run.dir={out}", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while not _locked(out / ".runlock"):

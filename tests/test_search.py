@@ -40,8 +40,14 @@ def test_ann_search_default_start_is_rounded_huang(embedded_session):
 
 
 def test_rbf_kernel_study_tiny_equals_select_shape(embedded_session):
-    table = rbf_kernel_study(embedded_session, kernels=("multiquadric", "linear"), variances=(0.85,),
-                             regions=("upper",), width=0.05, step=0.01)  # fmt: skip
+    table = rbf_kernel_study(
+        embedded_session,
+        kernels=("multiquadric", "linear"),
+        variances=(0.85,),
+        regions=("upper",),
+        width=0.05,
+        step=0.01,
+    )
     rt, encoded = encode_session(embedded_session, 0.85)
     x, y = encoded["train"]["upper"]
     grid = shape_grid(x, 0.05, 0.01)

@@ -36,8 +36,12 @@ def trial(number: int, value: float | None, state: TrialState = TrialState.COMPL
 
 
 def test_best_per_region_when_the_study_mixes_regions() -> None:
-    trials = [trial(0, 0.5, region="upper"), trial(1, 0.2, region="eyes"), trial(2, 0.1, region="upper"),
-              trial(3, None, TrialState.RUNNING, region="lower")]  # fmt: skip
+    trials = [
+        trial(0, 0.5, region="upper"),
+        trial(1, 0.2, region="eyes"),
+        trial(2, 0.1, region="upper"),
+        trial(3, None, TrialState.RUNNING, region="lower"),
+    ]
     assert best_text(trials) == "upper 0.1 (#2), eyes 0.2 (#1)"
     assert best_text(trials, maximize=True) == "upper 0.5 (#0), eyes 0.2 (#1)"
     assert best_text([trial(0, 0.5, x=1), trial(1, 0.25, x=2)]) == "0.25 (#1)"
@@ -133,10 +137,12 @@ def test_rbfn_sweep_tables_go_to_the_job_logs(tmp_path: Path) -> None:
 def test_best_per_region_of_a_swept_network_dict() -> None:
     """ann_search sweeps `network={region: ..., hidden: [...]}`: Optuna holds the dict as its override text, and
     the progress line still gives the best of each region (not one global best, always an eyes trial)."""
-    trials = [trial(0, 0.05, network="{region: upper, hidden: [20,10]}"),
-              trial(1, 0.01, network="{region: eyes, hidden: [25,20]}"),
-              trial(2, 0.03, network="{region: upper, hidden: [10]}"),
-              trial(3, 0.02, network="{hidden: [5], region: lower}")]  # fmt: skip
+    trials = [
+        trial(0, 0.05, network="{region: upper, hidden: [20,10]}"),
+        trial(1, 0.01, network="{region: eyes, hidden: [25,20]}"),
+        trial(2, 0.03, network="{region: upper, hidden: [10]}"),
+        trial(3, 0.02, network="{hidden: [5], region: lower}"),
+    ]
     assert best_text(trials) == "upper 0.03 (#2), eyes 0.01 (#1), lower 0.02 (#3)"
     assert best_text([trial(0, 0.5, network="{hidden: [5]}")]) == "0.5 (#0)"
 

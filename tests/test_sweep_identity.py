@@ -51,8 +51,11 @@ def test_identity_drops_swept_hydra_and_per_job_keys() -> None:
     }
     ident = identity(config, ["model.kernel"], "trial")
     assert ident == {"data.seed": 0, "data.noise_mm": 0.2, "model.smooth": 0.0, "trial.report_every": 10}
-    moved = identity({**config, "hydra": {"sweep": {"dir": "elsewhere"}}, "trial": {**config["trial"], "id": 9}},
-                     ["model.kernel"], "trial")  # fmt: skip
+    moved = identity(
+        {**config, "hydra": {"sweep": {"dir": "elsewhere"}}, "trial": {**config["trial"], "id": 9}},
+        ["model.kernel"],
+        "trial",
+    )
     assert fingerprint(moved) == fingerprint(ident)
     changed = identity({**config, "data": {"seed": 1, "noise_mm": 0.2}}, ["model.kernel"], "trial")
     assert fingerprint(changed) != fingerprint(ident)

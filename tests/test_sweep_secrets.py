@@ -23,8 +23,13 @@ FIXTURES = ROOT / "tests" / "fixtures"
 PASSWORD = "hunter2"
 # The real app's entry point, in a process that knows the sqlitepw dialect.
 MAIN = "import sys, sqlitepw; from retarget_lab.cli.app import main; main()"
-GRID = ["hydra/sweeper=retarget_optuna", "hydra.sweeper.sampler.type=grid", "model.kernel=choice(linear,cubic)",
-        "model.shape_search=false", "hydra.sweeper.study_name=secret"]  # fmt: skip
+GRID = [
+    "hydra/sweeper=retarget_optuna",
+    "hydra.sweeper.sampler.type=grid",
+    "model.kernel=choice(linear,cubic)",
+    "model.shape_search=false",
+    "hydra.sweeper.study_name=secret",
+]
 
 
 def app(cwd: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -85,8 +90,14 @@ def test_a_password_is_never_written(tmp_path: Path, given: str) -> None:
 
 def test_a_password_is_masked_in_errors(tmp_path: Path) -> None:
     url = f"postgresql://ann:{PASSWORD}@127.0.0.1:9/none"
-    result = run_cli("retarget-lab", "-m", f"hydra.sweep.dir={tmp_path / 'sweep'}", *GRID,
-                     f"hydra.sweeper.storage='{url}'", cwd=tmp_path)  # fmt: skip
+    result = run_cli(
+        "retarget-lab",
+        "-m",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
+        *GRID,
+        f"hydra.sweeper.storage='{url}'",
+        cwd=tmp_path,
+    )
     assert result.returncode == 2 and PASSWORD not in result.stdout + result.stderr
     assert result.stderr.startswith("error: hydra.sweeper.storage: cannot open postgresql://ann:***@127.0.0.1:9/none")
     report = run_cli("retarget-lab-report", "--storage", url, "--out", str(tmp_path / "r"), cwd=tmp_path)

@@ -145,8 +145,14 @@ def test_paper_final_plain_run_from_another_directory(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_preprocessing_rbfn(tmp_path: Path) -> None:
     # 2 of the 6 whitening x scaling points at 85 % with regions: distinct points, so the combination varies
-    out = sweep(tmp_path, "preprocessing_rbfn", "preprocess.regions=true", "preprocess.pca_variance=0.85",
-                "model.shape_width=0.3", "hydra.sweeper.n_trials=2")  # fmt: skip
+    out = sweep(
+        tmp_path,
+        "preprocessing_rbfn",
+        "preprocess.regions=true",
+        "preprocess.pca_variance=0.85",
+        "model.shape_width=0.3",
+        "hydra.sweeper.n_trials=2",
+    )
     tables = report(out, out=tmp_path / "report")
     trials = tables["trials"]
     assert len(trials) == 2 and set(trials["state"]) == {"COMPLETE"}
@@ -162,8 +168,14 @@ def test_preprocessing_rbfn(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_preprocessing_ann(tmp_path: Path) -> None:
-    out = sweep(tmp_path, "preprocessing_ann", "preprocess.regions=true", "preprocess.pca_variance=0.85",
-                "model.epochs=30", "hydra.sweeper.n_trials=2")  # fmt: skip
+    out = sweep(
+        tmp_path,
+        "preprocessing_ann",
+        "preprocess.regions=true",
+        "preprocess.pca_variance=0.85",
+        "model.epochs=30",
+        "hydra.sweeper.n_trials=2",
+    )
     tables = report(out, out=tmp_path / "report")
     trials, curves = tables["trials"], tables["curves"]
     assert len(trials) == 2 and set(trials["config/model.hidden"]) == {"huang"}
@@ -174,8 +186,14 @@ def test_preprocessing_ann(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_rbf_kernels(tmp_path: Path) -> None:
-    out = sweep(tmp_path, "rbf_kernels", "model.kernel=choice(multiquadric, linear)", "model.select_on=test",
-                "preprocess.pca_variance=0.85", "model.shape_width=0.3")  # fmt: skip
+    out = sweep(
+        tmp_path,
+        "rbf_kernels",
+        "model.kernel=choice(multiquadric, linear)",
+        "model.select_on=test",
+        "preprocess.pca_variance=0.85",
+        "model.shape_width=0.3",
+    )
     tables = report(out, out=tmp_path / "report")
     trials, shapes = tables["trials"], tables["shape_search"]
     assert sorted(trials["model.kernel"]) == ["linear", "multiquadric"]  # the grid, capped at its 2 points
@@ -233,8 +251,14 @@ def test_ann_tpe_pruning_cuts_epochs(tmp_path: Path) -> None:
         "trial.report_every=5",
     ]
     plain = sweep(tmp_path, "ann_tpe", *short, "hydra.sweeper.pruner.type=none", sub="plain")
-    pruned = sweep(tmp_path, "ann_tpe", *short, "hydra.sweeper.pruner.n_startup_trials=2",
-                   "hydra.sweeper.pruner.n_warmup_steps=10", sub="pruned")  # fmt: skip
+    pruned = sweep(
+        tmp_path,
+        "ann_tpe",
+        *short,
+        "hydra.sweeper.pruner.n_startup_trials=2",
+        "hydra.sweeper.pruner.n_warmup_steps=10",
+        sub="pruned",
+    )
     a, b = report(plain, out=tmp_path / "r_plain"), report(pruned, out=tmp_path / "r_pruned")
 
     def epochs_trained(tables: dict) -> int:

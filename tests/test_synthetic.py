@@ -240,8 +240,10 @@ def proxy_scores(session) -> dict[str, dict[str, float]]:
 def test_learnable_but_not_linear(seed):
     scores = proxy_scores(syn.make_session(seed=seed))
     for region, s in scores.items():
-        print(f"seed {seed} {region:>5}: {s['pcs']} PCs, test MSE rbf {s['rbf']:.4f}  "
-              f"linear {s['linear']:.4f}  mean {s['mean']:.4f}")  # fmt: skip
+        print(
+            f"seed {seed} {region:>5}: {s['pcs']} PCs, test MSE rbf {s['rbf']:.4f}  "
+            f"linear {s['linear']:.4f}  mean {s['mean']:.4f}"
+        )
     for region, s in scores.items():
         assert s["rbf"] < 0.8 * s["mean"], region
     assert any(s["linear"] > 1.5 * s["rbf"] for s in scores.values())

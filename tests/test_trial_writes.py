@@ -157,8 +157,10 @@ def _sqlite_rows(path: Path, ids: list[int]) -> tuple[list, list]:
         ).fetchall()
         attrs = db.execute("SELECT trial_id, key, value_json FROM trial_user_attributes").fetchall()
     where = {t: k for k, t in enumerate(ids)}
-    return (sorted((where[t], *rest) for t, *rest in values if t in where),
-            sorted((where[t], *rest) for t, *rest in attrs if t in where))  # fmt: skip
+    return (
+        sorted((where[t], *rest) for t, *rest in values if t in where),
+        sorted((where[t], *rest) for t, *rest in attrs if t in where),
+    )
 
 
 def _journal_rows(path: Path, ids: list[int]) -> list:

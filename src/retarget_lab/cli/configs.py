@@ -30,8 +30,12 @@ def sweeps_root() -> Path:
 def help_text(argv: list[str]) -> str:
     """`retarget-lab --help`: what to run, the config groups, the sweep files (with their first comment line)
     and the project's other commands."""
-    defaults = {k: v for d in yaml.safe_load(Path(CONF_DIR, "config.yaml").read_text())["defaults"]
-                if isinstance(d, dict) for k, v in d.items()}  # fmt: skip
+    defaults = {
+        k: v
+        for d in yaml.safe_load(Path(CONF_DIR, "config.yaml").read_text())["defaults"]
+        if isinstance(d, dict)
+        for k, v in d.items()
+    }
     lines = [
         f"retarget-lab {__version__}: one experiment per run (mocap markers -> blendshape weights), a Hydra app.",
         "",

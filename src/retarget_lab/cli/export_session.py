@@ -25,9 +25,11 @@ def main(argv: list[str] | None = None) -> None:
     session = make_session(seed=args.seed)
     root = save_session(session, args.out_dir, overwrite=args.overwrite)
     frames = sum(len(t) for t in session.takes.values())
-    print(f"wrote {session.name!r} to {root}: {len(session.takes)} takes ({frames} frames at {session.rate:g} Hz), "
-          f"{len(session.marker_names)} markers, {len(session.labels)} labelled frames, "
-          f"{len(session.shape_names)} blendshapes")
+    print(
+        f"wrote {session.name!r} to {root}: {len(session.takes)} takes ({frames} frames at {session.rate:g} Hz), "
+        f"{len(session.marker_names)} markers, {len(session.labels)} labelled frames, "
+        f"{len(session.shape_names)} blendshapes"
+    )
     print(f"train on it with: retarget-lab data=session data.path={root}")
 
 

@@ -74,8 +74,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--truth", type=Path, default=None, help="a second weights CSV to draw as reference")
     args = parser.parse_args(argv)
 
-    for flag, path in (("--out", args.out if args.frame is not None else None), ("--gif", args.gif),
-                       ("--curves", args.curves)):  # fmt: skip
+    for flag, path in (
+        ("--out", args.out if args.frame is not None else None),
+        ("--gif", args.gif),
+        ("--curves", args.curves),
+    ):
         problem = unwritable_dir(path.parent) if path is not None else ""
         if problem:
             raise RetargetError(flag, f"cannot write {path}: {problem}")

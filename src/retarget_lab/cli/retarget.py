@@ -65,17 +65,37 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("model_dir", metavar="MODEL_DIR", type=Path, help="a saved model folder (model.json)")
     parser.add_argument("takes", metavar="TAKE", type=Path, nargs="+", help="C3D or TRC takes")
     parser.add_argument("--out", required=True, type=Path, help="weights.csv for one take, or a folder")
-    parser.add_argument("--smooth", type=float, metavar="HZ", default=None,
-                        help="zero-phase Butterworth low-pass cutoff in Hz (default: no filter, as in the paper)")
+    parser.add_argument(
+        "--smooth",
+        type=float,
+        metavar="HZ",
+        default=None,
+        help="zero-phase Butterworth low-pass cutoff in Hz (default: no filter, as in the paper)",
+    )
     parser.add_argument("--no-clip", action="store_true", help="keep weights outside [0, 1] (default: clip)")
-    parser.add_argument("--max-gap", type=float, metavar="SECONDS", default=DEFAULT_MAX_GAP_S,
-                        help=f"fill occlusion gaps up to this long (default {DEFAULT_MAX_GAP_S} s; 0: no filling)")
-    parser.add_argument("--plausibility", type=float, metavar="K", default=DEFAULT_THRESHOLD,
-                        help="a marker sample farther than K times the training frames' range of motion from "
-                        f"its training mean is missing (default {DEFAULT_THRESHOLD}; see inference.plausibility)")
-    parser.add_argument("--uncertainty", type=float, metavar="STD", default=None,
-                        help="flag frames where a shape's predictive std (weight units) exceeds STD: column "
-                        "'uncertain' (models with a std only, model=gp; docs/beyond_paper.md)")
+    parser.add_argument(
+        "--max-gap",
+        type=float,
+        metavar="SECONDS",
+        default=DEFAULT_MAX_GAP_S,
+        help=f"fill occlusion gaps up to this long (default {DEFAULT_MAX_GAP_S} s; 0: no filling)",
+    )
+    parser.add_argument(
+        "--plausibility",
+        type=float,
+        metavar="K",
+        default=DEFAULT_THRESHOLD,
+        help="a marker sample farther than K times the training frames' range of motion from "
+        f"its training mean is missing (default {DEFAULT_THRESHOLD}; see inference.plausibility)",
+    )
+    parser.add_argument(
+        "--uncertainty",
+        type=float,
+        metavar="STD",
+        default=None,
+        help="flag frames where a shape's predictive std (weight units) exceeds STD: column "
+        "'uncertain' (models with a std only, model=gp; docs/beyond_paper.md)",
+    )
     args = parser.parse_args(argv)
     if not (np.isfinite(args.plausibility) and args.plausibility > 0):
         raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")

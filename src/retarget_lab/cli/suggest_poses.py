@@ -16,8 +16,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("model_dir", metavar="MODEL_DIR", type=Path, help="a saved model folder (model.json)")
     p.add_argument("takes", metavar="TAKE", type=Path, nargs="+", help="C3D or TRC takes to choose frames from")
     p.add_argument("--n", type=int, default=10, help="how many frames to suggest (default 10)")
-    p.add_argument("--min-gap", type=float, default=0.5, metavar="SECONDS",
-                   help="no two suggestions closer than this within a take (default 0.5 s)")  # fmt: skip
+    p.add_argument(
+        "--min-gap",
+        type=float,
+        default=0.5,
+        metavar="SECONDS",
+        help="no two suggestions closer than this within a take (default 0.5 s)",
+    )
     p.add_argument("--out", type=Path, default=None, help="write the ranking as CSV here too")
     args = p.parse_args(argv)
     if args.n < 1:

@@ -163,8 +163,15 @@ def make_actor(rng: np.random.Generator, identity_jitter: float = 0.03) -> Actor
     lid_radius = LID_RADIUS * scale.mean()
 
     rest = np.array([r[2] if r[2] is not None else (0, 0, 0) for r in rows], dtype=float) * scale
-    rest[lid_index] = _lids(np.radians([UPPER_LID_DEG]), np.radians([LOWER_LID_DEG]), np.zeros(1),
-                            lid_upper, lid_azimuth, lid_centre, lid_radius)[0]  # fmt: skip
+    rest[lid_index] = _lids(
+        np.radians([UPPER_LID_DEG]),
+        np.radians([LOWER_LID_DEG]),
+        np.zeros(1),
+        lid_upper,
+        lid_azimuth,
+        lid_centre,
+        lid_radius,
+    )[0]
 
     # muscle fields at the rest pose: pull towards the attachment, compact fall-off (1 - d^2/r^2)^2.
     # No face is symmetric: each muscle's strength differs a little between the sides (4 x identity_jitter).
@@ -268,8 +275,9 @@ def face(actor: Actor, au: np.ndarray) -> np.ndarray:
     low = np.radians(LOWER_LID_DEG) + (meet + np.radians(6.0) - np.radians(LOWER_LID_DEG)) * raise_low
     low = low + 0.4 * gaze_y
     up = 0.5 * (up + low + np.sqrt((up - low) ** 2 + np.radians(2.0) ** 2))  # smooth max(up, low)
-    x[:, actor.lid_index] = _lids(up, low, gaze_x, actor.lid_upper, actor.lid_azimuth, actor.lid_centre,
-                                  actor.lid_radius)  # fmt: skip
+    x[:, actor.lid_index] = _lids(
+        up, low, gaze_x, actor.lid_upper, actor.lid_azimuth, actor.lid_centre, actor.lid_radius
+    )
     return x + actor.placement
 
 
@@ -332,8 +340,9 @@ def _facs_take(rng: np.random.Generator, poses: list[tuple[int, ...]], rate: flo
     return au, frames, apex
 
 
-def _clip_take(rng: np.random.Generator, seconds: float, sentences: int, emotion: dict[int, float],
-               rate: float) -> np.ndarray:
+def _clip_take(
+    rng: np.random.Generator, seconds: float, sentences: int, emotion: dict[int, float], rate: float
+) -> np.ndarray:
     """AU timeline (T, A) of a dialogue clip: emotion + speech + brow emphasis + blinks."""
     t = np.arange(round(seconds * rate)) / rate
     au = np.zeros((len(t), len(AUS)))
@@ -395,8 +404,9 @@ def _head_motion(rng: np.random.Generator, n: int, rate: float, degrees: float, 
 NECK = np.array([0.0, -100.0, -30.0])  # the head turns about the top of the neck
 
 
-def _capture(rng: np.random.Generator, head: np.ndarray, rate: float, degrees: float, mm: float,
-             noise: float) -> np.ndarray:
+def _capture(
+    rng: np.random.Generator, head: np.ndarray, rate: float, degrees: float, mm: float, noise: float
+) -> np.ndarray:
     rotation, translation = _head_motion(rng, len(head), rate, degrees, mm)
     world = np.einsum("tij,tmj->tmi", rotation, head - NECK) + NECK + translation[:, None]
     return world + rng.normal(0.0, noise, world.shape)
@@ -473,8 +483,10 @@ def make_session(
     au_facs, apex_frames, apex = _facs_take(rng, poses, rate)
     aus = {"facs": au_facs} | {name: _clip_take(rng, sec, n, emo, rate) for name, sec, n, emo in CLIPS}
     truth = {take: arkit_weights(a) for take, a in aus.items()}
-    takes = {take: _capture(rng, face(actor, a), rate, head_rotation_deg, head_translation_mm, noise_mm)
-             for take, a in aus.items()}  # fmt: skip
+    takes = {
+        take: _capture(rng, face(actor, a), rate, head_rotation_deg, head_translation_mm, noise_mm)
+        for take, a in aus.items()
+    }
 
     clips = [c[0] for c in CLIPS]
     regions = np.array([SHAPE_REGIONS[s] for s in ARKIT_SHAPES])
@@ -499,10 +511,20 @@ def make_session(
     rigid = [i for i, r in enumerate(actor.regions) if r == RIGID]
     _occlude(rng, takes, keep, rigid, int(rng.poisson(gap_rate * seconds)), max_gap_frames)
 
-    knobs = dict(seed=seed, n_poses=n_poses, noise_mm=noise_mm, head_rotation_deg=head_rotation_deg,
-                 head_translation_mm=head_translation_mm, gap_rate=gap_rate, max_gap_frames=max_gap_frames,
-                 label_noise=label_noise, n_val_frames=n_val_frames, n_test_frames=n_test_frames, rate=rate,
-                 identity_jitter=identity_jitter)  # fmt: skip
+    knobs = dict(
+        seed=seed,
+        n_poses=n_poses,
+        noise_mm=noise_mm,
+        head_rotation_deg=head_rotation_deg,
+        head_translation_mm=head_translation_mm,
+        gap_rate=gap_rate,
+        max_gap_frames=max_gap_frames,
+        label_noise=label_noise,
+        n_val_frames=n_val_frames,
+        n_test_frames=n_test_frames,
+        rate=rate,
+        identity_jitter=identity_jitter,
+    )
     session = CaptureSession(
         marker_names=actor.names,
         rigid_markers=[n for n, r in zip(actor.names, actor.regions, strict=True) if r == RIGID],
@@ -542,15 +564,26 @@ def _check_knobs(**knobs) -> None:
     need("n_poses", is_int(knobs["n_poses"]) and knobs["n_poses"] >= 2, "must be an integer >= 2")
     for name in ("n_val_frames", "n_test_frames"):
         need(name, is_int(knobs[name]) and 0 <= knobs[name] <= 60, "must be an integer in [0, 60]")
-    need("max_gap_frames", is_int(knobs["max_gap_frames"]) and knobs["max_gap_frames"] >= 1,
-         "must be an integer >= 1")  # fmt: skip
+    need("max_gap_frames", is_int(knobs["max_gap_frames"]) and knobs["max_gap_frames"] >= 1, "must be an integer >= 1")
     for name in ("noise_mm", "head_translation_mm", "gap_rate"):
         need(name, is_num(knobs[name]) and knobs[name] >= 0, "must be a number >= 0")
-    need("head_rotation_deg", is_num(knobs["head_rotation_deg"]) and 0 <= knobs["head_rotation_deg"] <= 45,
-         "must be a number of degrees in [0, 45]")  # fmt: skip
-    need("label_noise", is_num(knobs["label_noise"]) and 0 <= knobs["label_noise"] <= 0.5,
-         "must be a number in [0, 0.5] (std of weight errors)")  # fmt: skip
-    need("identity_jitter", is_num(knobs["identity_jitter"]) and 0 <= knobs["identity_jitter"] <= 0.2,
-         "must be a number in [0, 0.2]")  # fmt: skip
-    need("rate", is_num(knobs["rate"]) and 24 <= knobs["rate"] <= 2000,
-         "must be a frame rate in Hz in [24, 2000] (blinks last ~150 ms)")  # fmt: skip
+    need(
+        "head_rotation_deg",
+        is_num(knobs["head_rotation_deg"]) and 0 <= knobs["head_rotation_deg"] <= 45,
+        "must be a number of degrees in [0, 45]",
+    )
+    need(
+        "label_noise",
+        is_num(knobs["label_noise"]) and 0 <= knobs["label_noise"] <= 0.5,
+        "must be a number in [0, 0.5] (std of weight errors)",
+    )
+    need(
+        "identity_jitter",
+        is_num(knobs["identity_jitter"]) and 0 <= knobs["identity_jitter"] <= 0.2,
+        "must be a number in [0, 0.2]",
+    )
+    need(
+        "rate",
+        is_num(knobs["rate"]) and 24 <= knobs["rate"] <= 2000,
+        "must be a frame rate in Hz in [24, 2000] (blinks last ~150 ms)",
+    )

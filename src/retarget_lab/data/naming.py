@@ -26,8 +26,17 @@ from retarget_lab.io.csvfile import read_csv_rows
 CONVENTIONS = ("arkit", "camel", "ict")
 ARKIT_52 = [*ARKIT_SHAPES, "tongueOut"]  # everything Live Link Face writes
 NOT_HALVES = frozenset({"jawLeft", "jawRight", "mouthLeft", "mouthRight"})
-LLF_ROTATIONS = ["HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll",
-                 "RightEyeYaw", "RightEyePitch", "RightEyeRoll"]  # fmt: skip
+LLF_ROTATIONS = [
+    "HeadYaw",
+    "HeadPitch",
+    "HeadRoll",
+    "LeftEyeYaw",
+    "LeftEyePitch",
+    "LeftEyeRoll",
+    "RightEyeYaw",
+    "RightEyePitch",
+    "RightEyeRoll",
+]
 _TIMECODE = re.compile(r"^(\d+):(\d\d):(\d\d):(\d+(?:\.\d*)?)$")
 
 
@@ -65,7 +74,7 @@ def convert(names: list[str], convention: str) -> list[str]:
 
 
 def detect_convention(names: list[str]) -> str:
-    """"ict" if any name has an `_L`/`_R` suffix, else "arkit" (all CamelCase) or "camel" (all lowerCamel)."""
+    """ "ict" if any name has an `_L`/`_R` suffix, else "arkit" (all CamelCase) or "camel" (all lowerCamel)."""
     names = list(names)
     if not names:
         raise RetargetError("blendshape names", "empty list, cannot tell the naming convention")
@@ -106,8 +115,11 @@ def map_weights(weights: pd.DataFrame, target: list[str], fill: float | None = N
         else:
             missing.append(name)
     if missing:
-        raise RetargetError("weights", f"no source for blendshapes: {', '.join(missing[:8])}"
-                            + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""))
+        raise RetargetError(
+            "weights",
+            f"no source for blendshapes: {', '.join(missing[:8])}"
+            + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""),
+        )
     return pd.DataFrame(out, index=weights.index).astype(float)
 
 

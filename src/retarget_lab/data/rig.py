@@ -57,9 +57,7 @@ class BlendshapeRig:
         if shape_names is not None:
             w = w @ self.driver(shape_names)
         if w.shape[-1] != len(self.shape_names):
-            raise RetargetError(
-                f"rig {self.name!r}", f"expected {len(self.shape_names)} weights, got {w.shape[-1]}"
-            )
+            raise RetargetError(f"rig {self.name!r}", f"expected {len(self.shape_names)} weights, got {w.shape[-1]}")
         base = self.neutral if neutral is None else neutral
         return base + np.einsum("...b,bvi->...vi", w, self.deltas)
 
@@ -132,9 +130,7 @@ def read_obj(path: Path, faces: bool = False) -> tuple[np.ndarray, list[tuple[in
     try:
         flat = np.array(" ".join(v).split(), dtype=float)
         # 'v x y z w' or vertex colours: keep x y z, line by line
-        vertices = (
-            flat.reshape(-1, 3) if flat.size == 3 * len(v) else np.array([s.split()[:3] for s in v], float)
-        )
+        vertices = flat.reshape(-1, 3) if flat.size == 3 * len(v) else np.array([s.split()[:3] for s in v], float)
         ok = vertices.shape == (len(v), 3) and bool(np.isfinite(vertices).all())
     except ValueError:
         ok = False
@@ -151,9 +147,7 @@ def read_obj(path: Path, faces: bool = False) -> tuple[np.ndarray, list[tuple[in
                     idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
                     polygons.append(tuple(i - 1 if i > 0 else n + i for i in idx))
         except ValueError:
-            raise RetargetError(
-                str(path), f"face line is not vertex indices: {line.strip()[:60]!r}"
-            ) from None
+            raise RetargetError(str(path), f"face line is not vertex indices: {line.strip()[:60]!r}") from None
         bad = [p for p in polygons if len(p) < 3 or min(p) < 0 or max(p) >= n]
         if bad:
             raise RetargetError(str(path), f"face {bad[0]} refers to vertices outside [1, {n}]")
@@ -263,9 +257,7 @@ def _procedural_mesh() -> tuple[np.ndarray, list[tuple[int, ...]], np.ndarray]:
     centre = np.array([verts[list(f)].mean(0) for f in faces])
     colors = np.tile([0.93, 0.76, 0.64], (len(faces), 1))
     for sx in (1, -1):  # eye openings (white, dark iris) and brows
-        e = ((centre[:, 0] - sx * EYE[0]) / EYE_HALF[0]) ** 2 + (
-            (centre[:, 1] - EYE[1]) / EYE_HALF[1]
-        ) ** 2 < 1
+        e = ((centre[:, 0] - sx * EYE[0]) / EYE_HALF[0]) ** 2 + ((centre[:, 1] - EYE[1]) / EYE_HALF[1]) ** 2 < 1
         colors[e] = [0.97, 0.97, 0.97]
         colors[e & ((centre[:, 0] - sx * EYE[0]) ** 2 + (centre[:, 1] - EYE[1]) ** 2 < 0.45**2)] = [
             0.15,
@@ -313,9 +305,7 @@ def _procedural_delta(name: str, v: np.ndarray) -> np.ndarray | None:
             move(_bump(v, (3.6, -3.6), (2.2, 2.2)), 0.4, 0, 0.8)
             + move(_bump(v, (-3.6, -3.6), (2.2, 2.2)), -0.4, 0, 0.8)
         ),
-        "cheekSquint": lambda: (
-            move(_bump(v, (eye[0], eye[1] - 1.6), (2.0, 1.3)), dy=0.35) + move(lower_lid, dy=0.2)
-        ),
+        "cheekSquint": lambda: move(_bump(v, (eye[0], eye[1] - 1.6), (2.0, 1.3)), dy=0.35) + move(lower_lid, dy=0.2),
         "eyeBlink": lambda: move(upper_lid, dy=-lid_gap, dz=0.1),
         "eyeLookDown": lambda: move(iris, dy=-0.3) + move(upper_lid, dy=-0.25),
         "eyeLookUp": lambda: move(iris, dy=0.25) + move(upper_lid, dy=0.15),
@@ -335,14 +325,10 @@ def _procedural_delta(name: str, v: np.ndarray) -> np.ndarray | None:
         "mouthRight": lambda: move(lips, dx=-0.8),
         "mouthLowerDown": lambda: move(lower_lip * half, dy=-0.5),
         "mouthPress": lambda: move(lower_lip * half, dy=0.15, dz=-0.1) + move(upper_lip * half, dy=-0.05),
-        "mouthPucker": lambda: (
-            move(lips, dz=0.7) + np.column_stack([-0.35 * lips * v[:, 0] / 2.3, 0 * lips, 0 * lips])
-        ),
+        "mouthPucker": lambda: move(lips, dz=0.7) + np.column_stack([-0.35 * lips * v[:, 0] / 2.3, 0 * lips, 0 * lips]),
         "mouthRollLower": lambda: move(lower_lip, dy=0.15, dz=-0.45),
         "mouthRollUpper": lambda: move(upper_lip, dy=-0.15, dz=-0.45),
-        "mouthShrugLower": lambda: (
-            move(_bump(v, (0, -8.0), (2.5, 2.2)), dy=0.4, dz=0.2) + move(lower_lip, dy=0.15)
-        ),
+        "mouthShrugLower": lambda: move(_bump(v, (0, -8.0), (2.5, 2.2)), dy=0.4, dz=0.2) + move(lower_lip, dy=0.15),
         "mouthShrugUpper": lambda: move(upper_lip, dy=0.3),
         "mouthSmile": lambda: move(_bump(v, corner, (1.8, 1.5)), dx=sx * 0.5, dy=0.7, dz=-0.1),
         "mouthStretch": lambda: move(_bump(v, corner, (1.8, 1.5)), dx=sx * 0.6, dy=-0.3),
@@ -365,9 +351,7 @@ def procedural_face_rig(shape_names: list[str]) -> BlendshapeRig:
     for name in shape_names:
         d = _procedural_delta(name, verts)
         if d is None:
-            raise RetargetError(
-                "procedural_face_rig", f"no procedural blendshape for {name!r} (ARKit names only)"
-            )
+            raise RetargetError("procedural_face_rig", f"no procedural blendshape for {name!r} (ARKit names only)")
         deltas.append(d)
     x, y = verts[:, 0], verts[:, 1]
     identities = np.stack(

@@ -58,8 +58,9 @@ def load_packed_rig(name: str = "ict") -> BlendshapeRig:
     faces = [tuple(int(i) for i in f) for f in np.split(flat, np.cumsum(sizes)[:-1])]
     meta = {"folder": f"packed:{RIG_FILE}", "identity_files": info["identity_files"]}
     meta |= {k: info[k] for k in ("landmarks", "rigid_vertices") if k in info}
-    return BlendshapeRig(neutral, deltas, info["shape_names"], faces, identities, units="cm", name=info["name"],
-                         meta=meta)  # fmt: skip
+    return BlendshapeRig(
+        neutral, deltas, info["shape_names"], faces, identities, units="cm", name=info["name"], meta=meta
+    )
 
 
 def load_packed_take(name: str = "alex_rom_3") -> tuple[np.ndarray, pd.DataFrame]:

@@ -159,20 +159,14 @@ def _marker_names(vertices: np.ndarray, regions: list[str], x: np.ndarray) -> li
 # ------------------------------------------------------------------------------------------- capture
 def _resample(times: np.ndarray, weights: np.ndarray, rate: float) -> np.ndarray:
     t = np.arange(int(np.floor(times[-1] * rate)) + 1) / rate
-    return (
-        np.column_stack([np.interp(t, times, w) for w in weights.T])
-        if weights.shape[1]
-        else np.empty((len(t), 0))
-    )
+    return np.column_stack([np.interp(t, times, w) for w in weights.T]) if weights.shape[1] else np.empty((len(t), 0))
 
 
 def _head_motion(rng: np.random.Generator, n: int, rate: float, degrees: float, mm: float):
     """Smooth rotations (T, 3, 3) and translations (T, 3) in mm: low-passed noise peaking at degrees / mm."""
 
     def wander(amplitude: float, dims: int) -> np.ndarray:
-        x = gaussian_filter1d(rng.standard_normal((n + 1, dims)), sigma=0.6 * rate, axis=0, mode="reflect")[
-            :n
-        ]
+        x = gaussian_filter1d(rng.standard_normal((n + 1, dims)), sigma=0.6 * rate, axis=0, mode="reflect")[:n]
         return amplitude * x / max(np.abs(x).max(), 1e-12)
 
     angles = wander(degrees, 3) + [rng.uniform(-15, 15), 0, 0]  # yaw, pitch, roll; the stance of the take
@@ -202,9 +196,7 @@ def _occlude(rng, takes, keep, rigid, n_gaps, max_len) -> None:
 def _blocks(rng: np.random.Generator, n: int, rate: float, block_seconds: float, pattern) -> np.ndarray:
     """(T,) split name of every frame: blocks of block_seconds, each group of len(pattern) shuffled."""
     n_blocks = max(1, int(np.ceil(n / (block_seconds * rate))))
-    labels = np.concatenate([rng.permutation(pattern) for _ in range(-(-n_blocks // len(pattern)))])[
-        :n_blocks
-    ]
+    labels = np.concatenate([rng.permutation(pattern) for _ in range(-(-n_blocks // len(pattern)))])[:n_blocks]
     return labels[np.minimum((np.arange(n) / (block_seconds * rate)).astype(int), n_blocks - 1)]
 
 
@@ -231,19 +223,13 @@ def _spread(frames: np.ndarray, k: int) -> np.ndarray:
 
 def _train_frames(weights: np.ndarray, pool: np.ndarray, k: int, method: str) -> np.ndarray:
     if method == "peaks":  # each shape's strongest frame (shapes that never move give none)
-        peaks = [
-            pool[np.argmax(weights[pool, j])]
-            for j in range(weights.shape[1])
-            if weights[pool, j].max() > 0.05
-        ]
+        peaks = [pool[np.argmax(weights[pool, j])] for j in range(weights.shape[1]) if weights[pool, j].max() > 0.05]
         return np.unique([pool[np.argmin(weights[pool].sum(1))], *peaks])
     start = int(np.argmin(weights[pool].sum(1)))  # the most neutral frame first
     return np.sort(pool[farthest_points(weights[pool], k, start)])
 
 
-def _facs_curves(
-    names: list[str], rate: float, poses: list[tuple[int, ...]] | None
-) -> tuple[np.ndarray, list[int]]:
+def _facs_curves(names: list[str], rate: float, poses: list[tuple[int, ...]] | None) -> tuple[np.ndarray, list[int]]:
     """Weights (T, S) of a FACS pose take (neutral -> apex -> neutral per pose) and the apex frames."""
     poses = poses if poses is not None else [(au,) for au in sorted(FACS_TO_ARKIT)]
     column = {s: j for j, s in enumerate(names)}
@@ -259,9 +245,7 @@ def _facs_curves(
                     apex[i, column[s]] += w
     apex = np.clip(apex, 0.0, 1.0)
     curves = np.concatenate([envelope[:, None] * a for a in apex])
-    frames = [
-        i * len(envelope) + round(0.3 * rate) + len(ramp) + round(0.15 * rate) for i in range(len(poses))
-    ]
+    frames = [i * len(envelope) + round(0.3 * rate) + len(ramp) + round(0.15 * rate) for i in range(len(poses))]
     return curves, frames
 
 
@@ -326,9 +310,7 @@ def make_rig_session(
     known = [c for c in columns if c != "tongueOut" and rig.driver([c]).any()]
     names = [s for s in ARKIT_SHAPES if s in known] + [c for c in known if c not in ARKIT_SHAPES]
     if not names:
-        raise RetargetError(
-            "data.curves", f"no curve names a blendshape of rig {rig.name!r} ({columns[:3]}...)"
-        )
+        raise RetargetError("data.curves", f"no curve names a blendshape of rig {rig.name!r} ({columns[:3]}...)")
     truth = {
         take: _resample(t, frame.reindex(columns=names, fill_value=0.0).to_numpy(float), rate)
         for take, (t, frame) in raw.items()
@@ -346,9 +328,7 @@ def make_rig_session(
     face, rigid, regions = choose_markers(rig, markers_per_region if marker_vertices is None else {}, n_rigid)
     if marker_vertices is not None:  # given vertices: region of the shape that moves each most
         face = np.asarray(marker_vertices, dtype=int)
-        regions = [
-            shape_region(rig.shape_names[b]) for b in np.linalg.norm(rig.deltas[:, face], axis=-1).argmax(0)
-        ]
+        regions = [shape_region(rig.shape_names[b]) for b in np.linalg.norm(rig.deltas[:, face], axis=-1).argmax(0)]
     if rigid_vertices is not None:
         rigid = np.asarray(rigid_vertices, dtype=int)
     vertices = np.concatenate([rigid, face])
@@ -486,9 +466,7 @@ def _check(**knobs) -> None:
     )
     need("rate", 24 <= knobs["rate"] <= 2000, "must be a frame rate in Hz in [24, 2000]")
     need("n_train", int(knobs["n_train"]) >= 2, "must be an integer >= 2")
-    need(
-        "n_rigid", int(knobs["n_rigid"]) >= 3, "must be an integer >= 3 (stabilisation needs 3 rigid markers)"
-    )
+    need("n_rigid", int(knobs["n_rigid"]) >= 3, "must be an integer >= 3 (stabilisation needs 3 rigid markers)")
     need("expressiveness", 0 <= knobs["expressiveness"] < 1, "must be a number in [0, 1)")
     need("block_seconds", knobs["block_seconds"] > 0, "must be a positive number of seconds")
     for name in ("noise_mm", "gap_rate"):

@@ -42,9 +42,7 @@ class Layout:
         (a region without markers last, so validation can name it)."""
         shape_regions = dict.fromkeys(self.shape_regions[s] for s in self.shape_names)
         marker_order = list(dict.fromkeys(self.marker_regions.get(m) for m in self.marker_names))
-        return sorted(
-            shape_regions, key=lambda r: marker_order.index(r) if r in marker_order else len(marker_order)
-        )
+        return sorted(shape_regions, key=lambda r: marker_order.index(r) if r in marker_order else len(marker_order))
 
     def markers_in(self, region: str) -> list[str]:
         return [m for m in self.marker_names if self.marker_regions[m] == region]

@@ -30,8 +30,16 @@ REDUCTIONS = ("sum", "mean")
 INITS = ("pybrain", "uniform", "normal")  # "normal" is the old name of "pybrain"
 TRAINERS = ("online", "batch")
 KERNEL_NAMES = ("multiquadric", "inverse", "gaussian", "linear", "cubic", "quintic", "thin_plate")
-RBFI_KERNEL_NAMES = ("thin_plate_spline", "cubic", "quintic", "linear", "multiquadric", "inverse_multiquadric",
-                     "inverse_quadratic", "gaussian")  # fmt: skip
+RBFI_KERNEL_NAMES = (
+    "thin_plate_spline",
+    "cubic",
+    "quintic",
+    "linear",
+    "multiquadric",
+    "inverse_multiquadric",
+    "inverse_quadratic",
+    "gaussian",
+)
 MODEL_NAMES = ("rbfn", "ann", "krr", "gp", "rbfi")
 MAX_GRID_VALUES = 100  # a cross-validated hyper-parameter list (KRR, RBFI): each value is a leave-one-out pass
 MAX_LAYER_UNITS = 100_000  # an ANN layer wider than this is a typo, whatever the memory

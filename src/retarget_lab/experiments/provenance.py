@@ -84,8 +84,15 @@ def session_fingerprint(session: CaptureSession) -> str:
     if hit is not None and hit[0]() is session:
         return hit[1]
     h = hashlib.sha256()
-    head = [session.marker_names, session.rigid_markers, session.marker_regions, session.shape_names,
-            session.shape_regions, session.rate, session.units]  # fmt: skip
+    head = [
+        session.marker_names,
+        session.rigid_markers,
+        session.marker_regions,
+        session.shape_names,
+        session.shape_regions,
+        session.rate,
+        session.units,
+    ]
     h.update(json.dumps(head, sort_keys=True, default=list).encode())
     for name in sorted(session.takes):
         take = np.ascontiguousarray(session.takes[name], dtype=np.float64)

@@ -425,8 +425,9 @@ def add_frame_errors(metrics: dict, rt: Retargeter, splits: dict, predicted: dic
     out = {}
     for split in (s for s in ("val", "test") if s in splits):
         errors = frame_errors(predicted[split], splits[split][1], rt.layout)
-        errors = {r: errors[r] for r in fit_regions} | {"overall": errors["overall" if fit_regions == rt.regions
-                                                                          else fit_regions[0]]}  # fmt: skip
+        errors = {r: errors[r] for r in fit_regions} | {
+            "overall": errors["overall" if fit_regions == rt.regions else fit_regions[0]]
+        }
         out[split] = {r: [float(v) if np.isfinite(v) else None for v in e] for r, e in errors.items()}
     metrics["frame_errors"] = out
 
@@ -452,8 +453,10 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
         best, trained = summary.get(f"best_{split}_epoch"), summary.get("epochs_trained")
         summary["min_at_last_epoch"] = bool(best is not None and best == trained)
         if summary["min_at_last_epoch"]:
-            warnings.append(f"region {region}: the {split} MSE is lowest at the last epoch ({trained}); the network "
-                            "was still improving, more epochs may help")  # fmt: skip
+            warnings.append(
+                f"region {region}: the {split} MSE is lowest at the last epoch ({trained}); the network "
+                "was still improving, more epochs may help"
+            )
     for text in warnings:
         warn_log.warning("%s", text)
     metrics["warnings"] = warnings

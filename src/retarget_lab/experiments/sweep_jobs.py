@@ -67,8 +67,17 @@ log = logging.getLogger("retarget_lab")
 LoadData = Callable[[Mapping], CaptureSession]  # the data.* config -> the session
 SaveRun = Callable[[ExperimentResult, dict, Path, CaptureSession], dict]  # writes a run's files; its trial attrs
 STEPS_ATTR = "steps_total"  # trial user attr read by the sweeper's progress display
-LEARNED = ("hidden_layers_", "coefs_", "intercepts_", "train_curve_", "eval_curves_", "eval_curve_",
-           "n_epochs_trained_", "n_features_in_", "y_ndim_")  # fmt: skip
+LEARNED = (
+    "hidden_layers_",
+    "coefs_",
+    "intercepts_",
+    "train_curve_",
+    "eval_curves_",
+    "eval_curve_",
+    "n_epochs_trained_",
+    "n_features_in_",
+    "y_ndim_",
+)
 
 
 # ---------------------------------------------------------------------------------------------- one trial
@@ -302,8 +311,17 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
                 raise RetargetError("data", f"region {r!r}: the {split!r} frames have missing markers (NaN inputs)")
         x, y = data["train"]
         hidden = huang_topology(y.shape[1], len(x)) if isinstance(est.hidden, str) else tuple(est.hidden)
-        spec = NetSpec(tuple(int(h) for h in hidden), est.activation, est.optimizer, est.learning_rate,
-                       est.loss_reduction, est.init, est.seed, int(est.epochs), est.trainer)  # fmt: skip
+        spec = NetSpec(
+            tuple(int(h) for h in hidden),
+            est.activation,
+            est.optimizer,
+            est.learning_rate,
+            est.loss_reduction,
+            est.init,
+            est.seed,
+            int(est.epochs),
+            est.trainer,
+        )
         nets.append(_Net(trial, r, spec, str(est.device), data, offset))
         offset += int(est.epochs)
     return nets

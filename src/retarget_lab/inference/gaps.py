@@ -38,9 +38,7 @@ def max_gap_frames(seconds: float, rate: float) -> int:
     return int(np.floor(seconds * rate + 1e-9))  # 0.1 * 120 is 11.999... in floating point
 
 
-def fill_gaps(
-    positions: np.ndarray, max_gap: int = 12, method: str = "cubic"
-) -> tuple[np.ndarray, np.ndarray]:
+def fill_gaps(positions: np.ndarray, max_gap: int = 12, method: str = "cubic") -> tuple[np.ndarray, np.ndarray]:
     """Fill interior gaps of at most `max_gap` frames per marker.
 
     positions: (T, M, 3), NaN where a marker is occluded. Returns (filled (T, M, 3), filled_mask (T, M) bool:

@@ -147,9 +147,7 @@ def render_frame(
     """
     mesh = _Mesh(rig)
     pred = rig.evaluate(_as_rig_weights(rig, weights_pred, shape_names))[0]
-    truth = (
-        None if weights_truth is None else rig.evaluate(_as_rig_weights(rig, weights_truth, shape_names))[0]
-    )
+    truth = None if weights_truth is None else rig.evaluate(_as_rig_weights(rig, weights_truth, shape_names))[0]
     fig, axes, artists = _panels(mesh, truth is not None, markers is not None, size)
     _update(mesh, axes, artists, pred, truth, markers, _marker_colors(marker_regions))
     if title:
@@ -247,9 +245,7 @@ def plot_weight_curves(
         raise RetargetError("preview.shapes", f"unknown blendshapes: {', '.join(unknown[:5])}")
     cols = min(3, len(shapes)) or 1
     rows = max(1, -(-len(shapes) // cols))
-    fig, axes = plt.subplots(
-        rows, cols, figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI, sharex=True, squeeze=False
-    )
+    fig, axes = plt.subplots(rows, cols, figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI, sharex=True, squeeze=False)
     t = np.asarray(times, dtype=float)
     for ax, s in zip(axes.flat, shapes, strict=False):
         if ref is not None:

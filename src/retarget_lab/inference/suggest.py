@@ -86,8 +86,14 @@ def suggest_poses(rt: Retargeter, takes: dict[str, np.ndarray], rate: float, n: 
         if not np.isfinite(score[best]):
             break
         region = regions[int(np.argmax(dist[best]))]
-        row = {"rank": rank, "take": take_ids[best], "frame": int(frame_ids[best]),
-               "time": frame_ids[best] / rate, "score": float(score[best]), "region": region}  # fmt: skip
+        row = {
+            "rank": rank,
+            "take": take_ids[best],
+            "frame": int(frame_ids[best]),
+            "time": frame_ids[best] / rate,
+            "score": float(score[best]),
+            "region": region,
+        }
         rows.append(row | ({} if std is None else {"std": float(std[best])}))
         free &= ~((take_ids == take_ids[best]) & (np.abs(frame_ids - frame_ids[best]) <= gap))
         for j, r in enumerate(regions):  # the suggestion now counts as labelled

@@ -229,8 +229,9 @@ def _plain_meta(meta: dict) -> dict:
     for key, value in meta.items():
         if key in ("truth", "splits"):  # per-frame data: written as truth/*.csv
             continue
-        if isinstance(value, np.ndarray) or (isinstance(value, dict) and any(
-                isinstance(v, np.ndarray) for v in value.values())):
+        if isinstance(value, np.ndarray) or (
+            isinstance(value, dict) and any(isinstance(v, np.ndarray) for v in value.values())
+        ):
             continue
         try:
             out[str(key)] = json.loads(json.dumps(value, default=_plain))

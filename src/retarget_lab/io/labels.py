@@ -44,8 +44,11 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
         raise RetargetError(where, f"unknown blendshapes: {few(unknown)}")
     missing = [s for s in shape_names if s not in counts]
     if missing:
-        raise RetargetError(where, f"missing blendshape columns: {', '.join(missing[:8])}"
-                                   + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""))
+        raise RetargetError(
+            where,
+            f"missing blendshape columns: {', '.join(missing[:8])}"
+            + (f" (and {len(missing) - 8} more)" if len(missing) > 8 else ""),
+        )
     col = {h: i for i, h in enumerate(header)}
     records, seen = [], {}
     for line, row in enumerate(rows, start=2):
@@ -61,11 +64,14 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
         except ValueError:
             raise RetargetError(where, f"line {line}, column 'frame': {frame!r} is not a frame number") from None
         if not 0 <= frame < takes[take]:
-            raise RetargetError(where, f"line {line}: frame {frame} out of range for take {take!r} "
-                                       f"({takes[take]} frames, counted from 0)")
+            raise RetargetError(
+                where,
+                f"line {line}: frame {frame} out of range for take {take!r} ({takes[take]} frames, counted from 0)",
+            )
         if (take, frame) in seen:
-            raise RetargetError(where, f"line {line}: frame {frame} of take {take!r} is already labelled "
-                                       f"on line {seen[take, frame]}")
+            raise RetargetError(
+                where, f"line {line}: frame {frame} of take {take!r} is already labelled on line {seen[take, frame]}"
+            )
         seen[take, frame] = line
         if split not in SPLITS:
             raise RetargetError(where, f"line {line}: unknown split {split!r} (use train, val or test)")

@@ -57,8 +57,11 @@ def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
             continue
         cells = line.split("\t")
         if len(cells) != width:
-            raise RetargetError(where, f"line {number}: {len(cells)} cells, expected {width} "
-                                       f"(Frame#, Time and 3 per marker for {len(labels)} markers)")
+            raise RetargetError(
+                where,
+                f"line {number}: {len(cells)} cells, expected {width} "
+                f"(Frame#, Time and 3 per marker for {len(labels)} markers)",
+            )
         frames.append(_frame_number(cells[0], frames[-1] if frames else None, where, number))
         try:
             rows.append([float(c) if c.strip() else math.nan for c in cells[2:]])

@@ -80,9 +80,7 @@ class RBFNRegressor(RegressorMixin, BaseEstimator):
     n_features_in_, y_ndim_ (1 or 2: predict returns y's dimensionality).
     """
 
-    def __init__(
-        self, kernel: str = "multiquadric", epsilon: float | None = None, smooth: float = 0.0
-    ) -> None:
+    def __init__(self, kernel: str = "multiquadric", epsilon: float | None = None, smooth: float = 0.0) -> None:
         self.kernel = kernel
         self.epsilon = epsilon
         self.smooth = smooth
@@ -90,9 +88,7 @@ class RBFNRegressor(RegressorMixin, BaseEstimator):
     def fit(self, X, y) -> RBFNRegressor:
         _check_kernel(self.kernel)
         if self.epsilon is not None and not self.epsilon > 0:
-            raise RetargetError(
-                "model.epsilon", f"must be > 0 (or null: scipy's default), got {self.epsilon}"
-            )
+            raise RetargetError("model.epsilon", f"must be > 0 (or null: scipy's default), got {self.epsilon}")
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1).astype(np.float64)
 

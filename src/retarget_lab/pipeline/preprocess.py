@@ -113,8 +113,7 @@ class PCAReducer(ClassNamePrefixFeaturesOutMixin, _Transform):
                 limit = f"{n} training samples" if n <= d else f"{d} features"
                 raise RetargetError(
                     "preprocess.pca_components",
-                    f"asks for {self.n_components} components but the region has only {limit}"
-                    f" (at most {k_max})",
+                    f"asks for {self.n_components} components but the region has only {limit} (at most {k_max})",
                 )
         elif self.variance is None or self.variance == 1:
             k = k_max
@@ -155,9 +154,7 @@ class RangeScaler(OneToOneFeatureMixin, _Transform):
         if self.feature_range is not None:
             fr = tuple(self.feature_range)
             if len(fr) != 2 or not fr[0] < fr[1]:
-                raise RetargetError(
-                    "preprocess.scale", f"feature_range must be increasing (lo, hi), got {list(fr)}"
-                )
+                raise RetargetError("preprocess.scale", f"feature_range must be increasing (lo, hi), got {list(fr)}")
         X = _check_fit(self, X)
         lo, hi = self._range()
         self.data_min_ = X.min(axis=0)
@@ -180,9 +177,7 @@ class RangeScaler(OneToOneFeatureMixin, _Transform):
 
     def _range(self) -> tuple[float, float]:
         return (
-            (0.0, 1.0)
-            if self.feature_range is None
-            else (float(self.feature_range[0]), float(self.feature_range[1]))
+            (0.0, 1.0) if self.feature_range is None else (float(self.feature_range[0]), float(self.feature_range[1]))
         )
 
 

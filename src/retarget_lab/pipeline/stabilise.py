@@ -25,9 +25,7 @@ MAXWELL_MEDIAN = 1.5382
 GPA_ITERATIONS = 20  # generalised Procrustes converges in a handful; this is a cap, not a target
 
 
-def kabsch(
-    source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def kabsch(source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares rigid motion (R, t) with R @ source_k + t ~ target_k, batched over leading axes.
 
     source: (..., K, 3); target: (K, 3) or (..., K, 3) (broadcast against source); weights: (K,) or (..., K),
@@ -103,9 +101,7 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         if int(self.min_rigid) < 3:
             raise RetargetError("preprocess.stabilise", f"min_rigid must be at least 3, got {self.min_rigid}")
         if int(self.refine_iterations) < 0:
-            raise RetargetError(
-                "preprocess.stabilise", f"refine_iterations must be >= 0, got {self.refine_iterations}"
-            )
+            raise RetargetError("preprocess.stabilise", f"refine_iterations must be >= 0, got {self.refine_iterations}")
         n_markers = frames.shape[1]
         idx = np.arange(n_markers) if self.rigid_index is None else np.asarray(self.rigid_index, dtype=int)
         if idx.ndim != 1 or len(idx) < 3:
@@ -115,24 +111,18 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         if len(set(idx.tolist())) != len(idx):
             raise RetargetError("data.rigid_markers", f"duplicate rigid marker indices {idx.tolist()}")
         if idx.min() < 0 or idx.max() >= n_markers:
-            raise RetargetError(
-                "data.rigid_markers", f"index out of range for {n_markers} markers: {idx.tolist()}"
-            )
+            raise RetargetError("data.rigid_markers", f"index out of range for {n_markers} markers: {idx.tolist()}")
         self.rigid_index_ = idx
         self.n_markers_ = n_markers
 
         self.fit_rejected_ = self.rejected_frames(frames)
         rigid = frames[~self.fit_rejected_][:, idx]
         if len(rigid) == 0:
-            raise RetargetError(
-                "preprocess.stabilise", f"no frame has at least {self.min_rigid} visible rigid markers"
-            )
+            raise RetargetError("preprocess.stabilise", f"no frame has at least {self.min_rigid} visible rigid markers")
         visible = np.isfinite(rigid).all(-1)
         if not visible.any(0).all():
             never = idx[~visible.any(0)].tolist()
-            raise RetargetError(
-                "data.rigid_markers", f"rigid markers {never} are never visible in the usable frames"
-            )
+            raise RetargetError("data.rigid_markers", f"rigid markers {never} are never visible in the usable frames")
 
         # Generalised Procrustes: start from the most complete frame, align all to the mean, re-average.
         ref = rigid[np.argmax(visible.sum(1))]
@@ -184,7 +174,5 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         frames = np.asarray(frames, dtype=float)
         m = "M" if fitting else self.n_markers_
         if frames.ndim != 3 or frames.shape[2] != 3 or (not fitting and frames.shape[1] != m):
-            raise RetargetError(
-                "preprocess.stabilise", f"expected frames of shape (n, {m}, 3), got {frames.shape}"
-            )
+            raise RetargetError("preprocess.stabilise", f"expected frames of shape (n, {m}, 3), got {frames.shape}")
         return frames

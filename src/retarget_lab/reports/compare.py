@@ -202,8 +202,10 @@ def plot_mse_vs_poses(curves: pd.DataFrame, path: Path) -> Path | None:
             ax.set(xlabel="training poses", ylabel="MSE (weight units)", title=f"{session}: {title}", yscale="log")
             ax.grid(alpha=0.3)
         row[0].legend(fontsize=7, ncol=2)
-    fig.suptitle("MSE against the number of labelled poses (solid: farthest-first, dashed: random; median over seeds, "
-                 "band: min-max)")  # fmt: skip
+    fig.suptitle(
+        "MSE against the number of labelled poses (solid: farthest-first, dashed: random; median over seeds, "
+        "band: min-max)"
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -227,8 +229,13 @@ def plot_every_frame(fam: pd.DataFrame, path: Path) -> Path:
         ax = row[1]
         ax.bar(x, part["smooth_ratio"], 0.6, color="C2")
         ax.axhline(1.0, color="0.4", ls=":")
-        ax.set(xticks=x, xticklabels=part["model"], ylabel="predicted / true |2nd difference|",
-               title=f"{session}: jitter (1 = as smooth as the truth)", yscale="log")  # fmt: skip
+        ax.set(
+            xticks=x,
+            xticklabels=part["model"],
+            ylabel="predicted / true |2nd difference|",
+            title=f"{session}: jitter (1 = as smooth as the truth)",
+            yscale="log",
+        )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

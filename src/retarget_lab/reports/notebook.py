@@ -69,8 +69,15 @@ def run_sweep(name: str, sweep_dir: str | Path, overrides: Sequence[str] = (), t
     """Run `retarget-lab -m +sweeps=NAME hydra.sweep.dir=SWEEP_DIR OVERRIDES...` in a child process and return
     the sweep directory. Re-running the same call resumes (finished trials are kept)."""
     sweep_dir = Path(sweep_dir).absolute()
-    cmd = [sys.executable, "-m", "retarget_lab.cli.app", "-m", f"+sweeps={name}", f"hydra.sweep.dir={sweep_dir}",
-           *overrides]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "retarget_lab.cli.app",
+        "-m",
+        f"+sweeps={name}",
+        f"hydra.sweep.dir={sweep_dir}",
+        *overrides,
+    ]
     env = {**os.environ, "RETARGET_LAB_ROOT": str(project_root())}
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     if done.returncode != 0:
@@ -155,8 +162,16 @@ def plot_take(
             ax.plot(t, result.weights[:, j], color=color, lw=1, label=name)
         for split, marker in (("test", "o"), ("val", "s")):
             rows_ = labels[labels["split"] == split]
-            ax.plot(rows_["frame"] / session.rate, rows_[shape], marker, color="black", ms=4, ls="",
-                    mfc="none" if split == "val" else "black", label=f"{split} label")  # fmt: skip
+            ax.plot(
+                rows_["frame"] / session.rate,
+                rows_[shape],
+                marker,
+                color="black",
+                ms=4,
+                ls="",
+                mfc="none" if split == "val" else "black",
+                label=f"{split} label",
+            )
         ax.set_title(shape, fontsize=9)
         ax.set_ylim(-0.05, 1.05)
     for ax in list(axes.flat)[len(shapes) :]:
@@ -179,10 +194,18 @@ def preprocessing_grid(
                 m = run_experiment(session, model=model, preprocess=preprocess).metrics
             for split, table in m["mse"].items():
                 for region, mse in table.items():
-                    rows.append(dict(model=model_name, variant=variant, split=split, region=region, mse=mse,
-                                     mean_predictor=m["baseline_mse"][split][region],
-                                     pca_components=m["pca_components"].get(region),
-                                     fit_seconds=m["fit_seconds"]))  # fmt: skip
+                    rows.append(
+                        dict(
+                            model=model_name,
+                            variant=variant,
+                            split=split,
+                            region=region,
+                            mse=mse,
+                            mean_predictor=m["baseline_mse"][split][region],
+                            pca_components=m["pca_components"].get(region),
+                            fit_seconds=m["fit_seconds"],
+                        )
+                    )
     return pd.DataFrame(rows)
 
 

@@ -70,8 +70,12 @@ def _best_section(tables: SweepTables, split: str) -> list[str]:
                 f"{_ci(row, 'test', region)} | {_config(row, tables.params)} | "
                 f"#{test_row['number']} | {_ci(test_row, 'test', region)} |"
             )
-    lines += ["", "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames); where two trials' "
-              "intervals overlap, the frames cannot tell them apart.", ""]  # fmt: skip
+    lines += [
+        "",
+        "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames); where two trials' "
+        "intervals overlap, the frames cannot tell them apart.",
+        "",
+    ]
     return [*lines, *_rank_section(trials)]
 
 
@@ -106,14 +110,20 @@ def _rank_section(trials: pd.DataFrame) -> list[str]:
     table = rank_agreement(trials)
     if not len(table):
         return []
-    lines = ["## Does selecting on val pick what is best on test?", "",
-             "Spearman rank correlation of the trials' val and test MSE per region (1: the same order; near 0: the "
-             "val pick is a lottery on test), and the test MSE of the val pick against the best test MSE.", "",
-             "| study | region | trials | Spearman val-test | test MSE of the val pick | best test MSE |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "## Does selecting on val pick what is best on test?",
+        "",
+        "Spearman rank correlation of the trials' val and test MSE per region (1: the same order; near 0: the "
+        "val pick is a lottery on test), and the test MSE of the val pick against the best test MSE.",
+        "",
+        "| study | region | trials | Spearman val-test | test MSE of the val pick | best test MSE |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in table.itertuples():
-        lines.append(f"| {r.study} | {r.region} | {r.trials} | {r.spearman:.2f} | {_fmt(r.val_pick_test)} | "
-                     f"{_fmt(r.best_test)} |")  # fmt: skip
+        lines.append(
+            f"| {r.study} | {r.region} | {r.trials} | {r.spearman:.2f} | {_fmt(r.val_pick_test)} | "
+            f"{_fmt(r.best_test)} |"
+        )
     return [*lines, ""]
 
 

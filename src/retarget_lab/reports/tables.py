@@ -344,9 +344,16 @@ def rank_agreement(trials: pd.DataFrame) -> pd.DataFrame:
             if len(pair) < 3:
                 continue
             val, test = pair.iloc[:, 0].to_numpy(), pair.iloc[:, 1].to_numpy()
-            rows.append({"study": study, "region": region, "trials": len(pair),
-                         "spearman": float(spearmanr(val, test).statistic),
-                         "val_pick_test": float(test[np.argmin(val)]), "best_test": float(test.min())})  # fmt: skip
+            rows.append(
+                {
+                    "study": study,
+                    "region": region,
+                    "trials": len(pair),
+                    "spearman": float(spearmanr(val, test).statistic),
+                    "val_pick_test": float(test[np.argmin(val)]),
+                    "best_test": float(test.min()),
+                }
+            )
     return pd.DataFrame(rows, columns=["study", "region", "trials", "spearman", "val_pick_test", "best_test"])
 
 

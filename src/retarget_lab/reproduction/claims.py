@@ -78,9 +78,17 @@ def epoch_stats(m: Measurements, seed: int, variant: str, region: str, select_on
     crit = curve(m, seed, variant, region, select_on)
     best = int(np.argmin(crit))
     train = curve(m, seed, variant, region, "train")
-    return dict(epoch=best + 1, test=float(test[best]), test_min=float(test.min()), crit=float(crit[best]),
-                at_1500=float(test[min(FINAL_EPOCHS, len(test)) - 1]), end=float(test[-1]),
-                crit_end=float(crit[-1]), test_median=float(np.median(test)), train_min=float(train.min()))  # fmt: skip
+    return dict(
+        epoch=best + 1,
+        test=float(test[best]),
+        test_min=float(test.min()),
+        crit=float(crit[best]),
+        at_1500=float(test[min(FINAL_EPOCHS, len(test)) - 1]),
+        end=float(test[-1]),
+        crit_end=float(crit[-1]),
+        test_median=float(np.median(test)),
+        train_min=float(train.min()),
+    )
 
 
 def ann_at(m: Measurements, seed: int, variant: str, select_on: str, key: str) -> dict[str, float]:
@@ -118,8 +126,10 @@ def c_p1(m, seed, sel):
     face = rbfn_mse(m, seed, "no_regions", sel, "train")["overall"]
     test = rbfn_mse(m, seed, "paper", sel)
     args = ({**{r: train[r] for r in REGIONS}, "face": face},)
-    return args, {"train": args[0], "test": {**{r: test[r] for r in REGIONS},
-                                             "face": rbfn_mse(m, seed, "no_regions", sel)["overall"]}}  # fmt: skip
+    return args, {
+        "train": args[0],
+        "test": {**{r: test[r] for r in REGIONS}, "face": rbfn_mse(m, seed, "no_regions", sel)["overall"]},
+    }
 
 
 def c_p2(m, seed, sel):
@@ -127,8 +137,12 @@ def c_p2(m, seed, sel):
     rbfn_f = rbfn_mse(m, seed, "no_regions", sel)["overall"]
     ann_r = overall(m, ann_at(m, seed, "Huang", sel, "test"))
     ann_f = ann_at(m, seed, "Huang, no regions", sel, "test")["face"]
-    return (rbfn_r, rbfn_f, ann_r, ann_f), {"RBFN regions": rbfn_r, "RBFN face": rbfn_f, "ANN regions": ann_r,
-                                            "ANN face": ann_f}  # fmt: skip
+    return (rbfn_r, rbfn_f, ann_r, ann_f), {
+        "RBFN regions": rbfn_r,
+        "RBFN face": rbfn_f,
+        "ANN regions": ann_r,
+        "ANN face": ann_f,
+    }
 
 
 def c_p3(m, seed, sel):
@@ -158,8 +172,11 @@ def c_p6(m, seed, sel):
     epochs = ann_at(m, seed, "Huang", sel, "epoch")
     at_min = ann_at(m, seed, "Huang", sel, "crit")
     end = ann_at(m, seed, "Huang", sel, "crit_end")
-    return (epochs, at_min, end), {f"{sel} minimum at epoch": epochs, f"{sel} MSE there": at_min,
-                                   f"at epoch {m.curves['epoch'].max()}": end}  # fmt: skip
+    return (epochs, at_min, end), {
+        f"{sel} minimum at epoch": epochs,
+        f"{sel} MSE there": at_min,
+        f"at epoch {m.curves['epoch'].max()}": end,
+    }
 
 
 def c_p7(m, seed, sel):
@@ -172,8 +189,11 @@ def c_p8(m, seed, sel):
     med = ann_at(m, seed, "Huang, no whitening, no scaling", sel, "test_median")
     raw_min = ann_at(m, seed, "Huang, no whitening, no scaling", sel, "test_min")
     with_min = ann_at(m, seed, "Huang", sel, "test_min")
-    return (med, raw_min, with_min), {"without: median over epochs": med, "without: min": raw_min,
-                                      "with: min": with_min}  # fmt: skip
+    return (med, raw_min, with_min), {
+        "without: median over epochs": med,
+        "without: min": raw_min,
+        "with: min": with_min,
+    }
 
 
 def c_p9(m, seed, sel):
@@ -181,8 +201,12 @@ def c_p9(m, seed, sel):
     rn = rbfn_mse(m, seed, "whiten_no_scale", sel)["overall"]
     aw = overall(m, ann_at(m, seed, "Huang", sel, "test_min"))
     an = overall(m, ann_at(m, seed, "Huang, whitening, no scaling", sel, "test_min"))
-    return (rw, rn, aw, an), {"RBFN with scaling": rw, "RBFN whitening only": rn, "ANN with scaling (min)": aw,
-                              "ANN whitening only (min)": an}  # fmt: skip
+    return (rw, rn, aw, an), {
+        "RBFN with scaling": rw,
+        "RBFN whitening only": rn,
+        "ANN with scaling (min)": aw,
+        "ANN whitening only (min)": an,
+    }
 
 
 def c_p10(m, seed, sel):
@@ -224,8 +248,11 @@ def _timing(m, seed) -> dict:
 
 def c_p16(m, seed, sel):
     t = _timing(m, seed)
-    return (t["ann_fit_s"], t["rbfn_fit_s"]), {"one ANN fit (s)": t["ann_fit_s"], "one RBFN fit (s)": t["rbfn_fit_s"],
-                                               "ratio": t["ann_fit_s"] / t["rbfn_fit_s"]}  # fmt: skip
+    return (t["ann_fit_s"], t["rbfn_fit_s"]), {
+        "one ANN fit (s)": t["ann_fit_s"],
+        "one RBFN fit (s)": t["rbfn_fit_s"],
+        "ratio": t["ann_fit_s"] / t["rbfn_fit_s"],
+    }
 
 
 def c_p17(m, seed, sel):
@@ -380,8 +407,10 @@ class Claim:
 
     @property
     def verdict(self) -> str:
-        return (f"embedded: **{self.verdict_embedded}** ({self.seeds_embedded}); rig: **{self.verdict_rig}** "
-                f"({self.seeds_rig})")  # fmt: skip
+        return (
+            f"embedded: **{self.verdict_embedded}** ({self.seeds_embedded}); rig: **{self.verdict_rig}** "
+            f"({self.seeds_rig})"
+        )
 
 
 def combine(values: Sequence, fn: Callable[[np.ndarray], float]):
@@ -428,12 +457,29 @@ def build_claims(emb: Measurements, rig: Measurements | None, rig_note: str) -> 
             if select_on == "val" and not spec.on_val:
                 continue
             e = evaluate_claim(spec, emb, select_on)
-            r = evaluate_claim(spec, rig, select_on) if rig is not None else (f"skipped: {rig_note}", "skipped",
-                                                                                 "-", {})  # fmt: skip
+            r = (
+                evaluate_claim(spec, rig, select_on)
+                if rig is not None
+                else (f"skipped: {rig_note}", "skipped", "-", {})
+            )
             cid, title, paper = spec.id, spec.title, spec.paper
             if select_on == "val":
                 cid, title, paper = f"{cid}v", f"{title} — selected on validation frames", "(paper selected on test)"
             rule = " ".join((spec.rule.__doc__ or "").split())
-            rows.append(Claim(cid, title, R.QUOTES[spec.id], paper, e[0], r[0], e[1], r[1], e[2], r[2], rule,
-                              {"embedded": e[3], "rig": r[3]}))  # fmt: skip
+            rows.append(
+                Claim(
+                    cid,
+                    title,
+                    R.QUOTES[spec.id],
+                    paper,
+                    e[0],
+                    r[0],
+                    e[1],
+                    r[1],
+                    e[2],
+                    r[2],
+                    rule,
+                    {"embedded": e[3], "rig": r[3]},
+                )
+            )
     return rows

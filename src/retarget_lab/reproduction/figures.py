@@ -127,17 +127,33 @@ def _fig5(sessions: list[Measurements], out: Path) -> Path:
             hi = min(sel.groupby("seed")["epsilon"].max())
             x = np.geomspace(lo, hi, 200)
             for split, color, ls in (("test", "tab:red", "-"), ("val", "tab:green", ":")):
-                ys = np.vstack([np.interp(x, g["epsilon"], g["mse"]) for _, g in
-                                sel[sel["split"] == split].groupby("seed")])  # fmt: skip
+                ys = np.vstack(
+                    [np.interp(x, g["epsilon"], g["mse"]) for _, g in sel[sel["split"] == split].groupby("seed")]
+                )
                 _band(ax, x, ys, color, f"RBFN {split} MSE", ls)
             chosen = [float(shape_choice(m, s, variant, "test").loc[region, "epsilon"]) for s in m.seeds]
-            ax.axvline(float(np.median(chosen)), color="black", lw=1, ls="--",
-                       label=f"chosen on test (median {_fmt(float(np.median(chosen)))})")  # fmt: skip
+            ax.axvline(
+                float(np.median(chosen)),
+                color="black",
+                lw=1,
+                ls="--",
+                label=f"chosen on test (median {_fmt(float(np.median(chosen)))})",
+            )
             chosen_val = [float(shape_choice(m, s, variant, "val").loc[region, "epsilon"]) for s in m.seeds]
-            ax.axvline(float(np.median(chosen_val)), color="tab:green", lw=1, ls="-.",
-                       label=f"chosen on val (median {_fmt(float(np.median(chosen_val)))})")  # fmt: skip
-            ax.axhline(PAPER_RBFN[region], color="tab:purple", lw=1, ls=(0, (1, 1)),
-                       label=f"paper's min test {PAPER_RBFN[region]} (at shape 0)")  # fmt: skip
+            ax.axvline(
+                float(np.median(chosen_val)),
+                color="tab:green",
+                lw=1,
+                ls="-.",
+                label=f"chosen on val (median {_fmt(float(np.median(chosen_val)))})",
+            )
+            ax.axhline(
+                PAPER_RBFN[region],
+                color="tab:purple",
+                lw=1,
+                ls=(0, (1, 1)),
+                label=f"paper's min test {PAPER_RBFN[region]} (at shape 0)",
+            )
             ax.set_xscale("log")
             ax.set_yscale("log")
             ax.set_xlabel("shape parameter ε (PCA-coefficient units, log)")
@@ -165,8 +181,15 @@ def _curve_grid(sessions, out: Path, name: str, title: str, lines, paper_marks=N
             for value, color, label in hlines(m, region) if hlines else []:
                 ax.axhline(value, color=color, lw=1, ls="--", label=label)
             if paper_marks and region in paper_marks:
-                ax.plot([FINAL_EPOCHS], [paper_marks[region]], marker="*", color="tab:purple", ms=12, ls="",
-                        label=f"paper {paper_marks[region]} at 1500")  # fmt: skip
+                ax.plot(
+                    [FINAL_EPOCHS],
+                    [paper_marks[region]],
+                    marker="*",
+                    color="tab:purple",
+                    ms=12,
+                    ls="",
+                    label=f"paper {paper_marks[region]} at 1500",
+                )
             ax.set_yscale("log")
             ax.set_xlabel(EPOCH_LABEL)
             ax.set_ylabel(MSE_LABEL)
@@ -206,14 +229,18 @@ PREPROCESSING_LABELS = ("whitening + [0,1] scaling", "neither", "whitening only"
 def _fig8(sessions, out: Path) -> Path:
     fig, axes = _new(len(sessions), 2, (15, 4.2 * len(sessions)))
     for row, m in zip(axes, sessions):
-        series = {v: [[ann_at(m, s, v, "test", "test_min")[r] for s in m.seeds] for r in REGIONS]
-                  for v in ("Huang", "Huang, no whitening, no scaling", "Huang, whitening, no scaling")}  # fmt: skip
+        series = {
+            v: [[ann_at(m, s, v, "test", "test_min")[r] for s in m.seeds] for r in REGIONS]
+            for v in ("Huang", "Huang, no whitening, no scaling", "Huang, whitening, no scaling")
+        }
         _bars(row[0], REGIONS, dict(zip(PREPROCESSING_LABELS, series.values())))
         row[0].axhline(R.ABOVE, color="black", ls="--", lw=0.8, label="0.1 (paper)")
         row[0].legend(fontsize=LEGEND)
         row[0].set_title(f"{_seeds_note(m, True)}: ANN (Huang's topology, sigmoid) minimum test MSE", fontsize=9)
-        series = {v: [[rbfn_mse(m, s, v, "test")[r] for s in m.seeds] for r in REGIONS]
-                  for v in ("paper", "no_whiten_no_scale", "whiten_no_scale")}  # fmt: skip
+        series = {
+            v: [[rbfn_mse(m, s, v, "test")[r] for s in m.seeds] for r in REGIONS]
+            for v in ("paper", "no_whiten_no_scale", "whiten_no_scale")
+        }
         labels = PREPROCESSING_LABELS
         paper = {labels[0]: [PAPER_RBFN[r] for r in REGIONS], labels[1]: [PAPER_RBFN_RAW[r] for r in REGIONS]}
         _bars(row[1], REGIONS, dict(zip(labels, series.values())), paper)
@@ -242,8 +269,10 @@ def _fig10_11(sessions, out: Path) -> list[Path]:
     for ax, m in zip(axes[0], sessions):
         tables = [kernel_table(m, s, "test") for s in m.seeds]
         series = {k: [[t.loc[k, r] for t in tables] for r in REGIONS] for k in GOOD_KERNELS}
-        paper = {"multiquadric": [R.PAPER_MQ_TEST[r] for r in REGIONS],
-                 "linear": [R.PAPER_LINEAR_TEST[r] for r in REGIONS]}  # fmt: skip
+        paper = {
+            "multiquadric": [R.PAPER_MQ_TEST[r] for r in REGIONS],
+            "linear": [R.PAPER_LINEAR_TEST[r] for r in REGIONS],
+        }
         _bars(ax, REGIONS, series, paper)
         ax.set_title(f"{_seeds_note(m, True)}", fontsize=9)
     fig.suptitle("Fig. 11 analogue: multiquadric against linear RBFN, test MSE per region (PCA 85 %)", fontsize=11)
@@ -282,27 +311,56 @@ def write_figures(sessions: list[Measurements], out: Path) -> list[Path]:
 
     splits = [(split, split, *SPLIT_STYLE[split], f"ANN {split}") for split in ("train", "val", "test")]
     paths = [_fig5(sessions, out)]
-    paths.append(_curve_grid(
-        sessions, out, "fig06_ann_huang.png", "Fig. 6 analogue: ANN of Huang's topology (sigmoid, PCA 85 %, whitened, "
-        "[0,1], lr 0.01 per sample), train / val / test MSE per epoch", [("Huang", *s[1:]) for s in splits],
-        hlines=rbfn_line))  # fmt: skip
-    paths.append(_curve_grid(
-        sessions, out, "fig07_no_whitening.png", "Fig. 7 analogue: ANN test MSE with and without whitening and "
-        "scaling (Huang's topology, sigmoid; nothing else differs)",
-        [("Huang", "test", "tab:red", "-", "with whitening + [0,1]"),
-         ("Huang, no whitening, no scaling", "test", "tab:orange", "--", "without either"),
-         ("Huang, whitening, no scaling", "test", "tab:brown", ":", "whitening only")],
-        hlines=lambda m, r: [(R.ABOVE, "black", "0.1 (paper)")]))  # fmt: skip
+    paths.append(
+        _curve_grid(
+            sessions,
+            out,
+            "fig06_ann_huang.png",
+            "Fig. 6 analogue: ANN of Huang's topology (sigmoid, PCA 85 %, whitened, "
+            "[0,1], lr 0.01 per sample), train / val / test MSE per epoch",
+            [("Huang", *s[1:]) for s in splits],
+            hlines=rbfn_line,
+        )
+    )
+    paths.append(
+        _curve_grid(
+            sessions,
+            out,
+            "fig07_no_whitening.png",
+            "Fig. 7 analogue: ANN test MSE with and without whitening and "
+            "scaling (Huang's topology, sigmoid; nothing else differs)",
+            [
+                ("Huang", "test", "tab:red", "-", "with whitening + [0,1]"),
+                ("Huang, no whitening, no scaling", "test", "tab:orange", "--", "without either"),
+                ("Huang, whitening, no scaling", "test", "tab:brown", ":", "whitening only"),
+            ],
+            hlines=lambda m, r: [(R.ABOVE, "black", "0.1 (paper)")],
+        )
+    )
     paths.append(_fig8(sessions, out))
     colors = ("tab:blue", "tab:red", "tab:cyan", "tab:orange")
-    paths.append(_curve_grid(
-        sessions, out, "fig09_activation.png", "Fig. 9 analogue: ANN test MSE per activation and input/target range "
-        "(final topologies 10-10 / 15-10 / 25, PCA 85 %, whitened; only activation and range differ)",
-        [(v, "test", c, "-" if "sigmoid" in v else "--", v) for v, c in zip(ACTIVATION_COMBOS, colors)]))  # fmt: skip
+    paths.append(
+        _curve_grid(
+            sessions,
+            out,
+            "fig09_activation.png",
+            "Fig. 9 analogue: ANN test MSE per activation and input/target range "
+            "(final topologies 10-10 / 15-10 / 25, PCA 85 %, whitened; only activation and range differ)",
+            [(v, "test", c, "-" if "sigmoid" in v else "--", v) for v, c in zip(ACTIVATION_COMBOS, colors)],
+        )
+    )
     paths += _fig10_11(sessions, out)
-    paths.append(_curve_grid(
-        sessions, out, "fig12_final_ann.png", "Fig. 12 analogue: the final ANN (10-10 / 15-10 / 25, sigmoid, PCA 85 %, "
-        "whitened, [0,1]), train / val / test MSE per epoch", [("sigmoid [0,1]", *s[1:]) for s in splits],
-        paper_marks=PAPER_ANN_1500, hlines=rbfn_line))  # fmt: skip
+    paths.append(
+        _curve_grid(
+            sessions,
+            out,
+            "fig12_final_ann.png",
+            "Fig. 12 analogue: the final ANN (10-10 / 15-10 / 25, sigmoid, PCA 85 %, "
+            "whitened, [0,1]), train / val / test MSE per epoch",
+            [("sigmoid [0,1]", *s[1:]) for s in splits],
+            paper_marks=PAPER_ANN_1500,
+            hlines=rbfn_line,
+        )
+    )
     paths.append(_timing_figure(sessions, out))
     return paths

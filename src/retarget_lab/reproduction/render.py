@@ -56,32 +56,50 @@ FIGURE_CAPTIONS = {
 }
 
 
-def render_report(claims: list[Claim], sessions: list[Measurements], settings: Settings, rig_note: str,
-                  seconds: float, command: str, from_sweeps: Sequence = ()) -> str:  # fmt: skip
-    lines = ["# Reproduction report: Costigan, Prasad & McDonnell 2014, *Facial retargeting using neural networks*",
-             ""]  # fmt: skip
+def render_report(
+    claims: list[Claim],
+    sessions: list[Measurements],
+    settings: Settings,
+    rig_note: str,
+    seconds: float,
+    command: str,
+    from_sweeps: Sequence = (),
+) -> str:
+    lines = ["# Reproduction report: Costigan, Prasad & McDonnell 2014, *Facial retargeting using neural networks*", ""]
     mode = (
         "**quick** (shortened: fewer epochs and seeds, coarser shape grid — not for conclusions)"
         if (settings.quick)
         else "full"
     )
     variances = ", ".join(f"{v:.2f}" for v in settings.variances)
-    lines += [f"- command: `{command}`", f"- mode: {mode}; seeds {', '.join(map(str, settings.seeds))}; ANN curves "
-              f"to {settings.curve_epochs} epochs, shape grid step {settings.shape_step}, kernel study at PCA "
-              f"{variances} (first seed; 0.85 for the others)",
-              f"- run time: {seconds:.0f} s on {os.cpu_count()} CPU cores ({platform.machine()}, Python "
-              f"{platform.python_version()}), {_dt.datetime.now().isoformat(timespec='seconds')}"]  # fmt: skip
+    lines += [
+        f"- command: `{command}`",
+        f"- mode: {mode}; seeds {', '.join(map(str, settings.seeds))}; ANN curves "
+        f"to {settings.curve_epochs} epochs, shape grid step {settings.shape_step}, kernel study at PCA "
+        f"{variances} (first seed; 0.85 for the others)",
+        f"- run time: {seconds:.0f} s on {os.cpu_count()} CPU cores ({platform.machine()}, Python "
+        f"{platform.python_version()}), {_dt.datetime.now().isoformat(timespec='seconds')}",
+    ]
     for m in sessions:
         lines.append(f"- {m.name}: {m.description} (measured in {m.seconds:.0f} s)")
     if rig_note:
         lines.append(f"- rig session: **skipped** — {rig_note}")
-    lines += ["", "## Claims", "",
-              "MSE is in weight units (blendshape weights in [0, 1]); each number is the median [min–max] over "
-              f"{len(settings.seeds)} seeds. Rows Pn select shape parameters and epochs on the test frames, as the "
-              "paper did; rows Pnv select on the validation frames. The sentence each row tests and its rule are "
-              "under *Verdict rules*.", ""]  # fmt: skip
-    lines.append(md_table(["#", "claim", "paper", "embedded", "rig", "verdict"],
-                          [[c.id, c.claim, c.paper, c.embedded, c.rig, c.verdict] for c in claims]))  # fmt: skip
+    lines += [
+        "",
+        "## Claims",
+        "",
+        "MSE is in weight units (blendshape weights in [0, 1]); each number is the median [min–max] over "
+        f"{len(settings.seeds)} seeds. Rows Pn select shape parameters and epochs on the test frames, as the "
+        "paper did; rows Pnv select on the validation frames. The sentence each row tests and its rule are "
+        "under *Verdict rules*.",
+        "",
+    ]
+    lines.append(
+        md_table(
+            ["#", "claim", "paper", "embedded", "rig", "verdict"],
+            [[c.id, c.claim, c.paper, c.embedded, c.rig, c.verdict] for c in claims],
+        )
+    )
     lines += _sweep_section(from_sweeps)
     lines += ["", "## How our data differ from the paper's", ""] + [f"- {d}" for d in DATA_DIFFERENCES]
     lines += [
@@ -95,8 +113,13 @@ def render_report(claims: list[Claim], sessions: list[Measurements], settings: S
     for c in claims:
         if not c.id.endswith("v"):
             lines += [f"- **{c.id}** — the paper: “{c.quote}”", f"  - rule: {c.rule}"]
-    lines += ["- **Pnv**: the same rule as Pn; the shape parameter is the val minimum of the grid, the epoch the val "
-              "minimum of the curve.", "", "## Figures", ""]  # fmt: skip
+    lines += [
+        "- **Pnv**: the same rule as Pn; the shape parameter is the val minimum of the grid, the epoch the val "
+        "minimum of the curve.",
+        "",
+        "## Figures",
+        "",
+    ]
     for name, caption in FIGURE_CAPTIONS.items():
         lines += [f"### {caption}", "", f"![{caption}](figures/{name})", ""]
     lines += ["## Measurements", "", "Every table, one row per seed, is under `data/` (CSV)."]
@@ -107,11 +130,19 @@ def _sweep_section(from_sweeps: Sequence) -> list[str]:
     """The claims read from the user's finished sweeps (one run per configuration, so no seed range)."""
     if not from_sweeps:
         return []
-    lines = ["", "## From the sweeps given", "",
-             "Each sweep holds one run per configuration (one seed): its numbers carry the bootstrap interval over "
-             "the labelled frames where the trials stored their per-frame errors, and its verdict is the same rule "
-             "as the seeded row of that claim.", ""]  # fmt: skip
-    lines.append(md_table(["#", "claim", "paper", "sweep", "ours", "verdict", "rule"],
-                          [[c.id, c.claim, c.paper, c.sweep, c.shown, f"**{c.verdict}**", c.rule]
-                           for c in from_sweeps]))  # fmt: skip
+    lines = [
+        "",
+        "## From the sweeps given",
+        "",
+        "Each sweep holds one run per configuration (one seed): its numbers carry the bootstrap interval over "
+        "the labelled frames where the trials stored their per-frame errors, and its verdict is the same rule "
+        "as the seeded row of that claim.",
+        "",
+    ]
+    lines.append(
+        md_table(
+            ["#", "claim", "paper", "sweep", "ours", "verdict", "rule"],
+            [[c.id, c.claim, c.paper, c.sweep, c.shown, f"**{c.verdict}**", c.rule] for c in from_sweeps],
+        )
+    )
     return lines

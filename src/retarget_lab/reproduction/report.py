@@ -97,8 +97,16 @@ def paper_report(
 
 
 def _command(quick: bool, rig: bool, out: Path, seeds: int | None, sweeps: Sequence[str] = ()) -> str:
-    return " ".join(["retarget-lab-report --paper", *map(str, sweeps), f"--out {out}", *(["--quick"] if quick else []),
-                     *([] if rig else ["--no-rig"]), *([f"--seeds {seeds}"] if seeds else [])])  # fmt: skip
+    return " ".join(
+        [
+            "retarget-lab-report --paper",
+            *map(str, sweeps),
+            f"--out {out}",
+            *(["--quick"] if quick else []),
+            *([] if rig else ["--no-rig"]),
+            *([f"--seeds {seeds}"] if seeds else []),
+        ]
+    )
 
 
 __all__ = [  # what reports/notebook.py, the CLI and the tests use from here

@@ -130,8 +130,9 @@ def rule_p4_ann_train(train_regions: float, train_face: float) -> str:
     return count_verdict(sum(conditions), 3)
 
 
-def rule_p5_ann_close_to_rbfn(ann_min: Mapping[str, float], ann_epoch: Mapping[str, int],
-                              rbfn: Mapping[str, float]) -> str:  # fmt: skip
+def rule_p5_ann_close_to_rbfn(
+    ann_min: Mapping[str, float], ann_epoch: Mapping[str, int], rbfn: Mapping[str, float]
+) -> str:
     """P5: per region, the ANN's minimum test MSE is 'close to' (within x2) the RBFN's and lies 'at 1000-1500
     epochs' (with EPOCH_SLACK): a region counts if both; all regions -> holds, some -> partly."""
     lo, hi = EPOCH_SLACK
@@ -160,8 +161,9 @@ def rule_p7_rbfn_raw(with_ws: Mapping[str, float], without_ws: Mapping[str, floa
     return count_verdict(sum(conditions), 3)
 
 
-def rule_p8_ann_raw(raw_median: Mapping[str, float], raw_min: Mapping[str, float],
-                    with_min: Mapping[str, float]) -> str:  # fmt: skip
+def rule_p8_ann_raw(
+    raw_median: Mapping[str, float], raw_min: Mapping[str, float], with_min: Mapping[str, float]
+) -> str:
     """P8: per region, without whitening and scaling the ANN's test curve 'generally stays above 0.1' (its
     median over epochs > 0.1) and its minimum 'increased significantly' (>= x1.5 the minimum with them); a
     region counts if both; all three -> holds, some -> partly."""

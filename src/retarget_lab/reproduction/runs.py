@@ -101,8 +101,9 @@ def _measure(
     make: Callable[[int], CaptureSession], settings: Settings, log: Callable[[str], None], name: str
 ) -> Measurements:
     started = time.perf_counter()
-    parts: dict[str, list[pd.DataFrame]] = {k: [] for k in ("rbfn", "shapes", "selection", "kernels", "curves",
-                                                             "networks", "timing", "pca")}  # fmt: skip
+    parts: dict[str, list[pd.DataFrame]] = {
+        k: [] for k in ("rbfn", "shapes", "selection", "kernels", "curves", "networks", "timing", "pca")
+    }
     session = None
     for i, seed in enumerate(settings.seeds):
         session = make(seed)
@@ -117,9 +118,16 @@ def _measure(
                    "epochs": settings.fit_epochs, "seed": seed},
         )  # fmt: skip
         timing.update(population, ann_fit_s=float(ann.metrics["fit_seconds"]), ann_fit_epochs=settings.fit_epochs)
-        for key, table in (("rbfn", rbfn), ("shapes", shapes), ("selection", selection), ("kernels", kernels),
-                           ("curves", curves), ("networks", networks), ("timing", pd.DataFrame([timing])),
-                           ("pca", pca)):  # fmt: skip
+        for key, table in (
+            ("rbfn", rbfn),
+            ("shapes", shapes),
+            ("selection", selection),
+            ("kernels", kernels),
+            ("curves", curves),
+            ("networks", networks),
+            ("timing", pd.DataFrame([timing])),
+            ("pca", pca),
+        ):
             parts[key].append(table.assign(seed=seed))
         log(f"  {session.name}: seed {seed} done ({time.perf_counter() - t:.1f} s)")
     assert session is not None, "at least one seed"
@@ -147,22 +155,35 @@ def _run_rbfn(session: CaptureSession, settings: Settings):
             model = {"name": "rbfn", "select_on": select_on, "shape_step": settings.shape_step}
             result = run_experiment(session, model=model, preprocess=preprocess)
             for split, table in result.metrics["mse"].items():
-                rows += [dict(variant=variant, select_on=select_on, split=split, region=r, mse=v) for r, v in
-                         table.items()]  # fmt: skip
+                rows += [
+                    dict(variant=variant, select_on=select_on, split=split, region=r, mse=v) for r, v in table.items()
+                ]
             for r, v in result.metrics["baseline_mse"]["test"].items():
                 rows.append(dict(variant=variant, select_on=select_on, split="baseline_test", region=r, mse=v))
             grid = result.selection
             for region, chosen in result.metrics["shape"].items():
                 eps = grid[grid["region"] == region]["epsilon"]
-                shapes.append(dict(variant=variant, select_on=select_on, region=region, epsilon=chosen["epsilon"],
-                                   lowest=float(eps.min()), highest=float(eps.max())))  # fmt: skip
+                shapes.append(
+                    dict(
+                        variant=variant,
+                        select_on=select_on,
+                        region=region,
+                        epsilon=chosen["epsilon"],
+                        lowest=float(eps.min()),
+                        highest=float(eps.max()),
+                    )
+                )
             if select_on == "test":  # the grid curves are the same whichever split selects
                 selection.append(grid.assign(variant=variant))
             if variant == "paper" and select_on == "val":
                 timing["rbfn_search_s"] = float(result.metrics["fit_seconds"])
                 timing["rbfn_grid_points"] = int(grid.groupby(["region", "split"]).size().max())
-                pca = pd.DataFrame({"region": list(result.metrics["pca_components"]),
-                                    "components": list(result.metrics["pca_components"].values())})  # fmt: skip
+                pca = pd.DataFrame(
+                    {
+                        "region": list(result.metrics["pca_components"]),
+                        "components": list(result.metrics["pca_components"].values()),
+                    }
+                )
     fixed = run_experiment(session, model={"name": "rbfn", "shape_search": False})  # scipy's default shape
     timing["rbfn_fit_s"] = float(fixed.metrics["fit_seconds"])
     return pd.DataFrame(rows), pd.DataFrame(shapes), pd.concat(selection, ignore_index=True), timing, pca
@@ -187,19 +208,37 @@ def _run_ann(session: CaptureSession, settings: Settings, seed: int) -> tuple[pd
                 xs.append(data[split][region][0])
                 ys.append(data[split][region][1])
             gains.append(rt.target_gain)
-            rows.append(dict(variant=variant, region=region, hidden="-".join(map(str, hidden)),
-                             activation=activation, n_outputs=y.shape[1]))  # fmt: skip
+            rows.append(
+                dict(
+                    variant=variant,
+                    region=region,
+                    hidden="-".join(map(str, hidden)),
+                    activation=activation,
+                    n_outputs=y.shape[1],
+                )
+            )
     started = time.perf_counter()
-    results = train_population(specs, X, Y, evals={k: tuple(v) for k, v in evals.items()},
-                               epochs=settings.curve_epochs)  # fmt: skip
+    results = train_population(specs, X, Y, evals={k: tuple(v) for k, v in evals.items()}, epochs=settings.curve_epochs)
     seconds = time.perf_counter() - started
     parts = []
     for row, result, gain in zip(rows, results, gains):
         curves = {"train": result.train_curve} | dict(result.eval_curves)
         for split, c in curves.items():
             c = np.asarray(c, dtype=float) / gain**2
-            parts.append(pd.DataFrame({"variant": row["variant"], "region": row["region"], "split": split,
-                                       "epoch": np.arange(1, len(c) + 1), "mse": c}))  # fmt: skip
-    population = {"population_s": seconds, "population_networks": len(specs),
-                  "population_epochs": settings.curve_epochs}  # fmt: skip
+            parts.append(
+                pd.DataFrame(
+                    {
+                        "variant": row["variant"],
+                        "region": row["region"],
+                        "split": split,
+                        "epoch": np.arange(1, len(c) + 1),
+                        "mse": c,
+                    }
+                )
+            )
+    population = {
+        "population_s": seconds,
+        "population_networks": len(specs),
+        "population_epochs": settings.curve_epochs,
+    }
     return pd.DataFrame(rows), pd.concat(parts, ignore_index=True), population

@@ -110,18 +110,37 @@ def kernel_claims(source: str, study: str, trials: pd.DataFrame) -> list[SweepCl
         suffix = "" if select_on == "test" else "v"
         mean = best[[f"mse/test/{r}" for r in REGIONS]].mean(axis=1).to_dict()
         ranking = ", ".join(f"{k} {v:.3g}" for k, v in sorted(mean.items(), key=lambda kv: kv[1]))
-        out.append(SweepClaim(f"P12{suffix}", f"multiquadric and linear beat the other five kernels (shape on "
-                              f"{select_on})", "MQ and linear 'performed quite well'", where,
-                              f"mean test MSE over regions: {ranking}", R.rule_p12_good_kernels(mean),
-                              _doc(R.rule_p12_good_kernels), {"mean_test": mean}))  # fmt: skip
+        out.append(
+            SweepClaim(
+                f"P12{suffix}",
+                f"multiquadric and linear beat the other five kernels (shape on {select_on})",
+                "MQ and linear 'performed quite well'",
+                where,
+                f"mean test MSE over regions: {ranking}",
+                R.rule_p12_good_kernels(mean),
+                _doc(R.rule_p12_good_kernels),
+                {"mean_test": mean},
+            )
+        )
         if select_on == "test":
             mq = {r: float(best.loc["multiquadric", f"mse/test/{r}"]) for r in REGIONS}
             lin = {r: float(best.loc["linear", f"mse/test/{r}"]) for r in REGIONS}
-            shown = (f"multiquadric {' / '.join(_interval(best.loc['multiquadric'], r) for r in REGIONS)}; linear "
-                     f"{' / '.join(_interval(best.loc['linear'], r) for r in REGIONS)}")  # fmt: skip
-            out.append(SweepClaim("P13", "multiquadric and linear give similar errors", "0.077 / 0.043 / 0.01 vs "
-                                  "0.077 / 0.043 / 0.18", where, shown, R.rule_p13_mq_like_linear(mq, lin),
-                                  _doc(R.rule_p13_mq_like_linear), {"multiquadric": mq, "linear": lin}))  # fmt: skip
+            shown = (
+                f"multiquadric {' / '.join(_interval(best.loc['multiquadric'], r) for r in REGIONS)}; linear "
+                f"{' / '.join(_interval(best.loc['linear'], r) for r in REGIONS)}"
+            )
+            out.append(
+                SweepClaim(
+                    "P13",
+                    "multiquadric and linear give similar errors",
+                    "0.077 / 0.043 / 0.01 vs 0.077 / 0.043 / 0.18",
+                    where,
+                    shown,
+                    R.rule_p13_mq_like_linear(mq, lin),
+                    _doc(R.rule_p13_mq_like_linear),
+                    {"multiquadric": mq, "linear": lin},
+                )
+            )
     if not out:
         raise RetargetError(source, f"study {study}: no trials with model.select_on test or val for every kernel")
     return out
@@ -132,19 +151,42 @@ def search_claims(source: str, study: str, trials: pd.DataFrame) -> list[SweepCl
     per_region = {r: int((_col(trials, "region") == r).sum()) for r in REGIONS}
     networks = [round(per_region[r] / variances) for r in REGIONS]
     where = f"`{source}` (study {study}, {len(trials)} complete trials, {variances} PCA variances)"
-    shown = (f"networks per region and variance: {' / '.join(map(str, networks))}; in all {len(trials)} "
-             f"(the paper: ~360)")  # fmt: skip
-    out = [SweepClaim("P17", "networks in the ANN search", "~30 per region x 3 regions x 4 variances = ~360", where,
-                      shown, R.rule_p17_network_count(networks), _doc(R.rule_p17_network_count),
-                      {"per_region": dict(zip(REGIONS, networks)), "trials": len(trials)})]  # fmt: skip
+    shown = (
+        f"networks per region and variance: {' / '.join(map(str, networks))}; in all {len(trials)} (the paper: ~360)"
+    )
+    out = [
+        SweepClaim(
+            "P17",
+            "networks in the ANN search",
+            "~30 per region x 3 regions x 4 variances = ~360",
+            where,
+            shown,
+            R.rule_p17_network_count(networks),
+            _doc(R.rule_p17_network_count),
+            {"per_region": dict(zip(REGIONS, networks)), "trials": len(trials)},
+        )
+    ]
     ranks = rank_agreement(trials.assign(study=study))
     if len(ranks):
-        text = "; ".join(f"{r.region}: Spearman {r.spearman:.2f} over {r.trials} trials, test MSE of the val pick "
-                         f"{r.val_pick_test:.3g} vs best {r.best_test:.3g}" for r in ranks.itertuples())  # fmt: skip
-        out.append(SweepClaim("sel", "selection noise: does the val pick win on test? (the paper selected on 9 test "
-                              "frames)", "(not measured)", where, text, "measured", "Spearman rank correlation of "
-                              "the trials' val and test MSE per region; near 0 means a pick on val is a lottery on "
-                              "test.", ranks.to_dict("list")))  # fmt: skip
+        text = "; ".join(
+            f"{r.region}: Spearman {r.spearman:.2f} over {r.trials} trials, test MSE of the val pick "
+            f"{r.val_pick_test:.3g} vs best {r.best_test:.3g}"
+            for r in ranks.itertuples()
+        )
+        out.append(
+            SweepClaim(
+                "sel",
+                "selection noise: does the val pick win on test? (the paper selected on 9 test frames)",
+                "(not measured)",
+                where,
+                text,
+                "measured",
+                "Spearman rank correlation of "
+                "the trials' val and test MSE per region; near 0 means a pick on val is a lottery on "
+                "test.",
+                ranks.to_dict("list"),
+            )
+        )
     return out
 
 
@@ -177,11 +219,14 @@ def sweep_claims(sources: Sequence[str]) -> list[SweepClaim]:
                 found += search_claims(str(source), str(study), search)
                 searches.append((str(source), str(study), search))
         if not found and not read:
-            raise RetargetError(str(source), "holds no study the paper report reads: an RBFN kernel study (complete "
-                                "trials over model.kernel, like +sweeps=rbf_kernels), an ANN search (complete "
-                                "trials over region, like +sweeps=ann_search), a preprocessing study (over "
-                                "preprocess.whiten and the scale, like +sweeps=preprocessing_rbfn) or an epoch "
-                                "study (over model.epochs, like +sweeps=ann_epochs)")  # fmt: skip
+            raise RetargetError(
+                str(source),
+                "holds no study the paper report reads: an RBFN kernel study (complete "
+                "trials over model.kernel, like +sweeps=rbf_kernels), an ANN search (complete "
+                "trials over region, like +sweeps=ann_search), a preprocessing study (over "
+                "preprocess.whiten and the scale, like +sweeps=preprocessing_rbfn) or an epoch "
+                "study (over model.epochs, like +sweeps=ann_epochs)",
+            )
         out += found
     out += activation_claims(searches)
     if {"rbfn", "ann"} <= set(prep):
@@ -200,8 +245,10 @@ PREP_VARIANTS = {
 
 
 def _prep_key(trials: pd.DataFrame) -> pd.Series:
-    parts = [_col(trials, k).astype(str).str.lower().str.replace(" ", "") for k in
-             ("preprocess.regions", "preprocess.whiten", "preprocess.scale")]  # fmt: skip
+    parts = [
+        _col(trials, k).astype(str).str.lower().str.replace(" ", "")
+        for k in ("preprocess.regions", "preprocess.whiten", "preprocess.scale")
+    ]
     return parts[0] + "|" + parts[1] + "|" + parts[2]
 
 
@@ -232,8 +279,9 @@ def check_preprocessing_study(source: str, study: str, trials: pd.DataFrame) -> 
         criterion = "mse/val/overall" if "mse/val/overall" in mine else "value"
         picks[name] = mine.loc[mine[criterion].idxmin()]
     if missing:
-        raise RetargetError(source, f"study {study}: the preprocessing claims need {few(missing)} at PCA "
-                            f"{PAPER_VARIANCE}")  # fmt: skip
+        raise RetargetError(
+            source, f"study {study}: the preprocessing claims need {few(missing)} at PCA {PAPER_VARIANCE}"
+        )
     return model, picks
 
 
@@ -242,8 +290,12 @@ def _regions_of(row: pd.Series) -> list[str]:
 
 
 def _test_curve(curves: pd.DataFrame, row: pd.Series, region: str) -> np.ndarray:
-    mine = curves[(curves["study"] == row["study"]) & (curves["trial"] == row["number"])
-                  & (curves["region"] == region) & (curves["split"] == "test")]  # fmt: skip
+    mine = curves[
+        (curves["study"] == row["study"])
+        & (curves["trial"] == row["number"])
+        & (curves["region"] == region)
+        & (curves["split"] == "test")
+    ]
     return mine.sort_values("epoch")["mse"].to_numpy(dtype=float)
 
 
@@ -257,29 +309,48 @@ def preprocessing_claims(source: str, study: str, trials: pd.DataFrame, curves: 
     if model == "rbfn":
         with_ws = {r: float(paper[f"mse/test/{r}"]) for r in regions}
         without = {r: float(raw[f"mse/test/{r}"]) for r in regions}
-        shown = (f"test MSE with whitening and [0,1] {' / '.join(_interval(paper, r) for r in regions)}; without "
-                 f"{' / '.join(_interval(raw, r) for r in regions)}")  # fmt: skip
-        claim = SweepClaim("P7", "RBFN almost the same without whitening and scaling, the eyes worse",
-                           "0.072 / 1.75 / 0.022 (from 0.076 / 0.043 / 0.018)", where, shown,
-                           R.rule_p7_rbfn_raw(with_ws, without), _doc(R.rule_p7_rbfn_raw),
-                           {"with": with_ws, "without": without})  # fmt: skip
+        shown = (
+            f"test MSE with whitening and [0,1] {' / '.join(_interval(paper, r) for r in regions)}; without "
+            f"{' / '.join(_interval(raw, r) for r in regions)}"
+        )
+        claim = SweepClaim(
+            "P7",
+            "RBFN almost the same without whitening and scaling, the eyes worse",
+            "0.072 / 1.75 / 0.022 (from 0.076 / 0.043 / 0.018)",
+            where,
+            shown,
+            R.rule_p7_rbfn_raw(with_ws, without),
+            _doc(R.rule_p7_rbfn_raw),
+            {"with": with_ws, "without": without},
+        )
         return model, where, picks, [claim]
     tests = {name: {r: _test_curve(curves, row, r) for r in regions} for name, row in (("paper", paper), ("raw", raw))}
     short = [f"{name} {r}" for name, per in tests.items() for r, c in per.items() if not len(c)]
     if short:
-        raise RetargetError(source, f"study {study}: P8 reads the trials' test curves; none for {few(short)} "
-                            "(curves.parquet in their job folders)")  # fmt: skip
+        raise RetargetError(
+            source,
+            f"study {study}: P8 reads the trials' test curves; none for {few(short)} "
+            "(curves.parquet in their job folders)",
+        )
     median = {r: float(np.median(tests["raw"][r])) for r in regions}
     raw_min = {r: float(tests["raw"][r].min()) for r in regions}
     with_min = {r: float(tests["paper"][r].min()) for r in regions}
-    shown = (f"without whitening and scaling: median over epochs {' / '.join(f'{median[r]:.3g}' for r in regions)}, "
-             f"min {' / '.join(f'{raw_min[r]:.3g}' for r in regions)}; with: min "
-             f"{' / '.join(f'{with_min[r]:.3g}' for r in regions)} (one run each, over its "
-             f"{len(tests['raw'][regions[0]])} epochs; points of a curve, no interval over frames)")  # fmt: skip
-    claim = SweepClaim("P8", "ANN test MSE without whitening and scaling increases and stays above 0.1",
-                       "> 0.1 in all three regions", where, shown, R.rule_p8_ann_raw(median, raw_min, with_min),
-                       _doc(R.rule_p8_ann_raw), {"median": median, "raw_min": raw_min,
-                                                 "with_min": with_min})  # fmt: skip
+    shown = (
+        f"without whitening and scaling: median over epochs {' / '.join(f'{median[r]:.3g}' for r in regions)}, "
+        f"min {' / '.join(f'{raw_min[r]:.3g}' for r in regions)}; with: min "
+        f"{' / '.join(f'{with_min[r]:.3g}' for r in regions)} (one run each, over its "
+        f"{len(tests['raw'][regions[0]])} epochs; points of a curve, no interval over frames)"
+    )
+    claim = SweepClaim(
+        "P8",
+        "ANN test MSE without whitening and scaling increases and stays above 0.1",
+        "> 0.1 in all three regions",
+        where,
+        shown,
+        R.rule_p8_ann_raw(median, raw_min, with_min),
+        _doc(R.rule_p8_ann_raw),
+        {"median": median, "raw_min": raw_min, "with_min": with_min},
+    )
     return model, where, picks, [claim]
 
 
@@ -295,11 +366,15 @@ def pooled_preprocessing_claims(rbfn: tuple[str, dict], ann: tuple[str, dict]) -
     num = {k: {m: float(v[k]["mse/test/overall"]) for m, v in (("rbfn", r), ("ann", a))} for k in PREP_VARIANTS}
     p2 = (num["paper"]["rbfn"], num["face"]["rbfn"], num["paper"]["ann"], num["face"]["ann"])
     p9 = (num["paper"]["rbfn"], num["whiten only"]["rbfn"], num["paper"]["ann"], num["whiten only"]["ann"])
-    shown2 = (f"overall test MSE, regions vs face: RBFN {_overall(r['paper'])} vs {_overall(r['face'])}; ANN "
-              f"{_overall(a['paper'])} vs {_overall(a['face'])}")  # fmt: skip
-    shown9 = (f"overall test MSE, [0,1] vs whitening only: RBFN {_overall(r['paper'])} vs "
-              f"{_overall(r['whiten only'])}; ANN (last epoch, not the curve's minimum) {_overall(a['paper'])} vs "
-              f"{_overall(a['whiten only'])}")  # fmt: skip
+    shown2 = (
+        f"overall test MSE, regions vs face: RBFN {_overall(r['paper'])} vs {_overall(r['face'])}; ANN "
+        f"{_overall(a['paper'])} vs {_overall(a['face'])}"
+    )
+    shown9 = (
+        f"overall test MSE, [0,1] vs whitening only: RBFN {_overall(r['paper'])} vs "
+        f"{_overall(r['whiten only'])}; ANN (last epoch, not the curve's minimum) {_overall(a['paper'])} vs "
+        f"{_overall(a['whiten only'])}"
+    )
     return [
         SweepClaim("P2", "regions beat the whole face", "'poor compared to using regions' (no number)", where,
                    shown2, R.rule_p2_regions_better(*p2), _doc(R.rule_p2_regions_better), {"args": p2}),
@@ -334,18 +409,35 @@ def epoch_claims(source: str, study: str, trials: pd.DataFrame) -> list[SweepCla
         min_mse[r], end_mse[r] = float(lowest[column]), float(last[column])
         lines.append(f"{r}: lowest {_interval(lowest, r)} at {low[r]}, {_interval(last, r)} at {int(last['epochs'])}")
     where = f"`{source}` (study {study}, epochs {', '.join(str(int(e)) for e in sorted(epochs.dropna().unique()))})"
-    out = [SweepClaim("P6", "ANN test MSE starts rising at ~1000-1500 epochs in every region",
-                      "minimum at ~1000-1500, rising to 5000", where, "test MSE against epochs trained: " +
-                      "; ".join(lines), R.rule_p6_rises(low, min_mse, end_mse), _doc(R.rule_p6_rises),
-                      {"min_epoch": low, "min_mse": min_mse, "end_mse": end_mse})]  # fmt: skip
+    out = [
+        SweepClaim(
+            "P6",
+            "ANN test MSE starts rising at ~1000-1500 epochs in every region",
+            "minimum at ~1000-1500, rising to 5000",
+            where,
+            "test MSE against epochs trained: " + "; ".join(lines),
+            R.rule_p6_rises(low, min_mse, end_mse),
+            _doc(R.rule_p6_rises),
+            {"min_epoch": low, "min_mse": min_mse, "end_mse": end_mse},
+        )
+    ]
     at = trials[np.isclose(trials["epochs"], 1500)]
     if all((_col(at, "region") == r).any() for r in regions):
         rows = {r: _best(at, r) for r in regions}
         values = {r: float(rows[r][f"mse/test/{r}"]) for r in regions}
         shown = "test MSE at 1500 epochs: " + " / ".join(_interval(rows[r], r) for r in regions)
-        out.append(SweepClaim("P14", "final ANN test MSE at 1500 epochs", "about 0.04 / 0.03 / 0.01", where, shown,
-                              R.rule_p14_ann_scale(values), _doc(R.rule_p14_ann_scale),
-                              {"at_1500": values}))  # fmt: skip
+        out.append(
+            SweepClaim(
+                "P14",
+                "final ANN test MSE at 1500 epochs",
+                "about 0.04 / 0.03 / 0.01",
+                where,
+                shown,
+                R.rule_p14_ann_scale(values),
+                _doc(R.rule_p14_ann_scale),
+                {"at_1500": values},
+            )
+        )
     return out
 
 
@@ -363,13 +455,29 @@ def activation_claims(searches: list[tuple[str, str, pd.DataFrame]]) -> list[Swe
     regions = [r for r in REGIONS if (_col(sig, "region") == r).any() and (_col(tanh, "region") == r).any()]
     rows = {name: {r: _best(t, r) for r in regions} for name, t in (("sigmoid", sig), ("tanh", tanh))}
     values = {name: {r: float(rows[name][r][f"mse/test/{r}"]) for r in regions} for name in rows}
-    other = sorted({c.removeprefix("config/") for c in pooled.columns if c.startswith("config/")
-                    and c not in ("config/model.activation", "config/preprocess.scale", "config/region",
-                                  "config/model.hidden") and pooled[c].astype(str).nunique() > 1})  # fmt: skip
+    other = sorted(
+        {
+            c.removeprefix("config/")
+            for c in pooled.columns
+            if c.startswith("config/")
+            and c not in ("config/model.activation", "config/preprocess.scale", "config/region", "config/model.hidden")
+            and pooled[c].astype(str).nunique() > 1
+        }
+    )
     where = ", ".join(f"`{s}` (study {st})" for s, st, _ in searches)
     each = {name: " / ".join(_interval(rows[name][r], r) for r in regions) for name in rows}
-    shown = (f"test MSE of the val pick per region: sigmoid [0,1] {each['sigmoid']}; tanh [-1,1] {each['tanh']}"
-             + (f"; the pooled trials also differ in {', '.join(other)}" if other else ""))  # fmt: skip
-    return [SweepClaim("P11", "sigmoid lower test MSE than tanh", "sigmoid [0,1] < tanh [-1,1]", where, shown,
-                       R.rule_p11_sigmoid_beats_tanh(values["sigmoid"], values["tanh"]),
-                       _doc(R.rule_p11_sigmoid_beats_tanh), values)]  # fmt: skip
+    shown = f"test MSE of the val pick per region: sigmoid [0,1] {each['sigmoid']}; tanh [-1,1] {each['tanh']}" + (
+        f"; the pooled trials also differ in {', '.join(other)}" if other else ""
+    )
+    return [
+        SweepClaim(
+            "P11",
+            "sigmoid lower test MSE than tanh",
+            "sigmoid [0,1] < tanh [-1,1]",
+            where,
+            shown,
+            R.rule_p11_sigmoid_beats_tanh(values["sigmoid"], values["tanh"]),
+            _doc(R.rule_p11_sigmoid_beats_tanh),
+            values,
+        )
+    ]
