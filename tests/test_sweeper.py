@@ -246,6 +246,19 @@ GRID5 = ["x=range(0, 5)", "hydra.sweeper.sampler.type=grid", "hydra.sweeper.n_tr
 
 
 @pytest.mark.slow
+def test_a_seeded_grid_sweep_runs_the_same_points_every_time(tmp_path: Path) -> None:
+    """n_trials below the grid's size: a seed fixes which points run (and unseeded sweeps still differ)."""
+    args = ["x=range(0, 40)", "hydra.sweeper.sampler.type=grid", "hydra.sweeper.n_trials=3"]
+    points = []
+    for name in ("a", "b", "c"):
+        seed = ["hydra.sweeper.sampler.seed=7"] if name != "c" else []
+        ok(run_app(tmp_path, *args, *seed, sweep_dir=name))
+        points.append(sorted(t.params["x"] for t in counted(load(tmp_path, name))))
+    assert len(points[0]) == 3 and points[0] == points[1]
+    assert points[2] != points[0]  # 1 chance in 9880 that an unseeded draw repeats the seeded one
+
+
+@pytest.mark.slow
 def test_killed_sweep_resumes_without_loss_or_duplicates(tmp_path: Path) -> None:
     args = [*GRID5, "sleep=0.1"]
     process = run_app(tmp_path, *args, wait=False)

@@ -340,7 +340,9 @@ class OptunaSweep:
         for trial in self.study.get_trials(deepcopy=False):
             if is_stale(trial):
                 self._discard(trial.number, f"interrupted: its sweeper ({trial.user_attrs.get(OWNER)}) died")
-        self.rng = random.Random()
+        # The grid's order: seeded by hydra.sweeper.sampler.seed, so that a seeded sweep of n_trials < the grid
+        # runs the same points every time; unseeded, random, so that concurrent sweeps rarely collide.
+        self.rng = random.Random(self.conf.sampler.get("seed"))
         told, failures = 0, 0
         trials = self.study.get_trials(deepcopy=False)
         budget = max(self.n_trials - sum(map(holds_place, trials)), 0)
