@@ -6,7 +6,8 @@ Read as text, nothing imported or run, so it belongs to the fast loop:
 - every `retarget_lab.a.b` name and every `src/...`, `conf/...`, `sweeps/...`, `benchmarks/...` path the pages
   give in backticks exists (a module, or a name a module defines), so a moved module cannot leave a stale page;
 - every `docs/NAME.md` that the code, the scripts or the tests mention exists;
-- no long sentence of prose stands in two pages: each topic lives on one page and the others link to it.
+- no long sentence of prose stands in two pages: each topic lives on one page and the others link to it;
+- the README's set-up commands are lines `.ci/run` runs, and its commands table names every console script.
 """
 
 from __future__ import annotations
@@ -144,6 +145,31 @@ def test_no_page_copies_another() -> None:
         for shared in sorted(texts[a] & texts[b])
     ]
     assert not copies, "the same sentence on two pages (keep it on one, link from the other): " + "; ".join(copies)
+
+
+def readme_section(title: str) -> str:
+    text = (ROOT / "README.md").read_text()
+    start = text.index(f"\n## {title}\n")
+    end = text.find("\n## ", start + 1)
+    return text[start : end if end >= 0 else len(text)]
+
+
+def test_readme_setup_is_what_ci_runs() -> None:
+    """CI runs exactly the README's install and test commands (the project's rule), so they cannot drift."""
+    _, code = prose_and_code(readme_section("Set up"))
+    commands = [line.strip() for line in code if line.strip()]
+    ci = {line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()}
+    assert len(commands) >= 2, commands
+    assert [c for c in commands if c not in ci] == []
+
+
+def test_readme_lists_every_console_script() -> None:
+    # Read as text (tomllib is Python 3.11+, the project supports 3.10): the `name = "module:function"` lines.
+    section = (ROOT / "pyproject.toml").read_text().split("[project.scripts]")[1].split("\n[")[0]
+    scripts = re.findall(r'^([\w-]+) = "', section, flags=re.M)
+    assert "retarget-lab" in scripts, scripts
+    table = readme_section("Commands")
+    assert [name for name in scripts if f"`{name} " not in table and f"`{name}`" not in table] == []
 
 
 def test_the_checks_find_what_they_look_for(tmp_path: Path) -> None:
