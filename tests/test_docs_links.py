@@ -7,7 +7,8 @@ Read as text, nothing imported or run, so it belongs to the fast loop:
   give in backticks exists (a module, or a name a module defines), so a moved module cannot leave a stale page;
 - every `docs/NAME.md` that the code, the scripts or the tests mention exists;
 - no long sentence of prose stands in two pages: each topic lives on one page and the others link to it;
-- the README's set-up commands are lines `.ci/run` runs, and its commands table names every console script.
+- the README's set-up commands are lines `.ci/run` runs, and its commands table names every console script;
+- docs/architecture.md gives every module of the package its line.
 """
 
 from __future__ import annotations
@@ -170,6 +171,17 @@ def test_readme_lists_every_console_script() -> None:
     assert "retarget-lab" in scripts, scripts
     table = readme_section("Commands")
     assert [name for name in scripts if f"`{name} " not in table and f"`{name}`" not in table] == []
+
+
+def test_architecture_names_every_module() -> None:
+    """A module added or moved gets its line in the module table (`pipeline/stabilise.py`, ...)."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    package = SRC / "retarget_lab"
+    modules = [p.relative_to(package).as_posix() for p in package.rglob("*.py") if p.name != "__init__.py"]
+    assert modules
+    assert sorted(m for m in modules if f"`{m}`" not in text) == []
+    named = set(re.findall(r"`([a-z_]+/[a-z_]+\.py)`", text))
+    assert sorted(m for m in named if not ((package / m).exists() or (SRC / m).exists())) == []
 
 
 def test_the_checks_find_what_they_look_for(tmp_path: Path) -> None:
