@@ -118,8 +118,9 @@ def test_named_modules_and_paths_exist(page: Path) -> None:
 
 
 def test_docs_the_code_mentions_exist() -> None:
-    files = [p for d in ("src", "scripts", "benchmarks", "tests", ".ci") for p in (ROOT / d).rglob("*") if p.is_file()]
-    files = [p for p in files if p.suffix in (".py", ".sh", ".yaml", "") and "egg-info" not in str(p)]
+    folders = ("src", "scripts", "benchmarks", "tests", ".ci", "conf", "sweeps", "notebooks")
+    files = [p for d in folders for p in (ROOT / d).rglob("*") if p.is_file() and "egg-info" not in str(p)]
+    files = [p for p in files if p.suffix in (".py", ".sh", ".yaml", ".ipynb", "")]
     missing = {
         f"{p.relative_to(ROOT)}: docs/{m}"
         for p in files
