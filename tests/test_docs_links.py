@@ -174,6 +174,12 @@ def test_readme_lists_every_console_script() -> None:
     assert [name for name in scripts if f"`{name} " not in table and f"`{name}`" not in table] == []
 
 
+def test_readme_links_every_docs_page() -> None:
+    """The README's "Read next" is the map: a page no one links to is a page no one reads."""
+    linked = {(ROOT / target.partition("#")[0]).resolve() for target in links(ROOT / "README.md") if relative(target)}
+    assert sorted(p.name for p in (ROOT / "docs").glob("*.md") if p.resolve() not in linked) == []
+
+
 def test_architecture_names_every_module() -> None:
     """A module added or moved gets its line in the module table (`pipeline/stabilise.py`, ...)."""
     text = (ROOT / "docs" / "architecture.md").read_text()
