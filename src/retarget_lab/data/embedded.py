@@ -18,8 +18,9 @@ How a frame is made, top to bottom:
      1 - prod(1 - c_i) and the upper lid stops at the lower one, so a blink is partly hidden by a squint.
 3. The "artist" labels: blendshape weights from the AUs through shapes.FACS_TO_ARKIT (linear, clipped), plus
    labelling noise on the shapes in use. Markers -> weights is therefore a non-linear inverse problem.
-4. Capture: smooth rigid head motion, a new stance per take, marker noise, occlusion gaps (NaN runs) in
-   non-rigid and rigid markers (never more than 4 of the 7 rigid at once). Labelled frames stay gap-free.
+4. Capture (the steps of `retarget_lab.data.capture`, shared with the rig session): smooth rigid head motion,
+   a new stance per take, marker noise, occlusion gaps (NaN runs) in non-rigid and rigid markers (at least 3
+   of the 7 rigid stay visible). Labelled frames stay gap-free.
 
 Coordinates of the head frame, in mm: x towards the actor's left, y up, z out of the face; the world has y up
 and the head about 1.6 m above the floor.
@@ -31,11 +32,20 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
+from retarget_lab.data.capture import (
+    add_noise,
+    check_capture_knobs,
+    head_path,
+    is_int,
+    is_num,
+    label_table,
+    labelled_frames,
+    need,
+    occlude,
+)
 from retarget_lab.data.session import RIGID, CaptureSession
 from retarget_lab.data.shapes import ARKIT_SHAPES, FACS_TO_ARKIT, SHAPE_REGIONS
-from retarget_lab.errors import RetargetError
 
 # ------------------------------------------------------------------------------------------- the actor
 # name, region, rest position (x > 0 is the actor's left; mirrored to the right side), jaw weight.
@@ -388,16 +398,17 @@ def _head_motion(rng: np.random.Generator, n: int, rate: float, degrees: float, 
     """Rotations (T, 3, 3) and translations (T, 3): sums of slow sinusoids, peaks <= degrees / mm."""
     t = np.arange(n) / rate
 
-    def wander(amplitude: float) -> np.ndarray:
-        c = rng.dirichlet(np.ones(3)) * amplitude
-        f, phase = rng.uniform(0.05, 0.5, 3), rng.uniform(0, 2 * np.pi, 3)
-        return np.sin(2 * np.pi * f * t[:, None] + phase) @ c
+    def wander(amplitude: float) -> np.ndarray:  # (T, 3): per axis, three sinusoids summing to <= amplitude
+        axes = []
+        for _ in range(3):
+            c = rng.dirichlet(np.ones(3)) * amplitude
+            f, phase = rng.uniform(0.05, 0.5, 3), rng.uniform(0, 2 * np.pi, 3)
+            axes.append(np.sin(2 * np.pi * f * t[:, None] + phase) @ c)
+        return np.stack(axes, -1)
 
-    yaw, pitch, roll = (np.radians(wander(degrees)) for _ in range(3))
-    stance = np.radians(rng.uniform(-15, 15))  # which way the actor faces in this take
-    rotation = _rot_y(yaw + stance) @ _rot_x(pitch) @ _rot_z(roll)
-    where = np.array([rng.uniform(-300, 300), 1600 + rng.uniform(-50, 50), rng.uniform(-300, 300)])
-    translation = where + np.stack([wander(mm) for _ in range(3)], -1)
+    angles, stance, translation = head_path(rng, wander, degrees, mm)
+    yaw, pitch, roll = np.ascontiguousarray(np.radians(angles).T)  # contiguous rows: the same ufunc loops
+    rotation = _rot_y(yaw + np.radians(stance)) @ _rot_x(pitch) @ _rot_z(roll)
     return rotation, translation
 
 
@@ -409,25 +420,7 @@ def _capture(
 ) -> np.ndarray:
     rotation, translation = _head_motion(rng, len(head), rate, degrees, mm)
     world = np.einsum("tij,tmj->tmi", rotation, head - NECK) + NECK + translation[:, None]
-    return world + rng.normal(0.0, noise, world.shape)
-
-
-def _occlude(rng, takes, keep, rigid, n_gaps, max_len) -> None:
-    """Punch n_gaps NaN runs into the takes in place; never over `keep` frames, <= 4 rigid markers at once."""
-    names = list(takes)
-    lengths = np.array([len(takes[k]) for k in names], dtype=float)
-    n_markers = next(iter(takes.values())).shape[1]
-    for _ in range(n_gaps):
-        take = names[rng.choice(len(names), p=lengths / lengths.sum())]
-        arr = takes[take]
-        m, length = int(rng.integers(n_markers)), int(rng.integers(min(3, max_len), max_len + 1))
-        start = int(rng.integers(0, max(1, len(arr) - length)))
-        span = slice(start, start + length)
-        if any(start - 3 <= f < start + length + 3 for f in keep.get(take, ())):
-            continue
-        if m in rigid and (np.isnan(arr[span][:, rigid, 0]).sum(axis=1) + 1).max() > 4:
-            continue
-        arr[span, m] = np.nan
+    return add_noise(rng, world, noise)
 
 
 def _pick_frames(rng, truth, regions, clips, n, avoid, spacing, strict):
@@ -494,22 +487,15 @@ def make_session(
     test = _pick_frames(rng, truth, regions, clips, n_test_frames, [], spacing, strict=True)
     val = _pick_frames(rng, truth, regions, clips, n_val_frames, test, round(0.3 * rate), strict=False)
 
-    rows = [("facs", int(f), "train", arkit_weights(a)) for f, a in zip(apex_frames, apex, strict=True)]
+    rows = [("facs", int(f), "train") for f in apex_frames]
+    weights = [arkit_weights(a) for a in apex]
     for split, picks in (("val", val), ("test", test)):
-        rows += [(take, f, split, truth[take][f]) for take, f in picks]
-    weights = np.array([r[3] for r in rows])
-    weights = np.clip(weights + label_noise * rng.standard_normal(weights.shape) * (weights > 0), 0.0, 1.0)
-    labels = pd.DataFrame(weights, columns=ARKIT_SHAPES)
-    labels.insert(0, "split", [r[2] for r in rows])
-    labels.insert(0, "frame", [r[1] for r in rows])
-    labels.insert(0, "take", [r[0] for r in rows])
+        rows += [(take, f, split) for take, f in picks]
+        weights += [truth[take][f] for take, f in picks]
+    labels = label_table(rng, rows, np.array(weights), list(ARKIT_SHAPES), label_noise)
 
-    keep: dict[str, list[int]] = {}
-    for take, frame in zip(labels["take"], labels["frame"], strict=True):
-        keep.setdefault(take, []).append(int(frame))
-    seconds = sum(len(a) for a in takes.values()) / rate
     rigid = [i for i, r in enumerate(actor.regions) if r == RIGID]
-    _occlude(rng, takes, keep, rigid, int(rng.poisson(gap_rate * seconds)), max_gap_frames)
+    occlude(rng, takes, labelled_frames(labels), rigid, gap_rate, rate, max_gap_frames)
 
     knobs = dict(
         seed=seed,
@@ -550,39 +536,14 @@ def make_session(
 
 
 def _check_knobs(**knobs) -> None:
-    def need(name: str, ok: bool, what: str) -> None:
-        if not ok:
-            raise RetargetError(f"data.{name}", f"{what}, got {knobs[name]!r}")
-
-    def is_int(v) -> bool:
-        return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-
-    def is_num(v) -> bool:
-        return (is_int(v) or isinstance(v, (float, np.floating))) and bool(np.isfinite(v))
-
-    need("seed", is_int(knobs["seed"]) and knobs["seed"] >= 0, "must be a non-negative integer")
-    need("n_poses", is_int(knobs["n_poses"]) and knobs["n_poses"] >= 2, "must be an integer >= 2")
+    check_capture_knobs(knobs)
+    need(knobs, "n_poses", is_int(knobs["n_poses"]) and knobs["n_poses"] >= 2, "must be an integer >= 2")
     for name in ("n_val_frames", "n_test_frames"):
-        need(name, is_int(knobs[name]) and 0 <= knobs[name] <= 60, "must be an integer in [0, 60]")
-    need("max_gap_frames", is_int(knobs["max_gap_frames"]) and knobs["max_gap_frames"] >= 1, "must be an integer >= 1")
-    for name in ("noise_mm", "head_translation_mm", "gap_rate"):
-        need(name, is_num(knobs[name]) and knobs[name] >= 0, "must be a number >= 0")
+        need(knobs, name, is_int(knobs[name]) and 0 <= knobs[name] <= 60, "must be an integer in [0, 60]")
+    jitter = knobs["identity_jitter"]
+    need(knobs, "identity_jitter", is_num(jitter) and 0 <= jitter <= 0.2, "must be a number in [0, 0.2]")
     need(
-        "head_rotation_deg",
-        is_num(knobs["head_rotation_deg"]) and 0 <= knobs["head_rotation_deg"] <= 45,
-        "must be a number of degrees in [0, 45]",
-    )
-    need(
-        "label_noise",
-        is_num(knobs["label_noise"]) and 0 <= knobs["label_noise"] <= 0.5,
-        "must be a number in [0, 0.5] (std of weight errors)",
-    )
-    need(
-        "identity_jitter",
-        is_num(knobs["identity_jitter"]) and 0 <= knobs["identity_jitter"] <= 0.2,
-        "must be a number in [0, 0.2]",
-    )
-    need(
+        knobs,
         "rate",
         is_num(knobs["rate"]) and 24 <= knobs["rate"] <= 2000,
         "must be a frame rate in Hz in [24, 2000] (blinks last ~150 ms)",

@@ -7,7 +7,8 @@
   (neutral + sum_k a_k (identity_k - neutral)) and the deltas scaled per region by a random "expressiveness".
 Markers sit on chosen vertices of the actor's face (by default about 50 spread over the moving skin by
 farthest-point sampling within each region, plus rigid markers on vertices that no blendshape moves) and are
-then captured: rigid head motion, marker noise, occlusion gaps, resampled to the capture rate, in mm.
+then captured as in the embedded session (`retarget_lab.data.capture`): rigid head motion, marker noise,
+occlusion gaps, resampled to the capture rate, in mm.
 
 Splits: each take is cut into blocks of `block_seconds`, each group of five blocks gives three to train, one
 to validation and one to test (in random order), and labelled frames keep `guard_seconds` away from a
@@ -29,6 +30,17 @@ import pandas as pd
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
+from retarget_lab.data.capture import (
+    add_noise,
+    check_capture_knobs,
+    head_path,
+    is_int,
+    is_num,
+    label_table,
+    labelled_frames,
+    need,
+    occlude,
+)
 from retarget_lab.data.naming import read_livelinkface, to_camel
 from retarget_lab.data.rig import BlendshapeRig, load_obj_rig, procedural_face_rig
 from retarget_lab.data.session import RIGID, SPLITS, CaptureSession
@@ -165,31 +177,13 @@ def _resample(times: np.ndarray, weights: np.ndarray, rate: float) -> np.ndarray
 def _head_motion(rng: np.random.Generator, n: int, rate: float, degrees: float, mm: float):
     """Smooth rotations (T, 3, 3) and translations (T, 3) in mm: low-passed noise peaking at degrees / mm."""
 
-    def wander(amplitude: float, dims: int) -> np.ndarray:
-        x = gaussian_filter1d(rng.standard_normal((n + 1, dims)), sigma=0.6 * rate, axis=0, mode="reflect")[:n]
+    def wander(amplitude: float) -> np.ndarray:
+        x = gaussian_filter1d(rng.standard_normal((n + 1, 3)), sigma=0.6 * rate, axis=0, mode="reflect")[:n]
         return amplitude * x / max(np.abs(x).max(), 1e-12)
 
-    angles = wander(degrees, 3) + [rng.uniform(-15, 15), 0, 0]  # yaw, pitch, roll; the stance of the take
-    rotation = Rotation.from_euler("YXZ", angles, degrees=True).as_matrix()
-    where = np.array([rng.uniform(-300, 300), 1600 + rng.uniform(-50, 50), rng.uniform(-300, 300)])
-    return rotation, where + wander(mm, 3)
-
-
-def _occlude(rng, takes, keep, rigid, n_gaps, max_len) -> None:
-    """NaN runs in the takes (in place), never over `keep` frames, leaving at least 3 rigid markers."""
-    names = list(takes)
-    lengths = np.array([len(takes[k]) for k in names], dtype=float)
-    for _ in range(n_gaps):
-        take = names[rng.choice(len(names), p=lengths / lengths.sum())]
-        arr = takes[take]
-        m, length = int(rng.integers(arr.shape[1])), int(rng.integers(min(3, max_len), max_len + 1))
-        start = int(rng.integers(0, max(1, len(arr) - length)))
-        span = slice(start, start + length)
-        if any(start - 3 <= f < start + length + 3 for f in keep.get(take, ())):
-            continue
-        if m in rigid and (len(rigid) - np.isnan(arr[span][:, rigid, 0]).sum(1) - 1).min() < 3:
-            continue
-        arr[span, m] = np.nan
+    angles, stance, translation = head_path(rng, wander, degrees, mm)
+    rotation = Rotation.from_euler("YXZ", angles + [stance, 0, 0], degrees=True).as_matrix()  # yaw, pitch, roll
+    return rotation, translation
 
 
 # ------------------------------------------------------------------------------------------- frames
@@ -295,6 +289,7 @@ def make_rig_session(
     """
     started = time.perf_counter()
     _check(
+        seed=seed,
         train_poses=train_poses,
         rate=rate,
         n_train=n_train,
@@ -303,6 +298,10 @@ def make_rig_session(
         block_seconds=block_seconds,
         noise_mm=noise_mm,
         gap_rate=gap_rate,
+        max_gap_frames=max_gap_frames,
+        head_rotation_deg=head_rotation_deg,
+        head_translation_mm=head_translation_mm,
+        label_noise=label_noise,
     )
     rng = np.random.default_rng(seed)
     raw = _takes(curves, curves_rate)
@@ -345,8 +344,7 @@ def make_rig_session(
     for take, w in truth.items():
         head = base + np.einsum("tb,bmi->tmi", w @ G, d)
         R, t = _head_motion(rng, len(w), rate, head_rotation_deg, head_translation_mm)
-        world = np.einsum("tij,tmj->tmi", R, head - pivot) + t[:, None]
-        takes[take] = world + rng.normal(0.0, noise_mm, world.shape)
+        takes[take] = add_noise(rng, np.einsum("tij,tmj->tmi", R, head - pivot) + t[:, None], noise_mm)
 
     # labelled frames: blocks per take, train poses from the train blocks (or the facs take)
     rows: list[tuple[str, int, str]] = [("facs", f, "train") for f in facs_frames]
@@ -371,17 +369,8 @@ def make_rig_session(
         rows += [(*picks[i], s) for i in _spread(np.arange(len(picks)), k)]
 
     weights = np.array([truth[take][f] for take, f, _ in rows])
-    weights = np.clip(weights + label_noise * rng.standard_normal(weights.shape) * (weights > 0), 0.0, 1.0)
-    labels = pd.DataFrame(weights, columns=names)
-    labels.insert(0, "split", [r[2] for r in rows])
-    labels.insert(0, "frame", [int(r[1]) for r in rows])
-    labels.insert(0, "take", [r[0] for r in rows])
-
-    keep: dict[str, list[int]] = {}
-    for take, frame, _ in rows:
-        keep.setdefault(take, []).append(int(frame))
-    seconds = sum(len(a) for a in takes.values()) / rate
-    _occlude(rng, takes, keep, list(range(len(rigid))), int(rng.poisson(gap_rate * seconds)), max_gap_frames)
+    labels = label_table(rng, rows, weights, names, label_noise)
+    occlude(rng, takes, labelled_frames(labels), list(range(len(rigid))), gap_rate, rate, max_gap_frames)
 
     knobs = dict(
         seed=seed,
@@ -455,19 +444,18 @@ def load_rig_session(rig: str | Path, curves: str | Path | list, seed: int = 0, 
 
 
 def _check(**knobs) -> None:
-    def need(name: str, ok: bool, what: str) -> None:
-        if not ok:
-            raise RetargetError(f"data.{name}", f"{what}, got {knobs[name]!r}")
-
+    check_capture_knobs(knobs)
+    need(knobs, "train_poses", knobs["train_poses"] in ("farthest", "peaks", "facs"), "must be farthest, peaks or facs")
+    rate = knobs["rate"]
+    need(knobs, "rate", is_num(rate) and 24 <= rate <= 2000, "must be a frame rate in Hz in [24, 2000]")
+    need(knobs, "n_train", is_int(knobs["n_train"]) and knobs["n_train"] >= 2, "must be an integer >= 2")
     need(
-        "train_poses",
-        knobs["train_poses"] in ("farthest", "peaks", "facs"),
-        "must be farthest, peaks or facs",
+        knobs,
+        "n_rigid",
+        is_int(knobs["n_rigid"]) and knobs["n_rigid"] >= 3,
+        "must be an integer >= 3 (stabilisation needs 3 rigid markers)",
     )
-    need("rate", 24 <= knobs["rate"] <= 2000, "must be a frame rate in Hz in [24, 2000]")
-    need("n_train", int(knobs["n_train"]) >= 2, "must be an integer >= 2")
-    need("n_rigid", int(knobs["n_rigid"]) >= 3, "must be an integer >= 3 (stabilisation needs 3 rigid markers)")
-    need("expressiveness", 0 <= knobs["expressiveness"] < 1, "must be a number in [0, 1)")
-    need("block_seconds", knobs["block_seconds"] > 0, "must be a positive number of seconds")
-    for name in ("noise_mm", "gap_rate"):
-        need(name, knobs[name] >= 0, "must be a number >= 0")
+    expressiveness = knobs["expressiveness"]
+    need(knobs, "expressiveness", is_num(expressiveness) and 0 <= expressiveness < 1, "must be a number in [0, 1)")
+    block = knobs["block_seconds"]
+    need(knobs, "block_seconds", is_num(block) and block > 0, "must be a positive number of seconds")
