@@ -9,14 +9,13 @@ from retarget_lab.data.naming import (
     convert,
     detect_convention,
     map_weights,
-    read_livelinkface,
-    read_livelinkface_rotations,
     to_arkit,
     to_camel,
     to_ict,
 )
 from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
+from retarget_lab.io.live_link import read_livelinkface, read_livelinkface_rotations
 
 ICT_53 = [to_ict(s) for s in ARKIT_SHAPES if s not in ("browInnerUp", "cheekPuff")] + [
     "browInnerUp_L",

@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from retarget_lab.data.naming import read_livelinkface
-from retarget_lab.data.rig import NEUTRAL, BlendshapeRig, load_obj_rig, read_obj
+from retarget_lab.data.rig import NEUTRAL, BlendshapeRig, load_obj_rig
 from retarget_lab.errors import RetargetError
+from retarget_lab.io.live_link import read_livelinkface
+from retarget_lab.io.obj import read_obj
 
 ASSETS = "retarget_lab.assets"
 RIG_FILE = "ict_facekit.npz"

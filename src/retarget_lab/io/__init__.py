@@ -1,8 +1,4 @@
-"""Reading and writing capture data: C3D and TRC takes, labels CSVs, capture-session folders.
-
-See docs/session_format.md for the folder format. Every bad-input problem is a one-line RetargetError that
-names the file.
-"""
+"""Every file format: C3D / TRC takes, labels, session folders, OBJ meshes, Live Link Face CSVs, models, runs."""
 
 from __future__ import annotations
 
