@@ -1,11 +1,11 @@
-"""The two regressors compared in the paper and three beyond it (kernel ridge, a Gaussian process, scipy's
-RBFInterpolator), with scikit-learn's API, and the helpers that tune them."""
+"""The regressors (the paper's RBFN and ANN, kernel ridge, a GP, RBFInterpolator), their trainers and tuners."""
 
 from retarget_lab.models.ann import PAPER_ANN, ANNRegressor
 from retarget_lab.models.gp import GPRegressor
 from retarget_lab.models.krr import KRRRegressor
+from retarget_lab.models.rbf_kernels import KERNELS, SHAPED_KERNELS
 from retarget_lab.models.rbfi import RBFIRegressor
-from retarget_lab.models.rbfn import KERNELS, SHAPED_KERNELS, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.rbfn import RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.topology import huang_topology, shrink_topologies
 
 __all__ = [

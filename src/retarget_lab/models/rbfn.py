@@ -1,8 +1,8 @@
 """Radial basis function network (paper section 3.1): an exact interpolator, f(x) = sum_n w_n phi(|x - x_n|).
 
-The network reproduces `scipy.interpolate.Rbf(..., mode="N-D")` exactly: the same seven kernels, the same
-default shape parameter and the same linear system `A = phi(r) - smooth * I`, solved by one LU factorisation
-for all outputs at once. The paper used that scipy class; `Rbf` is legacy API, so the math lives here.
+The network reproduces `scipy.interpolate.Rbf(..., mode="N-D")` exactly: the same seven kernels (`rbf_kernels`),
+the same default shape parameter and the same linear system `A = phi(r) - smooth * I`, solved by one LU
+factorisation for all outputs at once. The paper used that scipy class; `Rbf` is legacy API, so the math lives here.
 
 `shape_grid` and `select_shape` implement the paper's shape-parameter search (section 5.2).
 """
@@ -10,33 +10,16 @@ for all outputs at once. The paper used that scipy class; `Rbf` is legacy API, s
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
 
 import numpy as np
 from scipy import linalg
 from scipy.spatial.distance import cdist, pdist, squareform
-from scipy.special import xlogy
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
-
-# phi(r, eps): scipy.interpolate.Rbf's formulas. Only the first three use the shape parameter eps.
-KERNELS: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
-    "multiquadric": lambda r, eps: np.sqrt((r / eps) ** 2 + 1),
-    "inverse": lambda r, eps: 1.0 / np.sqrt((r / eps) ** 2 + 1),
-    "gaussian": lambda r, eps: np.exp(-((r / eps) ** 2)),
-    "linear": lambda r, eps: r,
-    "cubic": lambda r, eps: r**3,
-    "quintic": lambda r, eps: r**5,
-    "thin_plate": lambda r, eps: xlogy(r**2, r),  # r^2 log r, and 0 at r = 0
-}
-SHAPED_KERNELS = ("multiquadric", "inverse", "gaussian")
-
-
-def _check_kernel(kernel: str) -> None:
-    if kernel not in KERNELS:
-        raise RetargetError("model.kernel", f"unknown kernel {kernel!r} (choose from {', '.join(KERNELS)})")
+from retarget_lab.models.rbf_kernels import KERNELS, SHAPED_KERNELS, check_kernel
+from retarget_lab.models.rbfn_batched import rbf_grid_mse
 
 
 def default_epsilon(X: np.ndarray) -> float:
@@ -86,7 +69,7 @@ class RBFNRegressor(RegressorMixin, BaseEstimator):
         self.smooth = smooth
 
     def fit(self, X, y) -> RBFNRegressor:
-        _check_kernel(self.kernel)
+        check_kernel(self.kernel)
         if self.epsilon is not None and not self.epsilon > 0:
             raise RetargetError("model.epsilon", f"must be > 0 (or null: scipy's default), got {self.epsilon}")
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
@@ -141,10 +124,8 @@ def select_shape(
     (the epsilon with the lowest MSE on (X_sel, y_sel), the MSE for every grid value).
 
     Kernels without a shape parameter return (None, [their one MSE]). A grid value whose system is singular
-    gets MSE inf."""
-    from retarget_lab.models.rbfn_batched import rbf_grid_mse  # every grid value in one stacked solve
-
-    _check_kernel(kernel)
+    gets MSE inf. Every grid value is solved in one stacked solve (`models.rbfn_batched`)."""
+    check_kernel(kernel)
     if kernel not in SHAPED_KERNELS:
         return None, rbf_grid_mse(X_train, y_train, X_sel, y_sel, kernel, None, smooth)
     grid = shape_grid(X_train) if grid is None else np.asarray(grid, dtype=np.float64)
