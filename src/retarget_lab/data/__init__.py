@@ -1,1 +1,1 @@
-"""Capture sessions and rigs: the embedded and rig sessions, shapes and naming, training-pose selection."""
+"""Capture sessions and rigs: the embedded and rig sessions, their shared capture steps, shapes, naming, pose choice."""

@@ -1,7 +1,4 @@
-"""Reports on a sweep: tidy tables (`load_sweep`), the paper's figures and a Markdown summary.
-
-`load_sweep("multirun/ann_search")` is the notebook API; `retarget-lab-report` (cli.py) writes everything.
-"""
+"""Reports on a sweep: tidy tables (`load_sweep`, the notebook API), the paper's figures, a Markdown summary."""
 
 from retarget_lab.reports.tables import SweepTables, load_sweep
 

@@ -1,0 +1,119 @@
+"""The array backends a population trains on: numpy on the CPU, torch on the CPU or CUDA, one interface.
+
+A bucket (`bucket.Bucket`) only calls what a backend offers: `asarray` / `numpy` to move arrays in and out,
+`matmul(a, b, out)` into strided views, in-place activations and their derivatives (`act`, `act_grad`),
+`sqrt`, and `threads(n)` around the training (BLAS / torch threads, numpy's error state, torch's no_grad).
+
+Why numpy on the CPU: on these tiny stacked matrices, numpy's `matmul` (OpenBLAS) ran 3-4x faster than
+torch's `bmm` (MKL) on the development machine, and `scipy.special.expit` / `np.tanh` several times faster
+than torch's. The same code runs on torch tensors for `device="cuda"` (`backend="torch"` also runs it on the
+CPU, which is how the tests check that path).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+import torch
+from threadpoolctl import threadpool_limits
+
+from retarget_lab.errors import RetargetError
+
+
+def _sigmoid_(a: np.ndarray) -> np.ndarray:
+    """1 / (1 + exp(-a)) in place (3x faster than scipy's expit here): exactly 0 at -inf, 1 at +inf."""
+    np.negative(a, out=a)
+    np.exp(a, out=a)
+    a += 1.0
+    return np.divide(1.0, a, out=a)  # np.reciprocal is 2x slower (not vectorised for float64)
+
+
+def _tanh_(a: np.ndarray) -> np.ndarray:
+    return np.tanh(a, out=a)
+
+
+def _sigmoid_grad_(delta: np.ndarray, h: np.ndarray, tmp: np.ndarray) -> None:
+    """delta *= sigmoid'(a) = h (1 - h), in place; tmp: scratch of delta's shape."""
+    np.subtract(1.0, h, out=tmp)
+    tmp *= h
+    delta *= tmp
+
+
+def _tanh_grad_(delta: np.ndarray, h: np.ndarray, tmp: np.ndarray) -> None:
+    """delta *= tanh'(a) = 1 - h^2, in place."""
+    np.multiply(h, h, out=tmp)
+    np.subtract(1.0, tmp, out=tmp)
+    delta *= tmp
+
+
+class NumpyBackend:
+    name = "numpy"
+    act = {"sigmoid": _sigmoid_, "tanh": _tanh_}
+    act_grad = {"sigmoid": _sigmoid_grad_, "tanh": _tanh_grad_}
+
+    def asarray(self, a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    def numpy(self, a: np.ndarray) -> np.ndarray:
+        return a
+
+    matmul = staticmethod(np.matmul)  # matmul(a, b, out): strided views in and out go straight to BLAS
+
+    sqrt = staticmethod(np.sqrt)
+
+    @contextmanager
+    def threads(self, n: int | None) -> Iterator[None]:
+        with np.errstate(all="ignore"), threadpool_limits(n):  # a diverging network overflows: reported
+            yield
+
+
+class TorchBackend:
+    name = "torch"
+    act = {"sigmoid": torch.Tensor.sigmoid_, "tanh": torch.Tensor.tanh_}
+    act_grad = {
+        "sigmoid": lambda delta, h, tmp: delta.mul_(h * (1 - h)),
+        "tanh": lambda delta, h, tmp: delta.mul_(1 - h * h),
+    }
+
+    def __init__(self, device: str) -> None:
+        self.device = torch.device(device)
+
+    def asarray(self, a: np.ndarray) -> torch.Tensor:
+        return torch.tensor(a, dtype=torch.float64, device=self.device)
+
+    def numpy(self, a: torch.Tensor) -> np.ndarray:
+        return a.cpu().numpy()
+
+    @staticmethod
+    def matmul(a: torch.Tensor, b: torch.Tensor, out: torch.Tensor) -> None:
+        out.copy_(a @ b)  # out is a strided view; torch's out= would not write through it
+
+    sqrt = staticmethod(torch.sqrt)
+
+    @contextmanager
+    def threads(self, n: int | None) -> Iterator[None]:
+        old = torch.get_num_threads()
+        if n is not None and self.device.type == "cpu":
+            torch.set_num_threads(n)
+        try:
+            with torch.no_grad():
+                yield
+        finally:
+            torch.set_num_threads(old)
+
+
+def array_backend(device: str, backend: str | None) -> NumpyBackend | TorchBackend:
+    """The arrays a population trains on: numpy on the CPU, torch for backend="torch" or device="cuda"."""
+    if device != "cpu" and not str(device).startswith("cuda"):
+        raise RetargetError("model.device", f"must be 'cpu' or 'cuda', got {device!r}")
+    if device != "cpu" and not torch.cuda.is_available():
+        raise RetargetError("model.device", "CUDA is not available")
+    if backend not in (None, "numpy", "torch"):
+        raise RetargetError("backend", f"must be 'numpy' or 'torch', got {backend!r}")
+    if device != "cpu" and backend == "numpy":
+        raise RetargetError("backend", "numpy runs on the CPU only; use backend='torch' with device='cuda'")
+    if backend == "torch" or device != "cpu":
+        return TorchBackend(device)
+    return NumpyBackend()
