@@ -17,21 +17,9 @@ import numpy as np
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S
 from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
+from retarget_lab.io.takes import read_take
 
 UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
-
-
-def read_take_file(path: Path) -> tuple[list[str], np.ndarray, float, str]:
-    """(labels, positions, rate, units) of a .c3d or .trc take."""
-    from retarget_lab.io import read_c3d, read_trc
-
-    readers = {".c3d": read_c3d, ".trc": read_trc}
-    reader = readers.get(path.suffix.lower())
-    if reader is None:
-        raise RetargetError(str(path), "unknown take format (use .c3d or .trc)")
-    if not path.is_file():
-        raise RetargetError(str(path), "file not found")
-    return reader(path)
 
 
 def output_paths(takes: list[Path], out: Path) -> list[Path]:
@@ -115,7 +103,7 @@ def main(argv: list[str] | None = None) -> None:
     model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
     csv_paths = output_paths(args.takes, args.out)
     for take, csv_path in zip(args.takes, csv_paths):
-        labels, positions, rate, units = read_take_file(take)
+        labels, positions, rate, units = read_take(take)
         positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, take)
         started = time.perf_counter()
         result = retarget_take(

@@ -30,15 +30,16 @@ def main(argv: list[str] | None = None) -> None:
     if not args.min_gap >= 0:
         raise RetargetError("--min-gap", f"must be a number of seconds >= 0, got {args.min_gap}")
 
-    from retarget_lab.cli.retarget import read_take_file, unit_scale
+    from retarget_lab.cli.retarget import unit_scale
     from retarget_lab.inference.retarget import match_markers
     from retarget_lab.io.model_files import load_retargeter, read_manifest
+    from retarget_lab.io.takes import read_take
 
     rt = load_retargeter(args.model_dir)
     model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
     takes, rates = {}, set()
     for path in args.takes:
-        labels, positions, rate, units = read_take_file(path)
+        labels, positions, rate, units = read_take(path)
         positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, path)
         takes[path.stem] = positions[:, match_markers(list(labels), rt.layout.marker_names, str(path))]
         rates.add(float(rate))

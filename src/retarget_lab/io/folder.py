@@ -25,17 +25,16 @@ import yaml
 
 from retarget_lab.data.session import RIGID, CaptureSession
 from retarget_lab.errors import RetargetError
-from retarget_lab.io.c3d import read_c3d, write_c3d
+from retarget_lab.io.c3d import write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.io.safefile import load_yaml, read_text
-from retarget_lab.io.trc import read_trc
+from retarget_lab.io.takes import is_take, read_take
 from retarget_lab.io.truth import TRUTH, read_truth, write_truth
 
 LAYOUT = "session.yaml"
 TAKES = "takes"
 LABELS = "labels.csv"
-READERS = {".c3d": read_c3d, ".trc": read_trc}
 KEYS = ("name", "rate", "units", "takes", "markers", "shapes", "meta")
 UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 TAKE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
@@ -53,7 +52,7 @@ def load_session(path: str | Path) -> CaptureSession:
     markers, shapes = layout["markers"], layout["shapes"]
     where = str(layout_path)
 
-    files = sorted(p for p in (root / TAKES).glob("*") if p.suffix.lower() in READERS and not p.is_dir())
+    files = sorted(p for p in (root / TAKES).glob("*") if is_take(p))
     if not files:
         raise RetargetError(str(root / TAKES), "no takes (*.c3d or *.trc files)")
     stems = [p.stem for p in files]
@@ -65,7 +64,7 @@ def load_session(path: str | Path) -> CaptureSession:
     if absent:
         raise RetargetError(where, f"take {absent[0]!r} has no file in {TAKES}/" + _more(absent))
     files.sort(key=lambda p: (order.index(p.stem) if p.stem in order else len(order), p.stem))
-    raw = {p.stem: (p, *READERS[p.suffix.lower()](p)) for p in files}
+    raw = {p.stem: (p, *read_take(p)) for p in files}
 
     seen = {label for _, labels, *_ in raw.values() for label in labels}
     unknown = [m for m in markers if m not in seen]
