@@ -11,12 +11,11 @@
 #   scripts/cluster.sh url       # the PostgreSQL URL alone
 #
 # Everything talks to loopback only: the SLURM node, controller and slurmdbd are addressed as 127.0.0.1, and
-# slurmctld, slurmd, PostgreSQL and MariaDB listen on 127.0.0.1 only (and sockets in the state folder). Slurm
-# 22.05's slurmdbd cannot be bound to one address: it listens on port 6819 of every interface and answers
-# munge-authenticated requests only (the key is this machine's). State, spools, logs and the databases live in
-# $RETARGET_LAB_CLUSTER_DIR (default /tmp/retarget-lab-cluster). SLURM's commands (sbatch, squeue, ...) read
-# /etc/slurm/slurm.conf (and slurmdbd.conf), which `up` writes (only if absent or written by this script) and
-# `down` removes.
+# slurmctld, slurmd, slurmdbd, PostgreSQL and MariaDB listen on 127.0.0.1 only (and sockets in the state folder);
+# `up` checks every daemon's listening sockets and fails on any other address. State, spools, logs and the
+# databases live in $RETARGET_LAB_CLUSTER_DIR (default /tmp/retarget-lab-cluster). SLURM's commands (sbatch,
+# squeue, ...) read /etc/slurm/slurm.conf (and slurmdbd.conf), which `up` writes (only if absent or written by
+# this script) and `down` removes.
 # Needs root (the daemons run as root, as on a test node) and apt-get for the first install.
 set -euo pipefail
 
@@ -113,8 +112,9 @@ dbd_conf() {
     cat <<EOF
 $MARK; removed by 'scripts/cluster.sh down'
 AuthType=auth/munge
+CommunicationParameters=NoInAddrAny
 DbdAddr=127.0.0.1
-DbdHost=$(hostname -s)
+DbdHost=$(dbd_host)
 DbdPort=$DBD_PORT
 SlurmUser=root
 PidFile=$DIR/slurm/slurmdbd.pid
@@ -128,11 +128,32 @@ StorageLoc=slurm_acct_db
 EOF
 }
 
+# slurmdbd has no option for the address it listens on (DbdAddr is what its clients are told): it binds every
+# interface, or with CommunicationParameters=NoInAddrAny the first address its host name resolves to (Slurm's
+# slurm_setup_addr: gethostname, then getaddrinfo). Where this host's name resolves to loopback (here: /etc/hosts)
+# that is 127.0.0.1; elsewhere slurmdbd runs in a UTS namespace of its own whose host name is `localhost` (and
+# DbdHost, which slurmdbd checks against its host name, says so).
+dbd_host() {
+    case "$(getent ahostsv4 "$(hostname)" 2>/dev/null | awk 'NR == 1 {print $1}')" in
+        127.*) hostname -s ;;
+        *) echo localhost ;;
+    esac
+}
+
+start_dbd() {
+    if [ "$(dbd_host)" = "$(hostname -s)" ]; then
+        /usr/sbin/slurmdbd
+    else
+        unshare --uts sh -c 'hostname localhost && exec /usr/sbin/slurmdbd' \
+            || die "cannot bind slurmdbd to loopback: $(hostname) does not resolve to 127.0.0.1 and unshare --uts failed"
+    fi
+}
+
 dbd_up() {
     own_conf "$DBD_CONF"
     mkdir -p "$DIR/slurm" "$(dirname "$DBD_CONF")"
     (umask 077 && dbd_conf >"$DBD_CONF")  # slurmdbd refuses a config others can read (it holds a password)
-    alive "$DIR/slurm/slurmdbd.pid" || /usr/sbin/slurmdbd
+    alive "$DIR/slurm/slurmdbd.pid" || start_dbd
     for _ in $(seq 100); do sacctmgr -n list cluster >/dev/null 2>&1 && break; sleep 0.2; done
     if ! sacctmgr -n -P list cluster format=cluster 2>/dev/null | grep -qx retarget-lab; then
         sacctmgr -i add cluster retarget-lab >/dev/null || die "slurmdbd does not answer (see $DIR/slurm/slurmdbd.log)"
@@ -212,6 +233,28 @@ slurm_up() {
 
 alive() { [ -s "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
 
+listening() {  # the local addresses of the TCP sockets process $1 listens on, as /proc/net/tcp{,6} write them
+    local inodes
+    inodes="$(ls -l "/proc/$1/fd" 2>/dev/null | sed -n 's/.*socket:\[\([0-9]*\)\]$/\1/p' | tr '\n' ' ')"
+    awk -v ids=" $inodes" '$4 == "0A" && index(ids, " " $10 " ") {print $2}' /proc/net/tcp /proc/net/tcp6 2>/dev/null
+}
+
+check_loopback() {  # every daemon of the cluster listens on loopback only (127.0.0.0/8 or ::1), or `up` fails
+    local name pidfile pid addr
+    for pidfile in "$DIR/slurm/slurmctld.pid" "$DIR/slurm/slurmd.pid" "$DIR/slurm/slurmdbd.pid" \
+        "$DIR/mariadb/mariadbd.pid" "$DIR/postgres/data/postmaster.pid"; do
+        pid="$(head -n1 "$pidfile" 2>/dev/null)"
+        [ -n "$pid" ] || continue
+        name="$(basename "$pidfile" .pid)"
+        for addr in $(listening "$pid"); do
+            case "$addr" in  # hex, little-endian per 32-bit word: 127.x.x.x ends its first word in 7F
+                ??????7F:*|00000000000000000000000001000000:*) ;;
+                *) die "$name (pid $pid) listens on a non-loopback address ($addr in /proc/net/tcp); stop the cluster with 'scripts/cluster.sh down'" ;;
+            esac
+        done
+    done
+}
+
 stop_pidfile() {
     local pid
     alive "$1" || return 0
@@ -277,6 +320,7 @@ up() {
     dbd_up
     slurm_up
     pg_up
+    check_loopback
     say "SLURM node $(hostname -s) ($(nproc) CPUs, partition debug), PostgreSQL on 127.0.0.1:$PG_PORT"
     url
 }

@@ -9,7 +9,9 @@ tests never see each other's trials.
 
 from __future__ import annotations
 
+import ipaddress
 import os
+import re
 import subprocess
 import uuid
 from dataclasses import dataclass
@@ -19,6 +21,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "cluster.sh"
+STATE = Path(os.environ.get("RETARGET_LAB_CLUSTER_DIR", "/tmp/retarget-lab-cluster"))
+# The pid files of the cluster's servers (scripts/cluster.sh); PostgreSQL's names its postmaster on line 1.
+DAEMONS = {
+    "slurmctld": STATE / "slurm" / "slurmctld.pid",
+    "slurmd": STATE / "slurm" / "slurmd.pid",
+    "slurmdbd": STATE / "slurm" / "slurmdbd.pid",
+    "mariadbd": STATE / "mariadb" / "mariadbd.pid",
+    "postgres": STATE / "postgres" / "data" / "postmaster.pid",
+    "munged": Path("/run/munge/munged.pid"),  # a Unix socket only
+}
 
 
 @dataclass(frozen=True)
@@ -74,3 +86,35 @@ def pg_ctl(action: str) -> None:
     if action in ("start", "restart"):
         cmd += ["-l", str(data.parent / "server.log")]
     _script_env(cmd, timeout=60)
+
+
+def daemon_pids() -> dict[str, int]:
+    """The pid of each running server of the cluster, by name."""
+    return {name: int(path.read_text().split()[0]) for name, path in DAEMONS.items() if path.exists()}
+
+
+def listening(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of every TCP socket process `pid` listens on and every UDP socket it has bound, read from
+    /proc (no `ss` needed): its fds name the sockets' inodes, /proc/net/{tcp,tcp6,udp,udp6} their addresses."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        match = re.fullmatch(r"socket:\[(\d+)\]", os.readlink(fd)) if fd.is_symlink() else None
+        if match:
+            inodes.add(match.group(1))
+    found = []
+    for table, state in (("tcp", "0A"), ("tcp6", "0A"), ("udp", "07"), ("udp6", "07")):  # LISTEN; UDP: unconnected
+        path = Path("/proc/net") / table
+        rows = path.read_text().splitlines()[1:] if path.exists() else []
+        for row in rows:
+            fields = row.split()
+            if fields[3] == state and fields[9] in inodes:
+                found.append(_address(fields[1]))
+    return found
+
+
+def _address(text: str) -> tuple[str, int]:
+    """/proc/net/tcp's `0100007F:1AA3` -> ("127.0.0.1", 6819): the address in 32-bit words of host (little-endian)
+    byte order, the port in hex."""
+    hexaddr, hexport = text.split(":")
+    words = [bytes.fromhex(hexaddr[i : i + 8])[::-1] for i in range(0, len(hexaddr), 8)]
+    return str(ipaddress.ip_address(b"".join(words))), int(hexport, 16)

@@ -18,12 +18,13 @@ import os
 import shutil
 import subprocess
 import time
+from ipaddress import ip_address
 from pathlib import Path
 
 import optuna
 import pandas as pd
 import pytest
-from cluster import ROOT, Cluster, cluster_fixture, pg_ctl, slurm  # noqa: F401 - the fixture `cluster`
+from cluster import ROOT, Cluster, cluster_fixture, daemon_pids, listening, pg_ctl, slurm  # noqa: F401 - the fixture
 from conftest import BIN, run_cli
 from optuna.trial import TrialState
 from sqlalchemy import event
@@ -120,6 +121,26 @@ def jobs(name: str = "app") -> list[tuple[str, str, str]]:
 
 def last_line(text: str) -> str:
     return text.strip().splitlines()[-1]
+
+
+# ---------------------------------------------------------------------------------------------- loopback only
+def test_every_daemon_of_the_cluster_listens_on_loopback_only(cluster: Cluster) -> None:
+    """Servers on 127.0.0.1 only: every TCP socket a daemon of the cluster listens on (and UDP socket it bound) is
+    on a loopback address, slurmdbd's included (it has no bind option: scripts/cluster.sh, docs/cluster.md)."""
+    pids = daemon_pids()
+    assert set(pids) == {"slurmctld", "slurmd", "slurmdbd", "mariadbd", "postgres", "munged"}
+    sockets = {name: listening(pid) for name, pid in pids.items()}
+    ports = {name: {port for _, port in found} for name, found in sockets.items()}
+    assert ports == {
+        "slurmctld": {6817},
+        "slurmd": {6818},
+        "slurmdbd": {6819},
+        "mariadbd": {int(os.environ.get("RETARGET_LAB_DB_PORT", 53306))},
+        "postgres": {int(os.environ.get("RETARGET_LAB_PG_PORT", 55432))},
+        "munged": set(),
+    }
+    wide = {name: found for name, found in sockets.items() if not all(ip_address(a).is_loopback for a, _ in found)}
+    assert not wide, f"listening beyond loopback: {wide}"
 
 
 # ---------------------------------------------------------------------------------------------- write_trials
