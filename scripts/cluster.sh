@@ -249,7 +249,7 @@ check_loopback() {  # every daemon of the cluster listens on loopback only (127.
         for addr in $(listening "$pid"); do
             case "$addr" in  # hex, little-endian per 32-bit word: 127.x.x.x ends its first word in 7F
                 ??????7F:*|00000000000000000000000001000000:*) ;;
-                *) die "$name (pid $pid) listens beyond loopback ($addr in /proc/net/tcp); run 'scripts/cluster.sh down'" ;;
+                *) die "$name (pid $pid) listens beyond loopback ($addr in /proc/net/tcp); see 'down'" ;;
             esac
         done
     done
