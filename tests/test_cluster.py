@@ -119,6 +119,9 @@ def jobs(name: str = "app") -> list[tuple[str, str, str]]:
     return [tuple(r.split("|")) for r in rows]
 
 
+RESUME = "re-run the same command to resume"
+
+
 def last_line(text: str) -> str:
     return text.strip().splitlines()[-1]
 
@@ -478,3 +481,53 @@ def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path
     assert len(kept) == 5 and len({point(t) for t in kept}) == 5 and done <= {t.number for t in kept}
     freed = [t for t in study.get_trials() if "discarded" in t.user_attrs]
     assert all("its sweeper" in t.user_attrs["discarded"] for t in freed)
+
+
+def test_a_sweeper_stopped_by_sigterm_cancels_its_slurm_jobs(cluster: Cluster, tmp_path: Path) -> None:
+    """SIGTERM to the sweeper while its two SLURM jobs run (one training and reporting to the study, one in its
+    setup line): it cancels both (squeue holds none of them within seconds, sacct says CANCELLED, the study gets
+    no more epochs), marks their 4 trials FAIL (interrupted, not counted) and exits 143 with one line."""
+    name = cluster.study("sigterm")
+    stall = "hydra.launcher.setup=['if [ \"$SLURM_ARRAY_TASK_ID\" = 1 ]; then sleep 600; fi']"
+    args = sweep_on(cluster, name, tmp_path / "sweep", *SEARCH, "hydra.sweeper.population_size=2")
+    proc = start([*args, "model.epochs=200000", stall], tmp_path / "first.log")
+
+    def training() -> bool:  # both jobs RUNNING, the first one's trials reporting epochs from the compute node
+        try:
+            reported = any(t.intermediate_values for t in study_of(cluster.url, name).get_trials())
+        except KeyError:
+            return False
+        return reported and len(jobs()) == 2 and all(j[1] == "RUNNING" for j in jobs())
+
+    try:
+        wait_for(training, 180, "both jobs running, one training")
+        submitted = [j[0] for j in jobs()]
+        proc.terminate()  # SIGTERM
+        rc = proc.wait(timeout=60)
+        wait_for(lambda: not jobs(), 20, "the jobs to leave the queue")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for job in jobs():
+            slurm("scancel", job[0])
+    log = (tmp_path / "first.log").read_text()
+    assert rc == 143, log[-3000:]
+    assert last_line(log) == f"interrupted: 4 running trials marked FAIL (interrupted); {RESUME}"
+    assert "Traceback" not in log
+
+    def states() -> list[str]:  # slurmdbd records the cancel a moment later
+        rows = slurm("sacct", "-n", "-X", "-P", "-j", ",".join(submitted), "-o", "State").splitlines()
+        return rows if len(rows) == 2 and all(r.startswith("CANCELLED") for r in rows) else []
+
+    wait_for(states, 30, "the jobs' accounting")
+    study = study_of(cluster.url, name)
+    trials = study.get_trials()
+    assert len(trials) == 4 and all(t.state == TrialState.FAIL and "discarded" in t.user_attrs for t in trials)
+    assert {t.user_attrs["fail_reason"] for t in trials} == {
+        "interrupted: the sweep was stopped (SIGTERM) while the trial ran"
+    }
+
+    reported = sum(len(t.intermediate_values) for t in trials)
+    time.sleep(3)  # the training job is gone: nothing more reaches the study
+    assert sum(len(t.intermediate_values) for t in study_of(cluster.url, name).get_trials()) == reported
+    assert n_counted(cluster.url, name) == 0  # a re-run trains all 4 (as after Ctrl-C: docs/sweeps.md)

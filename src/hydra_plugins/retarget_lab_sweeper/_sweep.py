@@ -58,7 +58,14 @@ STORAGE_ERRORS = (optuna.exceptions.StorageInternalError, SQLAlchemyError)
 
 
 class Interrupted(Exception):
-    """Ctrl-C ended the sweep; args[0]: how many running trials were marked FAIL (interrupted)."""
+    """Ctrl-C or SIGTERM ended the sweep; args: how many running trials were marked FAIL (interrupted), the
+    signal's number."""
+
+
+# The signals that stop a sweep cleanly, each with the handler it has when nobody set one: Ctrl-C and SIGTERM (a
+# `kill`, a scheduler or service manager stopping the sweeper). Started with one ignored (nohup, `cmd &` in a
+# script) or handled by the caller, the sweep leaves it alone.
+STOP_SIGNALS = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
 
 
 @dataclass(frozen=True)
@@ -143,13 +150,14 @@ class OptunaSweep:
         )
         self.live: set[int] = set()  # numbers of the trials this process asked and has not told yet
         self.interrupted = False
-        previous = signal.getsignal(signal.SIGINT)
-        if previous is signal.default_int_handler:  # not when started with SIGINT ignored (nohup, `cmd &`)
-            signal.signal(signal.SIGINT, self._on_sigint)
+        self.stopped_by = signal.SIGINT  # a KeyboardInterrupt without our handler is Ctrl-C
+        taken = {s: h for s, h in STOP_SIGNALS.items() if signal.getsignal(s) is h}
+        for number in taken:
+            signal.signal(number, self._on_signal)
         try:
             self._loop()
         except KeyboardInterrupt:
-            raise Interrupted(self._interrupt()) from None
+            raise Interrupted(self._interrupt(), int(self.stopped_by)) from None
         except (OSError, optuna.exceptions.StorageInternalError, SQLAlchemyError) as err:
             # The storage went away mid-sweep (a removed folder, a dropped database server). Every trial told so
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.
@@ -159,8 +167,8 @@ class OptunaSweep:
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
         finally:
-            if previous is signal.default_int_handler:
-                signal.signal(signal.SIGINT, previous)
+            for number, handler in taken.items():
+                signal.signal(number, handler)
 
     def _storage_url(self) -> str:
         """hydra.sweeper.storage= on the command line, else $RETARGET_LAB_STORAGE, else the sweep file's (or the
@@ -386,19 +394,22 @@ class OptunaSweep:
             raise
         self.console.close()
 
-    def _on_sigint(self, signum: int, frame: Any) -> None:
-        """Ctrl-C: remembered, so that a job whose code swallows the KeyboardInterrupt (or turns it into a
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        """Ctrl-C or SIGTERM: a KeyboardInterrupt wherever the sweep is (the SLURM launcher cancels the jobs it
+        submitted), remembered, so that a job whose code swallows the KeyboardInterrupt (or turns it into a
         trial's failure) cannot hide it: nothing of the batch it lands in is told (see _launch)."""
         self.interrupted = True
+        self.stopped_by = signal.Signals(signum)
         raise KeyboardInterrupt
 
     def _interrupt(self) -> int:
-        """Ctrl-C: mark every trial this process runs FAIL ("interrupted", not counted), so that a re-run runs
-        them again; a second Ctrl-C meanwhile is ignored. Returns how many there were."""
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        """Ctrl-C or SIGTERM: mark every trial this process runs FAIL ("interrupted", not counted), so that a
+        re-run runs them again; a second signal meanwhile is ignored. Returns how many there were."""
+        for number in STOP_SIGNALS:
+            signal.signal(number, signal.SIG_IGN)
         live = sorted(self.live)
         for number in live:
-            self._discard(number, "interrupted: the sweep was stopped (SIGINT) while the trial ran")
+            self._discard(number, f"interrupted: the sweep was stopped ({self.stopped_by.name}) while the trial ran")
         return len(live)
 
     def _ask(self) -> Asked:

@@ -9,13 +9,23 @@ job and returns each its own JobReturn; one that did not finish returns a FAILED
 and marks those of a job that did not finish FAIL (interrupted, not counted), so that a re-run trains exactly
 those (docs/cluster.md).
 
+A sweeper stopped while its jobs run (Ctrl-C, SIGTERM: the sweeper turns both into a KeyboardInterrupt, or any
+error while it waits) cancels them with `scancel` before it marks their trials FAIL (interrupted): they would
+only run on for nothing and write to trials no longer theirs. Signals wait while sbatch or scancel runs, so a
+submitted job is always one the launcher knows and a cancel always completes. (SIGKILL leaves them running.)
+
 Registered only where hydra-submitit-launcher is installed (`pip install "retarget-lab[cluster]"`).
 """
 
 # No `from __future__ import annotations`: Hydra's plugin scan runs this module before it is in sys.modules, where
 # dataclasses cannot resolve string annotations (as in config.py).
 import logging
-from collections.abc import Sequence
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,9 +72,16 @@ if SlurmLauncher is not None:
             for idx, overrides in enumerate(job_overrides, start=initial_job_idx):
                 log.info(f"\t#{idx} : {' '.join(filter_overrides(overrides))}")
                 params.append((list(overrides), "hydra.sweep.dir", idx, f"job_id_for_{idx}", Singleton.get_state()))
-            jobs = executor.map_array(self, *zip(*params))
-            # Every job's outcome, not only those before the first that did not finish.
-            return [_outcome(job, overrides, sweep_dir) for job, overrides in zip(jobs, job_overrides)]
+            jobs = []
+            try:
+                with _signals_deferred():
+                    jobs = executor.map_array(self, *zip(*params))
+                # Every job's outcome, not only those before the first that did not finish.
+                return [_outcome(job, overrides, sweep_dir) for job, overrides in zip(jobs, job_overrides)]
+            except BaseException:  # the sweep stops or discards the batch: its jobs must not run on
+                with _signals_deferred():
+                    _cancel(jobs)
+                raise
 
     def _outcome(job, overrides: Sequence[str], sweep_dir: Path) -> JobReturn:
         from submitit.core.utils import UncompletedJobError
@@ -77,6 +94,42 @@ if SlurmLauncher is not None:
             ret = JobReturn(overrides=list(overrides), working_dir=str(sweep_dir / subdir), status=JobStatus.FAILED)
             ret.return_value = JobNotFinished(f"SLURM job {job.job_id} ended without a result (state: {state})")
             return ret
+
+    def _cancel(jobs: Sequence) -> None:
+        """scancel every job of the batch, in one call (a job that already ended is left as it is)."""
+        if not jobs:
+            return
+        ids = [str(job.job_id) for job in jobs]
+        try:
+            done = subprocess.run(["scancel", *ids], capture_output=True, text=True, timeout=60, check=False)
+        except (OSError, subprocess.TimeoutExpired) as err:
+            problem = str(err)
+        else:  # a job that already ended (or was purged) is no error to scancel
+            problem = " ".join(done.stderr.split()) if done.returncode != 0 else ""
+        if problem:
+            print(f"could not cancel SLURM jobs {' '.join(ids)}: {problem}", file=sys.stderr, flush=True)
+        else:
+            log.info(f"cancelled SLURM jobs {' '.join(ids)}")
+
+    @contextmanager
+    def _signals_deferred() -> Iterator[None]:
+        """Ctrl-C and SIGTERM during the block act at its end, through the handlers they had: sbatch's job ids are
+        returned, scancel completes. Python runs handlers in the main thread only; elsewhere the block just runs."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        caught: list[int] = []
+        previous = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM)}
+        held = {n: h for n, h in previous.items() if h is not None and h != signal.SIG_IGN}
+        for number in held:
+            signal.signal(number, lambda signum, frame: caught.append(signum))
+        try:
+            yield
+        finally:
+            for number, handler in held.items():
+                signal.signal(number, handler)
+            if caught:
+                signal.raise_signal(caught[0])
 
     @dataclass
     class RetargetSlurmConf(SlurmQueueConf):

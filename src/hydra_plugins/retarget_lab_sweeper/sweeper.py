@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from typing import Any
 
@@ -11,7 +12,7 @@ from omegaconf import DictConfig
 
 from retarget_lab.errors import exit_on_error
 
-EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a command stopped by Ctrl-C
+EXIT_INTERRUPTED = 128  # + the signal's number, as a shell reports a command it stopped: Ctrl-C 130, SIGTERM 143
 
 
 class RetargetOptunaSweeper(Sweeper):
@@ -36,11 +37,11 @@ class RetargetOptunaSweeper(Sweeper):
         try:
             self.sweep_impl.run(arguments)
         except (Interrupted, KeyboardInterrupt) as err:
-            n = err.args[0] if isinstance(err, Interrupted) else 0
+            n, signum = err.args if isinstance(err, Interrupted) else (0, signal.SIGINT)
             print(
                 f"interrupted: {n} running trial{'s' * (n != 1)} marked FAIL (interrupted); "
                 "re-run the same command to resume",
                 file=sys.stderr,
                 flush=True,
             )
-            sys.exit(EXIT_INTERRUPTED)
+            sys.exit(EXIT_INTERRUPTED + signum)
