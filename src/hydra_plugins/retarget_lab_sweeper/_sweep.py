@@ -154,6 +154,7 @@ class OptunaSweep:
         taken = {s: h for s, h in STOP_SIGNALS.items() if signal.getsignal(s) is h}
         for number in taken:
             signal.signal(number, self._on_signal)
+        self.previous_unraisablehook, sys.unraisablehook = sys.unraisablehook, self._on_unraisable
         try:
             self._loop()
         except KeyboardInterrupt:
@@ -167,6 +168,7 @@ class OptunaSweep:
                 "the trials stored so far are kept: re-run the same command to resume",
             ) from None
         finally:
+            sys.unraisablehook = self.previous_unraisablehook
             for number, handler in taken.items():
                 signal.signal(number, handler)
 
@@ -401,6 +403,15 @@ class OptunaSweep:
         self.interrupted = True
         self.stopped_by = signal.Signals(signum)
         raise KeyboardInterrupt
+
+    def _on_unraisable(self, unraisable: Any) -> None:
+        """Our KeyboardInterrupt raised where Python cannot pass it on (a weakref callback during a garbage
+        collection, a __del__) would be printed as "Exception ignored ... Traceback" and lost: it is raised again
+        instead, at the next chance, through the same handler."""
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and self.interrupted:
+            signal.raise_signal(self.stopped_by)
+            return
+        self.previous_unraisablehook(unraisable)
 
     def _interrupt(self) -> int:
         """Ctrl-C or SIGTERM: mark every trial this process runs FAIL ("interrupted", not counted), so that a
