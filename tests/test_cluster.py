@@ -381,6 +381,7 @@ def test_scancel_fails_the_jobs_trials_and_a_rerun_trains_exactly_those(cluster:
     assert last_line(log).startswith(
         f"error: hydra.launcher: SLURM job {stalled} ended without a result (state: CANCELLED"
     )
+    assert "Error executing job" not in log  # Hydra's line; the sweeper's lines name the trials and why
     study = study_of(cluster.url, name)
     cancelled = [t for t in study.get_trials() if "discarded" in t.user_attrs]
     assert len(cancelled) == 2 and all(t.state == TrialState.FAIL for t in cancelled)

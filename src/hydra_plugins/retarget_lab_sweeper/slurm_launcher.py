@@ -14,6 +14,9 @@ error while it waits) cancels them with `scancel` before it marks their trials F
 only run on for nothing and write to trials no longer theirs. Signals wait while sbatch or scancel runs, so a
 submitted job is always one the launcher knows and a cancel always completes. (SIGKILL leaves them running.)
 
+Its JobReturns raise a failed job's error without Hydra's "Error executing job with overrides: [...]" line on
+stderr: the sweeper names the failed trials and the reason in its own lines.
+
 Registered only where hydra-submitit-launcher is installed (`pip install "retarget-lab[cluster]"`).
 """
 
@@ -26,8 +29,9 @@ import sys
 import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from hydra.core.utils import JobReturn, JobStatus
@@ -83,15 +87,32 @@ if SlurmLauncher is not None:
                     _cancel(jobs)
                 raise
 
+    class QuietJobReturn(JobReturn):
+        """Hydra's JobReturn, except that reading a failed job's return_value raises its error without first
+        writing "Error executing job with overrides: [...]" to stderr."""
+
+        @property
+        def return_value(self) -> Any:
+            assert self.status != JobStatus.UNKNOWN, "return_value not yet available"
+            if self.status == JobStatus.COMPLETED:
+                return self._return_value
+            raise self._return_value
+
+        @return_value.setter
+        def return_value(self, value: Any) -> None:
+            self._return_value = value
+
     def _outcome(job, overrides: Sequence[str], sweep_dir: Path) -> JobReturn:
         from submitit.core.utils import UncompletedJobError
 
         try:
-            return job.results()[0]
+            ret = job.results()[0]
+            return QuietJobReturn(**{f.name: getattr(ret, f.name) for f in fields(ret)})
         except UncompletedJobError:
             state = job.state
             subdir = next((o.split("=", 1)[1] for o in overrides if o.startswith("hydra.sweep.subdir=")), "")
-            ret = JobReturn(overrides=list(overrides), working_dir=str(sweep_dir / subdir), status=JobStatus.FAILED)
+            where = str(sweep_dir / subdir)
+            ret = QuietJobReturn(overrides=list(overrides), working_dir=where, status=JobStatus.FAILED)
             ret.return_value = JobNotFinished(f"SLURM job {job.job_id} ended without a result (state: {state})")
             return ret
 
