@@ -532,3 +532,26 @@ def test_a_sweeper_stopped_by_sigterm_cancels_its_slurm_jobs(cluster: Cluster, t
     time.sleep(3)  # the training job is gone: nothing more reaches the study
     assert sum(len(t.intermediate_values) for t in study_of(cluster.url, name).get_trials()) == reported
     assert n_counted(cluster.url, name) == 0  # a re-run trains all 4 (as after Ctrl-C: docs/sweeps.md)
+
+
+def test_sigterm_stops_a_sweep_on_this_machine_as_ctrl_c_does(tmp_path: Path) -> None:
+    """No cluster needed: SIGTERM to a sweep of the basic launcher (its job runs in the sweeper's process) marks
+    the running trial FAIL (interrupted: SIGTERM), keeps the finished ones, exits 143 with one line."""
+    out = tmp_path / "sweep"
+    args = ["retarget-lab", "-m", *CHEAP, *GRID, *SLOW, "hydra.sweeper.study_name=local", f"hydra.sweep.dir={out}"]
+    proc = start(args, tmp_path / "sweep.log")
+    journal = str(out / "optuna.journal")
+    try:
+        wait_for(lambda: (out / "optuna.journal").exists() and n_counted(journal, "local") >= 1, 180, "a trial")
+        proc.terminate()
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = (tmp_path / "sweep.log").read_text()
+    assert rc == 143 and last_line(log) == f"interrupted: 1 running trial marked FAIL (interrupted); {RESUME}", log
+    trials = study_of(journal, "local").get_trials()
+    stopped = [t for t in trials if "discarded" in t.user_attrs]
+    assert len(stopped) == 1 and stopped[0].state == TrialState.FAIL
+    assert stopped[0].user_attrs["fail_reason"] == "interrupted: the sweep was stopped (SIGTERM) while the trial ran"
+    assert all(t.state == TrialState.COMPLETE for t in trials if t not in stopped)
