@@ -18,12 +18,13 @@ import os
 import shutil
 import subprocess
 import time
+from ipaddress import ip_address
 from pathlib import Path
 
 import optuna
 import pandas as pd
 import pytest
-from cluster import ROOT, Cluster, cluster_fixture, pg_ctl, slurm  # noqa: F401 - the fixture `cluster`
+from cluster import ROOT, Cluster, cluster_fixture, daemon_pids, listening, pg_ctl, slurm  # noqa: F401 - the fixture
 from conftest import BIN, run_cli
 from optuna.trial import TrialState
 from sqlalchemy import event
@@ -118,8 +119,31 @@ def jobs(name: str = "app") -> list[tuple[str, str, str]]:
     return [tuple(r.split("|")) for r in rows]
 
 
+RESUME = "re-run the same command to resume"
+
+
 def last_line(text: str) -> str:
     return text.strip().splitlines()[-1]
+
+
+# ---------------------------------------------------------------------------------------------- loopback only
+def test_every_daemon_of_the_cluster_listens_on_loopback_only(cluster: Cluster) -> None:
+    """Servers on 127.0.0.1 only: every TCP socket a daemon of the cluster listens on (and UDP socket it bound) is
+    on a loopback address, slurmdbd's included (it has no bind option: scripts/cluster.sh, docs/cluster.md)."""
+    pids = daemon_pids()
+    assert set(pids) == {"slurmctld", "slurmd", "slurmdbd", "mariadbd", "postgres", "munged"}
+    sockets = {name: listening(pid) for name, pid in pids.items()}
+    ports = {name: {port for _, port in found} for name, found in sockets.items()}
+    assert ports == {
+        "slurmctld": {6817},
+        "slurmd": {6818},
+        "slurmdbd": {6819},
+        "mariadbd": {int(os.environ.get("RETARGET_LAB_DB_PORT", 53306))},
+        "postgres": {int(os.environ.get("RETARGET_LAB_PG_PORT", 55432))},
+        "munged": set(),
+    }
+    wide = {name: found for name, found in sockets.items() if not all(ip_address(a).is_loopback for a, _ in found)}
+    assert not wide, f"listening beyond loopback: {wide}"
 
 
 # ---------------------------------------------------------------------------------------------- write_trials
@@ -357,6 +381,7 @@ def test_scancel_fails_the_jobs_trials_and_a_rerun_trains_exactly_those(cluster:
     assert last_line(log).startswith(
         f"error: hydra.launcher: SLURM job {stalled} ended without a result (state: CANCELLED"
     )
+    assert "Error executing job" not in log  # Hydra's line; the sweeper's lines name the trials and why
     study = study_of(cluster.url, name)
     cancelled = [t for t in study.get_trials() if "discarded" in t.user_attrs]
     assert len(cancelled) == 2 and all(t.state == TrialState.FAIL for t in cancelled)
@@ -457,3 +482,76 @@ def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path
     assert len(kept) == 5 and len({point(t) for t in kept}) == 5 and done <= {t.number for t in kept}
     freed = [t for t in study.get_trials() if "discarded" in t.user_attrs]
     assert all("its sweeper" in t.user_attrs["discarded"] for t in freed)
+
+
+def test_a_sweeper_stopped_by_sigterm_cancels_its_slurm_jobs(cluster: Cluster, tmp_path: Path) -> None:
+    """SIGTERM to the sweeper while its two SLURM jobs run (one training and reporting to the study, one in its
+    setup line): it cancels both (squeue holds none of them within seconds, sacct says CANCELLED, the study gets
+    no more epochs), marks their 4 trials FAIL (interrupted, not counted) and exits 143 with one line."""
+    name = cluster.study("sigterm")
+    stall = "hydra.launcher.setup=['if [ \"$SLURM_ARRAY_TASK_ID\" = 1 ]; then sleep 600; fi']"
+    args = sweep_on(cluster, name, tmp_path / "sweep", *SEARCH, "hydra.sweeper.population_size=2")
+    proc = start([*args, "model.epochs=200000", stall], tmp_path / "first.log")
+
+    def training() -> bool:  # both jobs RUNNING, the first one's trials reporting epochs from the compute node
+        try:
+            reported = any(t.intermediate_values for t in study_of(cluster.url, name).get_trials())
+        except KeyError:
+            return False
+        return reported and len(jobs()) == 2 and all(j[1] == "RUNNING" for j in jobs())
+
+    try:
+        wait_for(training, 180, "both jobs running, one training")
+        submitted = [j[0] for j in jobs()]
+        proc.terminate()  # SIGTERM
+        rc = proc.wait(timeout=60)
+        wait_for(lambda: not jobs(), 20, "the jobs to leave the queue")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for job in jobs():
+            slurm("scancel", job[0])
+    log = (tmp_path / "first.log").read_text()
+    assert rc == 143, log[-3000:]
+    assert last_line(log) == f"interrupted: 4 running trials marked FAIL (interrupted); {RESUME}"
+    assert "Traceback" not in log
+
+    def states() -> list[str]:  # slurmdbd records the cancel a moment later
+        rows = slurm("sacct", "-n", "-X", "-P", "-j", ",".join(submitted), "-o", "State").splitlines()
+        return rows if len(rows) == 2 and all(r.startswith("CANCELLED") for r in rows) else []
+
+    wait_for(states, 30, "the jobs' accounting")
+    study = study_of(cluster.url, name)
+    trials = study.get_trials()
+    assert len(trials) == 4 and all(t.state == TrialState.FAIL and "discarded" in t.user_attrs for t in trials)
+    assert {t.user_attrs["fail_reason"] for t in trials} == {
+        "interrupted: the sweep was stopped (SIGTERM) while the trial ran"
+    }
+
+    reported = sum(len(t.intermediate_values) for t in trials)
+    time.sleep(3)  # the training job is gone: nothing more reaches the study
+    assert sum(len(t.intermediate_values) for t in study_of(cluster.url, name).get_trials()) == reported
+    assert n_counted(cluster.url, name) == 0  # a re-run trains all 4 (as after Ctrl-C: docs/sweeps.md)
+
+
+def test_sigterm_stops_a_sweep_on_this_machine_as_ctrl_c_does(tmp_path: Path) -> None:
+    """No cluster needed: SIGTERM to a sweep of the basic launcher (its job runs in the sweeper's process) marks
+    the running trial FAIL (interrupted: SIGTERM), keeps the finished ones, exits 143 with one line."""
+    out = tmp_path / "sweep"
+    args = ["retarget-lab", "-m", *CHEAP, *GRID, *SLOW, "hydra.sweeper.study_name=local", f"hydra.sweep.dir={out}"]
+    proc = start(args, tmp_path / "sweep.log")
+    journal = str(out / "optuna.journal")
+    try:
+        wait_for(lambda: (out / "optuna.journal").exists() and n_counted(journal, "local") >= 1, 180, "a trial")
+        proc.terminate()
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = (tmp_path / "sweep.log").read_text()
+    assert rc == 143 and last_line(log) == f"interrupted: 1 running trial marked FAIL (interrupted); {RESUME}", log
+    trials = study_of(journal, "local").get_trials()
+    stopped = [t for t in trials if "discarded" in t.user_attrs]
+    assert len(stopped) == 1 and stopped[0].state == TrialState.FAIL
+    assert stopped[0].user_attrs["fail_reason"] == "interrupted: the sweep was stopped (SIGTERM) while the trial ran"
+    assert all(t.state == TrialState.COMPLETE for t in trials if t not in stopped)
