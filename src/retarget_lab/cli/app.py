@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from retarget_lab import __version__
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
 from retarget_lab.cli.overrides import check_overrides
+from retarget_lab.conf import top_defaults
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.experiments.options import check_config
@@ -61,15 +62,15 @@ def experiment(cfg: DictConfig) -> float | dict:
     """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper, or, for a population
     job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
-    check_curves_format(cfg.get("curves_format", "parquet"))  # before training, not after
-    # population_task is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
+    check_curves_format(cfg.curves_format)  # before training, not after
+    # sweep_jobs is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
     # that stops at its data (a bad file, a missing folder) should say so at once.
     if cfg.trial.get("batch") is not None:
         from retarget_lab.experiments.sweep_jobs import run_batch
 
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
     check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
-    with claim_run_dir(out_dir, bool(cfg.get("overwrite", False)), HydraConfig.get().mode == RunMode.RUN):
+    with claim_run_dir(out_dir, bool(cfg.overwrite), HydraConfig.get().mode == RunMode.RUN):
         session = load_data(cfg.data)
         from retarget_lab.data.poses import select_poses  # the poses.* options: which training labels to fit on
         from retarget_lab.experiments.sweep_jobs import run_trial
@@ -120,7 +121,8 @@ def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> di
         out_dir / "model",
         meta={"units": session.units, "rate": session.rate, "session": session.name},
     )
-    save_result(result, out_dir, config.get("curves_format", "parquet"))  # last: metrics.json marks the run complete
+    curves_format = config.get("curves_format", top_defaults()["curves_format"])
+    save_result(result, out_dir, curves_format)  # last: metrics.json marks the run complete
     log.info("%s", summary(result.metrics, session))
     log.info("outputs: %s", out_dir)
     from retarget_lab.reports.tables import config_attrs

@@ -6,6 +6,10 @@ string "off" (truthy), `model.epochs=true` as a bool (== 1), `preprocess.pca_com
 checked here against an explicit type (booleans only true/false, integers only integers, numbers only finite
 numbers) and range, and a wrong one stops with one line naming the option and what it must be.
 
+Every option's default lives in the packaged config (conf/, read by `retarget_lab.conf`): `model_options` and
+`preprocess_options` complete what a caller leaves out from conf/model/<name>.yaml and conf/preprocess/paper.yaml,
+so the Python API and the app run the same experiment for the same words.
+
 Options that cost memory in proportion to their value (an ANN's layer sizes, the RBF shape grid) are also
 bounded by an explicit estimate of the bytes they allocate (`ann_bytes`, `shape_grid_bytes`) against
 `MEMORY_BUDGET` (default 8 GiB, `RETARGET_LAB_MAX_MEMORY_GB` to change it).
@@ -20,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from retarget_lab.conf import group_defaults
 from retarget_lab.errors import RetargetError
 
 Check = Callable[[str, Any], Any]  # (where, value) -> the value, normalised; raises RetargetError
@@ -227,6 +232,17 @@ ANN: dict[str, Check] = {
     "seed": integer(0),
     "device": device,
 }
+ANN_PARAMS = (
+    "activation",
+    "trainer",
+    "optimizer",
+    "learning_rate",
+    "epochs",
+    "loss_reduction",
+    "init",
+    "seed",
+    "device",
+)
 # The models beyond the paper (docs/beyond_paper.md): keys are their estimators' parameters.
 KRR: dict[str, Check] = {"alphas": number_list(gt=0), "length_scales": number_list(gt=0)}
 GP: dict[str, Check] = {
@@ -291,7 +307,9 @@ def check_model(spec: Mapping) -> dict:
     if spec.get("name") in ("krr", "gp", "rbfi"):
         return spec
     if spec.get("name") == "rbfn":
-        points = grid_points(spec.get("shape_width", 2.0), spec.get("shape_step", 0.01))
+        if "shape_width" not in spec or "shape_step" not in spec:  # a saved model's parameters: no grid
+            return spec
+        points = grid_points(spec["shape_width"], spec["shape_step"])
         if points > MAX_GRID_POINTS:
             raise RetargetError(
                 "model.shape_step",
@@ -304,6 +322,21 @@ def check_model(spec: Mapping) -> dict:
             if not isinstance(hidden, str):
                 check_ann_memory(hidden, n_in=1, n_out=1, n_samples=1)  # hidden-to-hidden weights alone
     return spec
+
+
+def model_options(spec: Mapping) -> dict:
+    """The `model.*` options of `spec` with the keys it leaves out taken from its model's config
+    (conf/model/<name>.yaml), checked: `{"name": "ann"}` is the experiment `retarget-lab model=ann` runs."""
+    name = _apply(COMMON_MODEL, spec, "model.").get("name")
+    if name not in MODEL_NAMES:
+        raise RetargetError("model.name", f"unknown model {_got(name)} (choose from {', '.join(MODEL_NAMES)})")
+    return check_model(group_defaults("model", name) | dict(spec))
+
+
+def preprocess_options(options: Mapping) -> dict:
+    """The `preprocess.*` options with the keys left out taken from the default preprocessing config
+    (conf/preprocess/paper.yaml), checked."""
+    return check_preprocess(group_defaults("preprocess") | dict(options))
 
 
 def check_top(config: Mapping) -> dict:

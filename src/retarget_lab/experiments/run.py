@@ -2,7 +2,8 @@
 
 `run_experiment(session, model={...}, preprocess={...})` is what the Hydra app calls, and what a notebook calls
 directly. The dictionaries are the `model.*` and `preprocess.*` config groups, so a config file, a command-line
-override and a notebook cell all speak the same names.
+override and a notebook cell all speak the same names, and a key left out takes the same default in all three:
+the packaged config's (conf/, read by `retarget_lab.conf`; `options.model_options`, `options.preprocess_options`).
 """
 
 from __future__ import annotations
@@ -16,28 +17,31 @@ import numpy as np
 import pandas as pd
 from sklearn.base import clone
 
+from retarget_lab.conf import top_defaults
 from retarget_lab.data.session import SPLITS, CaptureSession, Layout
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.evaluation.every_frame import every_frame_metrics
+from retarget_lab.evaluation.every_frame import every_frame_metrics, truth_inputs
 from retarget_lab.evaluation.mse import mean_baseline, region_mse
 from retarget_lab.evaluation.uncertainty import frame_errors
 from retarget_lab.experiments.options import (
+    ANN_PARAMS,
     check_ann_memory,
     check_grid_memory,
-    check_model,
-    check_preprocess,
     check_top,
+    model_options,
+    preprocess_options,
 )
 from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
-from retarget_lab.models import PAPER_ANN, ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
 from retarget_lab.pipeline.retargeter import Retargeter
 
 log = logging.getLogger(__name__)
 warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console
 
-MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)
+MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)  # what make_models builds (options.MODEL_NAMES repeats them)
+TOP = top_defaults()  # the top-level options' defaults (conf/config.yaml): objective, region
 
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
 
@@ -59,73 +63,169 @@ def run_experiment(
     session: CaptureSession,
     model: Mapping,
     preprocess: Mapping | None = None,
-    objective: str = "val",
-    region: str | None = None,
+    objective: str = TOP["objective"],
+    region: str | None = TOP["region"],
     report: Callable[[int, float], bool] | None = None,
 ) -> ExperimentResult:
     """Fit the pipeline on the "train" frames and measure MSE on train, val and test.
 
-    `objective` names the split whose overall MSE is returned (a sweeper optimises it); `region` restricts the
-    experiment to one region (the paper's ANN search trains each region on its own). `report(step, mse)` is
-    called with the objective split's MSE during ANN training and may return True to stop (pruning).
+    `model` and `preprocess` are the `model.*` and `preprocess.*` options; the keys they leave out take the
+    app's defaults (conf/model/<name>.yaml, conf/preprocess/paper.yaml), so `model={"name": "ann"}` is the
+    experiment `retarget-lab model=ann` runs. `objective` names the split whose overall MSE is returned (a
+    sweeper optimises it); `region` restricts the experiment to one region (the paper's ANN search trains each
+    region on its own). `report(step, mse)` is called with the objective split's MSE during ANN training and may
+    return True to stop (pruning).
+
+    The steps are public so that a population job (experiments.sweep_jobs) runs the same ones:
+    `plan_experiment` (every check that needs no data), `encode_splits` (the preprocessing, fitted on the
+    training frames), `check_fit` (the checks that need the encoded sizes), `fit_experiment` and
+    `assemble_result` (metrics, curves and predictions).
     """
+    plan = plan_experiment(session, model, preprocess, objective, region)
+    started = time.perf_counter()
+    data = encode_splits(plan.retargeter, session)
+    check_fit(plan, data)
+    selection, shape = fit_experiment(plan, data, report)
+    return assemble_result(plan, data, session, time.perf_counter() - started, selection, shape)
+
+
+# ---------------------------------------------------------------------------- the steps
+@dataclass
+class ExperimentPlan:
+    """An experiment with every option checked and completed from the defaults, before any data is touched: the
+    model and preprocessing options it uses, the split it returns, the region it fits (None: all), and the
+    pipeline it will fit (`retargeter`, unfitted)."""
+
+    model: dict
+    preprocess: dict
+    objective: str
+    region: str | None
+    retargeter: Retargeter
+
+    @property
+    def fit_regions(self) -> list[str]:
+        return [self.region] if self.region else list(self.retargeter.regions)
+
+
+@dataclass
+class EncodedSplits:
+    """The labelled frames an experiment measures (`splits`: split -> Labelled) and their encoding by the
+    fitted preprocessing (`encoded`: split -> (inputs, targets), each {region: array}). Experiments that share
+    their data and preprocessing (a population job's trials) share one; `takes` caches the every-frame pass's
+    encoded takes for all of them."""
+
+    splits: dict[str, Labelled]
+    encoded: dict[str, tuple[dict, dict]]
+    takes: dict | None = None
+
+
+def plan_experiment(
+    session: CaptureSession,
+    model: Mapping,
+    preprocess: Mapping | None = None,
+    objective: str = TOP["objective"],
+    region: str | None = TOP["region"],
+) -> ExperimentPlan:
+    """Check every option (type, range, the objective split and region against the session) and build the
+    unfitted pipeline; the options left out take their defaults (`model_options`, `preprocess_options`)."""
     session.validate()
-    model = check_model(model)
-    preprocess = _check_preprocess(dict(preprocess or {}))
+    model = model_options(model)
+    preprocess = preprocess_options(preprocess or {})
     check_top({"objective": objective, "region": region})
     if objective not in SPLITS:
         raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
     if not session.has_split(objective):
         raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
-
-    splits = labelled_splits(session)
-    started = time.perf_counter()
     layout = session.layout
-    rt = Retargeter(
-        layout,
-        make_models(model, layout, regions=preprocess.get("regions", True)),
-        **preprocess,
-    )
+    rt = Retargeter(layout, make_models(model, layout, regions=preprocess["regions"]), **preprocess)
     if region is not None and region not in rt.regions:
         raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
-    fit_regions = [region] if region else rt.regions
+    return ExperimentPlan(model, preprocess, objective, region, rt)
 
+
+def encode_splits(rt: Retargeter, session: CaptureSession) -> EncodedSplits:
+    """Fit `rt`'s preprocessing on the session's usable training frames, leave out the val and test frames it
+    makes implausible, and encode every split (inputs and targets per region)."""
+    splits = labelled_splits(session)
     rt.fit_preprocessing(splits["train"][0])
     splits = drop_implausible(rt, splits)
-    encoded = {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}
-    inputs, targets = encoded["train"]
-    if model["name"] == "ann":
-        _check_ann_sizes(rt, encoded, fit_regions)
-    metrics: dict = {"model": model["name"], "objective_split": objective}
+    return EncodedSplits(splits, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()})
 
-    selection = pd.DataFrame()
-    if model["name"] == "rbfn":
-        selection, chosen = _select_shapes(rt, model, encoded, fit_regions)
-        metrics["shape"] = chosen
+
+def check_fit(plan: ExperimentPlan, data: EncodedSplits) -> None:
+    """The checks that need the encoded data, before any training. For the ANN, in each fitted region: the
+    network's parameters as `ANNRegressor.fit` checks them first, its memory estimate with the region's real
+    input, output and sample counts, and finite inputs."""
+    if plan.model["name"] != "ann":
+        return
+    rt, encoded = plan.retargeter, data.encoded
+    n_samples = sum(len(x[plan.fit_regions[0]]) for x, _ in encoded.values())
+    for r in plan.fit_regions:
+        est = rt.estimator(r)
+        est.check_params()
+        x, y = encoded["train"][0][r], encoded["train"][1][r]
+        if not isinstance(est.hidden, str):
+            where = "model.hidden" if not isinstance(rt.models, Mapping) else f"model.region_hidden.{r}"
+            check_ann_memory(tuple(est.hidden), x.shape[1], y.shape[1], n_samples, where)
+        for split, (inputs, targets) in encoded.items():
+            if not (np.isfinite(inputs[r]).all() and np.isfinite(targets[r]).all()):
+                raise RetargetError("data", f"region {r!r}: the {split!r} frames have missing markers (NaN inputs)")
+
+
+def fit_experiment(
+    plan: ExperimentPlan, data: EncodedSplits, report: Callable[[int, float], bool] | None = None
+) -> tuple[pd.DataFrame, dict | None]:
+    """Fit the models of the fitted regions, the RBFN's shape search first; returns the search's table (region,
+    epsilon, split, mse; empty for the other models) and the shape chosen per region (None but for the RBFN)."""
+    rt, fit_regions, encoded = plan.retargeter, plan.fit_regions, data.encoded
+    selection, shape = pd.DataFrame(), None
+    if plan.model["name"] == "rbfn":
+        selection, shape = _select_shapes(rt, plan.model, encoded, fit_regions)
+    inputs, targets = encoded["train"]
     evals = {s: e for s, e in encoded.items() if s != "train"}
-    callback = _pruning_callback(report, rt, fit_regions, objective) if report else None
+    callback = _pruning_callback(report, rt, fit_regions, plan.objective) if report else None
     rt.fit_models(
         {r: inputs[r] for r in fit_regions},
         {r: targets[r] for r in fit_regions},
         {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
         callback,
     )
-    metrics["fit_seconds"] = time.perf_counter() - started
+    return selection, shape
 
-    predicted = _predicted(rt, encoded, splits)
+
+def assemble_result(
+    plan: ExperimentPlan,
+    data: EncodedSplits,
+    session: CaptureSession,
+    fit_seconds: float,
+    selection: pd.DataFrame | None = None,
+    shape: dict | None = None,
+) -> ExperimentResult:
+    """The metrics, curves and predictions of a fitted plan (its retargeter's models fitted, or adopted from a
+    population): metrics.json's content, whoever trained the models."""
+    rt, fit_regions, splits = plan.retargeter, plan.fit_regions, data.splits
+    selection = pd.DataFrame() if selection is None else selection
+    name = plan.model["name"]
+    metrics: dict = {"model": name, "objective_split": plan.objective}
+    if shape is not None:
+        metrics["shape"] = shape
+    metrics["fit_seconds"] = fit_seconds
+    predicted = _predicted(rt, data.encoded, splits)
     metrics.update(_evaluate(rt, splits, predicted, fit_regions))
     metrics.update(exclusion_metrics(splits))
-    metrics["pca_components"] = {r: int(inputs[r].shape[1]) for r in fit_regions}  # model inputs (PCA count)
-    metrics["objective"] = metrics["mse"][objective][region or "overall"]
+    metrics["pca_components"] = {r: int(data.encoded["train"][0][r].shape[1]) for r in fit_regions}  # PCA count
+    metrics["objective"] = metrics["mse"][plan.objective][plan.region or "overall"]
     curves = _curves(rt, fit_regions)
-    if model["name"] == "ann":
+    if name == "ann":
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     add_frame_errors(metrics, rt, splits, predicted, fit_regions)
     add_warnings(metrics, selection)
-    if model["name"] in KERNEL_MODELS:
-        metrics[model["name"]] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+    if name in KERNEL_MODELS:
+        metrics[name] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
-    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions)
+    if data.takes is None:  # the every-frame pass's encoded takes: one encoding for all who share `data`
+        data.takes = truth_inputs(rt, session)
+    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, data.takes)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
 
@@ -189,41 +289,19 @@ def exclusion_metrics(splits: dict[str, Labelled]) -> dict:
 
 # ---------------------------------------------------------------------------- models
 def make_models(spec: Mapping, layout: Layout, regions: bool = True):
-    """Estimators from a `model.*` config: one for every region, or a mapping region -> estimator."""
-    spec = check_model(spec)
-    name = spec.get("name")
-    if name not in MODEL_NAMES:
-        raise RetargetError("model.name", f"unknown model {name!r} (choose from {', '.join(MODEL_NAMES)})")
+    """Estimators from a `model.*` config (completed from its defaults, `model_options`): one for every region,
+    or a mapping region -> estimator."""
+    spec = model_options(spec)
+    name = spec["name"]
     if name in KERNEL_MODELS:
         return kernel_model(spec)
     if name == "rbfn":
-        return RBFNRegressor(
-            kernel=spec.get("kernel", "multiquadric"),
-            epsilon=spec.get("epsilon"),
-            smooth=spec.get("smooth", 0.0),
-        )
-    # Keys the config leaves out take the paper's preset (conf/model/ann.yaml names them all), not
-    # ANNRegressor()'s scikit-learn defaults.
-    params = {k: v for k, v in PAPER_ANN.items() if k != "hidden"} | {
-        k: spec[k]
-        for k in (
-            "activation",
-            "trainer",
-            "optimizer",
-            "learning_rate",
-            "epochs",
-            "loss_reduction",
-            "init",
-            "seed",
-            "device",
-        )
-        if k in spec
-    }
-    hidden = spec.get("hidden", "huang")
-    if hidden is not None:
-        return ANNRegressor(hidden=_topology(hidden), **params)
+        return RBFNRegressor(kernel=spec["kernel"], epsilon=spec["epsilon"], smooth=spec["smooth"])
+    params = {k: spec[k] for k in ANN_PARAMS}
+    if spec["hidden"] is not None:
+        return ANNRegressor(hidden=_topology(spec["hidden"]), **params)
     # One topology per region, as in the paper's final system; regions it does not name get Huang's.
-    per_region = dict(spec.get("region_hidden") or {})
+    per_region = dict(spec["region_hidden"] or {})
     unknown = sorted(set(per_region) - set(layout.regions) - {"face"})
     if unknown:
         raise RetargetError(
@@ -233,24 +311,8 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     return {r: ANNRegressor(hidden=_topology(per_region.get(r, "huang")), **params) for r in region_names}
 
 
-def _check_ann_sizes(rt: Retargeter, encoded: dict, fit_regions: list[str]) -> None:
-    """Each region's network against the memory budget, with its real input, output and sample counts."""
-    models = _per_region(rt.models, rt.regions)
-    n_samples = sum(len(x[fit_regions[0]]) for x, _ in encoded.values())
-    for r in fit_regions:
-        x, y = encoded["train"][0][r], encoded["train"][1][r]
-        hidden = models[r].hidden
-        if not isinstance(hidden, str):
-            where = "model.hidden" if not isinstance(rt.models, Mapping) else f"model.region_hidden.{r}"
-            check_ann_memory(tuple(hidden), x.shape[1], y.shape[1], n_samples, where)
-
-
 def _topology(hidden):
     return hidden if isinstance(hidden, str) else tuple(int(h) for h in hidden)
-
-
-def _per_region(models, regions):
-    return dict(models) if isinstance(models, Mapping) else {r: models for r in regions}
 
 
 # ---------------------------------------------------------------------------- RBF shape search
@@ -260,9 +322,8 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
     Selecting on the test frames (as the paper did) is available as `model.select_on=test`; the metrics then
     say `optimistic: true`, because the test error is no longer an unbiased estimate.
     """
-    kernel = spec.get("kernel", "multiquadric")
-    select_on = spec.get("select_on", "val")
-    search = spec.get("shape_search", True) and spec.get("epsilon") is None and kernel not in SHAPELESS_KERNELS
+    kernel, select_on = spec["kernel"], spec["select_on"]
+    search = spec["shape_search"] and spec["epsilon"] is None and kernel not in SHAPELESS_KERNELS
     chosen, rows = {}, []
     if search and select_on not in ("val", "test"):
         raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
@@ -271,13 +332,13 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
             "model.select_on",
             f"the session has no {select_on!r} frames; label some frames '{select_on}' or set model.shape_search=false",
         )
-    models = {r: clone(m) for r, m in _per_region(rt.models, rt.regions).items()}
+    models = {r: clone(rt.estimator(r)) for r in rt.regions}
     for region in fit_regions:
         if not search:
-            chosen[region] = {"epsilon": spec.get("epsilon"), "selected_on": None, "optimistic": False}
+            chosen[region] = {"epsilon": spec["epsilon"], "selected_on": None, "optimistic": False}
             continue
         x, y = encoded["train"][0][region], encoded["train"][1][region]
-        grid = shape_grid(x, width=spec.get("shape_width", 2.0), step=spec.get("shape_step", 0.01))
+        grid = shape_grid(x, width=spec["shape_width"], step=spec["shape_step"])
         if len(grid) == 0:
             raise RetargetError("model.shape_width", f"region {region!r}: the shape grid has no positive value")
         n_eval = max(len(encoded[s][0][region]) for s in encoded if s != "train")
@@ -286,7 +347,7 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
         # the choice itself looks at `select_on` only.
         for split in (s for s in encoded if s != "train"):
             xs, ys = encoded[split][0][region], encoded[split][1][region]
-            eps, mse = select_shape(x, y, xs, ys, kernel, grid, smooth=spec.get("smooth", 0.0))
+            eps, mse = select_shape(x, y, xs, ys, kernel, grid, smooth=spec["smooth"])
             rows.append(
                 pd.DataFrame(
                     {"region": region, "epsilon": grid, "split": split, "mse": np.asarray(mse) / rt.target_gain**2}
@@ -304,8 +365,8 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
 def _pruning_callback(report, rt: Retargeter, fit_regions: list[str], objective: str):
     """Report the objective split's MSE (weight units) to the sweeper. Regions train one after the other, so
     the step is the epoch counted across regions (region k starts after the epochs of regions 0..k-1)."""
-    models = _per_region(rt.models, rt.regions)
-    offsets = dict(zip(fit_regions, np.cumsum([0] + [getattr(models[r], "epochs", 0) for r in fit_regions])))
+    epochs = [getattr(rt.estimator(r), "epochs", 0) for r in fit_regions]
+    offsets = dict(zip(fit_regions, np.cumsum([0] + epochs)))
 
     def callback(region, epoch, train_mse, eval_mse):
         value = eval_mse.get(objective) if isinstance(eval_mse, Mapping) else eval_mse
@@ -448,7 +509,7 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
                 f"region {region}: shape parameter {chosen['epsilon']:.4g} chosen on the {edge} edge of its grid "
                 f"[{lo:.4g}, {hi:.4g}]; the best value may lie outside it"
             )
-    split = metrics.get("objective_split", "val")
+    split = metrics.get("objective_split", TOP["objective"])
     for region, summary in (metrics.get("ann") or {}).items():
         best, trained = summary.get(f"best_{split}_epoch"), summary.get("epochs_trained")
         summary["min_at_last_epoch"] = bool(best is not None and best == trained)
@@ -488,8 +549,3 @@ def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs
     cols = np.flatnonzero(np.isin([rt.layout.shape_regions[n] for n in rt.layout.shape_names], fit_regions))
     std = [rt.predict_std(frames)[:, cols].T.ravel() for frames, _ in splits.values()]  # _predictions' order
     return predictions.assign(std=np.concatenate(std))
-
-
-def _check_preprocess(options: dict) -> dict:
-    """The `preprocess.*` options, typed and range-checked by retarget_lab.experiments.options (the one declaration)."""
-    return check_preprocess(options)

@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from retarget_lab.conf import group_defaults
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.run import drop_implausible, labelled_splits
@@ -30,6 +31,7 @@ from retarget_lab.pipeline.retargeter import Retargeter
 
 PAPER_VARIANCES = (0.80, 0.85, 0.90, 0.95)
 EVAL_SPLITS = ("val", "test")
+RBFN = group_defaults("model", "rbfn")  # the shape grid's defaults (conf/model/rbfn.yaml)
 
 
 class SearchResult(NamedTuple):
@@ -201,9 +203,9 @@ def rbf_kernel_study(
     kernels: Sequence[str] = tuple(KERNELS),
     variances: Sequence[float] = PAPER_VARIANCES,
     regions: Sequence[str] | None = None,
-    width: float = 2.0,
-    step: float = 0.01,
-    smooth: float = 0.0,
+    width: float = RBFN["shape_width"],
+    step: float = RBFN["shape_step"],
+    smooth: float = RBFN["smooth"],
     preprocess: Mapping | None = None,
 ) -> pd.DataFrame:
     """The paper's RBF kernel study (section 5.2): for every kernel x region x PCA variance, the val and test

@@ -4,7 +4,8 @@
 A population job gets the trials of one batch in `trial.batch` (JSON: each trial's Optuna id, number and the
 `key: value` params the job applies to its own config). Every trial's config is the job config with its params
 applied (`OmegaConf.update`, as Hydra applies a `key=value` override). ANN trials are then prepared as
-`run_experiment` would prepare them, the preprocessing is fitted once per (data, preprocess) group, and the
+`run_experiment` prepares them, with its own public steps (`plan_experiment`, `encode_splits`, `check_fit`, and
+`assemble_result` for the metrics), the preprocessing is fitted once per (data, poses, preprocess) group, and the
 networks of *all* trials train together in one `train_population` call (one per device and set of eval splits).
 Each trial still reports its own curve to its own Optuna trial (one deferred `TrialReporter` each, their
 writes batched into one transaction per reported epoch and one for all metrics; the pruner stops a trial's
@@ -30,36 +31,25 @@ from typing import Any
 
 import numpy as np
 import optuna
-import pandas as pd
 from omegaconf import DictConfig, OmegaConf
 from sklearn.base import clone
 
 from retarget_lab.data.poses import select_poses
-from retarget_lab.data.session import SPLITS, CaptureSession
+from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
-from retarget_lab.evaluation.every_frame import truth_inputs
 from retarget_lab.experiments.run import (
+    EncodedSplits,
+    ExperimentPlan,
     ExperimentResult,
-    _ann_summary,
-    _beyond_paper,
-    _check_preprocess,
-    _curves,
-    _evaluate,
-    _per_region,
-    _predicted,
-    _predictions,
-    add_frame_errors,
-    add_warnings,
-    drop_implausible,
-    exclusion_metrics,
-    labelled_splits,
-    make_models,
+    assemble_result,
+    check_fit,
+    encode_splits,
+    plan_experiment,
     run_experiment,
 )
 from retarget_lab.io.run_files import write_json
 from retarget_lab.models.population import NetSpec, PopulationResult, train_population
 from retarget_lab.models.topology import huang_topology
-from retarget_lab.pipeline.retargeter import Retargeter
 from retarget_lab.sweep.trial import NullReporter, flush, interrupted_by, open_reporter
 
 log = logging.getLogger("retarget_lab")
@@ -116,10 +106,8 @@ class _Trial:
     outcome: dict | None = None  # set once the trial is decided
     reporter: NullReporter = field(default_factory=NullReporter)
     session: CaptureSession | None = None
-    rt: Retargeter | None = None
-    encoded: dict = field(default_factory=dict)  # split -> (inputs, targets) per region, shared by its group
-    splits: dict = field(default_factory=dict)  # split -> (frames, weights) of the session, shared likewise
-    fit_regions: list[str] = field(default_factory=list)
+    plan: ExperimentPlan | None = None
+    data: EncodedSplits | None = None  # the labelled splits and their encoding, shared by the trial's group
     nets: list[int] = field(default_factory=list)  # indices into the population, in fit_regions order
     pruned_at: int | None = None
     fit_seconds: float = 0.0
@@ -191,10 +179,9 @@ def run_batch(job_cfg: DictConfig, out_dir: Path, load_data: LoadData, save: Sav
                 trial.decide("PRUNED")
             except Exception as err:
                 trial.fail(err)
-        takes: dict = {}  # the every-frame pass's encoded takes, once per preprocessing group
         for trial in trials:
             if trial.outcome is None:
-                _finish(trial, save, takes)
+                _finish(trial, save)
     finally:
         try:  # every trial's last step and metrics, in one transaction
             for trial in trials:
@@ -227,10 +214,10 @@ def _session(data: Mapping, cache: dict, load_data: LoadData) -> CaptureSession:
 
 # ---------------------------------------------------------------------------------------------- ANN trials
 def _train_ann_trials(trials: list[_Trial], workers: int = 1) -> None:
-    """Prepare every trial as run_experiment would, then train all their networks together (`workers`
+    """Prepare every trial as run_experiment does, then train all their networks together (`workers`
     threads: train_population's)."""
     started = time.perf_counter()
-    encodings: dict[str, tuple[Retargeter, dict]] = {}
+    encodings: dict[str, tuple[ExperimentPlan, EncodedSplits]] = {}
     nets: list[_Net] = []
     for trial in trials:
         try:
@@ -273,42 +260,26 @@ def _train_ann_trials(trials: list[_Trial], workers: int = 1) -> None:
 
 
 def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
-    """run_experiment's checks and preprocessing for one trial; its networks (not trained yet)."""
+    """run_experiment's plan, preprocessing and checks for one trial; its networks (not trained yet)."""
     config, session = trial.config, trial.session
-    model = dict(config["model"])
-    preprocess = _check_preprocess(dict(config["preprocess"] or {}))
-    objective, region = config["objective"], config["region"]
-    if objective not in SPLITS:
-        raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
-    if not session.has_split(objective):
-        raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
-    layout = session.layout
-    rt = Retargeter(layout, make_models(model, layout, regions=preprocess.get("regions", True)), **preprocess)
-    if region is not None and region not in rt.regions:
-        raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
-    trial.rt, trial.fit_regions = rt, [region] if region else rt.regions
-
+    trial.plan = plan = plan_experiment(
+        session, config["model"], config["preprocess"], config["objective"], config["region"]
+    )
+    rt = plan.retargeter
     # The preprocessing is fitted once per (data, poses, preprocess) and shared: it does not depend on the model.
-    key = json.dumps([config["data"], config.get("poses"), preprocess], sort_keys=True, default=list)
+    key = json.dumps([config["data"], config.get("poses"), plan.preprocess], sort_keys=True, default=list)
     if key not in encodings:
-        splits = labelled_splits(session)
-        rt.fit_preprocessing(splits["train"][0])
-        splits = drop_implausible(rt, splits)
-        encodings[key] = rt, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()}, splits
-    fitted, encoded, trial.splits = encodings[key]
-    rt.stabiliser_, rt.transforms_ = fitted.stabiliser_, fitted.transforms_
-    rt.marker_mean_, rt.marker_spread_ = fitted.marker_mean_, fitted.marker_spread_  # saved with the model
-    trial.encoded = encoded
+        encodings[key] = plan, encode_splits(rt, session)
+    fitted, trial.data = encodings[key]
+    if fitted is not plan:
+        fitted = fitted.retargeter
+        rt.adopt_preprocessing(fitted.stabiliser_, fitted.transforms_, fitted.marker_mean_, fitted.marker_spread_)
+    check_fit(plan, trial.data)
 
     nets, offset = [], 0
-    models = _per_region(rt.models, rt.regions)
-    for r in trial.fit_regions:
-        est = clone(models[r])
-        est._check_params()  # the errors ANNRegressor.fit raises first
-        data = {s: (x[r], y[r]) for s, (x, y) in encoded.items()}
-        for split, (x, y) in data.items():
-            if not (np.isfinite(x).all() and np.isfinite(y).all()):
-                raise RetargetError("data", f"region {r!r}: the {split!r} frames have missing markers (NaN inputs)")
+    for r in plan.fit_regions:
+        est = rt.estimator(r)
+        data = {s: (x[r], y[r]) for s, (x, y) in trial.data.encoded.items()}
         x, y = data["train"]
         hidden = huang_topology(y.shape[1], len(x)) if isinstance(est.hidden, str) else tuple(est.hidden)
         spec = NetSpec(
@@ -334,7 +305,7 @@ def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
     transaction; a trial its pruner stops has all its networks stopped."""
     offsets = np.array([n.offset for n in nets])
     every = np.array([int(n.trial.config["trial"].get("report_every") or 1) for n in nets])
-    gain2 = np.array([n.trial.rt.target_gain**2 for n in nets])
+    gain2 = np.array([n.trial.plan.retargeter.target_gain**2 for n in nets])
     objective = np.array([n.trial.config["objective"] for n in nets])
     reports = np.isin(objective, evals)  # objective=train: a single run reports nothing either
     due_epochs: set[int] = set()
@@ -370,19 +341,19 @@ def _reporting_callback(nets: list[_Net], evals: tuple[str, ...]):
 
 def _install(trial: _Trial, trained: list[tuple[_Net, PopulationResult]]) -> None:
     """Put the trained networks into the trial's Retargeter as fitted ANNRegressors; fail a diverged trial."""
-    rt = trial.rt
-    models = _per_region(rt.models, rt.regions)
-    rt.models_ = {}
+    rt = trial.plan.retargeter
+    models = {}
     for net, result in trained:
         if result.stop_reason == "diverged":  # ANNRegressor's error, at the epoch it would raise
             epoch = result.n_epochs_trained + 1
             problem = f"training diverged to NaN at epoch {epoch}; lower the learning rate"
             trial.fail(RetargetError("model.learning_rate", problem))
             return
-        est, fitted = clone(models[net.region]), result.to_estimator()
+        est, fitted = clone(rt.estimator(net.region)), result.to_estimator()
         for attr in LEARNED:
             setattr(est, attr, getattr(fitted, attr))
-        rt.models_[net.region] = est
+        models[net.region] = est
+    rt.adopt_models(models)
     if trained:  # the last step a single run reports is the last region's last epoch (written on close)
         net, result = trained[-1]
         step, curve = net.offset + result.n_epochs_trained, result.eval_curves.get(trial.config["objective"])
@@ -391,31 +362,14 @@ def _install(trial: _Trial, trained: list[tuple[_Net, PopulationResult]]) -> Non
             trial.reporter.report(step, float(curve[-1]) / rt.target_gain**2)
 
 
-def _finish(trial: _Trial, save: SaveRun, takes: dict) -> None:
-    """The metrics, curves and predictions run_experiment returns for the trial, saved as a single run saves.
-    `takes`: the every-frame takes' encoded frames per preprocessing group (the trials of a group share
-    `trial.encoded`), filled as the groups' first trials finish."""
+def _finish(trial: _Trial, save: SaveRun) -> None:
+    """The metrics, curves and predictions run_experiment returns for the trial (`assemble_result`), saved as a
+    single run saves them. The trials of a group share `trial.data`, and with it the every-frame pass's encoded
+    takes."""
     try:
-        config, session, rt, fit_regions = trial.config, trial.session, trial.rt, trial.fit_regions
-        objective, region = config["objective"], config["region"]
-        splits = trial.splits
-        metrics: dict = {"model": config["model"]["name"], "objective_split": objective}
-        metrics["fit_seconds"] = trial.fit_seconds  # the trial's share of the batch's preprocessing + training
-        predicted = _predicted(rt, trial.encoded, splits)
-        metrics.update(_evaluate(rt, splits, predicted, fit_regions))
-        metrics.update(exclusion_metrics(splits))
-        metrics["pca_components"] = {r: int(trial.encoded["train"][0][r].shape[1]) for r in fit_regions}  # inputs
-        metrics["objective"] = metrics["mse"][objective][region or "overall"]
-        curves = _curves(rt, fit_regions)
-        metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
-        add_frame_errors(metrics, rt, splits, predicted, fit_regions)
-        add_warnings(metrics, pd.DataFrame())
-        predictions = _predictions(rt, splits, predicted, session, fit_regions)
-        if id(trial.encoded) not in takes:
-            takes[id(trial.encoded)] = truth_inputs(rt, session)
-        predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, takes[id(trial.encoded)])
-        result = ExperimentResult(metrics, curves, predictions, rt, pd.DataFrame())
-        trial.reporter.set_user_attrs(save(result, config, trial.out_dir, session))
+        # fit_seconds: the trial's share of the batch's preprocessing + training
+        result = assemble_result(trial.plan, trial.data, trial.session, trial.fit_seconds)
+        trial.reporter.set_user_attrs(save(result, trial.config, trial.out_dir, trial.session))
     except Exception as err:
         trial.fail(err)
         return

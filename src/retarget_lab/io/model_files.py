@@ -353,15 +353,15 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
     stab = manifest["stabiliser"]
     if rt.stabilise != (stab is not None):
         raise RetargetError("stabiliser", "must be present exactly when preprocess.stabilise is true")
-    rt.stabiliser_ = None if stab is None else _rebuild(stab, arrays, "stabiliser")
+    stabiliser = None if stab is None else _rebuild(stab, arrays, "stabiliser")
     transforms = manifest["transforms"]
     if set(transforms) != set(layout.regions):
         raise RetargetError("transforms", f"regions {sorted(transforms)} do not match the layout's {layout.regions}")
-    rt.transforms_ = {
+    transforms = {
         region: Pipeline([(s["step"], _rebuild(s, arrays, f"transforms.{region}")) for s in steps])
         for region, steps in transforms.items()
     }
-    for region, pipe in rt.transforms_.items():
+    for region, pipe in transforms.items():
         for step, est in pipe.steps:
             if isinstance(est, RangeScaler):
                 _checked(
@@ -371,14 +371,15 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
             if isinstance(est, PCAReducer):
                 pca = {"pca_variance": est.variance, "pca_components": est.n_components}
                 _checked(f"transforms.{region}.{step}", lambda pca=pca: check_preprocess(pca))
-    rt.models_ = models_
-    _load_plausibility(rt, manifest.get("plausibility"), arrays)
-    return rt
+    rt.adopt_preprocessing(stabiliser, transforms, *_plausibility(rt, manifest.get("plausibility"), arrays))
+    return rt.adopt_models(models_)
 
 
-def _load_plausibility(rt: Retargeter, spec, arrays: dict) -> None:
-    if spec is None:  # saved before the checks existed: takes are retargeted unchecked
-        return
+def _plausibility(rt: Retargeter, spec, arrays: dict) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The saved (marker_mean_, marker_spread_), checked; (None, None) for a model saved before the checks
+    existed (its takes are retargeted unchecked)."""
+    if spec is None:
+        return None, None
     mean, spread = (_decode(spec[k], arrays) for k in ("marker_mean_", "marker_spread_"))
     m = len(rt.layout.marker_names)
     for key, a, shape in (("marker_mean_", mean, (m, 3)), ("marker_spread_", spread, (m,))):
@@ -386,7 +387,7 @@ def _load_plausibility(rt: Retargeter, spec, arrays: dict) -> None:
             raise RetargetError(f"plausibility.{key}", f"must be a finite float array of shape {list(shape)}")
     if (spread < 0).any():
         raise RetargetError("plausibility.marker_spread_", "must be >= 0")
-    rt.marker_mean_, rt.marker_spread_ = mean, spread
+    return mean, spread
 
 
 def _names(value, where: str) -> tuple[str, ...]:

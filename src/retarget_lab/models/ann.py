@@ -161,7 +161,10 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         """The paper's network as PyBrain trained it (`PAPER_ANN`), with any parameter overridden."""
         return cls(**{**PAPER_ANN, **overrides})
 
-    def _check_params(self) -> torch.device:
+    def check_params(self) -> torch.device:
+        """Every parameter's value, checked as `fit` checks it first (one-line RetargetErrors named after the
+        `model.*` option), and the torch device to train on. Public so that a caller that trains the network
+        by other means (a population job) refuses the same settings with the same messages."""
         for where, value, choices in (
             ("model.activation", self.activation, ACTIVATIONS),
             ("model.trainer", self.trainer, TRAINERS),
@@ -199,7 +202,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         {name: (X_eval, y_eval)} records eval_curves_[name] for each (and passes the callback a dict of MSEs);
         `callback(epoch, train_mse, eval_mse)` runs after every epoch (epoch counts from 1, so
         train_mse == train_curve_[epoch - 1]) and stops training by returning True (e.g. Optuna pruning)."""
-        device = self._check_params()
+        device = self.check_params()
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1)
         n, m = Y.shape

@@ -482,7 +482,7 @@ def _check_spec(spec: NetSpec, epochs: int, device: str) -> None:
         loss_reduction=spec.loss_reduction,
         init=spec.init,
         seed=spec.seed,
-    )._check_params()  # the same checks and messages as a single network
+    ).check_params()  # the same checks and messages as a single network
     if isinstance(spec.hidden, str):
         raise RetargetError("model.hidden", f"a population needs explicit layer sizes, got {spec.hidden!r}")
     if spec.trainer == "online" and device != "cpu":

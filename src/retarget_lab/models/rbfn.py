@@ -34,7 +34,7 @@ KERNELS: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
 SHAPED_KERNELS = ("multiquadric", "inverse", "gaussian")
 
 
-def _check_kernel(kernel: str) -> None:
+def check_kernel(kernel: str) -> None:
     if kernel not in KERNELS:
         raise RetargetError("model.kernel", f"unknown kernel {kernel!r} (choose from {', '.join(KERNELS)})")
 
@@ -86,7 +86,7 @@ class RBFNRegressor(RegressorMixin, BaseEstimator):
         self.smooth = smooth
 
     def fit(self, X, y) -> RBFNRegressor:
-        _check_kernel(self.kernel)
+        check_kernel(self.kernel)
         if self.epsilon is not None and not self.epsilon > 0:
             raise RetargetError("model.epsilon", f"must be > 0 (or null: scipy's default), got {self.epsilon}")
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
@@ -144,7 +144,7 @@ def select_shape(
     gets MSE inf."""
     from retarget_lab.models.rbfn_batched import rbf_grid_mse  # every grid value in one stacked solve
 
-    _check_kernel(kernel)
+    check_kernel(kernel)
     if kernel not in SHAPED_KERNELS:
         return None, rbf_grid_mse(X_train, y_train, X_sel, y_sel, kernel, None, smooth)
     grid = shape_grid(X_train) if grid is None else np.asarray(grid, dtype=np.float64)

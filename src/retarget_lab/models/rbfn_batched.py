@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial.distance import cdist, pdist, squareform
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.models.rbfn import KERNELS, SHAPED_KERNELS, _check_kernel
+from retarget_lab.models.rbfn import KERNELS, SHAPED_KERNELS, check_kernel
 
 
 def _as_2d(a, n: int) -> np.ndarray:
@@ -31,7 +31,7 @@ def rbf_grid_predict(
     """Predictions (G, n_eval, m) at X_eval of the RBF network fitted on (X_train, Y_train) for every epsilon
     in `grid`; one (1, n_eval, m) for a kernel without a shape parameter (the grid is ignored, as scipy does).
     A grid value whose system is singular, or whose solution is not finite, gets NaN predictions."""
-    _check_kernel(kernel)
+    check_kernel(kernel)
     X_train, X_eval = np.asarray(X_train, dtype=np.float64), np.asarray(X_eval, dtype=np.float64)
     Y_train = _as_2d(Y_train, len(X_train))
     if kernel in SHAPED_KERNELS:

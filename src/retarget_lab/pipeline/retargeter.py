@@ -11,6 +11,9 @@ Targets are scaled with the *known* range of a blendshape weight, [0, 1] -> `sca
 minimum and maximum: a shape that peaks at 0.6 in the training poses is not stretched, a shape that never moves
 in training does not divide by zero, and an MSE in model units is the MSE in weight units times a constant
 (`target_gain ** 2`), so curves and selections can be read in weight units.
+
+The preprocessing keywords default to the `preprocess` config the app runs by default (conf/preprocess/paper.yaml,
+read by `retarget_lab.conf`): one place holds the paper's settings for the pipeline, the API and the app.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from sklearn.base import clone
 
+from retarget_lab.conf import group_defaults
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference.plausibility import fit_plausibility
@@ -28,6 +32,7 @@ from retarget_lab.pipeline.preprocess import make_region_transform
 from retarget_lab.pipeline.stabilise import Stabiliser
 
 MIN_RIGID = 3
+PREPROCESS = group_defaults("preprocess")  # the `preprocess.*` defaults (conf/preprocess/paper.yaml)
 
 
 class Retargeter:
@@ -42,14 +47,14 @@ class Retargeter:
         layout: Layout,
         models,
         *,
-        regions: bool = True,
-        stabilise: bool = True,
-        refine_iterations: int = 0,
-        standardise: bool = True,
-        pca_variance: float | None = 0.85,
-        pca_components: int | None = None,
-        whiten: bool = True,
-        scale: tuple[float, float] | None = (0.0, 1.0),
+        regions: bool = PREPROCESS["regions"],
+        stabilise: bool = PREPROCESS["stabilise"],
+        refine_iterations: int = PREPROCESS["refine_iterations"],
+        standardise: bool = PREPROCESS["standardise"],
+        pca_variance: float | None = PREPROCESS["pca_variance"],
+        pca_components: int | None = PREPROCESS["pca_components"],
+        whiten: bool = PREPROCESS["whiten"],
+        scale: tuple[float, float] | None = PREPROCESS["scale"],
     ) -> None:
         self.layout = layout if regions else layout.whole_face()
         self.models = models
@@ -79,6 +84,10 @@ class Retargeter:
     @property
     def regions(self) -> list[str]:
         return self.layout.regions
+
+    def estimator(self, region: str):
+        """The unfitted estimator `models` gives `region` (the one estimator, or the mapping's entry)."""
+        return self.models[region] if isinstance(self.models, Mapping) else self.models
 
     @property
     def target_gain(self) -> float:
@@ -122,7 +131,7 @@ class Retargeter:
         """Fit one model per region on encoded inputs and targets; `evals` = {split: (inputs, targets)}."""
         self.models_ = {}
         for region in inputs:  # usually every region; the paper's ANN search fits one at a time
-            model = clone(self.models[region] if isinstance(self.models, Mapping) else self.models)
+            model = clone(self.estimator(region))
             kwargs = {}
             accepts = inspect.signature(model.fit).parameters
             if evals and "eval_set" in accepts:
@@ -130,6 +139,35 @@ class Retargeter:
             if callback is not None and "callback" in accepts:
                 kwargs["callback"] = _bind_region(callback, region)
             self.models_[region] = model.fit(inputs[region], targets[region], **kwargs)
+        return self
+
+    def adopt_preprocessing(
+        self,
+        stabiliser: Stabiliser | None,
+        transforms: Mapping,
+        marker_mean: np.ndarray | None = None,
+        marker_spread: np.ndarray | None = None,
+    ) -> Retargeter:
+        """Take preprocessing fitted elsewhere, as `fit_preprocessing` would have fitted it: the stabiliser (None
+        exactly when `stabilise` is off), one fitted transform per region, and the plausibility statistics (None
+        for a model saved before they existed). Used by a population job (trials that share their data and
+        preprocessing share one fit) and by the model loader."""
+        if (stabiliser is None) == self.stabilise:
+            raise RetargetError("stabiliser", "must be given exactly when preprocess.stabilise is true")
+        if set(transforms) != set(self.regions):
+            raise RetargetError("transforms", f"regions {sorted(transforms)} do not match the layout's {self.regions}")
+        self.stabiliser_ = stabiliser
+        self.transforms_ = dict(transforms)
+        self.marker_mean_, self.marker_spread_ = marker_mean, marker_spread
+        return self
+
+    def adopt_models(self, models: Mapping) -> Retargeter:
+        """Take models fitted elsewhere, region -> fitted estimator (as `fit_models` leaves them; a region left
+        out predicts NaN): a population's trained networks, or a loaded model's."""
+        unknown = sorted(set(models) - set(self.regions))
+        if unknown:
+            raise RetargetError("models", f"region {unknown[0]!r} is not in the layout")
+        self.models_ = dict(models)
         return self
 
     # ------------------------------------------------------------------ encoding

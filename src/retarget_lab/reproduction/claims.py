@@ -21,7 +21,7 @@ from retarget_lab.reproduction.runs import (
 
 
 # ============================================================================================== formatting
-def _fmt(x: float | None, digits: int = 3) -> str:
+def fmt_value(x: float | None, digits: int = 3) -> str:
     if x is None or not np.isfinite(x):
         return "n/a"
     if x == 0:
@@ -34,12 +34,12 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 
 
 def _triple(values: Mapping[str, float], regions: Sequence[str] = REGIONS) -> str:
-    return " / ".join(_fmt(values[r]) for r in regions)
+    return " / ".join(fmt_value(values[r]) for r in regions)
 
 
 def md_table(headers: Sequence[str], rows: Sequence[Sequence]) -> str:
     def cell(v) -> str:
-        text = _fmt(v) if isinstance(v, (float, np.floating)) else str(v)
+        text = fmt_value(v) if isinstance(v, (float, np.floating)) else str(v)
         return text.replace("|", "\\|").replace("\n", " ")
 
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
@@ -444,8 +444,8 @@ def _shown(med, lo, hi) -> str:
     if isinstance(med, Mapping):
         return " / ".join(f"{k} {_shown(med[k], lo[k], hi[k])}" for k in med)
     if lo == hi:
-        return _fmt(med)
-    return f"{_fmt(med)} [{_fmt(lo)}–{_fmt(hi)}]"
+        return fmt_value(med)
+    return f"{fmt_value(med)} [{fmt_value(lo)}–{fmt_value(hi)}]"
 
 
 def build_claims(emb: Measurements, rig: Measurements | None, rig_note: str) -> list[Claim]:

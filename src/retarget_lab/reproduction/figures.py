@@ -13,9 +13,9 @@ from retarget_lab.io.run_files import atomic_write
 from retarget_lab.models import KERNELS
 from retarget_lab.reproduction import rules as R
 from retarget_lab.reproduction.claims import (
-    _fmt,
     ann_at,
     curve,
+    fmt_value,
     kernel_table,
     rbfn_mse,
     shape_choice,
@@ -137,7 +137,7 @@ def _fig5(sessions: list[Measurements], out: Path) -> Path:
                 color="black",
                 lw=1,
                 ls="--",
-                label=f"chosen on test (median {_fmt(float(np.median(chosen)))})",
+                label=f"chosen on test (median {fmt_value(float(np.median(chosen)))})",
             )
             chosen_val = [float(shape_choice(m, s, variant, "val").loc[region, "epsilon"]) for s in m.seeds]
             ax.axvline(
@@ -145,7 +145,7 @@ def _fig5(sessions: list[Measurements], out: Path) -> Path:
                 color="tab:green",
                 lw=1,
                 ls="-.",
-                label=f"chosen on val (median {_fmt(float(np.median(chosen_val)))})",
+                label=f"chosen on val (median {fmt_value(float(np.median(chosen_val)))})",
             )
             ax.axhline(
                 PAPER_RBFN[region],
@@ -307,7 +307,7 @@ FIGURES = [
 def write_figures(sessions: list[Measurements], out: Path) -> list[Path]:
     def rbfn_line(m, region):
         v = float(np.median([rbfn_mse(m, s, "paper", "test")[region] for s in m.seeds]))
-        return [(v, "black", f"RBFN test {_fmt(v)} (median)")]
+        return [(v, "black", f"RBFN test {fmt_value(v)} (median)")]
 
     splits = [(split, split, *SPLIT_STYLE[split], f"ANN {split}") for split in ("train", "val", "test")]
     paths = [_fig5(sessions, out)]
