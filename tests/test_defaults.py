@@ -84,6 +84,12 @@ def test_a_model_name_is_the_same_experiment(embedded_session, name) -> None:
         (["model=ann", "model.hidden=huang"], {"name": "ann", "hidden": "huang"}, {}, {}),
         (["model=ann", "preprocess.regions=false"], {"name": "ann"}, {"regions": False}, {}),
         (
+            ["model=ann", "model.region_hidden={upper:[5],eyes:[6],lower:[7]}"],
+            {"name": "ann", "region_hidden": {"upper": [5], "eyes": [6], "lower": [7]}},
+            {},
+            {},
+        ),
+        (
             ["model=rbfn", "model.kernel=gaussian", "objective=test"],
             {"name": "rbfn", "kernel": "gaussian"},
             {},

@@ -326,7 +326,9 @@ def check_model(spec: Mapping) -> dict:
 
 def model_options(spec: Mapping) -> dict:
     """The `model.*` options of `spec` with the keys it leaves out taken from its model's config
-    (conf/model/<name>.yaml), checked: `{"name": "ann"}` is the experiment `retarget-lab model=ann` runs."""
+    (conf/model/<name>.yaml), checked: `{"name": "ann"}` is the experiment `retarget-lab model=ann` runs.
+    A key given replaces the default's value whole: `region_hidden` names every region's topology (those it
+    leaves out get Huang's), where Hydra's `model.region_hidden={upper: [5]}` merges into the YAML's mapping."""
     name = _apply(COMMON_MODEL, spec, "model.").get("name")
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {_got(name)} (choose from {', '.join(MODEL_NAMES)})")
