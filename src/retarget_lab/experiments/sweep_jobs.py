@@ -270,9 +270,9 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
     key = json.dumps([config["data"], config.get("poses"), plan.preprocess], sort_keys=True, default=list)
     if key not in encodings:
         encodings[key] = plan, encode_splits(rt, session)
-    fitted, trial.data = encodings[key]
-    if fitted is not plan:
-        fitted = fitted.retargeter
+    first, trial.data = encodings[key]
+    if first is not plan:  # the group's first trial fitted it
+        fitted = first.retargeter
         rt.adopt_preprocessing(fitted.stabiliser_, fitted.transforms_, fitted.marker_mean_, fitted.marker_spread_)
     check_fit(plan, trial.data)
 
