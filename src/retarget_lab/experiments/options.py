@@ -232,17 +232,7 @@ ANN: dict[str, Check] = {
     "seed": integer(0),
     "device": device,
 }
-ANN_PARAMS = (
-    "activation",
-    "trainer",
-    "optimizer",
-    "learning_rate",
-    "epochs",
-    "loss_reduction",
-    "init",
-    "seed",
-    "device",
-)
+ANN_PARAMS = tuple(k for k in ANN if k not in ("hidden", "region_hidden"))  # ANNRegressor's, but for hidden
 # The models beyond the paper (docs/beyond_paper.md): keys are their estimators' parameters.
 KRR: dict[str, Check] = {"alphas": number_list(gt=0), "length_scales": number_list(gt=0)}
 GP: dict[str, Check] = {
@@ -307,9 +297,10 @@ def check_model(spec: Mapping) -> dict:
     if spec.get("name") in ("krr", "gp", "rbfi"):
         return spec
     if spec.get("name") == "rbfn":
-        if "shape_width" not in spec or "shape_step" not in spec:  # a saved model's parameters: no grid
+        if "shape_width" not in spec and "shape_step" not in spec:  # a saved model's parameters: no grid
             return spec
-        points = grid_points(spec["shape_width"], spec["shape_step"])
+        grid = group_defaults("model", "rbfn") | spec
+        points = grid_points(grid["shape_width"], grid["shape_step"])
         if points > MAX_GRID_POINTS:
             raise RetargetError(
                 "model.shape_step",
