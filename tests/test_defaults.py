@@ -16,7 +16,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from retarget_lab import conf
+from retarget_lab import defaults as conf
 from retarget_lab.cli.configs import CONF_DIR
 from retarget_lab.data.embedded import make_session
 from retarget_lab.data.poses import select_poses

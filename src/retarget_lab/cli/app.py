@@ -24,8 +24,8 @@ from omegaconf import DictConfig, OmegaConf
 from retarget_lab import __version__
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
 from retarget_lab.cli.overrides import check_overrides
-from retarget_lab.conf import top_defaults
 from retarget_lab.data.session import CaptureSession
+from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.experiments.options import check_config
 from retarget_lab.io.run_files import (

@@ -6,7 +6,7 @@ string "off" (truthy), `model.epochs=true` as a bool (== 1), `preprocess.pca_com
 checked here against an explicit type (booleans only true/false, integers only integers, numbers only finite
 numbers) and range, and a wrong one stops with one line naming the option and what it must be.
 
-Every option's default lives in the packaged config (conf/, read by `retarget_lab.conf`): `model_options` and
+Every option's default lives in the packaged config (conf/, read by `retarget_lab.defaults`): `model_options` and
 `preprocess_options` complete what a caller leaves out from conf/model/<name>.yaml and conf/preprocess/paper.yaml,
 so the Python API and the app run the same experiment for the same words.
 
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from retarget_lab.conf import group_defaults
+from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 
 Check = Callable[[str, Any], Any]  # (where, value) -> the value, normalised; raises RetargetError

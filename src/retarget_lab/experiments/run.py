@@ -3,7 +3,7 @@
 `run_experiment(session, model={...}, preprocess={...})` is what the Hydra app calls, and what a notebook calls
 directly. The dictionaries are the `model.*` and `preprocess.*` config groups, so a config file, a command-line
 override and a notebook cell all speak the same names, and a key left out takes the same default in all three:
-the packaged config's (conf/, read by `retarget_lab.conf`; `options.model_options`, `options.preprocess_options`).
+the packaged config's (conf/, read by `retarget_lab.defaults`; `options.model_options`, `options.preprocess_options`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import numpy as np
 import pandas as pd
 from sklearn.base import clone
 
-from retarget_lab.conf import top_defaults
 from retarget_lab.data.session import SPLITS, CaptureSession, Layout
+from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluation.every_frame import every_frame_metrics, truth_inputs
 from retarget_lab.evaluation.mse import mean_baseline, region_mse

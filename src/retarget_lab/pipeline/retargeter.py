@@ -13,7 +13,7 @@ in training does not divide by zero, and an MSE in model units is the MSE in wei
 (`target_gain ** 2`), so curves and selections can be read in weight units.
 
 The preprocessing keywords default to the `preprocess` config the app runs by default (conf/preprocess/paper.yaml,
-read by `retarget_lab.conf`): one place holds the paper's settings for the pipeline, the API and the app.
+read by `retarget_lab.defaults`): one place holds the paper's settings for the pipeline, the API and the app.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from sklearn.base import clone
 
-from retarget_lab.conf import group_defaults
 from retarget_lab.data.session import Layout
+from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference.plausibility import fit_plausibility
 from retarget_lab.pipeline.preprocess import make_region_transform
