@@ -26,6 +26,6 @@ def read_take(path: str | Path) -> Take:
     reader = TAKE_READERS.get(path.suffix.lower())
     if reader is None:
         raise RetargetError(str(path), f"unknown take format (use {' or '.join(TAKE_READERS)})")
-    if not path.is_file():
+    if not path.exists():  # a FIFO or a device exists: its reader refuses it with its own line (io/safefile.py)
         raise RetargetError(str(path), "file not found")
     return reader(path)
