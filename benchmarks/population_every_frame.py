@@ -1,6 +1,6 @@
 """What the every-frame pass costs a population job: the paper's ANN search grid (sweeps/ann_search, 344
 networks, population=true) at a few epochs, in this process, with the CPU seconds spent in
-`population_task._beyond_paper` (every_frame_metrics: predict every frame of the six embedded clips, MSE and
+`sweep_jobs._beyond_paper` (every_frame_metrics: predict every frame of the six embedded clips, MSE and
 smoothness) counted beside the whole sweep's and beside the rest of each trial's finishing (`_finish`:
 labelled-frame metrics, predictions, saving its folder).
 
@@ -23,7 +23,8 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from retarget_lab import app, population_task  # noqa: E402
+from retarget_lab.cli import app  # noqa: E402
+from retarget_lab.experiments import sweep_jobs as population_task  # noqa: E402
 
 SPENT = {"_beyond_paper": 0.0, "_finish": 0.0}
 CALLS = {"_beyond_paper": 0, "_finish": 0}

@@ -169,3 +169,71 @@ def test_the_declared_choices_are_the_models():
     assert options.RBFI_KERNEL_NAMES == tuple(RBFI_KERNELS)
     assert options.POSE_SELECTIONS == poses.SELECTIONS
     assert options.MODEL_NAMES == experiment.MODEL_NAMES
+
+
+def _whole_matrix_every_frame(rt, session, fit_regions, train_weights):
+    """every_frame_metrics as first written (before it predicted only the fitted shapes): every shape of
+    every frame predicted, then the fitted columns taken from the whole matrices."""
+    from retarget_lab.evaluation.mse import region_mse
+
+    parts = performance_truth(session)
+    cols = np.concatenate([rt.region_shapes_[r] for r in fit_regions])
+    layout = rt.layout if fit_regions == rt.regions else None
+
+    def table(pred, truth):
+        if layout is not None:
+            return region_mse(pred, truth, layout)
+        ok = np.isfinite(pred[:, cols]).all(axis=1)
+        value = float(np.mean((pred[ok][:, cols] - truth[ok][:, cols]) ** 2)) if ok.any() else float("nan")
+        return {fit_regions[0]: value, "overall": value}
+
+    preds, truths, d2p, d2t, stds = [], [], [], [], []
+    for take, (truth, mask) in parts.items():
+        pred = np.full_like(truth, np.nan)
+        pred[:, cols] = rt.predict(session.takes[take])[:, cols]
+        preds.append(pred[mask])
+        truths.append(truth[mask])
+        ok = mask & np.isfinite(pred[:, cols]).all(axis=1)
+        mid = ok[1:-1] & ok[:-2] & ok[2:]
+        for w, out in ((pred[:, cols], d2p), (truth[:, cols], d2t)):
+            out.append((w[2:] - 2 * w[1:-1] + w[:-2])[mid])
+        if rt.has_std:
+            stds.append(rt.predict_std(session.takes[take][mask])[:, cols])
+    pred, truth = np.concatenate(preds), np.concatenate(truths)
+    baseline = np.repeat(np.asarray(train_weights, dtype=float).mean(axis=0, keepdims=True), len(truth), axis=0)
+    p2, t2 = np.abs(np.concatenate(d2p)), np.abs(np.concatenate(d2t))
+    out = {
+        "takes": list(parts),
+        "n_frames": int(len(truth)),
+        "n_predicted": int(np.isfinite(pred[:, cols]).all(axis=1).sum()),
+        "mse": table(pred, truth),
+        "baseline_mse": table(baseline, truth),
+        "smoothness": {
+            "pred": float(np.mean(p2)),
+            "truth": float(np.mean(t2)),
+            "ratio": float(np.mean(p2) / np.mean(t2)),
+            "n_triples": int(len(p2)),
+        },
+    }
+    if stds:
+        std = np.concatenate(stds)
+        err = np.abs(pred[:, cols] - truth[:, cols])
+        ok = np.isfinite(std) & np.isfinite(err)
+        out["std"] = {"mean": float(std[ok].mean()), "within_2std": float(np.mean(err[ok] <= 2 * std[ok]))}
+    return out
+
+
+@pytest.mark.parametrize("name", ["krr", "gp"])
+@pytest.mark.parametrize("fit_regions", [["upper", "eyes", "lower"], ["upper"], ["eyes"], ["lower"]])
+def test_every_frame_metrics_equal_the_whole_matrix_definition_bit_for_bit(fitted, embedded_session, name, fit_regions):
+    """Predicting only the fitted shapes (and sharing a group's truth columns) changes no number: equal to
+    the whole-matrix computation to the last bit, with and without the shared encodings, twice (the cache)."""
+    from retarget_lab.evaluation.every_frame import truth_inputs
+
+    rt, session = fitted[name].retargeter, embedded_session
+    train = session.labels.loc[session.labels["split"] == "train", list(session.shape_names)].to_numpy(dtype=float)
+    expected = json.dumps(_whole_matrix_every_frame(rt, session, fit_regions, train))
+    shared = truth_inputs(rt, session)
+    for inputs in (None, shared, shared):
+        assert json.dumps(every_frame_metrics(rt, session, fit_regions, train, inputs)) == expected
+    assert expected.count("NaN") == 0 and '"n_predicted"' in expected

@@ -53,11 +53,23 @@ def performance_truth(session: CaptureSession) -> dict[str, tuple[np.ndarray, np
     return out
 
 
-def truth_inputs(rt: Retargeter, session: CaptureSession) -> dict[str, dict[str, np.ndarray]]:
+class TruthInputs(dict):
+    """take -> `rt.encode(its frames)` for the takes every_frame_metrics measures, with what the trials of one
+    preprocessing group share besides: the session's `performance_truth` (`parts`) and the truth's columns per
+    set of fitted shapes (`columns`, filled by every_frame_metrics as trials ask for them)."""
+
+    def __init__(self, encoded: dict[str, dict[str, np.ndarray]], parts: dict) -> None:
+        super().__init__(encoded)
+        self.parts = parts
+        self.columns: dict[tuple, tuple] = {}
+
+
+def truth_inputs(rt: Retargeter, session: CaptureSession) -> TruthInputs:
     """take -> rt.encode(its frames), for the takes every_frame_metrics measures. Encoding (stabilising and
     reducing every frame) is most of the pass's cost and depends on the preprocessing only, so a caller that
     measures many models fitted on one preprocessing (a population job's trials) encodes once and passes it."""
-    return {take: rt.encode(session.takes[take]) for take in performance_truth(session)}
+    parts = performance_truth(session)
+    return TruthInputs({take: rt.encode(session.takes[take]) for take in parts}, parts)
 
 
 def every_frame_metrics(
@@ -68,33 +80,51 @@ def every_frame_metrics(
     inputs: dict[str, dict[str, np.ndarray]] | None = None,
 ) -> dict | None:
     """The "every_frame" entry of metrics.json (see the module docstring), or None without per-frame truth.
-    `inputs`: the takes' encoded frames (`truth_inputs`) when the caller already has them."""
-    parts = performance_truth(session)
+    `inputs`: the takes' encoded frames (`truth_inputs`) when the caller already has them.
+
+    Only the fitted regions' shapes are predicted and measured: the values are those of the whole-matrix
+    definition (`rt.predict(frames)` on every shape, then its fitted columns), bit for bit. Every array that
+    definition reduced (a mean) is built here by the same numpy operations on arrays of the same layout
+    (a fitted-columns matrix `x[:, sel]` of a C-ordered matrix, as `pred[:, cols]` was), because the order
+    of a mean's additions follows the array's memory layout."""
+    shared = inputs if isinstance(inputs, TruthInputs) else None
+    parts = shared.parts if shared is not None else performance_truth(session)
     if not parts:
         return None
     cols = np.concatenate([rt.region_shapes_[r] for r in fit_regions])
-    layout = rt.layout if fit_regions == rt.regions else None
+    sel = np.arange(len(cols))  # the fitted columns of a matrix that holds only those
+    every_shape = fit_regions == rt.regions
+    columns = _truth_columns(parts, cols, every_shape, shared)
     preds, truths, d2_pred, d2_truth, stds = [], [], [], [], []
     for take, (truth, mask) in parts.items():
-        pred = np.full_like(truth, np.nan)
         encoded = rt.encode(session.takes[take]) if inputs is None else inputs[take]
-        pred[:, cols] = rt.decode_weights(rt.predict_encoded(encoded), len(pred))[:, cols]  # = rt.predict(frames)
-        preds.append(pred[mask])
-        truths.append(truth[mask])
-        p2, t2 = _second_differences(pred[:, cols], truth[:, cols], mask)
+        fitted = _decoded(rt, encoded, fit_regions)  # (T, len(cols)), C-ordered: = rt.predict(frames)[:, cols]
+        truth_cols, truth_rows = columns[take]
+        if every_shape:
+            pred = np.full_like(truth, np.nan)
+            pred[:, cols] = fitted
+            preds.append(pred[mask])
+        else:
+            preds.append(fitted[mask])
+        truths.append(truth_rows)
+        p2, t2 = _second_differences(fitted[:, sel], truth_cols, mask)
         d2_pred.append(p2)
         d2_truth.append(t2)
         if rt.has_std:
             stds.append(rt.predict_std(session.takes[take][mask])[:, cols])
     pred, truth = np.concatenate(preds), np.concatenate(truths)
-    baseline = np.repeat(np.asarray(train_weights, dtype=float).mean(axis=0, keepdims=True), len(truth), axis=0)
+    mean = np.asarray(train_weights, dtype=float).mean(axis=0, keepdims=True)
+    if every_shape:
+        layout, at, baseline = rt.layout, cols, np.repeat(mean, len(truth), axis=0)
+    else:  # pred and truth hold the fitted columns only
+        layout, at, baseline = None, sel, np.repeat(mean[:, cols], len(truth), axis=0)
     p2, t2 = np.concatenate(d2_pred), np.concatenate(d2_truth)
     out = {
         "takes": list(parts),
         "n_frames": int(len(truth)),
-        "n_predicted": int(np.isfinite(pred[:, cols]).all(axis=1).sum()),
-        "mse": _mse_table(pred, truth, cols, layout, fit_regions),
-        "baseline_mse": _mse_table(baseline, truth, cols, layout, fit_regions),
+        "n_predicted": int(np.isfinite(pred[:, at]).all(axis=1).sum()),
+        "mse": _mse_table(pred, truth, at, layout, fit_regions),
+        "baseline_mse": _mse_table(baseline, truth, at, layout, fit_regions),
         "smoothness": {
             "pred": float(np.mean(np.abs(p2))) if p2.size else None,
             "truth": float(np.mean(np.abs(t2))) if t2.size else None,
@@ -104,10 +134,33 @@ def every_frame_metrics(
     }
     if stds:
         std = np.concatenate(stds)
-        err = np.abs(pred[:, cols] - truth[:, cols])
+        err = np.abs(pred[:, at] - truth[:, at])
         ok = np.isfinite(std) & np.isfinite(err)
         out["std"] = {"mean": float(std[ok].mean()), "within_2std": float(np.mean(err[ok] <= 2 * std[ok]))}
     return out
+
+
+def _decoded(rt: Retargeter, encoded: dict[str, np.ndarray], fit_regions: list[str]) -> np.ndarray:
+    """The fitted regions' predicted weights, their shapes side by side in `fit_regions` order: the columns
+    `cols` of rt.decode_weights(rt.predict_encoded(encoded)), the same arithmetic on those columns only."""
+    outputs = rt.predict_encoded({r: encoded[r] for r in fit_regions})
+    lo = 0.0 if rt.scale is None else rt.scale[0]
+    return np.concatenate([(outputs[r] - lo) / rt.target_gain for r in fit_regions], axis=1)
+
+
+def _truth_columns(parts: dict, cols: np.ndarray, every_shape: bool, shared: TruthInputs | None) -> dict:
+    """take -> (truth[:, cols], the counted frames' truth as the MSE reads it: every shape when every region
+    is fitted, else the fitted columns, C-ordered); shared by the trials of a group that fit the same shapes."""
+    key = (every_shape, cols.tobytes())
+    if shared is not None and key in shared.columns:
+        return shared.columns[key]
+    columns = {}
+    for take, (truth, mask) in parts.items():
+        rows = truth[mask] if every_shape else np.ascontiguousarray(truth[mask][:, cols])
+        columns[take] = (truth[:, cols], rows)
+    if shared is not None:
+        shared.columns[key] = columns
+    return columns
 
 
 def _second_differences(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
