@@ -5,6 +5,14 @@
     .venv/bin/python benchmarks/ann_sweep.py --storage-dir /dev/shm   # the storage file on tmpfs (no fsync)
     .venv/bin/python benchmarks/ann_sweep.py --subset 0       # skip the one-job-per-trial comparison
     .venv/bin/python benchmarks/ann_sweep.py --sqlite         # SQLite instead of the sweep file's journal file
+    .venv/bin/python benchmarks/ann_sweep.py --against house --epochs 2 --pairs 2   # CPU: this src/ vs house's
+
+`--against REV`: the sweep and its report with this checkout's `src/` and with REV's (`git archive`, on
+PYTHONPATH, which comes before the editable install), in alternating pairs (new, old, old, new, ...), each a
+fresh process; CPU seconds (user + sys of the child, from getrusage) beside the wall time, since the machine is
+shared. Both runs use `hydra.sweeper.sampler.seed=0`, so that the same grid point gets the same trial number;
+then every trial's metrics.json (less `fit_seconds` and `provenance`) and the report's tables (less the timing
+and folder columns) must be equal, value for value, or the benchmark fails.
 
 Ours: `retarget-lab -m +sweeps=ann_search` with `hydra.sweeper.population=true` (the sweep file's setting): every
 trial of the batch trains in one job as one population, reports its own coarse curve to Optuna, writes its own
@@ -21,6 +29,7 @@ import _common
 _common.clean_blas_env()
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import os  # noqa: E402
 import resource  # noqa: E402
 import shutil  # noqa: E402
@@ -31,11 +40,15 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import optuna  # noqa: E402
+import pandas as pd  # noqa: E402
 
 from retarget_lab.sweep.trial import open_storage  # noqa: E402
 
 BIN = Path(sys.executable).parent
+ROOT = Path(__file__).resolve().parents[1]
 STUDY = "ann_search"
+VOLATILE_METRICS = ("fit_seconds", "provenance")  # timings and the code's own version
+VOLATILE_COLUMNS = ("datetime_start", "datetime_complete", "duration_s", "fit_seconds", "job_dir")
 
 
 def run(*args: str) -> float:
@@ -101,6 +114,88 @@ def batched_write_cost(storage_dir: Path, trials: int = 360, values: int = 21, a
     return seconds
 
 
+def cpu_run(env: dict, *args: str) -> tuple[float, float]:
+    """(wall, CPU) seconds of one child process: user + sys from getrusage (this process waits for it)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.perf_counter()
+    done = subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        sys.exit(f"{' '.join(args)} failed:\n{done.stderr[-3000:]}")
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def trial_metrics(sweep_dir: Path) -> dict[int, str]:
+    """trial number -> its metrics.json (less the volatile keys), as canonical JSON text."""
+    out = {}
+    for path in sweep_dir.glob("batch_*/trial_*/metrics.json"):
+        metrics = {k: v for k, v in json.loads(path.read_text()).items() if k not in VOLATILE_METRICS}
+        out[int(path.parent.name.removeprefix("trial_"))] = json.dumps(metrics, sort_keys=True)
+    return out
+
+
+def report_tables(report_dir: Path, sweep_dir: Path, url: str) -> dict[str, str]:
+    """The report's tables (less timing and folder columns) and summary.md (the run's paths made neutral)."""
+    out = {}
+    for path in sorted(report_dir.glob("*.parquet")):
+        table = pd.read_parquet(path)
+        table = table.drop(columns=[c for c in VOLATILE_COLUMNS if c in table.columns])
+        out[path.name] = table.to_csv(index=False, float_format="%.17g")  # every bit of every float
+    summary = (report_dir / "summary.md").read_text()
+    for path, neutral in ((url, "STORAGE"), (str(report_dir), "REPORT"), (str(sweep_dir), "SWEEP")):
+        summary = summary.replace(path, neutral)
+    out["summary.md"] = summary
+    return out
+
+
+def against(rev: str, extra: list[str], pairs: int, storage_dir: Path, work: Path) -> None:
+    """The sweep + report with this checkout's src/ and with REV's, alternating; then the outputs compared."""
+    old = work / "old"
+    archive = subprocess.run(["git", "archive", rev, "src"], cwd=ROOT, capture_output=True, check=True).stdout
+    old.mkdir()
+    subprocess.run(["tar", "-x", "-C", str(old)], input=archive, check=True)
+    codes = {"this checkout": ROOT / "src", rev: old / "src"}
+    seconds: dict[str, list[tuple[float, float, float, float]]] = {label: [] for label in codes}
+    outputs: dict[str, tuple[dict, dict]] = {}
+    for i in range(pairs):
+        order = list(codes.items()) if i % 2 == 0 else list(codes.items())[::-1]
+        for label, src in order:
+            env = {**os.environ, "PYTHONPATH": str(src)}
+            name = f"{'new' if src == ROOT / 'src' else 'old'}{i}"
+            sweep_dir, report_dir = work / name, work / f"{name}_report"
+            url = storage_url(storage_dir, name, journal=True)
+            load = os.getloadavg()[0]
+            args = ("-m", "+sweeps=ann_search", f"hydra.sweep.dir={sweep_dir}", f"hydra.sweeper.storage={url}")
+            sweep_wall, sweep_cpu = cpu_run(env, "retarget-lab", *args, "hydra.sweeper.sampler.seed=0", *extra)
+            report_wall, report_cpu = cpu_run(env, "retarget-lab-report", "--storage", url, "--out", str(report_dir))
+            seconds[label].append((sweep_cpu, report_cpu, sweep_wall, report_wall))
+            print(
+                f"{label:>14}: sweep {sweep_cpu:6.2f} s CPU ({sweep_wall:6.1f} s wall), report {report_cpu:5.2f} s "
+                f"CPU ({report_wall:5.1f} s wall), together {sweep_cpu + report_cpu:6.2f} s CPU; load {load:.1f} -> "
+                f"{os.getloadavg()[0]:.1f}",
+                flush=True,
+            )
+            if label not in outputs:
+                outputs[label] = (trial_metrics(sweep_dir), report_tables(report_dir, sweep_dir, url))
+    for part in (0, 1):
+        new, base = (min(s[part] for s in seconds[label]) for label in codes)
+        print(f"{('sweep', 'report')[part]} CPU, best of {pairs}: this checkout {new:.2f} s, {rev} {base:.2f} s")
+    new, base = (min(s[0] + s[1] for s in seconds[label]) for label in codes)
+    print(f"together, best of {pairs}: {new:.2f} s vs {base:.2f} s CPU: {base - new:.2f} s less ({base / new:.2f}x)")
+    (new_trials, new_tables), (old_trials, old_tables) = (outputs[label] for label in codes)
+    if not new_trials or new_trials.keys() != old_trials.keys():
+        sys.exit(f"different trials: {len(new_trials)} vs {len(old_trials)}")
+    differ = [n for n in sorted(new_trials) if new_trials[n] != old_trials[n]]
+    tables = [name for name in old_tables if new_tables.get(name) != old_tables[name]]
+    print(
+        f"outputs: {len(new_trials) - len(differ)} of {len(new_trials)} trials' metrics.json equal, report tables "
+        f"{', '.join(old_tables)}: {'all equal' if not tables else 'DIFFER: ' + ', '.join(tables)}"
+    )
+    if differ or tables:
+        sys.exit(f"the outputs differ: trials {differ[:10]}, tables {tables}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, default=None, help="model.epochs (default: the sweep file's 5000)")
@@ -108,6 +203,8 @@ def main() -> None:
     parser.add_argument("--subset", type=int, default=12, help="trials of the population-off comparison (0: skip)")
     parser.add_argument("--storage-dir", type=Path, default=None, help="folder of the storage files (default: tmp)")
     parser.add_argument("--sqlite", action="store_true", help="SQLite storage instead of the sweep file's journal file")
+    parser.add_argument("--against", metavar="REV", help="CPU seconds of this checkout's src/ vs REV's, outputs equal")
+    parser.add_argument("--pairs", type=int, default=2, help="with --against: alternating pairs of runs")
     args = parser.parse_args()
     _common.print_machine()
     work = Path(tempfile.mkdtemp(prefix="ann_sweep_"))
@@ -116,6 +213,11 @@ def main() -> None:
     extra = [f"model.epochs={args.epochs}"] if args.epochs else []
     extra += [f"trial.report_every={args.report_every}"] if args.report_every else []
     print(f"sweep dir {work}, storage in {storage_dir}, overrides {extra or 'none'}")
+    if args.against:
+        against(args.against, extra, args.pairs, storage_dir, work)
+        if not os.environ.get("KEEP"):
+            shutil.rmtree(work, ignore_errors=True)
+        return
 
     pop = work / "population"
     url = storage_url(storage_dir, "population", journal=not args.sqlite)

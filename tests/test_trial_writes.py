@@ -236,3 +236,61 @@ def test_the_journal_check_refuses_records_unlike_optunas(monkeypatch) -> None:
             private._check_journal()
     finally:
         private._check_journal.cache_clear()
+
+
+def _templates(n: int) -> list[optuna.trial.FrozenTrial]:
+    dists = {
+        "x": optuna.distributions.FloatDistribution(0, 1),
+        "net": optuna.distributions.CategoricalDistribution(["a", "b"]),
+    }
+    running = optuna.trial.TrialState.RUNNING
+    return [
+        optuna.trial.create_trial(
+            state=running, params={"x": k / n, "net": "ab"[k % 2]}, distributions=dists, user_attrs={"owner": f"h:{k}"}
+        )
+        for k in range(n)
+    ]
+
+
+def _journal_with_a_foreign_trial(path: Path) -> tuple[JournalStorage, JournalStorage, int]:
+    """A journal, a second sweeper's view of it (another worker id) that created a trial first, the study id."""
+    storage = JournalStorage(JournalFileBackend(str(path)))
+    study_id = storage.create_new_study([optuna.study.StudyDirection.MINIMIZE], "s")
+    other = JournalStorage(JournalFileBackend(str(path)))
+    other.create_new_trial(study_id)
+    return storage, other, study_id
+
+
+def test_batched_trial_creation_is_one_append_and_stores_what_create_new_trial_stores(tmp_path: Path) -> None:
+    """The sweeper's ask of a batch of grid points (`create_trials`): on a journal file one append, the same
+    trials as one `create_new_trial` each, with the right ids although another process created trials before."""
+    from retarget_lab.sweep.trial import create_trials
+
+    ours, other, study_id = _journal_with_a_foreign_trial(tmp_path / "ours.log")
+    appends, append = [], ours._backend.append_logs
+    ours._backend.append_logs = lambda logs: (appends.append(len(logs)), append(logs))
+    ids = create_trials(ours, study_id, _templates(5))
+    ours._backend.append_logs = append
+    other.create_new_trial(study_id)
+    theirs, other, study_id = _journal_with_a_foreign_trial(tmp_path / "theirs.log")
+    expected = [theirs.create_new_trial(study_id, template_trial=t) for t in _templates(5)]
+    other.create_new_trial(study_id)
+    assert appends == [5] and ids == expected == [1, 2, 3, 4, 5]
+    reread = [JournalStorage(JournalFileBackend(str(tmp_path / f"{n}.log"))) for n in ("ours", "theirs")]
+    a, b = ([(t.number, t.state, t.params, t.distributions, t.user_attrs) for t in s.get_all_trials(0)] for s in reread)
+    assert a == b and len(a) == 7 and a[1][2] == {"x": 0.0, "net": "a"}
+
+
+def test_trial_creation_falls_back_to_create_new_trial(tmp_path: Path, monkeypatch) -> None:
+    import retarget_lab.sweep.optuna_private as private
+    from retarget_lab.sweep.trial import create_trials
+
+    private._check_create.cache_clear()
+    monkeypatch.setattr(private, "_create_record", lambda storage, study_id, template: {"op_code": 99})
+    try:
+        storage = JournalStorage(JournalFileBackend(str(tmp_path / "j.log")))
+        study_id = storage.create_new_study([optuna.study.StudyDirection.MINIMIZE], "s")
+        assert create_trials(storage, study_id, _templates(3)) == [0, 1, 2]
+        assert [t.params["x"] for t in storage.get_all_trials(study_id)] == [0.0, 1 / 3, 2 / 3]
+    finally:
+        private._check_create.cache_clear()

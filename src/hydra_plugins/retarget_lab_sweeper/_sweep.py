@@ -33,6 +33,7 @@ from retarget_lab.sweep.ledger import FAIL_REASON, OWNER, discard, holds_place, 
 from retarget_lab.sweep.trial import (
     PRUNER_ATTR,
     STORAGE_ENV,
+    create_trials,
     make_pruner,
     mask_url,
     memory_storage,
@@ -414,15 +415,18 @@ class OptunaSweep:
         """k free grid points, picked at random so that concurrent sweeps rarely reach for the same one."""
         taken = {self._point(t.params) for t in trials if holds_place(t)}
         free = [p for p in self.space.grid() if self._point(p) not in taken]
-        asked = []
-        for params in self.rng.sample(free, min(k, len(free))):
-            template = optuna.trial.create_trial(
+        points = self.rng.sample(free, min(k, len(free)))
+        templates = [
+            optuna.trial.create_trial(
                 state=TrialState.RUNNING,
                 params=params,
                 distributions=self.space.distributions,
                 user_attrs={OWNER: me()},
             )
-            trial_id = self.storage.create_new_trial(self.study_id, template_trial=template)
+            for params in points
+        ]
+        asked = []
+        for trial_id, params in zip(create_trials(self.storage, self.study_id, templates), points, strict=True):
             asked.append(Asked(self.storage.get_trial_number_from_id(trial_id), trial_id, params))
             self.live.add(asked[-1].number)
         return asked

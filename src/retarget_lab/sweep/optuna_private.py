@@ -13,6 +13,9 @@ then writes row by row through the public setters. A changed schema therefore co
 - `write_journal`: the log records in one append, through `JournalStorage`'s worker id, lock, backend and
   replay; checked: at first use, the records are compared with those Optuna's own setters append for the same
   rows (into a journal in memory).
+- `create_journal_trials`: many trials from templates in one append (the sweeper's ask of a whole batch: one
+  lock and one fsync instead of one per trial); checked the same way against `create_new_trial`, and after the
+  append every created trial is compared with its template.
 
 Tested per storage kind against the public setters, row by row (tests/test_trial_writes.py).
 """
@@ -22,12 +25,15 @@ from __future__ import annotations
 import functools
 import json
 from collections.abc import Sequence
+from datetime import timezone
 from typing import Any
 
 import optuna
+from optuna.distributions import CategoricalDistribution, FloatDistribution
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
 from optuna.storages.journal import BaseJournalBackend
 from optuna.study import StudyDirection
+from optuna.trial import FrozenTrial, TrialState
 
 Values = Sequence[tuple[int, int, float]]  # (trial id, step, intermediate value)
 Attrs = Sequence[tuple[int, str, Any]]  # (trial id, key, JSON-serialisable value)
@@ -159,6 +165,59 @@ def _journal_records(storage: JournalStorage, values: Values, attrs: Attrs) -> l
     return logs
 
 
+def create_journal_trials(storage: JournalStorage, study_id: int, templates: Sequence[FrozenTrial]) -> list[int]:
+    """The ids of new trials made from `templates` (as `storage.create_new_trial(study_id, template)` makes each),
+    all in one append. The append is one write under the journal's file lock, so the trials are consecutive in
+    the log and the replay numbers them consecutively, ending at the last trial this process created."""
+    _check_create()
+    if not templates:
+        return []
+    logs = [_create_record(storage, study_id, t) for t in templates]
+    with storage._thread_lock:
+        storage._backend.append_logs(logs)
+        storage._sync_with_backend()
+        last = storage._replay_result._last_created_trial_id_by_this_process
+    ids = list(range(last - len(templates) + 1, last + 1))
+    for trial_id, template in zip(ids, templates):
+        made = storage.get_trial(trial_id)
+        if (made.params, made.user_attrs, made.state) != (template.params, template.user_attrs, template.state):
+            raise RuntimeError(f"journal: trial {trial_id} is not the one created from its template")  # never seen
+    return ids
+
+
+def _create_record(storage: JournalStorage, study_id: int, template: FrozenTrial) -> dict[str, Any]:
+    """The CREATE_TRIAL record `JournalStorage.create_new_trial(study_id, template)` appends (Optuna 4.0 - 5.1)."""
+    try:
+        from optuna.distributions import distribution_to_json
+        from optuna.storages.journal._storage import JournalOperation
+
+        worker = storage._replay_result.worker_id
+    except (ImportError, AttributeError) as err:
+        raise Unsupported(f"JournalStorage internals: {err}") from None
+    start = template.datetime_start
+    record: dict[str, Any] = {
+        "op_code": JournalOperation.CREATE_TRIAL,
+        "worker_id": worker,
+        "study_id": study_id,
+        "datetime_start": start.astimezone(timezone.utc).isoformat(timespec="microseconds") if start else None,
+        "state": template.state,
+    }
+    if template.values is not None and len(template.values) > 1:
+        record["value"], record["values"] = None, template.values
+    else:
+        record["value"], record["values"] = template.value, None
+    if template.datetime_complete:
+        done = template.datetime_complete.astimezone(timezone.utc)
+        record["datetime_complete"] = done.isoformat(timespec="microseconds")
+    dists = template.distributions
+    record["distributions"] = {k: distribution_to_json(d) for k, d in dists.items()}
+    record["params"] = {k: dists[k].to_internal_repr(v) for k, v in template.params.items()}
+    record["user_attrs"] = template.user_attrs
+    record["system_attrs"] = template.system_attrs
+    record["intermediate_values"] = template.intermediate_values
+    return record
+
+
 class _Capture(BaseJournalBackend):
     """A journal in memory (Optuna's public backend interface): what the setters append."""
 
@@ -186,3 +245,22 @@ def _check_journal() -> None:
     ours = _journal_records(storage, [(trial_id, 3, 0.5)], [(trial_id, "k", [1, "a"])])
     if json.dumps(ours, sort_keys=True) != json.dumps(public, sort_keys=True):
         raise Unsupported(f"journal records differ from Optuna's: {public} != {ours}")
+
+
+@functools.cache
+def _check_create() -> None:
+    """Once per process: the CREATE_TRIAL record `_create_record` makes equals the one Optuna appends."""
+    backend = _Capture()
+    storage = JournalStorage(backend)
+    study_id = storage.create_new_study([StudyDirection.MINIMIZE], "probe")
+    template = optuna.trial.create_trial(
+        state=TrialState.RUNNING,
+        params={"x": 0.25, "c": "b"},
+        distributions={"x": FloatDistribution(0, 1), "c": CategoricalDistribution(["a", "b"])},
+        user_attrs={"owner": "probe"},
+    )
+    start = len(backend.logs)
+    storage.create_new_trial(study_id, template_trial=template)
+    public, ours = backend.logs[start:], [_create_record(storage, study_id, template)]
+    if json.dumps(ours, sort_keys=True, default=str) != json.dumps(public, sort_keys=True, default=str):
+        raise Unsupported(f"journal CREATE_TRIAL records differ from Optuna's: {public} != {ours}")

@@ -294,6 +294,19 @@ def write_trials(
         raise errors[0]
 
 
+def create_trials(storage: BaseStorage, study_id: int, templates: Sequence[optuna.trial.FrozenTrial]) -> list[int]:
+    """New trials of study `study_id` made from `templates`, as `storage.create_new_trial(study_id, template)`
+    makes each; their ids. On a journal file in one append (one lock, one fsync: the sweeper's ask of a whole
+    batch of grid points), else, or with an Optuna whose journal records changed, one trial at a time. A killed
+    sweeper leaves the same kind of trials either way (RUNNING, owned by its dead process: discarded on resume)."""
+    if isinstance(storage, JournalStorage):
+        try:
+            return optuna_private.create_journal_trials(storage, study_id, templates)
+        except optuna_private.Unsupported as err:  # raised before anything is appended
+            _log_fallback(err)
+    return [storage.create_new_trial(study_id, template_trial=t) for t in templates]
+
+
 def _log_fallback(err: BaseException) -> None:
     """The first fallback of this process, on the log (the others would repeat it)."""
     if _FALLBACKS:
