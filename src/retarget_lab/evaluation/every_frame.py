@@ -21,6 +21,8 @@ output (no gap filling, filter or clipping: the same predictions as the labelled
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from retarget_lab.data.session import CaptureSession
@@ -55,13 +57,22 @@ def performance_truth(session: CaptureSession) -> dict[str, tuple[np.ndarray, np
 
 class TruthInputs(dict):
     """take -> `rt.encode(its frames)` for the takes every_frame_metrics measures, with what the trials of one
-    preprocessing group share besides: the session's `performance_truth` (`parts`) and the truth's columns per
-    set of fitted shapes (`columns`, filled by every_frame_metrics as trials ask for them)."""
+    preprocessing group share besides: the session's `performance_truth` (`parts`) and, per set of fitted
+    shapes, the truth's columns, second differences and baseline MSE (`truths`, filled as trials ask)."""
 
     def __init__(self, encoded: dict[str, dict[str, np.ndarray]], parts: dict) -> None:
         super().__init__(encoded)
         self.parts = parts
-        self.columns: dict[tuple, tuple] = {}
+        self.truths: dict[tuple, _Truth] = {}
+
+
+@dataclass
+class _Truth:
+    """The truth as every_frame_metrics reads it for one set of fitted shapes `cols`."""
+
+    takes: dict[str, tuple[np.ndarray, np.ndarray]]  # take -> (truth[:, cols], its second differences, all frames)
+    rows: np.ndarray  # the counted frames: every shape when every region is fitted, else the fitted ones (C order)
+    baselines: dict[bytes, dict[str, float]] = field(default_factory=dict)  # train mean -> baseline MSE table
 
 
 def truth_inputs(rt: Retargeter, session: CaptureSession) -> TruthInputs:
@@ -94,37 +105,31 @@ def every_frame_metrics(
     cols = np.concatenate([rt.region_shapes_[r] for r in fit_regions])
     sel = np.arange(len(cols))  # the fitted columns of a matrix that holds only those
     every_shape = fit_regions == rt.regions
-    columns = _truth_columns(parts, cols, every_shape, shared)
-    preds, truths, d2_pred, d2_truth, stds = [], [], [], [], []
+    known = _truth(parts, cols, every_shape, shared)
+    preds, d2_pred, d2_truth, stds = [], [], [], []
     for take, (truth, mask) in parts.items():
         encoded = rt.encode(session.takes[take]) if inputs is None else inputs[take]
         fitted = _decoded(rt, encoded, fit_regions)  # (T, len(cols)), C-ordered: = rt.predict(frames)[:, cols]
-        truth_cols, truth_rows = columns[take]
         if every_shape:
             pred = np.full_like(truth, np.nan)
             pred[:, cols] = fitted
             preds.append(pred[mask])
         else:
             preds.append(fitted[mask])
-        truths.append(truth_rows)
-        p2, t2 = _second_differences(fitted[:, sel], truth_cols, mask)
-        d2_pred.append(p2)
-        d2_truth.append(t2)
+        mid = _triples(fitted[:, sel], mask)
+        d2_pred.append(_second_difference(fitted[:, sel])[mid])
+        d2_truth.append(known.takes[take][1][mid])
         if rt.has_std:
             stds.append(rt.predict_std(session.takes[take][mask])[:, cols])
-    pred, truth = np.concatenate(preds), np.concatenate(truths)
-    mean = np.asarray(train_weights, dtype=float).mean(axis=0, keepdims=True)
-    if every_shape:
-        layout, at, baseline = rt.layout, cols, np.repeat(mean, len(truth), axis=0)
-    else:  # pred and truth hold the fitted columns only
-        layout, at, baseline = None, sel, np.repeat(mean[:, cols], len(truth), axis=0)
+    pred, truth = np.concatenate(preds), known.rows
+    layout, at = (rt.layout, cols) if every_shape else (None, sel)  # else pred and truth hold the fitted columns
     p2, t2 = np.concatenate(d2_pred), np.concatenate(d2_truth)
     out = {
         "takes": list(parts),
         "n_frames": int(len(truth)),
         "n_predicted": int(np.isfinite(pred[:, at]).all(axis=1).sum()),
         "mse": _mse_table(pred, truth, at, layout, fit_regions),
-        "baseline_mse": _mse_table(baseline, truth, at, layout, fit_regions),
+        "baseline_mse": _baseline_mse(known, train_weights, cols, at, layout, fit_regions),
         "smoothness": {
             "pred": float(np.mean(np.abs(p2))) if p2.size else None,
             "truth": float(np.mean(np.abs(t2))) if t2.size else None,
@@ -148,31 +153,42 @@ def _decoded(rt: Retargeter, encoded: dict[str, np.ndarray], fit_regions: list[s
     return np.concatenate([(outputs[r] - lo) / rt.target_gain for r in fit_regions], axis=1)
 
 
-def _truth_columns(parts: dict, cols: np.ndarray, every_shape: bool, shared: TruthInputs | None) -> dict:
-    """take -> (truth[:, cols], the counted frames' truth as the MSE reads it: every shape when every region
-    is fitted, else the fitted columns, C-ordered); shared by the trials of a group that fit the same shapes."""
+def _truth(parts: dict, cols: np.ndarray, every_shape: bool, shared: TruthInputs | None) -> _Truth:
+    """The truth of the counted frames for fitted shapes `cols`; shared by the trials of a group that fit them."""
     key = (every_shape, cols.tobytes())
-    if shared is not None and key in shared.columns:
-        return shared.columns[key]
-    columns = {}
+    if shared is not None and key in shared.truths:
+        return shared.truths[key]
+    takes, rows = {}, []
     for take, (truth, mask) in parts.items():
-        rows = truth[mask] if every_shape else np.ascontiguousarray(truth[mask][:, cols])
-        columns[take] = (truth[:, cols], rows)
+        takes[take] = (truth[:, cols], _second_difference(truth[:, cols]))
+        rows.append(truth[mask] if every_shape else np.ascontiguousarray(truth[mask][:, cols]))
+    known = _Truth(takes, np.concatenate(rows))
     if shared is not None:
-        shared.columns[key] = columns
-    return columns
+        shared.truths[key] = known
+    return known
 
 
-def _second_differences(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """|w[t+1] - 2 w[t] + w[t-1]| rows of prediction and truth, over the triples of consecutive counted frames
-    where the prediction is finite at all three."""
+def _baseline_mse(known: _Truth, train_weights, cols, at, layout, fit_regions) -> dict[str, float]:
+    """The MSE table of the training-mean baseline (the same for every trial of a group fitted on the same
+    training frames: computed once per mean)."""
+    mean = np.asarray(train_weights, dtype=float).mean(axis=0, keepdims=True)
+    key = mean.tobytes()
+    if key not in known.baselines:
+        n = len(known.rows)
+        baseline = np.repeat(mean, n, axis=0) if layout is not None else np.repeat(mean[:, cols], n, axis=0)
+        known.baselines[key] = _mse_table(baseline, known.rows, at, layout, fit_regions)
+    return dict(known.baselines[key])
+
+
+def _triples(pred: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Which triples of consecutive frames (by middle frame) are counted frames with a finite prediction."""
     ok = mask & np.isfinite(pred).all(axis=1)
-    mid = ok[1:-1] & ok[:-2] & ok[2:]
+    return ok[1:-1] & ok[:-2] & ok[2:]
 
-    def d2(w):
-        return (w[2:] - 2 * w[1:-1] + w[:-2])[mid]
 
-    return d2(pred), d2(truth)
+def _second_difference(w: np.ndarray) -> np.ndarray:
+    """w[t+1] - 2 w[t] + w[t-1] for every middle frame t."""
+    return w[2:] - 2 * w[1:-1] + w[:-2]
 
 
 def _mse_table(pred, truth, cols, layout, fit_regions) -> dict[str, float]:

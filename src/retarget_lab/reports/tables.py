@@ -167,7 +167,11 @@ def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = N
                 params |= dict.fromkeys(trial.params)
                 metrics |= dict.fromkeys(k for k in trial.user_attrs if _is_metric(k))
                 rows.append(row)
-                curves.add(trial_curves(name, trial, job))
+                job_curves = job.curves()
+                if job_curves is not None and len(job_curves):  # its columns as they are (the bulk of the report)
+                    curves.add_job(name, trial.number, job_curves)
+                else:
+                    curves.add(trial_curves(name, trial, job, job_curves))
                 shapes.append(trial_shapes(name, trial, job, row.get("config/model.kernel")))
     trials_frame = pd.DataFrame(rows)
     return SweepTables(
@@ -260,9 +264,10 @@ def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
     return row
 
 
-def trial_curves(study: str, trial: FrozenTrial, job: JobDir) -> pd.DataFrame:
-    """The job's curves file, or else the trial's intermediate values mapped back to (region, epoch)."""
-    curves = job.curves()
+def trial_curves(study: str, trial: FrozenTrial, job: JobDir, curves: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The job's curves file (`curves`: already read), or else the trial's intermediate values mapped back to
+    (region, epoch)."""
+    curves = job.curves() if curves is None else curves
     if curves is not None and len(curves):  # study and source constant: one-category columns, cheap to build
         constant = {"study": _constant(study, len(curves)), "source": _constant("job", len(curves))}
         return pd.DataFrame({"trial": np.full(len(curves), trial.number), **constant, **curves}, copy=False)[
@@ -487,6 +492,15 @@ class CurveParts:
             self.columns[c].append(_string_categories(frame[c]))
         self.columns["epoch"].append(frame["epoch"].to_numpy(np.int32))
         self.columns["mse"].append(frame["mse"].to_numpy(np.float64))
+
+    def add_job(self, study: str, trial: int, curves: pd.DataFrame) -> None:
+        """One trial's job curves (JOB_CURVE_COLUMNS): what `add(trial_curves(...))` keeps of them, without
+        building the trial's whole curve table first."""
+        self.keys.append((study, int(trial), "job"))
+        for c in ("region", "split"):
+            self.columns[c].append(_string_categories(curves[c]))
+        self.columns["epoch"].append(curves["epoch"].to_numpy(np.int32))
+        self.columns["mse"].append(curves["mse"].to_numpy(np.float64))
 
     def frame(self) -> pd.DataFrame:
         if not self.keys:
