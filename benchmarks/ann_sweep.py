@@ -9,17 +9,11 @@
 
 `--against REV`: the sweep and its report with this checkout's `src/` and with REV's (`git archive`, on
 PYTHONPATH, which comes before the editable install), in alternating pairs (new, old, old, new, ...), each a
-fresh process; CPU seconds (user + sys of the child, from getrusage) beside the wall time, since the machine is
-shared. Both runs use `hydra.sweeper.sampler.seed=0`, so that the same grid point gets the same trial number;
-then every trial's metrics.json (less `fit_seconds` and `provenance`) and the report's tables (less the timing
-and folder columns) must be equal, value for value, or the benchmark fails.
-
-Ours: `retarget-lab -m +sweeps=ann_search` with `hydra.sweeper.population=true` (the sweep file's setting): every
-trial of the batch trains in one job as one population, reports its own coarse curve to Optuna, writes its own
-folder. Then `retarget-lab-report` on the sweep. The peer: the same sweep with population off (one Hydra job per
-trial, as before), run on `--subset` trials and scaled to the grid. Also: the storage's cost per trial (writes
-per trial counted in the study; the time of one write measured on the same file system), and peak memory (the
-largest child process, from getrusage).
+fresh process, after one untimed 4-trial sweep of each (numba caches its kernels per source path: REV's compile
+there). CPU seconds (user + sys of the child, from getrusage) beside the wall time, since the machine is shared.
+Both runs use `hydra.sweeper.sampler.seed=0`, so that the same grid point gets the same trial number; then
+every trial's metrics.json (less `fit_seconds` and `provenance`) and the report's tables (less the timing and
+folder columns) must be equal, value for value, or the benchmark fails.
 """
 
 from __future__ import annotations
@@ -158,6 +152,11 @@ def against(rev: str, extra: list[str], pairs: int, storage_dir: Path, work: Pat
     codes = {"this checkout": ROOT / "src", rev: old / "src"}
     seconds: dict[str, list[tuple[float, float, float, float]]] = {label: [] for label in codes}
     outputs: dict[str, tuple[dict, dict]] = {}
+    for src in codes.values():  # untimed: numba caches its kernels per source path, so REV's compile here
+        warm = work / f"warm_{'new' if src == ROOT / 'src' else 'old'}"
+        env = {**os.environ, "PYTHONPATH": str(src)}
+        args = ("-m", "+sweeps=ann_search", f"hydra.sweep.dir={warm}", "hydra.sweeper.n_trials=4", "model.epochs=2")
+        cpu_run(env, "retarget-lab", *args, f"hydra.sweeper.storage={storage_url(storage_dir, warm.name, True)}")
     for i in range(pairs):
         order = list(codes.items()) if i % 2 == 0 else list(codes.items())[::-1]
         for label, src in order:

@@ -6,6 +6,10 @@ labelled-frame metrics, predictions, saving its folder).
 
     .venv/bin/python benchmarks/population_every_frame.py              # 344 trials x 5 epochs
     .venv/bin/python benchmarks/population_every_frame.py --epochs 20
+    .venv/bin/python benchmarks/population_every_frame.py --against house --pairs 2   # this src/ vs house's
+
+`--against REV` runs this script with this checkout's `src/` and with REV's (`git archive`, on PYTHONPATH, which
+comes before the editable install), alternating, each in a fresh process.
 
 The timers wrap the two functions by module attribute (run_batch calls them by name); nothing else changes.
 CPU seconds are time.process_time (all threads of this process).
@@ -18,6 +22,8 @@ import _common
 _common.clean_blas_env()
 
 import argparse  # noqa: E402
+import os  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -44,11 +50,31 @@ def timed(name: str):
     setattr(population_task, name, wrapper)
 
 
+def against(rev: str, epochs: int, pairs: int) -> None:
+    """This script with this checkout's src/ and with REV's, alternating, each run in its own process."""
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory() as old:
+        archive = subprocess.run(["git", "archive", rev, "src"], cwd=root, capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", old], input=archive, check=True)
+        codes = [("this checkout", root / "src"), (rev, Path(old) / "src")]
+        for i in range(pairs):
+            for label, src in codes if i % 2 == 0 else codes[::-1]:
+                env = {**os.environ, "PYTHONPATH": str(src)}
+                cmd = [sys.executable, __file__, "--epochs", str(epochs)]
+                out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout
+                lines = [x for x in out.splitlines() if x.startswith(("sweep:", "every-frame", "rest of"))]
+                print(f"{label} (load {os.getloadavg()[0]:.1f}):\n  " + "\n  ".join(lines), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epochs", type=int, default=5)
+    parser.add_argument("--against", metavar="REV", help="this checkout's src/ vs REV's, alternating")
+    parser.add_argument("--pairs", type=int, default=2, help="with --against: pairs of runs")
     args = parser.parse_args()
     _common.print_machine()
+    if args.against:
+        return against(args.against, args.epochs, args.pairs)
     timed("_beyond_paper")
     timed("_finish")
     with tempfile.TemporaryDirectory() as tmp:
