@@ -65,9 +65,9 @@
 - id: c3d-duplicate-labels
   recipe: raw_c3d
   file: takes/neutral.c3d
-  args: {rename: {LTemple: RTemple}}
+  args: {rename: {LTemple: RTemple, LBrowInner: RBrowInner}}
   loader: read_c3d
-  problem: "duplicate point labels: RTemple"
+  problem: "duplicate point labels: RBrowInner, RTemple"
 
 - id: c3d-non-ascii-label
   recipe: raw_c3d
@@ -267,6 +267,13 @@
   loader: read_labels
   problem: "line 3: frame 3 of take 'facs' is already labelled on line 2"
 
+- id: labels-short-row
+  recipe: labels_drop_cell
+  file: labels.csv
+  args: {row: 0}
+  loader: read_labels
+  problem: "line 2: 53 cells, the header has 54"
+
 - id: labels-empty
   recipe: write_bytes
   file: labels.csv
@@ -316,6 +323,13 @@
   args: {key: markers, name: [HeadFrontLeft, HeadFrontRight, HeadBackLeft, HeadBackRight, LTemple], value: upper}
   loader: load_session
   problem: needs at least 3 markers in region 'rigid' for stabilisation, has 2
+
+- id: yaml-unknown-key
+  recipe: layout_set
+  file: session.yaml
+  args: {key: fps, value: 120}
+  loader: load_session
+  problem: "unknown key 'fps' (expected name, rate, units, takes, markers, shapes, meta)"
 
 - id: yaml-not-yaml
   recipe: write_bytes

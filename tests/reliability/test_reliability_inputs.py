@@ -8,10 +8,12 @@ system temp folder) for docs/reliability.md.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import os
+import re
 import shutil
 import struct
 import tempfile
@@ -30,7 +32,7 @@ from hypothesis import strategies as st
 
 from retarget_lab.cli.preview import read_weights_csv
 from retarget_lab.data.session import CaptureSession
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
 from retarget_lab.io.model_files import load_retargeter
 from retarget_lab.io.run_files import METRICS, atomic_write, save_result, write_json
@@ -192,6 +194,13 @@ def labels_set(
     _write_rows(path, [header, *data])
 
 
+def labels_drop_cell(path: Path, row: int = 0) -> None:
+    """Drop the last cell of one data row (row r is on line r + 2): a row shorter than the header."""
+    rows = _labels_rows(path)
+    rows[row + 1] = rows[row + 1][:-1]
+    _write_rows(path, rows)
+
+
 def labels_add_column(path: Path, name: str, value: str) -> None:
     rows = _labels_rows(path)
     _write_rows(path, [rows[0] + [name], *(r + [value] for r in rows[1:])])
@@ -272,6 +281,7 @@ RECIPES: dict[str, Callable[..., None]] = {
         drop_marker,
         trc_edit,
         labels_set,
+        labels_drop_cell,
         labels_add_column,
         labels_drop_column,
         layout_set,
@@ -374,6 +384,7 @@ def cli_results(valid_folder: Path, tmp_path_factory: pytest.TempPathFactory) ->
         return dict(zip(jobs, pool.map(run, jobs.values())))
 
 
+@pytest.mark.slow
 def test_valid_folder_runs(cli_results: dict[str, tuple]) -> None:
     proc, out, _ = cli_results["valid"]
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -394,6 +405,7 @@ def test_cli_one_line_exit_2_nothing_complete(case: dict[str, Any], cli_results:
     assert not leftovers  # no temporary file of an atomic write
 
 
+@pytest.mark.slow
 def test_cli_counts(cli_results: dict[str, tuple]) -> None:
     exit_2 = sum(cli_results[c["id"]][0].returncode == 2 for c in CASES)
     reliability_counts(cli_runs=len(cli_results), cli_exit_2=exit_2)
@@ -478,7 +490,7 @@ FUZZ = settings(
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 FUZZ_FILES = ["takes/neutral.c3d", "takes/facs.c3d", "labels.csv", "session.yaml"]
-_fuzz_outcomes = {"examples": 0, "retarget_errors": 0, "loaded": 0}
+FUZZ_COUNTS_EXAMPLES = 24  # test_fuzz_counts' own seeded mutations (fast tier), besides one control per file
 
 
 @pytest.fixture(scope="module")
@@ -501,6 +513,59 @@ def _mutate(data: bytes, edits: list[tuple[int, int]], cut: int | None, splice: 
     return bytes(out) + splice
 
 
+def cli_error_line(call: Callable[[], object]) -> str | None:
+    """`call` run as a console entry point runs it (retarget_lab.errors.exit_on_error): None if it returned, else
+    what it printed to stderr, once it exited with status 2. Any other exception propagates: a crash."""
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr):
+        try:
+            exit_on_error(call)()
+        except SystemExit as exit_:
+            assert exit_.code == 2, exit_.code
+            return stderr.getvalue()
+    assert stderr.getvalue() == ""
+    return None
+
+
+def assert_error_line(printed: str, folder: Path, path: Path | None) -> None:
+    """One line, `error: <where>: <problem>`, <where> the file the call read (`path`) or, for load_session, a
+    file of the folder (or the folder itself), <problem> a non-empty phrase."""
+    assert printed.endswith("\n") and printed.count("\n") == 1, repr(printed[:500])
+    inside = re.escape(str(folder)) + r"(?:/[^:\n]*)?"
+    where = re.escape(str(path)) if path is not None else inside
+    match = re.fullmatch(rf"error: (?P<where>{where}): (?P<problem>\S[^\n]*)\n", printed)
+    assert match, repr(printed[:500])
+
+
+def fuzz_one(valid_folder: Path, scratch: Path, name: str, data: bytes, valid: bytes | None) -> list[str]:
+    """Write `data` as file `name` of a copy of the valid folder, then load it with the file's own loader and with
+    load_session: each call must load or print one well-formed error line. `valid`: the file's valid bytes (data
+    equal to them must load). Returns "loaded" or "error" per call."""
+    folder = Path(tempfile.mkdtemp(dir=scratch)) / "s"
+    shutil.copytree(valid_folder, folder)
+    path = folder / name
+    if name.endswith(".trc"):
+        (folder / "takes" / "neutral.c3d").unlink()
+    path.write_bytes(data)
+    session = compact_session_cached()
+    direct = {
+        ".c3d": lambda: read_c3d(path),
+        ".trc": lambda: read_trc(path),
+        ".csv": lambda: read_labels(path, {t: len(a) for t, a in session.takes.items()}, session.shape_names),
+        ".yaml": lambda: load_session(folder),
+    }[path.suffix]
+    outcomes = []
+    for call, where in ((direct, None if path.suffix == ".yaml" else path), (lambda: load_session(folder), None)):
+        printed = cli_error_line(call)
+        if printed is not None:
+            assert_error_line(printed, folder, where)
+        assert printed is None or data != valid, f"the valid {name} did not load: {printed}"
+        outcomes.append("loaded" if printed is None else "error")
+    shutil.rmtree(folder.parent)
+    return outcomes
+
+
+@pytest.mark.slow
 @FUZZ
 @given(
     name=st.sampled_from([*FUZZ_FILES, "takes/neutral.trc"]),
@@ -520,61 +585,53 @@ def test_fuzz_session_folders(
     splice: bytes,
 ) -> None:
     """One file of a valid folder mutated (bytes changed, cut short, bytes appended): the file's own loader and
-    load_session raise nothing but RetargetError. Header edits aim at the C3D header and parameter section."""
-    folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
-    shutil.copytree(valid_folder, folder / "s")
-    folder = folder / "s"
+    load_session load it or give one `error: <file>: <problem>` line, and an unchanged file loads. Header edits aim
+    at the C3D header and parameter section."""
     data = _mutate(fuzz_base[name], [*edits, *header_edits], cut, splice)
-    path = folder / name
-    if name.endswith(".trc"):
-        (folder / "takes" / "neutral.c3d").unlink()
-    path.write_bytes(data)
-    session = compact_session_cached()
-    direct = {
-        ".c3d": lambda: read_c3d(path),
-        ".trc": lambda: read_trc(path),
-        ".csv": lambda: read_labels(path, {t: len(a) for t, a in session.takes.items()}, session.shape_names),
-        ".yaml": lambda: load_session(folder),
-    }[path.suffix]
-    for call in (direct, lambda: load_session(folder)):
-        _fuzz_outcomes["examples"] += 1
-        try:
-            call()
-            _fuzz_outcomes["loaded"] += 1
-        except RetargetError as err:
-            assert "\n" not in str(err)
-            _fuzz_outcomes["retarget_errors"] += 1
-    shutil.rmtree(folder.parent)
+    fuzz_one(valid_folder, tmp_path_factory.getbasetemp(), name, data, fuzz_base[name])
 
 
+@pytest.mark.slow
 @FUZZ
 @given(kind=st.sampled_from(["c3d", "trc", "csv", "yaml"]), data=st.binary(max_size=4096))
 def test_fuzz_random_bytes_as_each_file(
-    valid_folder: Path, tmp_path_factory: pytest.TempPathFactory, kind: str, data: bytes
+    valid_folder: Path, fuzz_base: dict[str, Any], tmp_path_factory: pytest.TempPathFactory, kind: str, data: bytes
 ) -> None:
-    folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
-    shutil.copytree(valid_folder, folder / "s")
-    folder = folder / "s"
+    """Random bytes as one file of a valid folder: its loader and load_session give one well-formed error line."""
     name = {"c3d": "takes/neutral.c3d", "trc": "takes/neutral.trc", "csv": "labels.csv", "yaml": "session.yaml"}[kind]
-    if kind == "trc":
-        (folder / "takes" / "neutral.c3d").unlink()
-    (folder / name).write_bytes(data)
-    _fuzz_outcomes["examples"] += 1
-    try:
-        load_session(folder)
-        _fuzz_outcomes["loaded"] += 1
-    except RetargetError as err:
-        assert "\n" not in str(err)
-        _fuzz_outcomes["retarget_errors"] += 1
-    shutil.rmtree(folder.parent)
+    fuzz_one(valid_folder, tmp_path_factory.getbasetemp(), name, data, fuzz_base[name])
 
 
-def test_fuzz_counts() -> None:
-    """Runs after the fuzz tests (file order): every loader call ended in a load or a RetargetError."""
-    assert _fuzz_outcomes["examples"] == _fuzz_outcomes["retarget_errors"] + _fuzz_outcomes["loaded"]
+def test_fuzz_counts(valid_folder: Path, fuzz_base: dict[str, Any], tmp_path: Path) -> None:
+    """A seeded batch of its own (one unchanged control per file, then random mutations): every loader call ends
+    in a load or one well-formed error line, the controls load, and the mutations are caught. The counts go to
+    reliability_counts()."""
+    rng = np.random.default_rng(0)
+    names = sorted(fuzz_base)
+    batch = [(name, fuzz_base[name]) for name in names]  # the controls
+    for _ in range(FUZZ_COUNTS_EXAMPLES):
+        name = names[rng.integers(len(names))]
+        edits = [(int(rng.integers(0, 2**20)), int(rng.integers(256))) for _ in range(rng.integers(1, 7))]
+        header = [(int(rng.integers(0, 1100)), int(rng.integers(256))) for _ in range(rng.integers(0, 5))]
+        cut = None if rng.random() < 0.5 else int(rng.integers(0, 2**20))
+        batch.append((name, _mutate(fuzz_base[name], [*edits, *header], cut, rng.bytes(rng.integers(0, 17)))))
+    outcomes: dict[str, int] = {"loaded": 0, "error": 0, "crash": 0}
+    crashes = []
+    for name, data in batch:
+        try:
+            for outcome in fuzz_one(valid_folder, tmp_path, name, data, fuzz_base[name]):
+                outcomes[outcome] += 1
+        except Exception as err:  # anything but a load or an error line, a malformed line included
+            outcomes["crash"] += 1
+            crashes.append(f"{name}: {type(err).__name__}: {err}"[:300])
     reliability_counts(
-        fuzz_loader_calls=_fuzz_outcomes["examples"],
+        fuzz_loader_calls=2 * len(batch),
         fuzz_examples_per_test=FUZZ_EXAMPLES,
-        fuzz_retarget_errors=_fuzz_outcomes["retarget_errors"],
-        fuzz_crashes=0,
+        fuzz_retarget_errors=outcomes["error"],
+        fuzz_loaded=outcomes["loaded"],
+        fuzz_crashes=outcomes["crash"],
     )
+    assert outcomes["crash"] == 0, crashes
+    assert outcomes["loaded"] + outcomes["error"] == 2 * len(batch)
+    assert outcomes["loaded"] >= 2 * len(names)  # at least the controls
+    assert outcomes["error"] >= 1  # the batch does hit the checks

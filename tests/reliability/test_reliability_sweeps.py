@@ -19,7 +19,10 @@ from pathlib import Path
 
 import optuna
 import pytest
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from optuna.trial import FrozenTrial, TrialState
+
+from hydra_plugins.retarget_lab_sweeper._params import parse_search_space
 
 BIN = Path(sys.executable).parent
 STUDY = "app"  # the default study name: ${hydra.job.name}
@@ -77,6 +80,27 @@ def point(trial: FrozenTrial) -> tuple:
     return tuple(sorted(trial.params.items()))
 
 
+def grid_points(args: list[str]) -> set[tuple]:
+    """Every point of the grid the sweep's `choice(...)` overrides span, as `point()` spells a stored trial."""
+    swept = [a for a in args if "=choice(" in a]
+    return {tuple(sorted(p.items())) for p in parse_search_space({}, swept, OverridesParser.create()).grid()}
+
+
+def tally(study: optuna.Study, expected: set[tuple]) -> dict[str, int]:
+    """What the storage holds against the grid: trials counted, grid points with no counted trial (lost),
+    counted trials beyond one per point (counted twice), counted trials off the grid, and trials left RUNNING."""
+    done = counted(study)
+    points = [point(t) for t in done]
+    return {
+        "expected": len(expected),
+        "counted": len(done),
+        "lost": len(expected - set(points)),
+        "counted_twice": len(points) - len(set(points)),
+        "off_grid": len(set(points) - expected),
+        "running": sum(t.state == TrialState.RUNNING for t in study.trials),
+    }
+
+
 def wait_for(study_url: str, done: int, deadline_s: float = 120, mid_trial: bool = True) -> None:
     """Until `done` trials are COMPLETE and (mid_trial) the running one has reported an epoch value."""
     deadline = time.monotonic() + deadline_s
@@ -129,10 +153,19 @@ def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) ->
     assert len(killed) == 1 and len(before) >= 2
     assert not (Path(killed[0].user_attrs.get("job_dir", tmp_path / "none")) / "metrics.json").exists()
 
-    result = ok(sweep(tmp_path, *KILL_GRID))
+    result = sweep(tmp_path, *KILL_GRID)
     study = load(url)
+    counts = tally(study, grid_points(KILL_GRID))  # measured on the storage, then asserted
+    reliability_counts(
+        sigkills=1,
+        kill_trials_expected=counts["expected"],
+        kill_trials_counted=counts["counted"],
+        trials_lost=counts["lost"],
+        trials_counted_twice=counts["counted_twice"],
+    )
+    ok(result)
+    assert counts == {"expected": 8, "counted": 8, "lost": 0, "counted_twice": 0, "off_grid": 0, "running": 0}
     done = counted(study)
-    assert len(done) == 8 and len({point(t) for t in done}) == 8  # the whole grid, each point once
     assert all(t.state == TrialState.COMPLETE for t in done)
     assert {t.number: (t.params, t.value) for t in done if t.number in before} == before  # kept as they were
     interrupted = [t for t in study.trials if "discarded" in t.user_attrs]
@@ -142,13 +175,6 @@ def test_sigkill_mid_trial_then_resume_keeps_every_trial_once(tmp_path: Path) ->
     for trial in done:
         assert (Path(trial.user_attrs["job_dir"]) / "metrics.json").is_file()
     assert "trials 8/8" in result.stderr
-    reliability_counts(
-        sigkills=1,
-        kill_trials_expected=8,
-        kill_trials_counted=len(done),
-        trials_lost=8 - len({point(t) for t in done}),
-        trials_counted_twice=len(done) - len({point(t) for t in done}),
-    )
 
 
 # ---------------------------------------------------------------------------------------------- Ctrl-C mid-trial
@@ -197,19 +223,31 @@ def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: s
     assert all(t.state == TrialState.FAIL for t in interrupted)
     assert all(t.user_attrs["fail_reason"].startswith("interrupted") for t in interrupted)
 
-    result = ok(sweep(tmp_path, *args))
-    done = counted(load(url))
-    assert len(done) == (4 if running == 4 else 8)
-    assert len({point(t) for t in done}) == len(done) and all(t.state == TrialState.COMPLETE for t in done)
+    result = sweep(tmp_path, *args)
+    study = load(url)
+    counts = tally(study, grid_points(args))  # measured on the storage, then asserted
+    reliability_counts(
+        sigints=1,
+        sigint_trials_interrupted=len(interrupted),
+        sigint_trials_counted=counts["counted"],
+        trials_lost=counts["lost"],
+        trials_counted_twice=counts["counted_twice"],
+    )
+    ok(result)
+    n = 8 if running == 1 else 4
+    assert counts == {"expected": n, "counted": n, "lost": 0, "counted_twice": 0, "off_grid": 0, "running": 0}
+    done = counted(study)
+    assert all(t.state == TrialState.COMPLETE for t in done)
     assert {point(t) for t in interrupted} <= {point(t) for t in done}
-    assert result.stderr.strip().splitlines()[-1].startswith(f"trials {len(done)}/{len(done)} done")
-    reliability_counts(sigints=1, sigint_trials_interrupted=len(interrupted), sigint_trials_counted=len(done))
+    assert result.stderr.strip().splitlines()[-1].startswith(f"trials {n}/{n} done")
 
 
 # ---------------------------------------------------------------------------------------------- concurrent workers
 @pytest.mark.slow
-@pytest.mark.parametrize("workers", [2, 3])
-def test_concurrent_workers_share_one_grid(tmp_path: Path, workers: int) -> None:
+@pytest.mark.parametrize(("workers", "n_jobs"), [(2, 2), (3, 1)])
+def test_concurrent_workers_share_one_grid(tmp_path: Path, workers: int, n_jobs: int) -> None:
+    """Two or three sweepers started at once on a fresh storage (they race to create the study), asking one or two
+    trials per batch: together they run the 3 x 3 grid, each point once."""
     args = [
         *ANN,
         "model.epochs=60",
@@ -217,27 +255,27 @@ def test_concurrent_workers_share_one_grid(tmp_path: Path, workers: int) -> None
         "model.hidden=choice([4],[6],[8])",
         *GRID,
         "hydra.sweeper.n_trials=100",
+        f"hydra.sweeper.n_jobs={n_jobs}",
     ]
     processes = [sweep(tmp_path, *args, wait=False) for _ in range(workers)]  # all start on a fresh storage
-    for process in processes:
-        _, err = process.communicate(timeout=300)
-        assert process.returncode == 0, err[-3000:]
-        assert "Traceback" not in err
+    ended = [(process.communicate(timeout=300)[1], process.returncode) for process in processes]
     study = load(sqlite(tmp_path / "sweep" / "optuna.db"))
-    done = counted(study)
-    points = {point(t) for t in done}
-    assert len(done) == 9 and len(points) == 9
-    assert all(t.state == TrialState.COMPLETE for t in done)
-    assert all(t.state != TrialState.RUNNING for t in study.trials)
-    assert all(t.user_attrs["discarded"].startswith("surplus") for t in study.trials if "discarded" in t.user_attrs)
-    assert len({t.user_attrs["job_dir"] for t in done}) == 9
+    counts = tally(study, grid_points(args))  # measured on the storage, then asserted
     reliability_counts(
         concurrent_workers=workers,
-        concurrent_trials_expected=9,
-        concurrent_trials_counted=len(done),
-        trials_lost=9 - len(points),
-        trials_counted_twice=len(done) - len(points),
+        concurrent_trials_expected=counts["expected"],
+        concurrent_trials_counted=counts["counted"],
+        trials_lost=counts["lost"],
+        trials_counted_twice=counts["counted_twice"],
     )
+    for err, returncode in ended:
+        assert returncode == 0, err[-3000:]
+        assert "Traceback" not in err
+    assert counts == {"expected": 9, "counted": 9, "lost": 0, "counted_twice": 0, "off_grid": 0, "running": 0}
+    done = counted(study)
+    assert all(t.state == TrialState.COMPLETE for t in done)
+    assert all(t.user_attrs["discarded"].startswith("surplus") for t in study.trials if "discarded" in t.user_attrs)
+    assert len({t.user_attrs["job_dir"] for t in done}) == 9
 
 
 # ---------------------------------------------------------------------------------------------- unwritable output
@@ -301,10 +339,11 @@ def test_job_folder_that_cannot_be_created(tmp_path: Path, stored: Path) -> None
     study = load(sqlite(stored))
     assert len(counted(study)) == 1 and all(t.state != TrialState.RUNNING for t in study.trials)
     (tmp_path / "sweep" / "1").unlink()
-    ok(sweep(tmp_path, *args))
-    done = counted(load(sqlite(stored)))
-    assert len(done) == 2 and len({point(t) for t in done}) == 2
-    reliability_counts(unwritable_outputs=1, trials_lost=2 - len({point(t) for t in done}))
+    result = sweep(tmp_path, *args)
+    counts = tally(load(sqlite(stored)), grid_points(args))
+    reliability_counts(unwritable_outputs=1, trials_lost=counts["lost"], trials_counted_twice=counts["counted_twice"])
+    ok(result)
+    assert counts == {"expected": 2, "counted": 2, "lost": 0, "counted_twice": 0, "off_grid": 0, "running": 0}
 
 
 def test_run_folder_that_cannot_be_created(tmp_path: Path) -> None:
@@ -389,30 +428,29 @@ def test_storage_that_goes_away_mid_sweep(tmp_path: Path) -> None:
 
     before = {t.number: (t.params, t.value) for t in load(storage()).trials if t.state == TrialState.COMPLETE}
     assert len(before) >= 2
-    ok(sweep(tmp_path, *args))
-    done = counted(load(storage()))
-    points = {point(t) for t in done}
-    assert len(done) == 6 and len(points) == 6 and all(t.state == TrialState.COMPLETE for t in done)
+    result = sweep(tmp_path, *args)
+    study = load(storage())
+    counts = tally(study, grid_points(args))  # measured on the storage, then asserted
+    reliability_counts(storage_losses=1, trials_lost=counts["lost"], trials_counted_twice=counts["counted_twice"])
+    ok(result)
+    assert counts == {"expected": 6, "counted": 6, "lost": 0, "counted_twice": 0, "off_grid": 0, "running": 0}
+    done = counted(study)
+    assert all(t.state == TrialState.COMPLETE for t in done)
     assert {t.number: (t.params, t.value) for t in done if t.number in before} == before
-    reliability_counts(storage_losses=1, trials_lost=6 - len(points), trials_counted_twice=len(done) - len(points))
 
 
 # ---------------------------------------------------------------------------------------------- divergence
 @pytest.mark.slow
 def test_diverging_network_fails_its_trial_and_the_sweep_goes_on(tmp_path: Path) -> None:
-    ok(
-        sweep(
-            tmp_path,
-            *ANN,
-            "model.epochs=100",
-            "model.learning_rate=choice(0.01,100)",
-            "model.hidden=choice([5],[10])",
-            *GRID,
-        )
-    )  # the default max_failure_rate, 0.5, lets 2 of 4 fail
-    trials = counted(load(sqlite(tmp_path / "sweep" / "optuna.db")))
-    assert len(trials) == 4
+    args = [*ANN, "model.epochs=100", "model.learning_rate=choice(0.01,100)", "model.hidden=choice([5],[10])", *GRID]
+    result = sweep(tmp_path, *args)  # the default max_failure_rate, 0.5, lets 2 of 4 fail
+    study = load(sqlite(tmp_path / "sweep" / "optuna.db"))
+    counts = tally(study, grid_points(args))
+    trials = counted(study)
     diverged = [t for t in trials if t.params["model.learning_rate"] == 100]
+    reliability_counts(diverging_trials=len(diverged), trials_lost=counts["lost"])
+    ok(result)
+    assert counts == {"expected": 4, "counted": 4, "lost": 0, "counted_twice": 0, "off_grid": 0, "running": 0}
     assert len(diverged) == 2
     for t in diverged:
         assert t.state == TrialState.FAIL
@@ -422,4 +460,3 @@ def test_diverging_network_fails_its_trial_and_the_sweep_goes_on(tmp_path: Path)
         if t not in diverged:
             assert t.state == TrialState.COMPLETE and t.value is not None
             assert (Path(t.user_attrs["job_dir"]) / "metrics.json").is_file()
-    reliability_counts(diverging_trials=len(diverged), trials_lost=0)

@@ -1,21 +1,19 @@
 """Sweep identity: a re-run with another configuration never reuses the stored study silently (exit 2 naming
-the keys), the same configuration resumes, a killed sweep resumes, and `hydra.sweeper.resume=force` adds to it.
+the keys), the same configuration resumes, and `hydra.sweeper.resume=force` adds to it. (A killed sweep resumes:
+tests/reliability/test_reliability_sweeps.py.)
 
 The real `retarget-lab -m` on a 2-point grid of RBFNs without a shape search (well under a second a trial).
 """
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import optuna
 import pytest
 from helpers import ROOT
-from optuna.trial import TrialState
 
 from retarget_lab.sweep.identity import differences, fingerprint, identity
 
@@ -114,30 +112,3 @@ def test_force_adds_to_the_study_and_stores_the_new_configuration(tmp_path: Path
     assert len(stored.trials) == 2 and stored.user_attrs["fingerprint"] != old
     assert stored.user_attrs["config"]["data.seed"] == 1
     assert sweep(sweep_dir, "data.seed=1").returncode == 0  # the stored configuration is now seed 1's
-
-
-@pytest.mark.slow
-def test_a_killed_sweep_resumes(tmp_path: Path) -> None:
-    """SIGKILL while the second trial runs (slowed by a shape search): the same command completes the grid."""
-    sweep_dir = tmp_path / "sweep"
-    slow = ["model.kernel=choice(multiquadric,inverse)", "model.shape_search=true", "model.shape_step=0.002"]
-    process = sweep(sweep_dir, *slow, wait=False)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            time.sleep(0.2)
-            try:
-                states = [t.state for t in study(sweep_dir).trials]
-            except Exception:  # not created yet
-                continue
-            if states.count(TrialState.COMPLETE) == 1 and TrialState.RUNNING in states:
-                break
-    finally:
-        process.send_signal(signal.SIGKILL)
-        process.communicate()
-    result = sweep(sweep_dir, *slow)
-    assert result.returncode == 0, result.stderr[-3000:]
-    trials = study(sweep_dir).trials
-    done = [t for t in trials if t.state == TrialState.COMPLETE]
-    assert sorted(t.params["model.kernel"] for t in done) == ["inverse", "multiquadric"]
-    assert [t.user_attrs.get("discarded", "")[:11] for t in trials if t.state == TrialState.FAIL] == ["interrupted"]

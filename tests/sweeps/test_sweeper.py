@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import optuna
@@ -241,61 +239,6 @@ def test_rerun_tops_up(tmp_path: Path) -> None:
     assert [(t.number, t.params, t.value, t.datetime_complete) for t in after[:4]] == before
     ok(run_app(tmp_path, *TPE, "hydra.sweeper.n_trials=6"))  # already there: nothing to do
     assert len(load(tmp_path).trials) == 6
-
-
-GRID5 = ["x=range(0, 5)", "hydra.sweeper.sampler.type=grid", "hydra.sweeper.n_trials=50"]
-
-
-@pytest.mark.slow
-def test_killed_sweep_resumes_without_loss_or_duplicates(tmp_path: Path) -> None:
-    args = [*GRID5, "sleep=0.1"]
-    process = run_app(tmp_path, *args, wait=False)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.3)
-            if (tmp_path / "sweep" / "optuna.db").exists():
-                try:
-                    trials = load(tmp_path).trials
-                except Exception:  # the study is not there yet, or this reader raced the sweeper to create it
-                    continue
-                if sum(t.state == TrialState.COMPLETE for t in trials) >= 2 and trials[-1].state == TrialState.RUNNING:
-                    break
-    finally:
-        process.send_signal(signal.SIGKILL)
-        process.wait()
-    before = {t.number: (t.params, t.value) for t in load(tmp_path).trials if t.state == TrialState.COMPLETE}
-    assert len(before) >= 2
-    ok(run_app(tmp_path, *args))
-    study = load(tmp_path)
-    done = counted(study)
-    assert sorted(t.params["x"] for t in done) == [0, 1, 2, 3, 4]  # the grid, each point once
-    assert all(t.state == TrialState.COMPLETE for t in done)
-    assert {t.number: (t.params, t.value) for t in done if t.number in before} == before
-    interrupted = [t for t in study.trials if "discarded" in t.user_attrs]
-    assert len(interrupted) == 1 and interrupted[0].user_attrs["discarded"].startswith("interrupted")
-
-
-@pytest.mark.slow
-def test_two_concurrent_sweeps_share_one_grid(tmp_path: Path) -> None:
-    args = [
-        "x=range(0, 6)",
-        "opt=adam,sgd",
-        "hydra.sweeper.sampler.type=grid",
-        "hydra.sweeper.n_jobs=2",
-        "hydra.sweeper.n_trials=100",
-        "epochs=3",
-        "sleep=0.05",
-    ]
-    ok(run_app(tmp_path, *args, "hydra.sweeper.n_trials=1"))  # create the study first, so both start at once
-    processes = [run_app(tmp_path, *args, wait=False) for _ in range(2)]
-    for process in processes:
-        _, err = process.communicate(timeout=300)
-        assert process.returncode == 0, err.decode()[-3000:]
-    done = counted(load(tmp_path))
-    points = [(t.params["x"], t.params["opt"]) for t in done]
-    assert len(points) == 12 and len(set(points)) == 12
-    assert all(t.state == TrialState.COMPLETE for t in done)
 
 
 PRUNERS = {
