@@ -9,7 +9,6 @@ sys.executable, and the test checks it.
 from __future__ import annotations
 
 import base64
-import os
 import sys
 from pathlib import Path
 
@@ -32,6 +31,7 @@ def _images(cell) -> list[bytes]:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(EXPECTED_IMAGES))
 def test_notebook_runs(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     path = NOTEBOOKS / name
@@ -56,6 +56,53 @@ def test_notebook_runs(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     assert len(images) >= EXPECTED_IMAGES[name], f"{name}: {len(images)} images"
     assert all(img.startswith(PNG) and len(img) > 2000 for img in images)
     assert all(c.get("execution_count") for c in code), "a cell did not run"
-    if name == "rbfn_vs_ann.ipynb":
-        assert (tmp_path / "sweeps_nb").is_dir() and any((tmp_path / "sweeps_nb").glob("*/optuna.db"))
-    assert os.environ["RETARGET_LAB_QUICK"] == "1"
+    PRODUCED[name](code, tmp_path)
+
+
+def _text(cell) -> str:
+    """What a cell printed and displayed, as text."""
+    return "".join(out.get("text", "") + out.get("data", {}).get("text/plain", "") for out in cell.outputs)
+
+
+def _rbfn_vs_ann(code: list, tmp_path: Path) -> None:
+    """The two sweeps it ran are in its folder, in their quick size (RETARGET_LAB_QUICK reached the kernel):
+    3 ANN trials of 200 epochs, one RBFN trial per quick kernel, every trial complete."""
+    from retarget_lab.reports import load_sweep
+
+    ann = load_sweep(tmp_path / "sweeps_nb" / "ann_epochs_200").trials
+    rbf = load_sweep(tmp_path / "sweeps_nb" / "rbf_kernels_3").trials
+    assert len(ann) == 3 and set(ann["state"]) == {"COMPLETE"} and set(ann["config/model.epochs"]) == {200}
+    assert set(rbf["state"]) == {"COMPLETE"}
+    assert sorted(rbf["config/model.kernel"]) == ["gaussian", "linear", "multiquadric"]
+    assert "'RBFN'" in _text(code[-2]) and "'ANN'" in _text(code[-2])  # the two models' test MSEs
+
+
+def _preprocessing(code: list, tmp_path: Path) -> None:
+    """Its test-MSE table has a row per model and preprocessing variant."""
+    from retarget_lab.reports.notebook import PREPROCESSING_VARIANTS
+
+    table = _text(code[2])
+    assert "RBFN" in table and "ANN" in table
+    assert all(variant in table for variant in PREPROCESSING_VARIANTS), table
+
+
+def _your_data(code: list, tmp_path: Path) -> None:
+    """It saved the embedded session as a folder, loaded it back and says so with the session's own counts, and
+    retargeted the take with the most test frames, frame by frame."""
+    from retarget_lab.data.embedded import make_session
+    from retarget_lab.reports.notebook import test_take
+
+    session = make_session(seed=0)
+    summary = (
+        f"{session.name}: {len(session.takes)} takes, {len(session.marker_names)} markers, "
+        f"{len(session.shape_names)} blendshapes, labelled frames per split:"
+    )
+    assert _text(code[1]).startswith(summary), _text(code[1])
+    take = test_take(session)
+    retargeted = [c for c in code if _text(c).startswith(f"{take}: ")]
+    assert retargeted and _text(retargeted[0]).startswith(
+        f"{take}: {len(session.takes[take])} frames at {session.rate:g} Hz"
+    ), [_text(c) for c in code]
+
+
+PRODUCED = {"rbfn_vs_ann.ipynb": _rbfn_vs_ann, "preprocessing.ipynb": _preprocessing, "your_data.ipynb": _your_data}

@@ -1,5 +1,6 @@
 """scikit-learn's estimator checks for both regressors."""
 
+import pytest
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from retarget_lab.models import ANNRegressor, RBFNRegressor
@@ -16,10 +17,14 @@ def expected_failed_checks(estimator) -> dict[str, str]:
 # ANNRegressor() exactly as a user constructs it (full batch, Adam, the MSE, 500 epochs). The earlier defaults,
 # full-batch SGD with lr 0.01 on the summed loss, failed check_regressors_train (R^2 > 0.5 on 200 samples: a
 # step 200x that of 33 samples saturates the sigmoids). The paper's preset (ANNRegressor.paper(), per-sample)
-# is covered by tests/test_ann.py and tests/test_pybrain_equivalence.py.
-@parametrize_with_checks(
-    [RBFNRegressor(), ANNRegressor()],
-    expected_failed_checks=expected_failed_checks,
-)
+# is covered by tests/unit/test_ann.py and tests/reproduction/test_pybrain_equivalence.py. The RBFN's checks take
+# about a second in all (fast tier); the ANN's, 500 epochs a fit, 22 s of CPU (slow tier).
+@parametrize_with_checks([RBFNRegressor()], expected_failed_checks=expected_failed_checks)
 def test_sklearn_compatible(estimator, check):
+    check(estimator)
+
+
+@pytest.mark.slow
+@parametrize_with_checks([ANNRegressor()], expected_failed_checks=expected_failed_checks)
+def test_sklearn_compatible_ann(estimator, check):
     check(estimator)

@@ -24,8 +24,16 @@ def one_blas_thread():
         yield
 
 
-@parametrize_with_checks([KRRRegressor(), GPRegressor(), RBFIRegressor()])
+# The kernel ridge's checks take about a second in all (fast tier); the GP's and RBFInterpolator's fits on the
+# checks' 200 samples take 6 and 17 s of CPU, so they run with the slow tests.
+@parametrize_with_checks([KRRRegressor()])
 def test_sklearn_compatible(estimator, check):
+    check(estimator)
+
+
+@pytest.mark.slow
+@parametrize_with_checks([GPRegressor(), RBFIRegressor()])
+def test_sklearn_compatible_gp_rbfi(estimator, check):
     check(estimator)
 
 
