@@ -16,6 +16,7 @@ def _run(tmp_path, *overrides):
     return proc, _metrics(tmp_path)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["rbfn", "ann"])
 def test_default_run_beats_mean_baseline_in_every_region(tmp_path, model):
     proc, m = _run(tmp_path, f"model={model}")
@@ -36,6 +37,7 @@ def test_default_run_beats_mean_baseline_in_every_region(tmp_path, model):
     assert "objective (val MSE)" in proc.stdout + proc.stderr
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_metrics(tmp_path):
     a = _run(tmp_path / "a", "model=ann", "model.epochs=200")[1]
     b = _run(tmp_path / "b", "model=ann", "model.epochs=200")[1]
@@ -43,6 +45,7 @@ def test_same_seed_gives_identical_metrics(tmp_path):
     assert a == b
 
 
+@pytest.mark.slow
 def test_paper_selection_on_test_is_marked_optimistic(tmp_path):
     m = _run(tmp_path, "model.select_on=test")[1]
     assert all(v["optimistic"] for v in m["shape"].values())
@@ -51,18 +54,25 @@ def test_paper_selection_on_test_is_marked_optimistic(tmp_path):
 @pytest.mark.parametrize(
     "overrides, where",
     [
+        # two option checks in the fast tier (about 1.2 s of CPU each, the app's start); the rest with the slow
+        # tests (the corpus, tests/bad_inputs/cases.yaml, checks the other options' messages too)
         (["model.kernel=foo"], "model.kernel"),
-        (["preprocess.pca_variance=1.5"], "preprocess.pca_variance"),
-        (["preprocess.pca_variance=0"], "preprocess.pca_variance"),
-        (["preprocess.pca_components=100"], "preprocess.pca_components"),
         (["model=ann", "model.epochs=-3"], "model.epochs"),
-        (["model=ann", "model.learning_rate=0"], "model.learning_rate"),
-        (["model=ann", "model.activation=relu6"], "model.activation"),
-        (["preprocess.scale=[1,0]"], "preprocess.scale"),
-        (["data._target_=broken_sessions.nan_in_every_training_frame"], "data: no 'train' frame left"),
-        (["data._target_=broken_sessions.region_without_markers"], "region 'chin_only'"),
-        (["data._target_=broken_sessions.empty_marker_set"], "marker set is empty"),
-        (["data.noise_mm=-1"], "data.noise_mm"),
+        *(
+            pytest.param(overrides, where, marks=pytest.mark.slow)
+            for overrides, where in [
+                (["preprocess.pca_variance=1.5"], "preprocess.pca_variance"),
+                (["preprocess.pca_variance=0"], "preprocess.pca_variance"),
+                (["preprocess.pca_components=100"], "preprocess.pca_components"),
+                (["model=ann", "model.learning_rate=0"], "model.learning_rate"),
+                (["model=ann", "model.activation=relu6"], "model.activation"),
+                (["preprocess.scale=[1,0]"], "preprocess.scale"),
+                (["data._target_=broken_sessions.nan_in_every_training_frame"], "data: no 'train' frame left"),
+                (["data._target_=broken_sessions.region_without_markers"], "region 'chin_only'"),
+                (["data._target_=broken_sessions.empty_marker_set"], "marker set is empty"),
+                (["data.noise_mm=-1"], "data.noise_mm"),
+            ]
+        ),
     ],
 )
 def test_bad_input_is_one_line_exit_2(tmp_path, overrides, where):

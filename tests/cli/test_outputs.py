@@ -40,6 +40,7 @@ def umask():
     os.umask(old)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mask", [0o022, 0o027, 0o002])
 def test_atomic_writes_follow_the_umask(tmp_path, umask, mask):
     umask(mask)
@@ -62,6 +63,7 @@ def test_atomic_writes_follow_the_umask(tmp_path, umask, mask):
     assert shared_mode() == 0o666 & ~mask and shared_mode(directory=True) == 0o777 & ~mask
 
 
+@pytest.mark.slow
 def test_commands_write_0644_under_umask_022(tmp_path):
     """A run (with its model folder), an exported session and a retargeted take, as the console scripts write them
     in a child process whose umask is 022: every file 0644, every folder 0755."""
@@ -89,6 +91,7 @@ def test_commands_write_0644_under_umask_022(tmp_path):
     assert np.isfinite(pd.read_csv(tmp_path / "out" / "weights.csv").select_dtypes("number").to_numpy()).any()
 
 
+@pytest.mark.slow
 def test_curves_format_csv_on_request(tmp_path):
     args = ["model=ann", "model.epochs=5", "curves_format=csv", "hydra.run.dir=run"]
     done = run_cli("retarget-lab", *args, cwd=tmp_path)

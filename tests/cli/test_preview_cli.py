@@ -17,6 +17,7 @@ def weights_csv(tmp_path_factory, embedded_session):
     return write_take(result, tmp_path_factory.mktemp("preview") / "happy.csv")[0]
 
 
+@pytest.mark.slow
 def test_frame_and_curves_are_non_blank_pngs(tmp_path, weights_csv):
     proc = run_cli(
         "retarget-lab-preview",

@@ -31,6 +31,7 @@ def _check_code_and_environment(record: dict) -> None:
         }
 
 
+@pytest.mark.slow
 def test_run_records_code_environment_and_data(tmp_path):
     done = run_cli("retarget-lab", "hydra.run.dir=run", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
@@ -73,6 +74,7 @@ def test_git_state_of_the_checkout():
     assert state is not None and len(state["commit"]) == 40 and isinstance(state["dirty"], bool)
 
 
+@pytest.mark.slow
 def test_study_records_provenance_at_creation_and_at_each_sweep(tmp_path):
     args = ["-m", "+sweeps=rbf_kernels", "hydra.sweep.dir=sweep"]
     done = run_cli("retarget-lab", *args, "hydra.sweeper.n_trials=1", cwd=tmp_path)

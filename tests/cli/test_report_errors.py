@@ -4,6 +4,7 @@ columns (before: a KeyError traceback) and an --out that cannot be written (befo
 from __future__ import annotations
 
 import optuna
+import pytest
 from helpers import run_cli
 
 
@@ -18,6 +19,7 @@ def _sweep(tmp_path):
     return sweep, job
 
 
+@pytest.mark.slow
 def test_a_curves_csv_missing_columns_is_one_line(tmp_path) -> None:
     sweep, job = _sweep(tmp_path)
     (job / "curves.csv").write_text("epoch,region\n1,upper\n")
@@ -26,6 +28,7 @@ def test_a_curves_csv_missing_columns_is_one_line(tmp_path) -> None:
     assert proc.stderr.splitlines() == [f"error: {job / 'curves.csv'}: missing columns: split, mse (has epoch, region)"]
 
 
+@pytest.mark.slow
 def test_an_unwritable_out_is_one_line_before_any_work(tmp_path) -> None:
     sweep, _ = _sweep(tmp_path)
     (tmp_path / "plain").write_text("x")

@@ -21,6 +21,7 @@ def rig_session():
     return load_rig_session("ict", "alex_rom_3", seed=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", [{"name": "rbfn"}, {"name": "ann", "hidden": [20], "epochs": 1500}])
 def test_trained_pipeline_beats_the_mean_in_every_region(rig_session, model):
     m = run_experiment(rig_session, model=model).metrics
@@ -28,6 +29,7 @@ def test_trained_pipeline_beats_the_mean_in_every_region(rig_session, model):
         assert m["mse"]["test"][region] < m["baseline_mse"]["test"][region], (region, m["mse"]["test"])
 
 
+@pytest.mark.slow
 def test_train_save_export_retarget(tmp_path, rig_session):
     result = run_experiment(rig_session, model={"name": "rbfn"})
     model_dir = save_retargeter(result.retargeter, tmp_path / "model", meta={"units": "mm", "rate": rig_session.rate})

@@ -10,11 +10,13 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
 from helpers import BIN, ROOT, run_cli
 
 FAST = ["model.shape_search=false"]
 
 
+@pytest.mark.slow
 def test_a_finished_run_is_not_mixed_with_a_second(tmp_path) -> None:
     out = tmp_path / "run"
     first = run_cli("retarget-lab", f"hydra.run.dir={out}", *FAST)
@@ -47,6 +49,7 @@ def _locked(path: Path) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_a_run_still_going_stops_the_second_even_with_overwrite(tmp_path) -> None:
     out = tmp_path / "run"
     args = ["model=ann", "model.epochs=4000", "model.hidden=[25,25]"]

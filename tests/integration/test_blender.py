@@ -24,7 +24,10 @@ SHAPES = [*ARKIT_SHAPES, "cheekPuffLeft", MESH_LACKS]  # 52 on the mesh, one mor
 
 if BLENDER is None and os.environ.get("CI") == "true":
     pytest.fail("CI=true but blender is not installed (.ci/run installs it with apt-get)", pytrace=False)
-pytestmark = pytest.mark.skipif(BLENDER is None, reason="Blender is not installed (apt-get install -y blender)")
+pytestmark = [
+    pytest.mark.slow,  # each test starts headless Blender
+    pytest.mark.skipif(BLENDER is None, reason="Blender is not installed (apt-get install -y blender)"),
+]
 
 # Runs inside Blender: a triangle with a Basis and one shape key per name, made active; then apply_weights.py as
 # Blender runs a script (its own __file__, nothing after "--"), timed; then what the F-curves hold, as JSON.

@@ -7,11 +7,13 @@ import subprocess
 import sys
 import zipfile
 
+import pytest
 from helpers import ROOT, run_cli
 
 from retarget_lab.cli.configs import CONF_DIR, sweeps_root
 
 
+@pytest.mark.slow
 def test_wheel_carries_configs_sweeps_and_assets(tmp_path):
     done = subprocess.run(
         [
@@ -52,6 +54,7 @@ def test_configs_are_found_through_the_package():
     assert (ROOT / "conf").samefile(CONF_DIR)  # the editable install reads the checkout's folders themselves
 
 
+@pytest.mark.slow
 def test_a_user_config_dir_adds_a_sweep(tmp_path):
     (tmp_path / "mine" / "sweeps").mkdir(parents=True)
     sweep = "# @package _global_\n# Linear RBF.\nmodel:\n  kernel: linear\n"

@@ -45,6 +45,7 @@ def copy(folder, tmp_path) -> Path:
     return Path(shutil.copytree(folder, tmp_path / "s"))
 
 
+@pytest.mark.slow
 def test_labels_with_100k_duplicate_columns_is_linear_and_names_a_few(copy) -> None:
     labels = copy / "labels.csv"
     lines = labels.read_text().splitlines()
@@ -59,6 +60,7 @@ def test_labels_with_100k_duplicate_columns_is_linear_and_names_a_few(copy) -> N
     assert message == f"{labels}: unknown blendshapes: u0, u1, u2 and 99997 more"
 
 
+@pytest.mark.slow
 def test_a_yaml_alias_bomb_is_refused(copy) -> None:
     layout = copy / "session.yaml"
     bomb = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
@@ -81,6 +83,7 @@ def test_duplicate_keys_in_session_yaml_are_refused(copy) -> None:
     assert str(err.value) == f"{layout}: duplicate key 'rate' (line {n})"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["labels.csv", "session.yaml", "takes/neutral.c3d"])
 def test_a_fifo_or_a_device_is_refused_at_once(copy, name: str) -> None:
     path = copy / name
@@ -101,6 +104,7 @@ def model(tmp_path_factory, embedded_session) -> Path:
     return save_retargeter(rt, tmp_path_factory.mktemp("model") / "model")
 
 
+@pytest.mark.slow
 def test_an_undeclared_npz_member_is_never_decompressed(model, tmp_path) -> None:
     """A ~1 MB arrays.npz with an undeclared 1 GiB member: refused from the archive's listing."""
     folder = Path(shutil.copytree(model, tmp_path / "m"))
@@ -115,6 +119,7 @@ def test_an_undeclared_npz_member_is_never_decompressed(model, tmp_path) -> None
     assert message == f"{folder / 'arrays.npz'}: holds arrays model.json does not declare: junk"
 
 
+@pytest.mark.slow
 def test_a_declared_member_larger_than_declared_is_refused(model, tmp_path) -> None:
     folder = Path(shutil.copytree(model, tmp_path / "m"))
     manifest = json.loads((folder / "model.json").read_text())
@@ -127,6 +132,7 @@ def test_a_declared_member_larger_than_declared_is_refused(model, tmp_path) -> N
     assert message.startswith(f"{folder / 'arrays.npz'}: array {name!r} is ") and "more than its declared" in message
 
 
+@pytest.mark.slow
 def test_deeply_nested_model_json_is_one_line(model, tmp_path) -> None:
     folder = Path(shutil.copytree(model, tmp_path / "m"))
     (folder / "model.json").write_text("[" * 1_000_000 + "]" * 1_000_000)

@@ -43,6 +43,7 @@ def exported(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("limit", [20_000, 1_000_000])  # RLIMIT_FSIZE is per file: the largest take fails
 def test_a_full_disk_leaves_nothing_behind(tmp_path, limit: int) -> None:
     out = tmp_path / "session"
@@ -58,6 +59,7 @@ def test_a_full_disk_leaves_nothing_behind(tmp_path, limit: int) -> None:
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging folder left
 
 
+@pytest.mark.slow
 def test_a_failed_overwrite_leaves_the_folder_as_it_was(exported, tmp_path) -> None:
     import shutil
 

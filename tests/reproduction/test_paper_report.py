@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from helpers import ROOT
 from matplotlib.image import imread
 
@@ -64,6 +65,7 @@ def _check_common(out: Path) -> tuple[dict[str, list[str]], dict]:
     return rows, claims
 
 
+@pytest.mark.slow
 def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
     out = tmp_path / "paper"
     # the rig session comes from the packed asset: no shared data is looked up
@@ -79,6 +81,7 @@ def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
     assert claims["settings"]["seeds"] == [0, 1]
 
 
+@pytest.mark.slow
 def test_paper_report_quick_without_rig(tmp_path: Path) -> None:
     out = tmp_path / "paper"
     env = {**os.environ, "RETARGET_LAB_ROOT": str(ROOT)}
@@ -91,6 +94,7 @@ def test_paper_report_quick_without_rig(tmp_path: Path) -> None:
     assert "rig session: **skipped**" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_paper_flags_only_with_paper(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--quick"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)

@@ -44,6 +44,9 @@ RUNS = {  # name: the sweep's overrides
 }  # fmt: skip
 
 
+pytestmark = pytest.mark.slow  # every test reads the five real sweeps of the fixture below
+
+
 @pytest.fixture(scope="module")
 def sweeps(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("paper_sweeps")

@@ -45,6 +45,7 @@ def pybrain_train(python: Path, tmp_path: Path, model: ANNRegressor, X, Y, coefs
         return dict(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("activation", ["sigmoid", "tanh"])
 @pytest.mark.parametrize("hidden", [(7,), (6, 4)])
 def test_online_trainer_is_pybrains_backprop(pybrain_python, tmp_path, activation, hidden):

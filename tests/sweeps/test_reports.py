@@ -116,6 +116,7 @@ def test_tables_of_a_half_finished_study(half_finished: Path) -> None:
     assert tables.params == ["model.hidden"] and "mse/test/upper" in tables.metrics
 
 
+@pytest.mark.slow
 def test_report_cli_on_a_half_finished_study(half_finished: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
     db = (half_finished / "optuna.db").read_bytes()
@@ -141,6 +142,7 @@ def test_report_cli_on_a_half_finished_study(half_finished: Path, tmp_path: Path
         assert (out / f"{name}.parquet").is_file() and (out / f"{name}.csv").is_file() == (name != "curves")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, message",
     [

@@ -88,6 +88,7 @@ def test_a_password_is_never_written(tmp_path: Path, given: str) -> None:
     assert files_holding(tmp_path, PASSWORD) == []  # multirun.yaml, .hydra/*.yaml, config.json, logs, the study
 
 
+@pytest.mark.slow
 def test_a_password_is_masked_in_errors(tmp_path: Path) -> None:
     url = f"postgresql://ann:{PASSWORD}@127.0.0.1:9/none"
     result = run_cli(

@@ -128,6 +128,7 @@ def test_paper_final_is_section_5_4() -> None:
     assert {k: list(v) for k, v in ann.region_hidden.items()} == {"upper": [10, 10], "eyes": [15, 10], "lower": [25]}
 
 
+@pytest.mark.slow
 def test_paper_final_plain_run_from_another_directory(tmp_path: Path) -> None:
     out = tmp_path / "run"
     result = run_cli(

@@ -26,6 +26,7 @@ BATCH_SGD = {"optimizer": "sgd", "loss_reduction": "sum"}
 OLD_BATCH = {"optimizer": "sgd", "loss_reduction": "sum", "epochs": 1500}  # full-batch SGD, PyBrain's step size
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "params, factor",
     [

@@ -101,6 +101,7 @@ def test_which_frames_count(embedded_session):
     assert every_frame_metrics(None, session, [], None) is None
 
 
+@pytest.mark.slow
 def test_a_session_folder_carries_per_frame_truth(embedded_session, tmp_path):
     folder = io.save_session(embedded_session, tmp_path / "s")
     table = pd.read_csv(folder / "truth" / "happy.csv")
@@ -148,6 +149,7 @@ def test_the_retarget_cli_flags_uncertain_frames(fitted, embedded_session, tmp_p
     assert "error: --uncertainty:" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_app_runs_a_new_model(tmp_path):
     out = tmp_path / "run"
     done = run_cli("retarget-lab", "model=rbfi", "model.smoothings=[0,0.1]", f"hydra.run.dir={out}")

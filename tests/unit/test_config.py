@@ -31,6 +31,7 @@ def test_ann_overrides_compose():
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "overrides",
     [

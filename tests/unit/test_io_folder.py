@@ -30,6 +30,7 @@ def test_small_round_trip(tmp_path):
     assert_same(session, load_session(tmp_path / "s"))
 
 
+@pytest.mark.slow
 def test_embedded_round_trip(embedded_session, tmp_path):
     save_session(embedded_session, tmp_path / "embedded")
     assert_same(embedded_session, load_session(tmp_path / "embedded"))
@@ -112,6 +113,7 @@ def test_data_config_loads_a_folder(tmp_path):
     assert load_data(cfg).name == "tiny"
 
 
+@pytest.mark.slow
 def test_export_command(tmp_path, capsys):
     from retarget_lab.cli.export_session import main
 
@@ -126,6 +128,7 @@ def test_export_command(tmp_path, capsys):
     main([str(tmp_path / "out"), "--overwrite"])
 
 
+@pytest.mark.slow
 def test_cli_trains_on_exported_folder_as_on_embedded(embedded_session, tmp_path):
     import json
 

@@ -25,6 +25,7 @@ def _occlude(session, split: str, k: int, marker: str = "Chin") -> list[str]:
     return [f"{t}:{f}" for t, f in zip(rows["take"], rows["frame"])]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["rbfn", "ann"])
 def test_a_test_frame_with_a_missing_marker_is_left_out_of_every_metric(name: str) -> None:
     session = make_session(seed=0)

@@ -35,6 +35,7 @@ def _no_implausible(rt, session) -> int:
     return frames
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_default_never_trips_on_the_embedded_clips(seed: int, embedded_session) -> None:
     session = embedded_session if seed == 0 else make_session(seed=seed)
@@ -42,6 +43,7 @@ def test_the_default_never_trips_on_the_embedded_clips(seed: int, embedded_sessi
     assert _no_implausible(rt, session) > 7000  # every frame of the 7 takes
 
 
+@pytest.mark.slow
 def test_the_default_never_trips_on_the_rig_session(shared_data) -> None:
     from retarget_lab.data.rig_session import load_rig_session
 
@@ -55,6 +57,7 @@ def _glitch(session, frames: slice, marker: str, value) -> tuple[np.ndarray, lis
     return positions, labels
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", [1e30, 0.0, -5e3])
 def test_a_long_glitch_is_flagged_not_retargeted(rt, embedded_session, value) -> None:
     """A marker at 1e30, at (0, 0, 0) or far off for 100 frames: its region is NaN and flagged there (before,
@@ -113,6 +116,7 @@ def test_the_threshold_is_configurable_and_saved_with_the_model(rt, embedded_ses
     assert again.flags["implausible_lower"][200:300].all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("value", [1e30, 0.0])
 def test_an_implausible_labelled_frame_is_left_out_of_every_metric(value) -> None:
     """A val frame with the Chin at 1e30 (or an exporter's (0, 0, 0)) used to count in the MSE as a confident

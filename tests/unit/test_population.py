@@ -52,6 +52,7 @@ def population_inputs(data, keys):
     return X, Y, evals
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["numpy", "torch"])
 def test_population_equals_single_training(data, backend):
     keys, specs = zip(*SPECS)

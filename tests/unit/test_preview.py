@@ -82,6 +82,7 @@ def test_animation_format_errors(tmp_path):
         render_animation(rig, np.zeros((2, 51)), np.zeros((3, 51)), path=tmp_path / "a.gif")
 
 
+@pytest.mark.slow
 def test_weight_curves(tmp_path):
     import pandas as pd
 

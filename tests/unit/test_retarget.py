@@ -281,6 +281,7 @@ def test_cli_bad_take_is_one_line_exit_2(model_dir, tmp_path, capsys):
     assert err.count("\n") == 1 and err.startswith(f"error: {bad}: ")
 
 
+@pytest.mark.slow
 def test_cli_subprocess_errors(model_dir, tmp_path):
     other = tmp_path / "take.txt"
     other.write_text("frame,x\n")

@@ -223,6 +223,7 @@ def test_proxy_model_beats_the_mean(ict_session):
     assert mse < 0.75 * baseline
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("train_poses", ["peaks", "facs"])
 def test_other_training_poses(ict_rig, rom_take, train_poses):
     s = make_rig_session(ict_rig, rom_take, seed=1, train_poses=train_poses, gap_rate=0.0)

@@ -79,6 +79,7 @@ def test_packed_take_reproduces_the_csv():
     pd.testing.assert_frame_equal(packed, weights)
 
 
+@pytest.mark.slow
 @needs_shared
 def test_packing_is_reproducible(tmp_path):
     """The committed asset is what the committed packer makes of the shared files, array for array (the bytes too
@@ -90,6 +91,7 @@ def test_packing_is_reproducible(tmp_path):
             assert fresh[key].dtype == committed[key].dtype and np.array_equal(fresh[key], committed[key]), key
 
 
+@pytest.mark.slow
 @needs_shared
 def test_packed_session_equals_the_obj_session():
     packed = load_rig_session("ict", "alex_rom_3", seed=0, gap_rate=0.5)
@@ -102,6 +104,7 @@ def test_packed_session_equals_the_obj_session():
     pd.testing.assert_frame_equal(packed.labels, raw.labels)
 
 
+@pytest.mark.slow
 def test_data_rig_runs_with_no_shared_data(tmp_path):
     """`retarget-lab data=rig` from a folder with no ../shared beside it: the packed data is all it needs."""
     cwd = tmp_path / "work"

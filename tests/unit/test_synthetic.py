@@ -91,6 +91,7 @@ def test_n_poses_and_frames():
 
 
 # ------------------------------------------------------------------------------------------- determinism
+@pytest.mark.slow
 def test_deterministic_for_a_seed():
     a, b = syn.make_session(seed=3), syn.make_session(seed=3)
     for take in a.takes:
@@ -236,6 +237,7 @@ def proxy_scores(session) -> dict[str, dict[str, float]]:
     return scores
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_learnable_but_not_linear(seed):
     scores = proxy_scores(syn.make_session(seed=seed))
