@@ -126,6 +126,34 @@ def one_error_line(result: subprocess.CompletedProcess, prefix: str) -> str:
     return last
 
 
+def test_tally_sees_lost_doubled_off_grid_and_running_trials() -> None:
+    """The counts the sweep tests assert on, on a study built by hand: of a 2 x 2 grid, one point is never run,
+    one is counted twice, one trial is off the grid, one still RUNNING and one discarded (not counted)."""
+    args = ["model.learning_rate=choice(0.01,0.02)", "model.hidden=choice([5],[10])"]
+    grid = grid_points(args)
+    assert grid == {(("model.hidden", h), ("model.learning_rate", lr)) for h in ("[5]", "[10]") for lr in (0.01, 0.02)}
+    study = optuna.create_study()
+    dist = {
+        "model.learning_rate": optuna.distributions.CategoricalDistribution((0.01, 0.02, 0.05)),
+        "model.hidden": optuna.distributions.CategoricalDistribution(("[5]", "[10]")),
+    }
+
+    def add(lr: float, hidden: str, state: TrialState = TrialState.COMPLETE, **attrs: str) -> None:
+        value = None if state in (TrialState.RUNNING, TrialState.FAIL) else 1.0
+        params = {"model.learning_rate": lr, "model.hidden": hidden}
+        trial = optuna.trial.create_trial(params=params, distributions=dist, value=value, state=state, user_attrs=attrs)
+        study.add_trial(trial)
+
+    add(0.01, "[5]")
+    add(0.01, "[5]")  # the same point twice
+    add(0.02, "[5]", TrialState.FAIL)  # a failed trial counts (it ran)
+    add(0.05, "[10]")  # off the grid
+    add(0.01, "[10]", TrialState.RUNNING)
+    add(0.02, "[10]", TrialState.FAIL, discarded="interrupted")  # marked FAIL by an interrupt: not counted
+    counts = tally(study, grid)
+    assert counts == {"expected": 4, "counted": 4, "lost": 2, "counted_twice": 1, "off_grid": 1, "running": 1}
+
+
 # ---------------------------------------------------------------------------------------------- SIGKILL mid-trial
 KILL_GRID = [
     *ANN,
