@@ -537,6 +537,33 @@ def assert_error_line(printed: str, folder: Path, path: Path | None) -> None:
     assert match, repr(printed[:500])
 
 
+def test_the_fuzzers_error_line_check_refuses_malformed_lines(tmp_path: Path) -> None:
+    """What the fuzzers accept: the line a console script prints for a RetargetError naming the file; not two
+    lines, another file, an empty problem or an exception of another type."""
+    path = tmp_path / "s" / "labels.csv"
+
+    def fails(where: str, problem: str) -> Callable[[], None]:
+        def call() -> None:
+            raise RetargetError(where, problem)
+
+        return call
+
+    printed = cli_error_line(fails(str(path), "line 2: unknown take 'x'"))
+    assert printed == f"error: {path}: line 2: unknown take 'x'\n"
+    assert_error_line(printed, tmp_path / "s", path)
+    assert cli_error_line(lambda: None) is None
+    bad = [
+        cli_error_line(fails(str(path), "two\nlines")),
+        cli_error_line(fails(str(tmp_path / "elsewhere.csv"), "unknown take 'x'")),
+        cli_error_line(fails(str(path), "")),
+    ]
+    for printed in bad:
+        with pytest.raises(AssertionError):
+            assert_error_line(printed, tmp_path / "s", path)
+    with pytest.raises(ZeroDivisionError):
+        cli_error_line(lambda: 1 / 0)
+
+
 def fuzz_one(valid_folder: Path, scratch: Path, name: str, data: bytes, valid: bytes | None) -> list[str]:
     """Write `data` as file `name` of a copy of the valid folder, then load it with the file's own loader and with
     load_session: each call must load or print one well-formed error line. `valid`: the file's valid bytes (data
