@@ -1,7 +1,7 @@
 """Reliability, bad input: the corpus in tests/bad_inputs/cases.yaml through the real CLI and the loaders, atomic
 writes, and a fuzz test over the loaders and whole session folders.
 
-Every broken file is made at test time from one small valid session folder (see `compact_session`), so the
+Every broken file is made at test time from one small valid session folder (see `helpers.compact_session`), so the
 repository holds only the manifest. Counts go to `reliability_counts()` (printed, and written as JSON under the
 system temp folder) for docs/reliability.md.
 """
