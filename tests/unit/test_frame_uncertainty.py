@@ -22,6 +22,7 @@ def rbfn_run():
     return run_experiment(make_session(seed=0), model={"name": "rbfn", "shape_step": 0.2})
 
 
+@pytest.mark.slow
 def test_frame_errors_average_to_the_mse(rbfn_run) -> None:
     m = rbfn_run.metrics
     assert set(m["frame_errors"]) == {"val", "test"}
@@ -90,6 +91,7 @@ def _study(tmp_path, rows):
     return sweep
 
 
+@pytest.mark.slow
 def test_sweep_report_intervals_and_rank_correlation(tmp_path) -> None:
     rng = np.random.default_rng(0)
     rows = [(rng.uniform(0, 2 * k, 9), rng.uniform(0, 2 * (6 - k), 9)) for k in range(1, 6)]  # val up, test down

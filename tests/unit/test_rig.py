@@ -133,6 +133,7 @@ def test_procedural_session_from_embedded_curves(embedded_session):
 
 
 # ------------------------------------------------------------------------------------------- ICT sessions
+@pytest.mark.slow
 def test_ict_session_layout(ict_rig, ict_session):
     s = ict_session
     assert s.shape_names == ARKIT_SHAPES  # 51: tongueOut left out, browInnerUp / cheekPuff single

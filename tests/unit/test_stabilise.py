@@ -162,6 +162,7 @@ def test_stabiliser_errors():
         Stabiliser(rigid_index=RIGID, min_rigid=2).fit(frames)
 
 
+@pytest.mark.slow
 def test_refinement_discounts_a_sliding_rigid_marker():
     r = np.random.default_rng(1)
     noise, n = 0.05, 300

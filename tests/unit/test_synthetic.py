@@ -82,6 +82,7 @@ def test_face_is_human_sized(session):
     assert 110 < width < 160 and 150 < height < 210
 
 
+@pytest.mark.slow
 def test_n_poses_and_frames():
     s = syn.make_session(n_poses=40, n_val_frames=3, n_test_frames=5, rate=60.0)
     counts = s.labels["split"].value_counts()
