@@ -34,7 +34,7 @@ hydra:
       n_startup_trials: 5      # trials that finish before any is pruned
       n_warmup_steps: 200      # epochs of each trial that are never pruned
     params:
-      # generated with retarget_lab.models.topology.shrink_topologies((25, 25)) (tests/test_sweeps.py checks it)
+      # generated with retarget_lab.models.topology.shrink_topologies((25, 25)) (tests/sweeps/test_sweeps.py checks it)
       model.hidden: choice([25,25], [25,20], [25,15], [25,10], [25,5], [20,25], [20,20], [20,15], [20,10], [20,5], [15,25], [15,20], [15,15], [15,10], [15,5], [10,25], [10,20], [10,15], [10,10], [10,5], [5,25], [5,20], [5,15], [5,10], [5,5], [25], [20], [15], [10], [5])
       model.activation: choice(sigmoid, tanh)
       model.learning_rate: tag(log, interval(1e-3, 1))

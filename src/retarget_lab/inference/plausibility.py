@@ -19,7 +19,7 @@ frames make plausible, from statistics the Retargeter keeps (`fit_plausibility`,
   MIN_FRAMES) means swapped or wrong labels: the take is refused with one line naming the markers.
 
 The default threshold (DEFAULT_THRESHOLD) never trips on the embedded clips or the rig session
-(tests/test_plausibility.py; the largest ratios measured are in docs/reliability.md).
+(tests/unit/test_plausibility.py; the largest ratios measured are in docs/reliability.md).
 """
 
 from __future__ import annotations

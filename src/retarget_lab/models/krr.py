@@ -93,7 +93,7 @@ def loo_mse(X: np.ndarray, Y: np.ndarray, gammas: np.ndarray, alphas: np.ndarray
         mu_i + (K R)_i - (K q)_i mu_i - r_i G_ii / (A^-1)_ii,
 
     and K = V diag(w) V^T makes every alpha cost O(n^2): A^-1 = V diag(1 / (w + alpha)) V^T.
-    tests/test_kernel_models.py checks it against KernelRidge refitted on every fold."""
+    tests/unit/test_kernel_models.py checks it against KernelRidge refitted on every fold."""
     n = len(X)
     sq = cdist(X, X, "sqeuclidean")
     mu = (Y.sum(axis=0) - Y) / (n - 1)  # (n, m): the target mean of each fold

@@ -24,7 +24,7 @@ sigmoid' = h (1 - h), tanh' = 1 - h^2, both from the layer's output h, as PyBrai
 `ANNRegressor` calls it. `train_lanes_kernel` trains LANES = 4 networks with the same sample orders and layer
 sizes at once, one network per SIMD lane (`OnlineLanes`): `train_population` calls it. Each lane does exactly
 the operations of `train_online_kernel`, in the same order, so a population's networks are bit-identical to
-the same networks trained alone, for any number of worker threads (tests/test_population.py). No fastmath:
+the same networks trained alone, for any number of worker threads (tests/unit/test_population.py). No fastmath:
 only independent operations are put in one vector (the lanes, independent output units), never a sum
 reordered, so the numbers do not depend on the arrays' alignment or on which lane a network is in. The lanes'
 sigmoid computes exp with `_exp_fast`, glibc's own exp algorithm written out (the same bits as np.exp, checked

@@ -38,8 +38,8 @@ DATA_DIFFERENCES = [
     "(mean distance ± 2 in steps of 0.01) without the non-positive values, so 'shape 0' is read as 'the lowest "
     "grid value'. ANNs are the paper's preset: PyBrain's per-sample backprop (learning rate 0.01, a fresh sample "
     "order every epoch), N(0, 1) initial weights, float64; checked against PyBrain itself "
-    "(tests/test_pybrain_equivalence.py). Whitening before a [0,1] range scaling changes nothing (the scaling "
-    "undoes the per-component variance), so 'whitening and scaling' reduces to 'scaling' in our pipeline.",
+    "(tests/reproduction/test_pybrain_equivalence.py). Whitening before a [0,1] range scaling changes nothing "
+    "(the scaling undoes the per-component variance), so 'whitening and scaling' reduces to 'scaling' in our pipeline.",
     "**Timing.** Wall clock on this machine; the paper's 2014 Python/PyBrain times are not comparable in "
     "absolute terms, only the RBFN/ANN ratio is.",
 ]
@@ -107,7 +107,7 @@ def render_report(
         "## Verdict rules",
         "",
         "Each rule is a pure function of `retarget_lab.reproduction.rules`, tested "
-        "on constructed holds / partly / does-not-hold inputs in tests/test_reproduction_rules.py.",
+        "on constructed holds / partly / does-not-hold inputs in tests/reproduction/test_reproduction_rules.py.",
         "",
     ]
     for c in claims:

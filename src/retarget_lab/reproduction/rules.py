@@ -5,8 +5,8 @@ Every rule takes plain numbers (MSEs in weight units, epochs, counts, seconds) a
 The report applies each rule to the medians over seeds for the verdict, and to every seed on its own to say in
 how many seeds it holds. Rules never test what the paper does not say: where the paper's own numbers would
 fail a reading of a sentence (the eyes' RBFN error without whitening goes 0.043 -> 1.75 while the paper calls
-the RBFN "almost the same"), the rule follows the numbers the paper gives, and tests/test_reproduction_rules.py
-checks that the paper's own values pass.
+the RBFN "almost the same"), the rule follows the numbers the paper gives, and
+tests/reproduction/test_reproduction_rules.py checks that the paper's own values pass.
 """
 
 from __future__ import annotations

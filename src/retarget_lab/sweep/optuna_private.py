@@ -17,7 +17,7 @@ then writes row by row through the public setters. A changed schema therefore co
   lock and one fsync instead of one per trial); checked the same way against `create_new_trial`, and after the
   append every created trial is compared with its template.
 
-Tested per storage kind against the public setters, row by row (tests/test_trial_writes.py).
+Tested per storage kind against the public setters, row by row (tests/sweeps/test_trial_writes.py).
 """
 
 from __future__ import annotations
