@@ -9,6 +9,7 @@ import os
 import random
 import signal
 import sys
+import threading
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,21 @@ class Interrupted(Exception):
 # `kill`, a scheduler or service manager stopping the sweeper). Started with one ignored (nohup, `cmd &` in a
 # script) or handled by the caller, the sweep leaves it alone.
 STOP_SIGNALS = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+
+
+# Code a signal must not interrupt: the storage libraries. A KeyboardInterrupt raised inside SQLAlchemy (in the
+# weakref callback that rolls a connection back and hands it to the pool, say) leaves that connection holding
+# SQLite's lock, and marking the running trials FAIL then fails with "database is locked".
+STORAGE_CODE = tuple(os.sep + os.path.join(*parts) + os.sep for parts in (("sqlalchemy",), ("optuna", "storages")))
+
+
+def inside_storage(frame: Any) -> bool:
+    """Whether `frame` (where a signal landed) or a caller of it runs the storage libraries' code."""
+    while frame is not None:
+        if any(part in frame.f_code.co_filename for part in STORAGE_CODE):
+            return True
+        frame = frame.f_back
+    return False
 
 
 @dataclass(frozen=True)
@@ -405,6 +421,9 @@ class OptunaSweep:
         trial's failure) cannot hide it: nothing of the batch it lands in is told (see _launch)."""
         self.interrupted = True
         self.stopped_by = signal.Signals(signum)
+        if inside_storage(frame):  # raised there, it can leave a connection mid-transaction, holding SQLite's lock
+            threading.Timer(0.05, signal.raise_signal, (signum,)).start()  # the same signal, once it has left
+            return
         raise KeyboardInterrupt
 
     def _on_unraisable(self, unraisable: Any) -> None:
@@ -412,7 +431,7 @@ class OptunaSweep:
         collection, a __del__) would be printed as "Exception ignored ... Traceback" and lost: it is raised again
         instead, at the next chance, through the same handler."""
         if isinstance(unraisable.exc_value, KeyboardInterrupt) and self.interrupted:
-            signal.raise_signal(self.stopped_by)
+            threading.Timer(0.05, signal.raise_signal, (self.stopped_by,)).start()  # not inside this hook
             return
         self.previous_unraisablehook(unraisable)
 
