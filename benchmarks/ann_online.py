@@ -26,6 +26,7 @@ _common.clean_blas_env()
 
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
+import math  # noqa: E402
 import os  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -64,6 +65,8 @@ def old_train_population():
         text=True,
         check=True,
     ).stdout
+    # the one name of today's ANNRegressor that it calls and that issue 18 made public
+    source = source.replace("._check_params()", ".check_params()")
     path = Path(tempfile.mkdtemp()) / "population_before.py"
     path.write_text(source)
     spec = importlib.util.spec_from_file_location("population_before", path)
@@ -71,6 +74,12 @@ def old_train_population():
     sys.modules["population_before"] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
+
+
+def ratios(peer: float, peer_cpu: float, ours: float, ours_cpu: float) -> str:
+    if math.isnan(ours):  # --no-ours: nothing of ours was timed in this run, so there is no ratio to print
+        return "no ratio (--no-ours)"
+    return f"ours {peer / ours:.0f}x wall, {peer_cpu / ours_cpu:.0f}x CPU"
 
 
 def against(rev: str, epochs: int, workers: int) -> None:
@@ -140,8 +149,8 @@ def main() -> None:
     sk, sk_c = sum(sk_per_epoch) * scale, sum(sk_cpu) * scale
     print(
         f"sklearn MLPRegressor sgd batch_size=1 (fit, no curves): {np.mean(sk_per_epoch) * 1e3:.2f} ms/epoch "
-        f"on {len(picked)} networks -> {sk:.0f} s wall ({sk_c:.0f} s CPU) for the search; ours {sk / ours:.0f}x "
-        f"wall, {sk_c / ours_cpu:.0f}x CPU"
+        f"on {len(picked)} networks -> {sk:.0f} s wall ({sk_c:.0f} s CPU) for the search; "
+        f"{ratios(sk, sk_c, ours, ours_cpu)}"
     )
     if PYBRAIN.exists():
         with tempfile.TemporaryDirectory() as tmp:
@@ -155,8 +164,8 @@ def main() -> None:
         pb, pb_c = pb_per_epoch.sum() * scale, pb_cpu.sum() * scale
         print(
             f"PyBrain BackpropTrainer (train(), no curves): {pb_per_epoch.mean() * 1e3:.2f} ms/epoch on "
-            f"{len(picked)} networks -> {pb:.0f} s wall ({pb_c:.0f} s CPU) for the search; ours {pb / ours:.0f}x "
-            f"wall, {pb_c / ours_cpu:.0f}x CPU"
+            f"{len(picked)} networks -> {pb:.0f} s wall ({pb_c:.0f} s CPU) for the search; "
+            f"{ratios(pb, pb_c, ours, ours_cpu)}"
         )
     else:
         print(f"PyBrain: no side venv at {PYBRAIN} (see .ci/run): skipped")
