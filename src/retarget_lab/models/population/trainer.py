@@ -360,30 +360,24 @@ def train_population(
             if pool is not None:
                 pool.shutdown()
 
+        def result(i: int, weights: tuple, pass_curve: np.ndarray | None = None) -> PopulationResult:
+            n = trained[i]  # the curves end where this network stopped
+            return PopulationResult(
+                spec=specs[i],
+                coefs=weights[0],
+                intercepts=weights[1],
+                train_curve=curves[0, :n, i].copy(),
+                eval_curves={name: curves[1 + k, :n, i].copy() for k, name in enumerate(names)},
+                stop_reason=str(reason[i]),
+                y_ndim=y_ndim[i],
+                pass_curve=pass_curve,
+            )
+
         results: list[PopulationResult | None] = [None] * P
         for bucket in buckets:
             for p, i in enumerate(bucket.ids):
-                coefs, intercepts = bucket.weights(p)
-                results[i] = PopulationResult(
-                    spec=specs[i],
-                    coefs=coefs,
-                    intercepts=intercepts,
-                    train_curve=curves[0, : trained[i], i].copy(),
-                    eval_curves={n: curves[1 + k, : trained[i], i].copy() for k, n in enumerate(names)},
-                    stop_reason=str(reason[i]),
-                    y_ndim=y_ndim[i],
-                )
-        for lanes, ids in online:
+                results[i] = result(i, bucket.weights(p))
+        for lanes, ids in online:  # online networks also keep the MSE seen during each epoch's pass
             for p, i in enumerate(ids):
-                coefs, intercepts = lanes.weights(p)
-                results[i] = PopulationResult(
-                    spec=specs[i],
-                    coefs=coefs,
-                    intercepts=intercepts,
-                    train_curve=curves[0, : trained[i], i].copy(),
-                    eval_curves={n: curves[1 + k, : trained[i], i].copy() for k, n in enumerate(names)},
-                    stop_reason=str(reason[i]),
-                    y_ndim=y_ndim[i],
-                    pass_curve=lanes.pass_curve[: trained[i], p].copy(),
-                )
+                results[i] = result(i, lanes.weights(p), lanes.pass_curve[: trained[i], p].copy())
     return results
