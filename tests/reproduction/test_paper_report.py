@@ -56,6 +56,10 @@ def _check_common(out: Path) -> tuple[dict[str, list[str]], dict]:
     for quote in QUOTES.values():  # every rule quotes the sentence it tests
         assert quote in report
     assert "9 hand-retargeted frames" in report and "not given" not in report
+    # the runs' warnings are counted over the seeds in the report, each seed's rows in data/, not on the console
+    assert "## Warnings from the runs" in report
+    for name in json.loads((out / "claims.json").read_text())["sessions"]:
+        assert (out / "data" / f"{name}_warnings.csv").read_text().startswith('"run","region","warning","seed"')
     assert not list(out.rglob(".*.*")), "temporary files left behind"
     claims = json.loads((out / "claims.json").read_text())
     assert [c["id"] for c in claims["claims"]] == CLAIM_IDS and claims["quick"] is True
@@ -74,6 +78,8 @@ def test_paper_report_quick_with_rig(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     rows, claims = _check_common(out)
     assert claims["rig_skipped"] is None and len(claims["sessions"]) == 2
+    assert "edge of its grid" not in done.stderr and "run warnings, listed in report.md" in done.stderr
+    assert "| embedded | RBFN paper, shape chosen on " in (out / "report.md").read_text()
     assert all("rig: **skipped**" not in cells[5] for cells in rows.values())
     assert not rows["P1"][4].startswith("skipped")
     # medians with ranges over the 2 seeds of --quick, and the agreement of the seeds

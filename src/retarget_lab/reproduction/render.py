@@ -12,6 +12,7 @@ from retarget_lab.reproduction.claims import (
     md_table,
 )
 from retarget_lab.reproduction.runs import (
+    REGIONS,
     Measurements,
     Settings,
 )
@@ -116,14 +117,34 @@ def render_report(
     lines += [
         "- **Pnv**: the same rule as Pn; the shape parameter is the val minimum of the grid, the epoch the val "
         "minimum of the curve.",
-        "",
-        "## Figures",
-        "",
     ]
+    lines += _warnings_section(sessions)
+    lines += ["", "## Figures", ""]
     for name, caption in FIGURE_CAPTIONS.items():
         lines += [f"### {caption}", "", f"![{caption}](figures/{name})", ""]
     lines += ["## Measurements", "", "Every table, one row per seed, is under `data/` (CSV)."]
     return "\n".join(lines) + "\n"
+
+
+def _warnings_section(sessions: Sequence[Measurements]) -> list[str]:
+    """The choices the runs flagged, counted over the seeds (each seed's rows: data/SESSION_warnings.csv)."""
+    lines = [
+        "",
+        "## Warnings from the runs",
+        "",
+        "Choices a single run would warn about, counted over the seeds. A shape parameter on the lower edge of "
+        "its grid is what P3 reads as the paper's 'shape 0 is lowest'; the best value may lie below the grid. "
+        "Each seed's rows are in `data/SESSION_warnings.csv`.",
+        "",
+    ]
+    rows = []
+    for m in sessions:
+        regions = [*REGIONS, "face"]
+        groups = m.warnings.groupby(["run", "region", "warning"])["seed"]
+        for (run, region, warning), seeds in sorted(groups, key=lambda g: (g[0][0], regions.index(g[0][1]))):
+            seen = sorted(set(seeds))
+            rows.append([m.name, run, region, warning, f"{len(seen)} of {len(m.seeds)} ({', '.join(map(str, seen))})"])
+    return lines + ([md_table(["session", "run", "region", "warning", "seeds"], rows)] if rows else ["None."])
 
 
 def _sweep_section(from_sweeps: Sequence) -> list[str]:

@@ -76,7 +76,7 @@ def paper_report(
     claims = build_claims(sessions[0], sessions[1] if len(sessions) > 1 else None, rig_note)
     written = write_figures(sessions, out / "figures")
     for m in sessions:
-        for table in ("rbfn", "shapes", "kernels", "networks", "timing", "pca"):
+        for table in ("rbfn", "shapes", "kernels", "networks", "timing", "pca", "warnings"):
             write_csv(out / "data" / f"{m.name}_{table}.csv", getattr(m, table))
             written.append(out / "data" / f"{m.name}_{table}.csv")
     seconds = time.perf_counter() - started

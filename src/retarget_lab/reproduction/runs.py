@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -13,6 +15,7 @@ from threadpoolctl import threadpool_limits
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.experiments.run import run_experiment
 from retarget_lab.experiments.search import encode_session, rbf_kernel_study, search_topologies
+from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import huang_topology
 from retarget_lab.models.population import NetSpec, train_population
 from retarget_lab.reproduction import rules as R
@@ -80,6 +83,7 @@ class Measurements:
     networks: pd.DataFrame  # seed, variant, region, hidden, activation, n_outputs
     timing: pd.DataFrame  # seed, rbfn_fit_s, rbfn_search_s, ann_fit_s, ...
     pca: pd.DataFrame  # seed, region, components
+    warnings: pd.DataFrame  # seed, run, region, warning: the choices the runs flagged (add_warnings)
     shapes_per_region: dict[str, int]
     counts: dict[str, int]
     networks_per_region: dict[str, int]
@@ -93,8 +97,40 @@ def measure_session(
 ) -> Measurements:
     """Run every experiment of the report on the session `make(seed)` for every seed, BLAS single-threaded:
     these are tiny matrices, and threaded BLAS on a busy 2-core machine made the RBFN runs ten times slower."""
-    with threadpool_limits(limits=1):
+    with threadpool_limits(limits=1), _warnings_off_console():
         return _measure(make, settings, log, name)
+
+
+@contextmanager
+def _warnings_off_console() -> Iterator[None]:
+    """The runs' warnings (a shape on its grid's edge, a curve still falling at its last epoch) repeat for every
+    seed and variant: ~90 console lines in a full report. They are kept as the `warnings` table and shown in
+    report.md instead; the console gets one count per seed."""
+    logger = logging.getLogger(TRIAL_WARNINGS_LOGGER)
+    quiet, propagate = logging.NullHandler(), logger.propagate
+    logger.addHandler(quiet)  # with no handler at all, logging would fall back to printing on stderr
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(quiet)
+        logger.propagate = propagate
+
+
+def _flagged(metrics: dict, run: str) -> list[dict]:
+    """One row per choice that `run_experiment` flagged in `metrics` (the marks add_warnings sets)."""
+    rows = [
+        dict(run=run, region=r, warning=f"shape parameter on the {c['at_grid_edge']} edge of its grid")
+        for r, c in (metrics.get("shape") or {}).items()
+        if c.get("at_grid_edge")
+    ]
+    split = metrics.get("objective_split", "val")
+    rows += [
+        dict(run=run, region=r, warning=f"{split} MSE lowest at the last epoch (still improving)")
+        for r, a in (metrics.get("ann") or {}).items()
+        if a.get("min_at_last_epoch")
+    ]
+    return rows
 
 
 def _measure(
@@ -102,13 +138,13 @@ def _measure(
 ) -> Measurements:
     started = time.perf_counter()
     parts: dict[str, list[pd.DataFrame]] = {
-        k: [] for k in ("rbfn", "shapes", "selection", "kernels", "curves", "networks", "timing", "pca")
+        k: [] for k in ("rbfn", "shapes", "selection", "kernels", "curves", "networks", "timing", "pca", "warnings")
     }
     session = None
     for i, seed in enumerate(settings.seeds):
         session = make(seed)
         t = time.perf_counter()
-        rbfn, shapes, selection, timing, pca = _run_rbfn(session, settings)
+        rbfn, shapes, selection, timing, pca, flagged = _run_rbfn(session, settings)
         variances = settings.variances if i == 0 else (0.85,)
         kernels = rbf_kernel_study(session, variances=variances, step=settings.shape_step)
         networks, curves, population = _run_ann(session, settings, seed)
@@ -117,6 +153,8 @@ def _measure(
             model={"name": "ann", "hidden": None, "region_hidden": {r: list(h) for r, h in FINAL_TOPOLOGIES.items()},
                    "epochs": settings.fit_epochs, "seed": seed},
         )  # fmt: skip
+        flagged += _flagged(ann.metrics, f"ANN final topologies, {settings.fit_epochs} epochs")
+        flagged = pd.DataFrame(flagged, columns=["run", "region", "warning"])
         timing.update(population, ann_fit_s=float(ann.metrics["fit_seconds"]), ann_fit_epochs=settings.fit_epochs)
         for key, table in (
             ("rbfn", rbfn),
@@ -127,9 +165,11 @@ def _measure(
             ("networks", networks),
             ("timing", pd.DataFrame([timing])),
             ("pca", pca),
+            ("warnings", flagged),
         ):
             parts[key].append(table.assign(seed=seed))
-        log(f"  {session.name}: seed {seed} done ({time.perf_counter() - t:.1f} s)")
+        noted = f"; {len(flagged)} run warnings, listed in report.md" if len(flagged) else ""
+        log(f"  {session.name}: seed {seed} done ({time.perf_counter() - t:.1f} s{noted})")
     assert session is not None, "at least one seed"
     counts = {s: int((session.labels["split"] == s).sum()) for s in ("train", "val", "test")}
     tables = {k: pd.concat(v, ignore_index=True) for k, v in parts.items()}
@@ -148,12 +188,13 @@ def _measure(
 
 
 def _run_rbfn(session: CaptureSession, settings: Settings):
-    rows, shapes, selection, timing = [], [], [], {}
+    rows, shapes, selection, timing, flagged = [], [], [], {}, []
     pca = pd.DataFrame()
     for variant, preprocess in RBFN_VARIANTS.items():
         for select_on in ("test", "val"):
             model = {"name": "rbfn", "select_on": select_on, "shape_step": settings.shape_step}
             result = run_experiment(session, model=model, preprocess=preprocess)
+            flagged += _flagged(result.metrics, f"RBFN {variant}, shape chosen on {select_on}")
             for split, table in result.metrics["mse"].items():
                 rows += [
                     dict(variant=variant, select_on=select_on, split=split, region=r, mse=v) for r, v in table.items()
@@ -186,7 +227,7 @@ def _run_rbfn(session: CaptureSession, settings: Settings):
                 )
     fixed = run_experiment(session, model={"name": "rbfn", "shape_search": False})  # scipy's default shape
     timing["rbfn_fit_s"] = float(fixed.metrics["fit_seconds"])
-    return pd.DataFrame(rows), pd.DataFrame(shapes), pd.concat(selection, ignore_index=True), timing, pca
+    return pd.DataFrame(rows), pd.DataFrame(shapes), pd.concat(selection, ignore_index=True), timing, pca, flagged
 
 
 def _run_ann(session: CaptureSession, settings: Settings, seed: int) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
