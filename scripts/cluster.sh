@@ -78,6 +78,8 @@ munge_up() {
     if ! munge -n >/dev/null 2>&1; then
         runuser -u munge -- /usr/sbin/munged
         for _ in $(seq 50); do munge -n >/dev/null 2>&1 && break; sleep 0.1; done
+        # ours to stop in `down`; a munged that was already running (a real node's) is left alone
+        [ -s /run/munge/munged.pid ] && cp /run/munge/munged.pid "$DIR/munged.pid"
     fi
     munge -n | unmunge >/dev/null 2>&1 || die "munged does not answer (see /var/log/munge/munged.log)"
 }
@@ -331,6 +333,7 @@ down() {
     stop_pidfile "$DIR/slurm/slurmdbd.pid"
     stop_pidfile "$DIR/mariadb/mariadbd.pid"
     pg_down
+    stop_pidfile "$DIR/munged.pid"  # only when `up` started it
     for conf in "$SLURM_CONF" "$DBD_CONF"; do
         if [ -e "$conf" ] && grep -q "^$MARK" "$conf"; then rm -f "$conf"; fi
     done
