@@ -39,7 +39,9 @@ DATA_DIFFERENCES = [
     "(mean distance ± 2 in steps of 0.01) without the non-positive values, so 'shape 0' is read as 'the lowest "
     "grid value'. ANNs are the paper's preset: PyBrain's per-sample backprop (learning rate 0.01, a fresh sample "
     "order every epoch), N(0, 1) initial weights, float64; checked against PyBrain itself "
-    "(tests/reproduction/test_pybrain_equivalence.py). Whitening before a [0,1] range scaling changes nothing "
+    "(tests/reproduction/test_pybrain_equivalence.py). Every ANN MSE here is the mean over frames and shapes; "
+    "PyBrain's trainer prints half of it (its error is 0.5 x the squared error). "
+    "Whitening before a [0,1] range scaling changes nothing "
     "(the scaling undoes the per-component variance), so 'whitening and scaling' reduces to 'scaling' in our pipeline.",
     "**Timing.** Wall clock on this machine; the paper's 2014 Python/PyBrain times are not comparable in "
     "absolute terms, only the RBFN/ANN ratio is.",
