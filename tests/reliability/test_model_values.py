@@ -123,4 +123,19 @@ def test_a_zero_standardiser_scale_is_refused_at_load(models, tmp_path) -> None:
             _set_array(f, name, np.zeros_like(npz[name]))
 
     problem = tampered(models, tmp_path, "rbfn", change)
-    assert problem == "ValueError Input X contains infinity or a value too large for dtype('float64')."
+    assert (
+        problem
+        == "transforms.lower.standardise.scale_: must be positive (the transform divides by it), found 0 or less"
+    )
+
+
+def test_a_nan_in_a_fitted_transform_is_refused_at_load(models, tmp_path) -> None:
+    def change(m, f):
+        name = m["transforms"]["eyes"][1]["state"]["components_"]["array"]
+        with np.load(f / ARRAYS) as npz:
+            bad = npz[name].copy()
+        bad[0, 0] = np.nan
+        _set_array(f, name, bad)
+
+    problem = tampered(models, tmp_path, "rbfn", change)
+    assert problem == "transforms.eyes.pca.components_: must hold finite numbers, found NaN or inf"

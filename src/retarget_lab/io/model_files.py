@@ -363,6 +363,7 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
     }
     for region, pipe in transforms.items():
         for step, est in pipe.steps:
+            _check_fitted_numbers(est, f"transforms.{region}.{step}")
             if isinstance(est, RangeScaler):
                 _checked(
                     f"transforms.{region}.{step}",
@@ -373,6 +374,17 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
                 _checked(f"transforms.{region}.{step}", lambda pca=pca: check_preprocess(pca))
     rt.adopt_preprocessing(stabiliser, transforms, *_plausibility(rt, manifest.get("plausibility"), arrays))
     return rt.adopt_models(models_)
+
+
+def _check_fitted_numbers(est, where: str) -> None:
+    """A transform's fitted arrays must be finite, and the scale it divides by positive: a zero or NaN there
+    would reach the probe only as NumPy's divide warning and scikit-learn's 'Input X contains infinity'."""
+    for key, value in vars(est).items():
+        if key.endswith("_") and isinstance(value, np.ndarray) and value.dtype.kind == "f":
+            if not np.isfinite(value).all():
+                raise RetargetError(f"{where}.{key}", "must hold finite numbers, found NaN or inf")
+    if isinstance(est, (Standardizer, PCAReducer)) and not (np.asarray(est.scale_) > 0).all():
+        raise RetargetError(f"{where}.scale_", "must be positive (the transform divides by it), found 0 or less")
 
 
 def _plausibility(rt: Retargeter, spec, arrays: dict) -> tuple[np.ndarray | None, np.ndarray | None]:
