@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import hydra
+import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from hydra.utils import get_method
@@ -27,6 +28,7 @@ from retarget_lab.cli.overrides import check_overrides
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
+from retarget_lab.evaluation.uncertainty import bootstrap_interval
 from retarget_lab.experiments.options import check_config
 from retarget_lab.io.run_files import (
     CURVES,
@@ -231,6 +233,7 @@ def summary(metrics: dict, session: CaptureSession) -> str:
             + "".join(f"{metrics['mse'][s][key]:>11.5f}" for s in splits)
             + "".join(f"{metrics['baseline_mse'][s][key]:>13.5f}" for s in splits if s != "train")
         )
+    lines += intervals(metrics, regions)
     if "shape" in metrics:
         eps = ", ".join(f"{r} {v['epsilon']:.3g}" for r, v in metrics["shape"].items() if v["epsilon"] is not None)
         if eps:
@@ -241,6 +244,23 @@ def summary(metrics: dict, session: CaptureSession) -> str:
     lines.append("PCA components: " + ", ".join(f"{r} {n}" for r, n in metrics["pca_components"].items()))
     lines.append(f"objective ({metrics['objective_split']} MSE): {metrics['objective']:.5f}")
     return "\n".join(lines)
+
+
+def intervals(metrics: dict, regions: list[str]) -> list[str]:
+    """Each val / test MSE's 95 % bootstrap interval over its frames: with 9 labelled frames a region's MSE can
+    move by half its value on another draw of the frames, and the table alone does not show it."""
+    lines = []
+    for split, per_region in (metrics.get("frame_errors") or {}).items():
+        parts, n = [], 0
+        for r in regions:
+            errors = np.array([np.nan if e is None else e for e in per_region.get(r, [])], dtype=float)
+            if np.isfinite(errors).any():
+                lo, hi = bootstrap_interval(errors)
+                parts.append(f"{r} [{lo:.5f}, {hi:.5f}]")
+                n = max(n, int(np.isfinite(errors).sum()))
+        if parts:
+            lines.append(f"{split} MSE 95 % CI (bootstrap over {n} frames): " + ", ".join(parts))
+    return lines
 
 
 if __name__ == "__main__":
