@@ -141,9 +141,9 @@ def _warnings_section(sessions: Sequence[Measurements]) -> list[str]:
     ]
     rows = []
     for m in sessions:
-        regions = [*REGIONS, "face"]
+        order = {r: k for k, r in enumerate([*REGIONS, "face"])}  # other region names sort after these, by name
         groups = m.warnings.groupby(["run", "region", "warning"])["seed"]
-        for (run, region, warning), seeds in sorted(groups, key=lambda g: (g[0][0], regions.index(g[0][1]))):
+        for (run, region, warning), seeds in sorted(groups, key=lambda g: (g[0][0], order.get(g[0][1], 9), g[0][1])):
             seen = sorted(set(seeds))
             rows.append([m.name, run, region, warning, f"{len(seen)} of {len(m.seeds)} ({', '.join(map(str, seen))})"])
     return lines + ([md_table(["session", "run", "region", "warning", "seeds"], rows)] if rows else ["None."])
