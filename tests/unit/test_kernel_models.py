@@ -10,6 +10,7 @@ from sklearn.kernel_ridge import KernelRidge
 from sklearn.utils.estimator_checks import parametrize_with_checks
 from threadpoolctl import threadpool_limits
 
+from retarget_lab.errors import RetargetError
 from retarget_lab.models.gp import GPRegressor
 from retarget_lab.models.krr import KRRRegressor, median_distance
 from retarget_lab.models.rbfi import RBFIRegressor, feasible_degree
@@ -117,3 +118,21 @@ def test_rbfi_degree_is_lowered_for_few_poses():
     assert feasible_degree("gaussian", 0, d=4, n=0) == -1
     X, Y = _data(n=8, d=7)
     assert RBFIRegressor().fit(X, Y).degree_ == 0
+
+
+@pytest.mark.parametrize("alphas", [(1e-15, 1e-2), (1e-16, 1e-14, 0.1)])
+def test_krr_scores_ill_conditioned_pairs_unusable(alphas):
+    X = np.linspace(0, 1, 30)[:, None]  # the widest kernels make K numerically rank-deficient
+    model = KRRRegressor(alphas=alphas, length_scales=(4.0,)).fit(X, np.sin(3 * X))
+    assert np.all(np.isinf(model.cv_mse_[0, :-1])) and np.isfinite(model.cv_mse_[0, -1])
+    assert model.alpha_ == alphas[-1]
+    with pytest.raises(RetargetError, match=r"^model\.alphas: every pair .* rcond < 1e-12"):
+        KRRRegressor(alphas=alphas[:-1], length_scales=(4.0,)).fit(X, np.sin(3 * X))
+
+
+def test_gp_with_a_noise_floor_too_low_for_its_kernel_is_refused():
+    X = np.linspace(0, 1, 40)[:, None]  # long length scales on dense poses: K is numerically rank-deficient
+    kw = {"ard": False, "n_restarts": 0, "length_scale_bounds": (50.0, 100.0)}
+    with pytest.raises(RetargetError, match=r"^model\.noise_bounds: the fitted GP's kernel matrix is ill-conditioned"):
+        GPRegressor(noise_bounds=(1e-14, 1e-13), **kw).fit(X, np.sin(X))
+    GPRegressor(noise_bounds=(1e-3, 1.0), **kw).fit(X, np.sin(X))

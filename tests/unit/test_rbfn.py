@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 from scipy.interpolate import Rbf
-from scipy.spatial.distance import pdist
+from scipy.spatial.distance import pdist, squareform
+from threadpoolctl import threadpool_limits
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.models import KERNELS, SHAPED_KERNELS, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.linalg import RCOND_MIN, rcond
 from retarget_lab.models.rbfn import default_epsilon
 
 
@@ -74,10 +76,39 @@ def test_duplicate_inputs_raise_a_hint_not_linalg_error(data):
     RBFNRegressor(smooth=1e-3).fit(X, Y)  # smoothing makes the system regular again
 
 
-def test_numerically_singular_system_names_epsilon():
-    X = np.linspace(0, 1, 40)[:, None]
-    with pytest.raises(RetargetError, match=r"^model\.epsilon: .*singular"):
-        RBFNRegressor(kernel="gaussian", epsilon=1e6).fit(X, np.sin(X))
+# Numerically singular systems of several kinds: none has an exactly zero pivot on every CPU, each has a
+# reciprocal condition number far below models.linalg.RCOND_MIN (1e-12) on any BLAS.
+ILL_CONDITIONED = {
+    "gaussian-wide-1d": (np.linspace(0, 1, 40)[:, None], "gaussian", 1e6),
+    "gaussian-dense-1d": (np.linspace(0, 1, 40)[:, None], "gaussian", 0.2),
+    "multiquadric-wide-3d": (np.random.default_rng(3).random((30, 3)), "multiquadric", 1e4),
+    "inverse-wide-2d": (np.random.default_rng(4).random((25, 2)), "inverse", 1e5),
+}
+
+
+@pytest.mark.parametrize("case", ILL_CONDITIONED)
+def test_ill_conditioned_system_is_refused_with_its_condition(case):
+    X, kernel, eps = ILL_CONDITIONED[case]
+    assert rcond(KERNELS[kernel](squareform(pdist(X)), eps)) < 1e-3 * RCOND_MIN  # far from the threshold
+    with pytest.raises(RetargetError, match=r"^model\.epsilon: .*singular \(reciprocal condition number .* < 1e-12\)"):
+        RBFNRegressor(kernel=kernel, epsilon=eps).fit(X, np.sin(X.sum(axis=1)))
+
+
+def test_nearly_duplicate_inputs_are_refused_for_a_shapeless_kernel():
+    X = np.random.default_rng(5).random((20, 3))
+    X[7] = X[3] + 1e-13  # not identical, so the duplicate check passes; the system is singular to rounding
+    with pytest.raises(RetargetError, match=r"^model\.kernel: the linear RBF system is singular"):
+        RBFNRegressor(kernel="linear").fit(X, X[:, :2])
+
+
+def test_the_solve_gives_the_same_bits_under_any_blas_thread_count(data):
+    X, Y, X_new = data
+    runs = []
+    for threads in (1, 2):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            model = RBFNRegressor(kernel="multiquadric", epsilon=0.5).fit(X, Y)
+            runs.append((model.coef_.tobytes(), model.predict(X_new).tobytes()))
+    assert runs[0] == runs[1]
 
 
 def test_shape_grid_is_exact_and_skips_non_positive(data):
@@ -111,7 +142,10 @@ def test_select_shape_default_grid_and_singular_values(data):
     assert mse.shape == shape_grid(X).shape and best in shape_grid(X)
 
 
-def test_select_shape_gives_singular_values_infinite_mse():
+def test_select_shape_gives_ill_conditioned_values_infinite_mse():
     X = np.linspace(0, 1, 40)[:, None]
-    best, mse = select_shape(X, np.sin(X), X[::3] + 0.01, np.sin(X[::3] + 0.01), "gaussian", np.array([0.1, 1e6]))
-    assert best == 0.1 and np.isfinite(mse[0]) and mse[1] == np.inf
+    grid = np.array([0.05, 0.1, 0.2, 1e6])  # rcond about 2e-4, 3e-15, 2e-19, 1e-20
+    best, mse = select_shape(X, np.sin(X), X[::3] + 0.01, np.sin(X[::3] + 0.01), "gaussian", grid)
+    assert best == 0.05 and np.isfinite(mse[0]) and np.all(mse[1:] == np.inf)
+    with pytest.raises(RetargetError, match=r"^model\.epsilon: the gaussian RBF system is singular for every"):
+        select_shape(X, np.sin(X), X[::3], np.sin(X[::3]), "gaussian", grid[1:])

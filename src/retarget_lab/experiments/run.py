@@ -35,6 +35,7 @@ from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD, far_samples, 
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
+from retarget_lab.models.linalg import RCOND_MIN
 from retarget_lab.pipeline.retargeter import Retargeter
 
 log = logging.getLogger(__name__)
@@ -496,7 +497,8 @@ def add_frame_errors(metrics: dict, rt: Retargeter, splits: dict, predicted: dic
 def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
     """Choices a reader should not trust without a look, logged and listed in metrics["warnings"]: a shape
     parameter at the edge of its grid (the best value may lie outside it), and an ANN whose objective curve is
-    lowest at its last epoch (it was still improving: more epochs may help). Each is also marked beside the
+    lowest at its last epoch (it was still improving: more epochs may help), and grid values whose RBF system was
+    too ill-conditioned to use (`models.linalg.RCOND_MIN`). The first two are also marked beside the
     choice: metrics["shape"][region]["at_grid_edge"], metrics["ann"][region]["min_at_last_epoch"]."""
     warnings = []
     for region, chosen in (metrics.get("shape") or {}).items():
@@ -509,6 +511,7 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
                 f"region {region}: shape parameter {chosen['epsilon']:.4g} chosen on the {edge} edge of its grid "
                 f"[{lo:.4g}, {hi:.4g}]; the best value may lie outside it"
             )
+        warnings += unusable_shapes(selection, region)
     split = metrics.get("objective_split", TOP["objective"])
     for region, summary in (metrics.get("ann") or {}).items():
         best, trained = summary.get(f"best_{split}_epoch"), summary.get("epochs_trained")
@@ -521,6 +524,21 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
     for text in warnings:
         warn_log.warning("%s", text)
     metrics["warnings"] = warnings
+
+
+def unusable_shapes(selection: pd.DataFrame, region: str) -> list[str]:
+    """The warning for a region's grid values that the search scored unusable (inf: an ill-conditioned or
+    singular RBF system), once per region, with how many and the range they span."""
+    if not len(selection):
+        return []
+    rows = selection[(selection["region"] == region)].drop_duplicates("epsilon")
+    bad = rows[~np.isfinite(rows["mse"].to_numpy(dtype=float))]["epsilon"]
+    if not len(bad):
+        return []
+    return [
+        f"region {region}: {len(bad)} of {len(rows)} shape values in [{bad.min():.4g}, {bad.max():.4g}] give an "
+        f"ill-conditioned RBF system (reciprocal condition number < {RCOND_MIN:g}) and were not used"
+    ]
 
 
 def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> str | None:

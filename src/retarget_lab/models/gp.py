@@ -21,7 +21,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import lapack, solve_triangular
 from scipy.spatial.distance import cdist
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.exceptions import ConvergenceWarning
@@ -30,6 +30,7 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.models.linalg import RCOND_MIN
 
 
 class GPRegressor(RegressorMixin, BaseEstimator):
@@ -87,6 +88,14 @@ class GPRegressor(RegressorMixin, BaseEstimator):
         self.X_train_ = X.copy()
         self.alpha_ = np.asarray(gp.alpha_, dtype=np.float64).reshape(len(X), -1)
         self.L_ = np.asarray(gp.L_, dtype=np.float64)
+        # K = L L^T, so rcond(K) is about rcond(L)^2; LAPACK's dtrcon estimates the latter
+        value = float(lapack.dtrcon(self.L_, norm="1", uplo="L")[0]) ** 2
+        if not value >= RCOND_MIN:
+            raise RetargetError(
+                "model.noise_bounds",
+                f"the fitted GP's kernel matrix is ill-conditioned (rcond about {value:.1e} < {RCOND_MIN:g}); "
+                "raise the noise variance's lower bound",
+            )
         self.log_marginal_likelihood_ = float(gp.log_marginal_likelihood_value_)
         self.y_ndim_ = y.ndim
         return self

@@ -16,6 +16,7 @@ from sklearn.kernel_ridge import KernelRidge
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.models.linalg import RCOND_MIN
 
 MIN_CV_SAMPLES = 3  # leave-one-out needs at least 2 poses in every fold
 
@@ -58,6 +59,11 @@ class KRRRegressor(RegressorMixin, BaseEstimator):
         gammas = 1.0 / (2.0 * (scales * unit) ** 2)
         if len(X) >= MIN_CV_SAMPLES:
             self.cv_mse_ = loo_mse(X, Y, gammas, alphas)
+            if not np.isfinite(self.cv_mse_).any():
+                raise RetargetError(
+                    "model.alphas",
+                    f"every pair with these alphas gives a system with rcond < {RCOND_MIN:g}; use larger ones",
+                )
             i, j = np.unravel_index(np.argmin(self.cv_mse_), self.cv_mse_.shape)
         else:
             self.cv_mse_ = np.full((len(scales), len(alphas)), np.nan)
@@ -92,7 +98,9 @@ def loo_mse(X: np.ndarray, Y: np.ndarray, gammas: np.ndarray, alphas: np.ndarray
 
         mu_i + (K R)_i - (K q)_i mu_i - r_i G_ii / (A^-1)_ii,
 
-    and K = V diag(w) V^T makes every alpha cost O(n^2): A^-1 = V diag(1 / (w + alpha)) V^T.
+    and K = V diag(w) V^T makes every alpha cost O(n^2): A^-1 = V diag(1 / (w + alpha)) V^T. A pair whose A
+    has a reciprocal condition number (w_min + alpha) / (w_max + alpha) below `models.linalg.RCOND_MIN` gets inf:
+    its solve is not to be trusted, on any CPU.
     tests/unit/test_kernel_models.py checks it against KernelRidge refitted on every fold."""
     n = len(X)
     sq = cdist(X, X, "sqeuclidean")
@@ -102,6 +110,9 @@ def loo_mse(X: np.ndarray, Y: np.ndarray, gammas: np.ndarray, alphas: np.ndarray
         w, V = np.linalg.eigh(np.exp(-gamma * sq))
         VtY, Vt1, V2 = V.T @ Y, V.sum(axis=0), V**2
         for a, alpha in enumerate(alphas):
+            if (max(w[0], 0.0) + alpha) / (w[-1] + alpha) < RCOND_MIN:  # K + alpha I numerically singular
+                errors[g, a] = np.inf
+                continue
             d = 1.0 / (w + alpha)
             R, KR = V @ (d[:, None] * VtY), V @ ((w * d)[:, None] * VtY)
             q, Kq = V @ (d * Vt1), V @ (w * d * Vt1)

@@ -18,6 +18,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.models.linalg import RCOND_MIN, lu_rcond, one_blas_thread
 from retarget_lab.models.rbf_kernels import KERNELS, SHAPED_KERNELS, check_kernel
 from retarget_lab.models.rbfn_batched import rbf_grid_mse
 
@@ -33,17 +34,20 @@ def default_epsilon(X: np.ndarray) -> float:
 
 
 def _solve(phi: np.ndarray, Y: np.ndarray, smooth: float, kernel: str) -> np.ndarray:
-    """Solve (phi - smooth * I) W = Y for all columns of Y with one LU factorisation."""
+    """Solve (phi - smooth * I) W = Y for all columns of Y with one LU factorisation (one BLAS thread: the same
+    bits for any thread count), refused when the system is ill-conditioned (`models.linalg.RCOND_MIN`)."""
     A = phi - smooth * np.eye(len(phi))
-    with warnings.catch_warnings():
+    with one_blas_thread(), warnings.catch_warnings():
         warnings.simplefilter("ignore", linalg.LinAlgWarning)  # an exact zero pivot: reported below
         lu, piv = linalg.lu_factor(A, check_finite=False)
         W = linalg.lu_solve((lu, piv), Y, check_finite=False)
-    if np.any(np.diag(lu) == 0) or not np.all(np.isfinite(W)):
+        value = lu_rcond(lu, A)
+    if value < RCOND_MIN or not np.all(np.isfinite(W)):
         where = "model.epsilon" if kernel in SHAPED_KERNELS else "model.kernel"
         raise RetargetError(
             where,
-            f"the {kernel} RBF system is singular; try another kernel or epsilon, or set model.smooth > 0",
+            f"the {kernel} RBF system is singular (reciprocal condition number {value:.1e} < {RCOND_MIN:g}); "
+            "try another kernel or epsilon, or set model.smooth > 0",
         )
     return W
 
@@ -92,7 +96,8 @@ class RBFNRegressor(RegressorMixin, BaseEstimator):
     def predict(self, X) -> np.ndarray:
         check_is_fitted(self)
         X = validate_data(self, X, reset=False, dtype=np.float64)
-        out = KERNELS[self.kernel](cdist(X, self.centres_), self.epsilon_) @ self.coef_
+        with one_blas_thread():
+            out = KERNELS[self.kernel](cdist(X, self.centres_), self.epsilon_) @ self.coef_
         return out.ravel() if self.y_ndim_ == 1 else out
 
     def __sklearn_tags__(self):
@@ -124,7 +129,7 @@ def select_shape(
     (the epsilon with the lowest MSE on (X_sel, y_sel), the MSE for every grid value).
 
     Kernels without a shape parameter return (None, [their one MSE]). A grid value whose system is singular
-    gets MSE inf. Every grid value is solved in one stacked solve (`models.rbfn_batched`)."""
+    gets MSE inf, ill-conditioned ones included (`models.linalg.RCOND_MIN`). Every grid value is solved in one stacked solve (`models.rbfn_batched`)."""
     check_kernel(kernel)
     if kernel not in SHAPED_KERNELS:
         return None, rbf_grid_mse(X_train, y_train, X_sel, y_sel, kernel, None, smooth)

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial.distance import cdist, pdist, squareform
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.models.linalg import RCOND_MIN, one_blas_thread, rcond
 from retarget_lab.models.rbf_kernels import KERNELS, SHAPED_KERNELS, check_kernel
 
 
@@ -30,7 +31,8 @@ def rbf_grid_predict(
 ) -> np.ndarray:
     """Predictions (G, n_eval, m) at X_eval of the RBF network fitted on (X_train, Y_train) for every epsilon
     in `grid`; one (1, n_eval, m) for a kernel without a shape parameter (the grid is ignored, as scipy does).
-    A grid value whose system is singular, or whose solution is not finite, gets NaN predictions."""
+    A grid value whose system is ill-conditioned (reciprocal condition number below `models.linalg.RCOND_MIN`,
+    an exactly singular one included), or whose solution is not finite, gets NaN predictions."""
     check_kernel(kernel)
     X_train, X_eval = np.asarray(X_train, dtype=np.float64), np.asarray(X_eval, dtype=np.float64)
     Y_train = _as_2d(Y_train, len(X_train))
@@ -44,17 +46,19 @@ def rbf_grid_predict(
     N = len(X_train)
     A = phi(squareform(pdist(X_train))[None], eps) - smooth * np.eye(N)  # (G, N, N)
     B = np.broadcast_to(Y_train, (len(A), *Y_train.shape))
-    try:
-        W = np.linalg.solve(A, B)
-    except np.linalg.LinAlgError:  # an exactly singular matrix fails the whole stack: solve one by one
+    with one_blas_thread():  # the same bits for any thread count (models.linalg)
+        usable = rcond(A) >= RCOND_MIN  # (G,): an ill-conditioned system is no exact interpolant
         W = np.full(B.shape, np.nan)
-        for g in range(len(A)):
-            try:
-                W[g] = np.linalg.solve(A[g], B[g])
-            except np.linalg.LinAlgError:
-                pass
-    W[~np.isfinite(W).all(axis=(1, 2))] = np.nan
-    return phi(cdist(X_eval, X_train)[None], eps) @ W  # (G, n_eval, N) @ (G, N, m)
+        try:
+            W[usable] = np.linalg.solve(A[usable], B[usable])
+        except np.linalg.LinAlgError:  # numpy's LAPACK met an exact zero pivot that scipy's did not: one by one
+            for g in np.flatnonzero(usable):
+                try:
+                    W[g] = np.linalg.solve(A[g], B[g])
+                except np.linalg.LinAlgError:
+                    pass
+        W[~np.isfinite(W).all(axis=(1, 2))] = np.nan
+        return phi(cdist(X_eval, X_train)[None], eps) @ W  # (G, n_eval, N) @ (G, N, m)
 
 
 def rbf_grid_mse(
@@ -67,7 +71,7 @@ def rbf_grid_mse(
     smooth: float = 0.0,
 ) -> np.ndarray:
     """MSE on (X_sel, Y_sel) for every epsilon in `grid` (G,), or (1,) for a kernel without a shape parameter;
-    inf where the system is singular. Equal to fitting `scipy.interpolate.Rbf` once per grid value."""
+    inf where the system is ill-conditioned. Equal to fitting `scipy.interpolate.Rbf` once per grid value."""
     pred = rbf_grid_predict(X_train, Y_train, X_sel, kernel, grid, smooth)
     mse = np.mean((pred - _as_2d(Y_sel, len(X_sel))[None]) ** 2, axis=(1, 2))
     mse[~np.isfinite(mse)] = np.inf
