@@ -129,7 +129,8 @@ def select_shape(
     (the epsilon with the lowest MSE on (X_sel, y_sel), the MSE for every grid value).
 
     Kernels without a shape parameter return (None, [their one MSE]). A grid value whose system is singular
-    gets MSE inf, ill-conditioned ones included (`models.linalg.RCOND_MIN`). Every grid value is solved in one stacked solve (`models.rbfn_batched`)."""
+    gets MSE inf, ill-conditioned ones included (`models.linalg.RCOND_MIN`). Every grid value is solved in one
+    stacked solve (`models.rbfn_batched`)."""
     check_kernel(kernel)
     if kernel not in SHAPED_KERNELS:
         return None, rbf_grid_mse(X_train, y_train, X_sel, y_sel, kernel, None, smooth)
