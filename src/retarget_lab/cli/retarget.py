@@ -95,6 +95,7 @@ def main(argv: list[str] | None = None) -> None:
         raise RetargetError("--smooth", f"must be a cutoff frequency > 0 Hz, got {args.smooth}")
 
     from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, write_blender_script, write_take
+    from retarget_lab.inference.rigid_report import rigid_lines
     from retarget_lab.io.model_files import load_retargeter, read_manifest
 
     rt = load_retargeter(args.model_dir)
@@ -129,6 +130,8 @@ def main(argv: list[str] | None = None) -> None:
             f"{int(result.flagged.sum())} frames flagged{f' ({counts})' if counts else ''}, "
             f"{int(result.filled.sum())} samples gap-filled, retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
         )
+        for line in rigid_lines(result.rigid, units) if result.rigid else []:
+            print(f"  {line}")
 
     # One script per folder: it keys the first take's curves, or the JSON named after "--" on Blender's command line.
     script = write_blender_script(csv_paths[0].parent / BLENDER_SCRIPT, csv_paths[0].with_suffix(".json").name)

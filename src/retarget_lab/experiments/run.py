@@ -31,7 +31,14 @@ from retarget_lab.experiments.options import (
     model_options,
     preprocess_options,
 )
-from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD, far_samples, implausible_samples, zero_samples
+from retarget_lab.inference.plausibility import (
+    DEFAULT_THRESHOLD,
+    displaced_samples,
+    far_samples,
+    implausible_samples,
+    sample_problems,
+    zero_samples,
+)
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
@@ -147,9 +154,7 @@ def plan_experiment(
 def encode_splits(rt: Retargeter, session: CaptureSession) -> EncodedSplits:
     """Fit `rt`'s preprocessing on the session's usable training frames, leave out the val and test frames it
     makes implausible, and encode every split (inputs and targets per region)."""
-    splits = labelled_splits(session)
-    rt.fit_preprocessing(splits["train"][0])
-    splits = drop_implausible(rt, splits)
+    splits = fit_on_usable(rt, session)
     return EncodedSplits(splits, {s: (rt.encode(f), rt.encode_weights(w)) for s, (f, w) in splits.items()})
 
 
@@ -233,12 +238,45 @@ def assemble_result(
 # ---------------------------------------------------------------------------- labelled frames
 class Labelled(tuple):
     """One split's usable labelled frames: unpacks as (frames, weights); `.index` their positions among the
-    split's label rows, `.names` their `take:frame`, `.left_out` the names of the labelled frames left out."""
+    split's label rows, `.names` their `take:frame`, `.left_out` the names of the labelled frames left out and
+    `.why` the reason for each of them (name -> reason)."""
 
-    def __new__(cls, frames: np.ndarray, weights: np.ndarray, index: np.ndarray, names: list, left_out: list):
+    def __new__(cls, frames: np.ndarray, weights: np.ndarray, index: np.ndarray, names: list, left_out: list, why=None):
         self = super().__new__(cls, (frames, weights))
         self.index, self.names, self.left_out = index, names, left_out
+        self.why = dict(why or {})
         return self
+
+
+def fit_on_usable(rt: Retargeter, session: CaptureSession) -> dict[str, Labelled]:
+    """Fit `rt`'s preprocessing on the training frames that can be trusted and return every split's usable
+    frames. Left out, each with its reason: frames with a missing marker; frames of any split with a marker at
+    the origin or far from the others (`plausibility.sample_problems`); training frames whose rigid markers
+    disagree or with a marker farther from its place in the other poses than any expression moves it
+    (`plausibility.displaced_samples`, after a robust stabilisation); val and test frames the training frames
+    make implausible (`drop_implausible`). So a bad training pose never widens the saved plausibility ranges."""
+    splits = labelled_splits(session)
+    names = session.layout.marker_names
+    for split, part in splits.items():
+        problems = sample_problems(part[0], names)
+        splits[split] = _keep(split, part, np.array([p is None for p in problems]), problems)
+    train = splits["train"]
+    if rt.stabilise:
+        rt.fit_preprocessing(train[0])
+        fit = rt.rigid_fit(train[0])
+        aligned = rt.align(train[0])
+        far = displaced_samples(aligned)
+        problems = [
+            "its rigid markers disagree (unstable)"
+            if bad
+            else f"{names[int(np.argmax(f))]} displaced"
+            if f.any()
+            else None
+            for bad, f in zip(fit.unstable, far)
+        ]
+        splits["train"] = _keep("train", train, np.array([p is None for p in problems]), problems)
+    rt.fit_preprocessing(splits["train"][0])
+    return drop_implausible(rt, splits)
 
 
 def labelled_splits(session: CaptureSession) -> dict[str, Labelled]:
@@ -264,27 +302,54 @@ def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: flo
         if rt.stabilise:  # unstabilised coordinates carry each take's head pose: no distribution to compare to
             aligned = rt.align(np.where(bad[..., None], np.nan, frames))
             bad |= implausible_samples(aligned, rt.marker_mean_, rt.marker_spread_, threshold)
-        out[split] = _keep(split, part, ~bad.any(axis=1), "missing or implausible markers")
+        unstable = rt.unstable_frames(frames)
+        names = rt.layout.marker_names
+        why = [
+            "its rigid markers disagree (unstable)"
+            if u
+            else f"{names[int(np.argmax(b))]} implausible"
+            if b.any()
+            else None
+            for u, b in zip(unstable, bad)
+        ]
+        out[split] = _keep(split, part, ~(bad.any(axis=1) | unstable), why)
     return out
 
 
-def _keep(split: str, part: Labelled, ok: np.ndarray, why: str) -> Labelled:
-    left_out = part.left_out + [n for n, good in zip(part.names, ok) if not good]
+def _why(unstable: bool, bad: np.ndarray, names, what: str) -> str | None:
+    """Why a frame is left out: its rigid fit, else its first bad marker; None when it is kept."""
+    if unstable:
+        return "its rigid markers disagree (unstable)"
+    return f"{names[int(np.argmax(bad))]} {what}" if bad.any() else None
+
+
+def _keep(split: str, part: Labelled, ok: np.ndarray, why: str | list) -> Labelled:
+    """`part` without the frames not `ok`; `why` says why (one reason for all, or one per frame)."""
+    gone = [n for n, good in zip(part.names, ok) if not good]
+    reasons = [why] * len(part.names) if isinstance(why, str) else why
+    new_why = {**part.why, **{n: r for n, r, good in zip(part.names, reasons, ok) if not good}}
+    left_out = part.left_out + gone
     if not ok.any():
-        raise RetargetError(
-            "data", f"no {split!r} frame left: all {len(left_out)} labelled {split} frames have {why} ({few(left_out)})"
+        reasons = {new_why.get(n, "missing markers") for n in left_out}
+        what = (
+            f"have {reasons.pop()} ({few(left_out)})"
+            if len(reasons) == 1 and isinstance(why, str)
+            else "are unusable: " + few([f"{n} ({new_why.get(n, 'missing markers')})" for n in left_out])
         )
+        raise RetargetError("data", f"no {split!r} frame left: all {len(left_out)} labelled {split} frames {what}")
     if ok.all():
         return part
     names = [n for n, good in zip(part.names, ok) if good]
-    return Labelled(part[0][ok], part[1][ok], part.index[ok], names, left_out)
+    return Labelled(part[0][ok], part[1][ok], part.index[ok], names, left_out, new_why)
 
 
 def exclusion_metrics(splits: dict[str, Labelled]) -> dict:
-    """n_labelled (frames labelled per split) and unstable_frames (the names of those left out)."""
+    """n_labelled (frames labelled per split), unstable_frames (the names of those left out) and
+    excluded_frames (split -> name -> why it was left out)."""
     return {
         "n_labelled": {s: len(p[0]) + len(p.left_out) for s, p in splits.items()},
         "unstable_frames": {s: list(p.left_out) for s, p in splits.items()},
+        "excluded_frames": {s: {n: p.why.get(n, "missing markers") for n in p.left_out} for s, p in splits.items()},
     }
 
 

@@ -22,7 +22,7 @@ import pandas as pd
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiments.run import drop_implausible, labelled_splits
+from retarget_lab.experiments.run import fit_on_usable
 from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, huang_topology, shape_grid, shrink_topologies
 from retarget_lab.models.ann import PAPER_ANN
 from retarget_lab.models.population import NetSpec, PopulationCallback, train_population
@@ -49,9 +49,7 @@ def encode_session(
     session.validate()
     options = {**dict(preprocess or {}), "pca_variance": pca_variance}
     rt = Retargeter(session.layout, ANNRegressor(), **options)
-    splits = labelled_splits(session)  # frames with a missing or implausible marker left out, as in run_experiment
-    rt.fit_preprocessing(splits["train"][0])
-    splits = drop_implausible(rt, splits)
+    splits = fit_on_usable(rt, session)  # frames with a missing or implausible marker left out, as in run_experiment
     encoded = {}
     for split, (frames, weights) in splits.items():
         inputs, targets = rt.encode(frames), rt.encode_weights(weights)

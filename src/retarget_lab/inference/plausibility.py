@@ -36,17 +36,54 @@ UNITS_RATIO = 1.5
 LABEL_FRACTION = 0.5
 MIN_FRAMES = 10
 FAR = 20.0  # face radii: a sample this far from the frame's markers is junk even before stabilisation
+TRAIN_LIMIT = 2.0  # face radii: a stabilised training sample this far from the marker's median is no pose
 
 
 def fit_plausibility(aligned: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(marker_mean_, marker_spread_) of stabilised training frames (n, M, 3) without NaN."""
-    mean = aligned.mean(axis=0)
-    spread = np.linalg.norm(aligned - mean, axis=-1).max(axis=0)
+    """(marker_mean_, marker_spread_) of stabilised training frames (n, M, 3); a NaN sample (a rigid marker the
+    frame's fit left out) is not counted; every marker must have one."""
+    mean = np.nanmean(aligned, axis=0)
+    spread = np.nanmax(np.linalg.norm(aligned - mean, axis=-1), axis=0)
     return mean, spread
 
 
+def sample_problems(frames: np.ndarray, marker_names, mean: np.ndarray | None = None) -> list[str | None]:
+    """Per frame (n, M, 3), why its marker data cannot be trusted as a pose, or None: a marker exactly at the
+    origin (how exporters write a lost marker) or farther than FAR face radii from the frame's other markers.
+    The face radius is the frames' own (their median over markers and frames) unless `mean` gives the model's.
+    Labelled frames of every split go through it, the training frames first: a training pose with such a
+    marker would be fitted and would widen the saved plausibility range until the check meant nothing."""
+    frames = np.asarray(frames, dtype=float)
+    zero = zero_samples(frames)
+    if mean is None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmedian(frames, axis=0)
+    far = far_samples(frames, mean) & ~zero
+    out: list[str | None] = []
+    for z, f in zip(zero, far):
+        if z.any():
+            out.append(f"{marker_names[int(np.argmax(z))]} at the origin")
+        elif f.any():
+            out.append(f"{marker_names[int(np.argmax(f))]} far from the other markers")
+        else:
+            out.append(None)
+    return out
+
+
+def displaced_samples(aligned: np.ndarray) -> np.ndarray:
+    """(n, M) bool: stabilised training samples more than TRAIN_LIMIT face radii from the marker's median over
+    the frames: farther than any expression moves a marker (the largest seen is 0.73 radii on the embedded
+    session, 0.60 on the rig), so a ghost, a marker of another object or a swapped label, not a pose."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        median = np.nanmedian(aligned, axis=0)
+    with np.errstate(invalid="ignore"):
+        return np.linalg.norm(aligned - median, axis=-1) > TRAIN_LIMIT * face_radius(median)
+
+
 def face_radius(mean: np.ndarray) -> float:
-    return float(np.median(np.linalg.norm(mean - mean.mean(axis=0), axis=-1)))
+    return float(np.nanmedian(np.linalg.norm(mean - np.nanmean(mean, axis=0), axis=-1)))
 
 
 def zero_samples(frames: np.ndarray) -> np.ndarray:

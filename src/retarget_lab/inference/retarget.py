@@ -4,13 +4,15 @@
         --stabilise on the visible rigid markers--> per-region transforms and models --> (T, B) weights
         --optional low-pass--> --clip to [0, 1]--> CSV / JSON / Blender script
 
-Nothing is invented: a frame with fewer than 3 visible rigid markers (after gap filling) is flagged
-`unstable` and all its weights are NaN; a frame where a region misses a marker is flagged `missing_<region>`
+Nothing is invented: a frame with fewer than 3 visible rigid markers that agree with each other (after gap
+filling; pipeline.stabilise leaves out a rigid marker that disagrees with the others) is flagged `unstable` and
+all its weights are NaN; a frame where a region misses a marker is flagged `missing_<region>`
 and that region's weights are NaN. A weight is NaN exactly where its frame is `unstable` or its region is
 flagged missing in that frame. Marker samples unlike anything in the training frames (inference.plausibility:
 far from the stabilised training distribution) are made missing first, so a short run of them is gap-filled;
 a region left without them is flagged `implausible_<region>` (and `missing_<region>`). A take in other units
-than declared, or with swapped labels, is refused with one line.
+than declared, or with swapped labels, is refused with one line. Every frame's rigid fit is reported: the
+columns `rigid_residual_mm` and `rigid_dropped`, and per take `TakeResult.rigid` (inference.rigid_report).
 
 Temporal filter (off by default, as in the paper): a zero-phase Butterworth low-pass (order 2, run forwards
 and backwards with `scipy.signal.sosfiltfilt`, so order 4 in effect and no delay) with the cutoff in Hz,
@@ -41,6 +43,7 @@ from retarget_lab.inference.plausibility import (
     implausible_samples,
     zero_samples,
 )
+from retarget_lab.inference.rigid_report import rigid_summary
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.pipeline.retargeter import Retargeter
 
@@ -64,6 +67,9 @@ class TakeResult:
     seconds: float = 0.0  # wall time retarget_take took
     std: np.ndarray | None = None  # (T, B) predictive std in weight units (model=gp), NaN where weights are
     uncertain: np.ndarray | None = None  # (T,) bool: a shape's std above the `uncertainty` threshold
+    rigid_residual: np.ndarray | None = None  # (T,) the largest residual of the rigid markers each fit used
+    rigid_dropped: np.ndarray | None = None  # (T,) int: rigid markers left out of the frame's fit
+    rigid: dict | None = None  # the take's rigid residual report (inference.rigid_report.rigid_summary)
 
     @property
     def n_frames(self) -> int:
@@ -121,13 +127,14 @@ def retarget_take(
     frames, filled = filled_pair if filled_pair is not None else fill_gaps(frames, max_gap, fill_method)
 
     n = len(frames)
+    frames, rigid = solve_rigid(rt, frames)
     encoded = rt.encode(frames)
     outputs = rt.predict_encoded({r: encoded[r] for r in rt.regions if r in rt.models_})
     for r in rt.regions:  # a region without a fitted model (a one-region experiment) stays NaN, flagged
         outputs.setdefault(r, np.full((n, len(rt.region_shapes_[r])), np.nan))
     weights = rt.decode_weights(outputs, n)
 
-    unstable = rt.unstable_frames(frames)
+    unstable = np.zeros(n, dtype=bool) if rigid is None else rigid["fit"].unstable
     flags = {"unstable": unstable}
     for r in rt.regions:
         lost = ~np.isfinite(frames[:, rt.region_markers_[r]]).all(axis=(1, 2))
@@ -157,7 +164,28 @@ def retarget_take(
         seconds=time.perf_counter() - started,
         std=std,
         uncertain=uncertain,
+        **({} if rigid is None else {k: v for k, v in rigid.items() if k != "fit"}),
     )
+
+
+def solve_rigid(rt: Retargeter, frames: np.ndarray) -> tuple[np.ndarray, dict | None]:
+    """The take's frames with every rigid marker that moved (left out of most of its frames' fits) removed
+    throughout, so the whole take is solved from the others, and TakeResult's rigid fields (plus "fit", the
+    final fits); None for a model that does not stabilise."""
+    fit = rt.rigid_fit(frames)
+    if fit is None:
+        return frames, None
+    names = [rt.layout.marker_names[i] for i in rt.rigid_index_]
+    summary = rigid_summary(fit, names, getattr(rt.stabiliser_, "residual_tol_", float("inf")))
+    dropped = fit.dropped
+    if summary["moved"]:
+        moved = np.array([names.index(m) for m in summary["moved"]])
+        frames = frames.copy()
+        frames[:, rt.rigid_index_[moved]] = np.nan
+        dropped = np.isfinite(fit.residual[:, moved]).sum(axis=-1)  # the moved markers, where visible
+        fit = rt.rigid_fit(frames)
+        dropped = dropped + fit.dropped
+    return frames, {"fit": fit, "rigid_residual": fit.max_residual, "rigid_dropped": dropped, "rigid": summary}
 
 
 def screen_take(
@@ -239,6 +267,9 @@ def weights_table(result: TakeResult) -> pd.DataFrame:
         table[flag] = mask.astype(int)
     if result.uncertain is not None:
         table["uncertain"] = result.uncertain.astype(int)
+    if result.rigid_residual is not None:
+        table["rigid_residual_mm"] = result.rigid_residual
+        table["rigid_dropped"] = result.rigid_dropped.astype(int)
     return table
 
 
@@ -274,6 +305,13 @@ def _std_json(result: TakeResult) -> dict:
         out["std"] = np.where(np.isnan(result.std), None, result.std.astype(object)).tolist()
     if result.uncertain is not None:
         out["uncertain"] = result.uncertain.astype(bool).tolist()
+    if result.rigid is not None:
+        residual = np.where(np.isnan(result.rigid_residual), None, result.rigid_residual.astype(object))
+        out["rigid"] = {
+            **result.rigid,
+            "residual": residual.tolist(),
+            "dropped": result.rigid_dropped.astype(int).tolist(),
+        }
     return out
 
 

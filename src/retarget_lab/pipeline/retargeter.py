@@ -29,7 +29,7 @@ from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference.plausibility import fit_plausibility
 from retarget_lab.pipeline.preprocess import make_region_transform
-from retarget_lab.pipeline.stabilise import Stabiliser
+from retarget_lab.pipeline.stabilise import RigidFit, Stabiliser
 
 MIN_RIGID = 3
 PREPROCESS = group_defaults("preprocess")  # the `preprocess.*` defaults (conf/preprocess/paper.yaml)
@@ -117,8 +117,18 @@ class Retargeter:
                 min_rigid=MIN_RIGID,
             ).fit(frames)
         aligned = self.align(frames)
+        if np.isnan(aligned).all(axis=(1, 2)).any():
+            first = int(np.flatnonzero(np.isnan(aligned).all(axis=(1, 2)))[0])
+            raise RetargetError("data", f"training frame #{first} cannot be stabilised: its rigid markers disagree")
         # What the training frames make plausible (inference.plausibility): checked on every retargeted take.
-        self.marker_mean_, self.marker_spread_ = fit_plausibility(aligned)
+        # A rigid marker the frame's fit left out as inconsistent says nothing about where it belongs.
+        trusted = aligned.copy()
+        if self.stabiliser_ is not None:
+            fit = self.stabiliser_.rigid_fit(frames)
+            trusted[:, self.rigid_index_] = np.where(fit.used[..., None], aligned[:, self.rigid_index_], np.nan)
+            never = np.isnan(trusted).all(axis=(0, 2))  # left out of every fit (a sliding marker): all it has
+            trusted[:, never] = aligned[:, never]
+        self.marker_mean_, self.marker_spread_ = fit_plausibility(trusted)
         self.transforms_ = {}
         for region, idx in self.region_markers_.items():
             x = aligned[:, idx].reshape(len(aligned), -1)
@@ -178,10 +188,14 @@ class Retargeter:
             return frames.copy()
         return self.stabiliser_.transform(frames)
 
+    def rigid_fit(self, frames: np.ndarray) -> RigidFit | None:
+        """Each frame's rigid fit with every rigid marker's residual (pipeline.stabilise); None unstabilised."""
+        return None if self.stabiliser_ is None else self.stabiliser_.rigid_fit(np.asarray(frames, dtype=float))
+
     def unstable_frames(self, frames: np.ndarray) -> np.ndarray:
-        """Boolean mask of frames that cannot be stabilised (fewer than 3 visible rigid markers)."""
-        visible = np.isfinite(np.asarray(frames)[:, self.rigid_index_]).all(axis=-1).sum(axis=-1)
-        return visible < MIN_RIGID if self.stabilise else np.zeros(len(frames), dtype=bool)
+        """Boolean mask of frames that cannot be stabilised: fewer than 3 visible rigid markers that agree."""
+        fit = self.rigid_fit(frames)
+        return np.zeros(len(frames), dtype=bool) if fit is None else fit.unstable
 
     def encode(self, frames: np.ndarray) -> dict[str, np.ndarray]:
         """Per-region model inputs; a row is NaN where any of the region's markers is missing."""

@@ -6,10 +6,26 @@ are known and the alignment is a weighted Kabsch solve per frame. The "refinemen
 Kabsch (IRLS with Cauchy weights), which discounts a rigid marker that slides with the skin (a temple marker
 when the actor frowns) instead of letting it drag the whole head.
 
-Everything is batched over frames: one einsum and one stacked 3x3 SVD for all frames at once.
+The stabilisation checks itself. A rigid marker that was knocked and re-stuck, that drifts, or that a ghost
+swapped for its neighbour moves the whole head with it in a least-squares fit: every marker of the frame shifts
+and the weights go wrong with nothing to show for it. So each frame's fit reports each rigid marker's residual,
+its distance from the calibrated rigid layout after the fit (as Vicon's and MotionBuilder's solvers do), and
+tests each marker against the others: its
+leave-one-out residual (where the frame's other rigid markers put it) shows a marker's whole offset, which a fit
+of all markers would spread over the rest. While a frame has more than `min_rigid` markers in use, the one with
+the largest leave-one-out residual is left out of the fit if that exceeds `residual_tol_`, learned on the
+training frames: RESIDUAL_FACTOR times their median leave-one-out residual. A frame whose last markers still
+disagree is unstable: all-NaN, never half-aligned. `rigid_fit` returns the fits with the residuals and which
+markers each frame used.
+
+Everything is batched over frames: one einsum and one stacked 3x3 SVD for all frames at once; the refits run
+only on the frames that need them.
 """
 
 from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
@@ -23,6 +39,13 @@ from retarget_lab.errors import RetargetError
 CAUCHY_C = 2.385
 MAXWELL_MEDIAN = 1.5382
 GPA_ITERATIONS = 20  # generalised Procrustes converges in a handful; this is a cap, not a target
+# A rigid marker is inconsistent with the others when its leave-one-out residual exceeds RESIDUAL_FACTOR x the
+# training frames' median one (never less than RESIDUAL_FLOOR x the rigid layout's RMS radius, for noise-free
+# data). For a consistent marker it is noise: median 0.37 mm, largest 1.37 mm over all 11 472 frames of the
+# embedded session's takes; 0.39 / 1.71 mm over the rig session's 16 126. A factor of 5 (1.89 / 1.93 mm) never
+# trips on those clean takes and catches a marker 3 mm off in every frame (tests/unit/test_stabilise.py).
+RESIDUAL_FACTOR = 5.0
+RESIDUAL_FLOOR = 1e-4
 
 
 def kabsch(source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -70,21 +93,51 @@ def apply_rigid(R: np.ndarray, t: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.einsum("...ij,...mj->...mi", R, points) + t[..., None, :]
 
 
+@dataclass
+class RigidFit:
+    """Each frame's rigid fit: R (n, 3, 3), t (n, 3) (NaN for an unstable frame), `residual` (n, K): each
+    visible rigid marker's distance from the reference after the fit (NaN where it is not visible; a dropped
+    marker keeps its residual, which says how far off it is), `used` (n, K): the markers the fit used."""
+
+    R: np.ndarray
+    t: np.ndarray
+    residual: np.ndarray
+    used: np.ndarray
+
+    @property
+    def unstable(self) -> np.ndarray:
+        """(n,) bool: too few consistent rigid markers; the frame cannot be stabilised."""
+        return ~np.isfinite(self.t).all(axis=-1)
+
+    @property
+    def dropped(self) -> np.ndarray:
+        """(n,) int: visible rigid markers left out of the frame's fit as inconsistent with the others."""
+        return (np.isfinite(self.residual) & ~self.used).sum(axis=-1)
+
+    @property
+    def max_residual(self) -> np.ndarray:
+        """(n,) the largest residual among the markers the fit used (NaN for an unstable frame)."""
+        r = np.where(self.used, self.residual, -np.inf).max(axis=-1, initial=-np.inf)
+        return np.where(self.unstable | ~np.isfinite(r), np.nan, r)
+
+
 class Stabiliser(TransformerMixin, BaseEstimator):
     """Move every frame by its own rigid transform so that its rigid markers sit on a fixed reference pose.
 
     rigid_index: marker indices (into the M markers) of the rigid markers; None = all markers are rigid.
-    refine_iterations: rounds of robust re-weighting (0 = plain least squares on the visible rigid markers).
-    min_rigid: frames with fewer visible rigid markers than this cannot be aligned reliably (>= 3).
+    refine_iterations: rounds of robust re-weighting (0 = plain least squares on the consistent rigid markers).
+    min_rigid: frames with fewer consistent rigid markers than this cannot be aligned reliably (>= 3).
 
     fit(frames (n, M, 3)) learns `reference_` (K, 3): the generalised Procrustes mean of the rigid markers
-    over the usable fit frames, centred at its centroid. Frames with fewer than `min_rigid` visible rigid
-    markers are left out of the mean; `fit_rejected_` (n,) bool says which.
+    over the usable fit frames, centred at its centroid, and `residual_tol_`: how far a rigid marker may sit
+    from it before it counts as inconsistent (module docstring). The mean is taken twice: over every visible
+    rigid sample, then over the consistent ones only, so a knocked marker in a training frame does not move
+    the reference. `fit_rejected_` (n,) bool says which fit frames had too few visible rigid markers.
 
-    transform(frames (n, M, 3)) -> (n, M, 3) in reference coordinates. A frame with fewer than `min_rigid`
-    visible rigid markers comes out all-NaN, never half-aligned. transform keeps no per-call state (it is a
-    pure function of the fitted reference, as sklearn expects); the caller asks `rejected_frames(frames)`
-    (cheap, the same rule) to report "k frames had fewer than 3 visible rigid markers".
+    transform(frames (n, M, 3)) -> (n, M, 3) in reference coordinates, each frame fitted on its consistent
+    rigid markers. An unstable frame comes out all-NaN, never half-aligned. transform keeps no per-call
+    state (it is a pure function of the fitted reference, as sklearn expects); `rigid_fit(frames)` gives the
+    fits with their residuals, and `rejected_frames(frames)` which frames are unstable.
 
     There is no inverse_transform: weights are predicted from the stabilised markers and never need to be
     mapped back into capture space, and the head motion removed is per frame, not a learned parameter.
@@ -115,7 +168,7 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         self.rigid_index_ = idx
         self.n_markers_ = n_markers
 
-        self.fit_rejected_ = self.rejected_frames(frames)
+        self.fit_rejected_ = self._too_few_visible(frames[:, idx])
         rigid = frames[~self.fit_rejected_][:, idx]
         if len(rigid) == 0:
             raise RetargetError("preprocess.stabilise", f"no frame has at least {self.min_rigid} visible rigid markers")
@@ -124,48 +177,108 @@ class Stabiliser(TransformerMixin, BaseEstimator):
             never = idx[~visible.any(0)].tolist()
             raise RetargetError("data.rigid_markers", f"rigid markers {never} are never visible in the usable frames")
 
-        # Generalised Procrustes: start from the most complete frame, align all to the mean, re-average.
-        ref = rigid[np.argmax(visible.sum(1))]
-        ref = ref - np.nanmean(ref, axis=0)
+        start = rigid[np.argmax(visible.sum(1))]  # the most complete frame
+        ref = self._procrustes(rigid, start - np.nanmean(start, axis=0), robust=False)
+        residual = self._loo_residuals(rigid, ref, visible & (visible.sum(-1, keepdims=True) > self.min_rigid))
+        floor = RESIDUAL_FLOOR * np.sqrt(np.mean(np.sum(ref**2, -1)))
+        median = np.nanmedian(residual) if np.isfinite(residual).any() else np.inf  # 3 markers: nothing to test
+        self.residual_tol_ = float(max(RESIDUAL_FACTOR * median, floor))
+        self.reference_ = ref
+        if self.rigid_fit(frames[~self.fit_rejected_]).dropped.any():  # clean frames keep the plain mean's bits
+            self.reference_ = self._procrustes(rigid, ref, robust=True)
+        return self
+
+    def transform(self, frames: np.ndarray) -> np.ndarray:
+        fit = self.rigid_fit(frames)
+        return apply_rigid(fit.R, fit.t, np.asarray(frames, dtype=float))  # unstable frames: NaN R, t, all NaN
+
+    def rigid_fit(self, frames: np.ndarray) -> RigidFit:
+        """Each frame's fit on its consistent rigid markers, with every rigid marker's residual."""
+        check_is_fitted(self, "reference_")
+        frames = self._check_frames(frames)
+        return self._robust_fit(frames[:, self.rigid_index_], self.reference_)
+
+    def rejected_frames(self, frames: np.ndarray) -> np.ndarray:
+        """(n,) bool: frames that cannot be stabilised (transform makes them NaN): fewer than `min_rigid`
+        visible rigid markers, or (once fitted) fewer than `min_rigid` that agree with each other."""
+        if hasattr(self, "reference_"):
+            return self.rigid_fit(frames).unstable
+        frames = np.asarray(frames, dtype=float)
+        return self._too_few_visible(frames if self.rigid_index is None else frames[:, self.rigid_index])
+
+    # ---------------------------------------------------------------- internals
+    def _too_few_visible(self, rigid: np.ndarray) -> np.ndarray:
+        return np.isfinite(rigid).all(-1).sum(-1) < self.min_rigid
+
+    def _procrustes(self, rigid: np.ndarray, ref: np.ndarray, robust: bool) -> np.ndarray:
+        """Generalised Procrustes from `ref`: align all frames to the mean, re-average, until it settles. Robust:
+        each frame on its consistent markers, and the mean over the samples the fits used."""
         for _ in range(GPA_ITERATIONS):
-            R, t = self._align(rigid, ref)
-            new = np.nanmean(apply_rigid(R, t, rigid), axis=0)
+            if robust:
+                fit = self._robust_fit(rigid, ref)
+                aligned = np.where(fit.used[..., None], apply_rigid(fit.R, fit.t, rigid), np.nan)
+            else:
+                aligned = apply_rigid(*self._align(rigid, ref), rigid)
+            with np.errstate(invalid="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a marker no fit used: it keeps its place
+                new = np.nanmean(aligned, axis=0)
+            new = np.where(np.isfinite(new), new, ref)
             new -= new.mean(axis=0)
             done = np.nanmax(np.abs(new - ref)) <= 1e-12 * np.abs(new).max()
             ref = new
             if done:
                 break
-        self.reference_ = ref
-        return self
+        return ref
 
-    def transform(self, frames: np.ndarray) -> np.ndarray:
-        check_is_fitted(self, "reference_")
-        frames = self._check_frames(frames)
-        R, t = self._align(frames[:, self.rigid_index_], self.reference_)
-        return apply_rigid(R, t, frames)  # rejected frames have NaN R, t: the whole frame becomes NaN
+    def _robust_fit(self, rigid: np.ndarray, ref: np.ndarray) -> RigidFit:
+        """Fit every frame on its consistent rigid markers: while a frame has more than `min_rigid` markers in
+        use, the one farthest from where the others put it (its leave-one-out residual) is left out if that
+        exceeds the tolerance. A frame whose last markers still disagree (plain residual above it) is unstable."""
+        used = np.isfinite(rigid).all(-1)
+        tol = getattr(self, "residual_tol_", np.inf)  # a model saved before the residual check: none
+        rows = np.flatnonzero(used.sum(-1) > self.min_rigid) if np.isfinite(tol) else np.array([], int)
+        while len(rows):
+            loo = self._loo_residuals(rigid[rows], ref, used[rows])
+            worst = np.nanargmax(np.where(np.isfinite(loo), loo, -np.inf), axis=-1)
+            out = loo[np.arange(len(rows)), worst] > tol
+            used[rows[out], worst[out]] = False
+            rows = rows[out][used[rows[out]].sum(-1) > self.min_rigid]
+        R, t = self._align(rigid, ref, used)
+        residual = np.linalg.norm(apply_rigid(R, t, rigid) - ref, axis=-1)
+        unstable = (used.sum(-1) < self.min_rigid) | (_worst(residual, used) > tol)
+        R[unstable], t[unstable] = np.nan, np.nan
+        return RigidFit(R, t, residual, used)
 
-    def rejected_frames(self, frames: np.ndarray) -> np.ndarray:
-        """(n,) bool: frames with fewer than `min_rigid` visible rigid markers (transform makes them NaN)."""
-        idx = self.rigid_index_ if hasattr(self, "rigid_index_") else self.rigid_index
-        frames = np.asarray(frames, dtype=float)
-        rigid = frames if idx is None else frames[:, idx]
-        return np.isfinite(rigid).all(-1).sum(-1) < self.min_rigid
+    def _loo_residuals(self, rigid: np.ndarray, ref: np.ndarray, used: np.ndarray) -> np.ndarray:
+        """(n, K): each used marker's distance from the reference under the fit of the frame's other used
+        markers (NaN for a marker not in use). A marker that moved shows its whole offset here, where the fit
+        of all markers would spread it over the others."""
+        loo = np.full(used.shape, np.nan)
+        for k in range(rigid.shape[1]):
+            others = used.copy()
+            others[:, k] = False
+            R, t = self._align(rigid, ref, others)
+            r = np.linalg.norm(apply_rigid(R, t, rigid[:, k : k + 1])[:, 0] - ref[k], axis=-1)
+            loo[:, k] = np.where(used[:, k], r, np.nan)
+        return loo
 
-    # ---------------------------------------------------------------- internals
-    def _align(self, rigid: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-frame (R, t) taking rigid (n, K, 3) onto ref (K, 3); NaN for frames below min_rigid."""
+    def _align(self, rigid: np.ndarray, ref: np.ndarray, used: np.ndarray | None = None):
+        """Per-frame (R, t) taking rigid (n, K, 3) onto ref (K, 3) on the `used` markers (default: the visible
+        ones), re-weighted `refine_iterations` times; NaN for frames below min_rigid."""
         n = len(rigid)
+        used = np.isfinite(rigid).all(-1) if used is None else used
         R, t = np.full((n, 3, 3), np.nan), np.full((n, 3), np.nan)
-        ok = np.isfinite(rigid).all(-1).sum(-1) >= self.min_rigid
+        ok = used.sum(-1) >= self.min_rigid
         if not ok.any():
             return R, t
-        x = rigid[ok]
-        Rk, tk = kabsch(x, ref)
+        x, w0 = rigid[ok], used[ok].astype(float)
+        Rk, tk = kabsch(x, ref, w0)
         floor = 1e-9 * np.sqrt(np.nanmean(np.sum(ref**2, -1)))  # exact data: residuals ~0, keep weights ~1
         for _ in range(int(self.refine_iterations)):
             r = np.linalg.norm(apply_rigid(Rk, tk, x) - ref, axis=-1)  # (n_ok, K), NaN where occluded
+            r = np.where(w0 > 0, r, np.nan)
             c = CAUCHY_C * np.maximum(np.nanmedian(r, axis=-1, keepdims=True) / MAXWELL_MEDIAN, floor)
-            w = np.nan_to_num(1.0 / (1.0 + (r / c) ** 2))
+            w = np.nan_to_num(w0 / (1.0 + (r / c) ** 2))
             Rk, tk = kabsch(x, ref, w)
         R[ok], t[ok] = Rk, tk
         return R, t
@@ -176,3 +289,8 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         if frames.ndim != 3 or frames.shape[2] != 3 or (not fitting and frames.shape[1] != m):
             raise RetargetError("preprocess.stabilise", f"expected frames of shape (n, {m}, 3), got {frames.shape}")
         return frames
+
+
+def _worst(residual: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """(n,) the largest residual among each frame's used markers (-inf when none is used)."""
+    return np.where(used & np.isfinite(residual), residual, -np.inf).max(axis=-1)
