@@ -45,6 +45,10 @@ GPA_ITERATIONS = 20  # generalised Procrustes converges in a handful; this is a 
 # embedded session's takes; 0.39 / 1.71 mm over the rig session's 16 126. A factor of 5 (1.89 / 1.93 mm) never
 # trips on those clean takes and catches a marker 3 mm off in every frame (tests/unit/test_stabilise.py).
 RESIDUAL_FACTOR = 5.0
+# A marker's plain residual is its leave-one-out residual times (1 - its leverage in the fit), and no rigid
+# marker has a leverage above ~0.6: frames whose largest plain residual is under PRESCREEN x the tolerance hold
+# no marker the leave-one-out test would leave out, and skip it (about 1 % of clean frames are tested).
+PRESCREEN = 0.3
 RESIDUAL_FLOOR = 1e-4
 
 
@@ -233,18 +237,24 @@ class Stabiliser(TransformerMixin, BaseEstimator):
     def _robust_fit(self, rigid: np.ndarray, ref: np.ndarray) -> RigidFit:
         """Fit every frame on its consistent rigid markers: while a frame has more than `min_rigid` markers in
         use, the one farthest from where the others put it (its leave-one-out residual) is left out if that
-        exceeds the tolerance. A frame whose last markers still disagree (plain residual above it) is unstable."""
+        exceeds the tolerance. A frame whose last markers still disagree (plain residual above it) is unstable.
+        Only frames whose plain residual exceeds PRESCREEN x the tolerance are tested one marker at a time."""
         used = np.isfinite(rigid).all(-1)
+        R, t = self._align(rigid, ref, used)
+        residual = np.linalg.norm(apply_rigid(R, t, rigid) - ref, axis=-1)
         tol = getattr(self, "residual_tol_", np.inf)  # a model saved before the residual check: none
-        rows = np.flatnonzero(used.sum(-1) > self.min_rigid) if np.isfinite(tol) else np.array([], int)
+        suspect = (_worst(residual, used) > PRESCREEN * tol) & (used.sum(-1) > self.min_rigid)
+        rows = tested = np.flatnonzero(suspect)
         while len(rows):
             loo = self._loo_residuals(rigid[rows], ref, used[rows])
-            worst = np.nanargmax(np.where(np.isfinite(loo), loo, -np.inf), axis=-1)
+            worst = np.argmax(np.where(np.isfinite(loo), loo, -np.inf), axis=-1)
             out = loo[np.arange(len(rows)), worst] > tol
             used[rows[out], worst[out]] = False
             rows = rows[out][used[rows[out]].sum(-1) > self.min_rigid]
-        R, t = self._align(rigid, ref, used)
-        residual = np.linalg.norm(apply_rigid(R, t, rigid) - ref, axis=-1)
+        changed = tested[~used[tested].all(-1) | ~np.isfinite(rigid[tested]).all(-1).all(-1)]
+        if len(changed):
+            R[changed], t[changed] = self._align(rigid[changed], ref, used[changed])
+            residual[changed] = np.linalg.norm(apply_rigid(R[changed], t[changed], rigid[changed]) - ref, axis=-1)
         unstable = (used.sum(-1) < self.min_rigid) | (_worst(residual, used) > tol)
         R[unstable], t[unstable] = np.nan, np.nan
         return RigidFit(R, t, residual, used)
