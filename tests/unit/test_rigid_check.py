@@ -209,3 +209,54 @@ def test_stabilised_noise_free_frames_stay_exact():
     aligned = st.transform(frames)
     assert st.rigid_fit(frames).dropped.sum() == 0
     assert np.nanstd(aligned, axis=0).max() < 1e-9
+
+
+# ---------------------------------------------------------------- models saved before these checks
+def _edit(folder, change) -> None:
+    path = folder / "model.json"
+    manifest = json.loads(path.read_text())
+    change(manifest)
+    path.write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize("model", [{"name": "rbfn", "shape_search": False}, {"name": "krr"}])
+def test_a_model_without_plausibility_ranges_rebuilds_them_and_says_so(embedded_session, tmp_path, capsys, model):
+    from retarget_lab.io.model_files import load_retargeter, save_retargeter
+
+    rt = run_experiment(embedded_session, model=model).retargeter
+    folder = save_retargeter(rt, tmp_path / "model")
+    _edit(folder, lambda m: m.update(plausibility=None))
+    loaded = load_retargeter(folder)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"warning: {folder / 'model.json'}: saved without plausibility")
+    assert "rebuilt from its 33 training poses" in err
+    np.testing.assert_allclose(loaded.marker_mean_, rt.marker_mean_, atol=1e-9)  # the PCA keeps the mean
+    assert (loaded.marker_spread_ <= 1.1 * rt.marker_spread_ + 0.5).all()  # mm: about the original range
+    labels, positions = list(embedded_session.marker_names), embedded_session.takes["monologue"].copy()
+    positions[100:300, labels.index("Chin")] += [0.0, 0.0, 150.0]  # beyond the range, under the far check
+    result = retarget_take(loaded, positions, labels, embedded_session.rate)
+    assert result.flags["implausible_lower"][100:300].all()
+
+
+def test_an_ann_without_plausibility_ranges_warns_that_the_checks_are_off(embedded_session, tmp_path, capsys):
+    from retarget_lab.io.model_files import load_retargeter, save_retargeter
+
+    rt = run_experiment(embedded_session, model={"name": "ann", "epochs": 5}).retargeter
+    folder = save_retargeter(rt, tmp_path / "model")
+    _edit(folder, lambda m: m.update(plausibility=None))
+    load_retargeter(folder)
+    assert "retargeted without the marker plausibility checks" in capsys.readouterr().err
+
+
+def test_a_model_saved_before_the_rigid_check_says_so(embedded_session, tmp_path, capsys):
+    from retarget_lab.io.model_files import load_retargeter, save_retargeter
+
+    rt = run_experiment(embedded_session, model={"name": "rbfn", "shape_search": False}).retargeter
+    folder = save_retargeter(rt, tmp_path / "model")
+    _edit(folder, lambda m: m["stabiliser"]["state"].pop("residual_tol_"))
+    loaded = load_retargeter(folder)
+    assert "saved before the rigid residual check" in capsys.readouterr().err
+    assert not hasattr(loaded.stabiliser_, "residual_tol_")
+    save_retargeter(rt, tmp_path / "fresh")
+    load_retargeter(tmp_path / "fresh")
+    assert capsys.readouterr().err == ""  # a current model loads without a word

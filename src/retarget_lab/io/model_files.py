@@ -23,6 +23,7 @@ import math
 import os
 import re
 import shutil
+import sys
 import tempfile
 from collections import Counter
 from pathlib import Path
@@ -199,14 +200,17 @@ def load_retargeter(folder: str | Path) -> Retargeter:
     json_path = str(folder / MODEL_JSON)
     try:
         rt = _build(manifest, arrays)
+        notes = _old_model_warnings(rt)
         _probe(rt)
-        return rt
     except RetargetError as err:
         raise RetargetError(json_path, f"invalid model: {err}") from None
     except RecursionError:
         raise RetargetError(json_path, "invalid model: nested too deeply") from None
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, RuntimeError) as err:  # torch: RuntimeError
         raise RetargetError(json_path, f"invalid model: {type(err).__name__} {_short(err)}") from None
+    for note in notes:
+        print(f"warning: {json_path}: {note}", file=sys.stderr)
+    return rt
 
 
 def _short(err: Exception) -> str:
@@ -374,6 +378,30 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
                 _checked(f"transforms.{region}.{step}", lambda pca=pca: check_preprocess(pca))
     rt.adopt_preprocessing(stabiliser, transforms, *_plausibility(rt, manifest.get("plausibility"), arrays))
     return rt.adopt_models(models_)
+
+
+def _old_model_warnings(rt: Retargeter) -> list[str]:
+    """What a model saved before a check lacks, said once at load; the plausibility ranges are rebuilt from
+    the training poses its models keep where they can be (`Retargeter.rebuild_plausibility`)."""
+    notes = []
+    if rt.stabiliser_ is not None and not hasattr(rt.stabiliser_, "residual_tol_"):
+        notes.append(
+            "saved before the rigid residual check: its rigid markers are not checked against each other "
+            "(refit the model to check them)"
+        )
+    if getattr(rt, "marker_mean_", None) is None:
+        n = rt.rebuild_plausibility()
+        if n is None:
+            notes.append(
+                "saved without plausibility ranges and its models keep no training poses: takes are "
+                "retargeted without the marker plausibility checks (refit the model to have them)"
+            )
+        else:
+            notes.append(
+                f"saved without plausibility ranges: rebuilt from its {n} training poses (as the PCA keeps "
+                "them: close to the originals, not equal)"
+            )
+    return notes
 
 
 def _check_fitted_numbers(est, where: str) -> None:

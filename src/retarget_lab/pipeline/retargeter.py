@@ -32,6 +32,7 @@ from retarget_lab.pipeline.preprocess import make_region_transform
 from retarget_lab.pipeline.stabilise import RigidFit, Stabiliser
 
 MIN_RIGID = 3
+TRAINING_INPUTS = ("centres_", "X_fit_", "X_train_")  # RBFN, kernel ridge, GP: their encoded training poses
 PREPROCESS = group_defaults("preprocess")  # the `preprocess.*` defaults (conf/preprocess/paper.yaml)
 
 
@@ -179,6 +180,31 @@ class Retargeter:
             raise RetargetError("models", f"region {unknown[0]!r} is not in the layout")
         self.models_ = dict(models)
         return self
+
+    def rebuild_plausibility(self) -> int | None:
+        """Rebuild `marker_mean_` / `marker_spread_` for a model saved without them, from the training poses
+        its models keep (the RBFN's centres, kernel ridge's and the GP's inputs), mapped back through each
+        region's transforms, the rigid markers on the stabiliser's reference; returns how many poses, or None
+        when a region's model keeps none (the ANN). The means come back exact (the PCA keeps the mean); the
+        PCA keeps part of each pose only, so a range is about the original one (median 0.96 of it, at most
+        0.33 mm wider, on the embedded session; tests/unit/test_rigid_check.py)."""
+        if self.stabiliser_ is None or set(getattr(self, "models_", {})) != set(self.regions):
+            return None
+        inputs = {
+            r: next((getattr(m, a) for a in TRAINING_INPUTS if hasattr(m, a)), None) for r, m in self.models_.items()
+        }
+        if any(x is None for x in inputs.values()) or len({len(x) for x in inputs.values()}) != 1:
+            return None
+        n = len(next(iter(inputs.values())))
+        aligned = np.full((n, len(self.layout.marker_names), 3), np.nan)
+        for region, x in inputs.items():
+            idx = self.region_markers_[region]
+            aligned[:, idx] = self.transforms_[region].inverse_transform(np.asarray(x)).reshape(n, len(idx), 3)
+        aligned[:, self.rigid_index_] = self.stabiliser_.reference_
+        if not np.isfinite(aligned).all():
+            return None
+        self.marker_mean_, self.marker_spread_ = fit_plausibility(aligned)
+        return n
 
     # ------------------------------------------------------------------ encoding
     def align(self, frames: np.ndarray) -> np.ndarray:
