@@ -21,6 +21,7 @@ from retarget_lab.io.run_files import unwritable_dir
 from retarget_lab.io.safefile import regular_file
 
 FLAG_PREFIXES = ("unstable", "missing_", "implausible_", "uncertain")
+REPORT_COLUMNS = ("frame", "time", "rigid_residual_mm", "rigid_dropped")  # not weights either
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
@@ -32,7 +33,7 @@ def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
         raise RetargetError(str(path), f"cannot read weights CSV: {' '.join(str(err).split())[:160]}") from None
     if "time" not in table.columns:
         raise RetargetError(str(path), "no 'time' column (expected the output of retarget-lab-retarget)")
-    shapes = [c for c in table.columns if c not in ("frame", "time") and not c.startswith(FLAG_PREFIXES)]
+    shapes = [c for c in table.columns if c not in REPORT_COLUMNS and not c.startswith(FLAG_PREFIXES)]
     try:
         weights = table[shapes].astype(float)
     except ValueError:
