@@ -152,6 +152,8 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         self.refine_iterations = refine_iterations
         self.min_rigid = min_rigid
 
+    _memo = None  # the last (input, RigidFit): a cache, not state (a pure function of the inputs and the fit)
+
     # ---------------------------------------------------------------- fit / transform
     def fit(self, frames: np.ndarray, y: object = None) -> Stabiliser:
         frames = self._check_frames(frames, fitting=True)
@@ -239,25 +241,30 @@ class Stabiliser(TransformerMixin, BaseEstimator):
         use, the one farthest from where the others put it (its leave-one-out residual) is left out if that
         exceeds the tolerance. A frame whose last markers still disagree (plain residual above it) is unstable.
         Only frames whose plain residual exceeds PRESCREEN x the tolerance are tested one marker at a time."""
+        key = (rigid.tobytes(), rigid.shape, ref.tobytes(), getattr(self, "residual_tol_", None))
+        if self._memo is not None and self._memo[0] == key:  # encode, flags and checks ask for the same fit
+            return self._memo[1]
         used = np.isfinite(rigid).all(-1)
         R, t = self._align(rigid, ref, used)
         residual = np.linalg.norm(apply_rigid(R, t, rigid) - ref, axis=-1)
         tol = getattr(self, "residual_tol_", np.inf)  # a model saved before the residual check: none
-        suspect = (_worst(residual, used) > PRESCREEN * tol) & (used.sum(-1) > self.min_rigid)
-        rows = tested = np.flatnonzero(suspect)
-        while len(rows):
+        rows = np.arange(len(rigid))
+        while True:
+            rows = rows[(_worst(residual[rows], used[rows]) > PRESCREEN * tol) & (used[rows].sum(-1) > self.min_rigid)]
+            if not len(rows):
+                break
             loo = self._loo_residuals(rigid[rows], ref, used[rows])
             worst = np.argmax(np.where(np.isfinite(loo), loo, -np.inf), axis=-1)
             out = loo[np.arange(len(rows)), worst] > tol
-            used[rows[out], worst[out]] = False
-            rows = rows[out][used[rows[out]].sum(-1) > self.min_rigid]
-        changed = tested[~used[tested].all(-1) | ~np.isfinite(rigid[tested]).all(-1).all(-1)]
-        if len(changed):
-            R[changed], t[changed] = self._align(rigid[changed], ref, used[changed])
-            residual[changed] = np.linalg.norm(apply_rigid(R[changed], t[changed], rigid[changed]) - ref, axis=-1)
+            rows, worst = rows[out], worst[out]
+            used[rows, worst] = False
+            R[rows], t[rows] = self._align(rigid[rows], ref, used[rows])
+            residual[rows] = np.linalg.norm(apply_rigid(R[rows], t[rows], rigid[rows]) - ref, axis=-1)
         unstable = (used.sum(-1) < self.min_rigid) | (_worst(residual, used) > tol)
         R[unstable], t[unstable] = np.nan, np.nan
-        return RigidFit(R, t, residual, used)
+        fit = RigidFit(R, t, residual, used)
+        self._memo = (key, fit)
+        return fit
 
     def _loo_residuals(self, rigid: np.ndarray, ref: np.ndarray, used: np.ndarray) -> np.ndarray:
         """(n, K): each used marker's distance from the reference under the fit of the frame's other used
