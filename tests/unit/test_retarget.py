@@ -15,6 +15,8 @@ from retarget_lab.inference.gaps import fill_gaps, max_gap_frames
 from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, runs, weights_table, write_take
 from retarget_lab.io.model_files import save_retargeter
 
+RIGID_COLUMNS = ["rigid_residual_mm", "rigid_dropped"]  # the rigid fit of every frame, after the flags
+
 
 @pytest.fixture(scope="module")
 def rt(embedded_session):
@@ -192,7 +194,7 @@ def test_csv_json_and_blender_script(rt, embedded_session, tmp_path):
     table = pd.read_csv(tmp_path / "weights.csv")
     flags = ["unstable", "missing_upper", "missing_eyes", "missing_lower"]
     flags += ["implausible_upper", "implausible_eyes", "implausible_lower"]
-    assert list(table.columns) == ["frame", "time", *embedded_session.shape_names, *flags]
+    assert list(table.columns) == ["frame", "time", *embedded_session.shape_names, *flags, *RIGID_COLUMNS]
     assert len(table) == len(positions) and table["frame"].tolist() == list(range(len(positions)))
     np.testing.assert_allclose(table[embedded_session.shape_names].to_numpy(), result.weights, atol=5e-7)
     assert table["missing_lower"].sum() == result.flags["missing_lower"].sum()
@@ -230,7 +232,7 @@ def test_cli_one_c3d_take(embedded_session, model_dir, tmp_path, capsys):
     assert out[0].startswith(f"{tmp_path / 'happy.c3d'}: 1200 frames, 10.00 s at 120 Hz, ") and "flagged" in out[0]
     table = pd.read_csv(tmp_path / "out" / "weights.csv")
     assert list(table.columns[:3]) == ["frame", "time", "browDownLeft"] and len(table) == 1200
-    assert table.columns[-1] == "implausible_lower"
+    assert list(table.columns[-3:]) == ["implausible_lower", *RIGID_COLUMNS]
     data = json.loads((tmp_path / "out" / "weights.json").read_text())
     assert data["n_frames"] == 1200 and data["options"]["clip"] is True
     assert (tmp_path / "out" / BLENDER_SCRIPT).is_file()

@@ -594,7 +594,7 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
 def unusable_shapes(selection: pd.DataFrame, region: str) -> list[str]:
     """The warning for a region's grid values that the search scored unusable (inf: an ill-conditioned or
     singular RBF system), once per region, with how many and the range they span."""
-    if not len(selection):
+    if not len(selection) or "mse" not in selection:
         return []
     rows = selection[(selection["region"] == region)].drop_duplicates("epsilon")
     bad = rows[~np.isfinite(rows["mse"].to_numpy(dtype=float))]["epsilon"]
