@@ -376,6 +376,123 @@
   loader: load_session
   problem: no takes (*.c3d or *.trc files)
 
+# reserved names (retarget_lab.data.reserved): a blendshape or region named like a column or key the tool writes beside
+# them. The recipes rename it everywhere a user would (session.yaml, labels.csv; model.json), so only the name is at fault.
+- id: yaml-reserved-shape-unstable
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: jawOpen, new: unstable}
+  loader: load_session
+  problem: "shape name 'unstable' is reserved for the flag column of weights.csv; rename it"
+
+- id: yaml-reserved-shape-frame
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: browInnerUp, new: frame}
+  loader: load_session
+  problem: "shape name 'frame' is reserved for the frame column of weights.csv, <take>_std.csv, labels.csv and truth/*.csv; rename it"
+
+- id: yaml-reserved-shape-time
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: eyeBlinkLeft, new: time}
+  loader: load_session
+  problem: "shape name 'time' is reserved for the time column of weights.csv and <take>_std.csv; rename it"
+
+- id: yaml-reserved-shape-split
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: jawOpen, new: split}
+  loader: load_session
+  problem: "shape name 'split' is reserved for the split column of labels.csv and truth/*.csv; rename it"
+
+- id: yaml-reserved-shape-missing-prefix
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: browInnerUp, new: missing_upper}
+  loader: load_session
+  problem: "shape name 'missing_upper' starts with 'missing_', reserved for the per-region flag columns of weights.csv (missing_<region>); rename it"
+
+- id: yaml-reserved-shape-implausible-prefix
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: jawOpen, new: implausible_lower}
+  loader: load_session
+  problem: "shape name 'implausible_lower' starts with 'implausible_', reserved for the per-region flag columns of weights.csv (implausible_<region>); rename it"
+
+- id: yaml-reserved-shape-extrapolated-prefix
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: eyeBlinkLeft, new: extrapolated_eyes}
+  loader: load_session
+  problem: "shape name 'extrapolated_eyes' starts with 'extrapolated_', reserved for the per-region flag columns of weights.csv (extrapolated_<region>); rename it"
+
+- id: yaml-reserved-shape-rigid-residual
+  recipe: rename_shape
+  file: session.yaml
+  args: {old: jawOpen, new: rigid_residual_mm}
+  loader: load_session
+  problem: "shape name 'rigid_residual_mm' is reserved for the stabilisation residual column of weights.csv; rename it"
+
+- id: yaml-reserved-region-overall
+  recipe: rename_region
+  file: session.yaml
+  args: {old: eyes, new: overall}
+  loader: load_session
+  problem: "region name 'overall' is reserved for the whole-face MSE in metrics.json (mse/<split>/overall, the sweep objective); rename it"
+
+- id: yaml-reserved-region-rigid-for-shapes
+  recipe: layout_set
+  file: session.yaml
+  args: {key: shapes, name: jawOpen, value: rigid}
+  loader: load_session
+  problem: "region name 'rigid' is reserved for the stabilisation markers, which hold no blendshapes; give its blendshapes another region"
+
+- id: model-reserved-shape-unstable
+  recipe: model_rename
+  file: model/model.json
+  args: {shape: [jawOpen, unstable]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.shape_names: shape name 'unstable' is reserved for the flag column of weights.csv; rename it"
+
+- id: model-reserved-shape-time
+  recipe: model_rename
+  file: model/model.json
+  args: {shape: [browInnerUp, time]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.shape_names: shape name 'time' is reserved for the time column of weights.csv and <take>_std.csv; rename it"
+
+- id: model-reserved-shape-pinned-prefix
+  recipe: model_rename
+  file: model/model.json
+  args: {shape: [eyeBlinkLeft, pinned_eyes]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.shape_names: shape name 'pinned_eyes' starts with 'pinned_', reserved for the per-region flag columns of weights.csv (pinned_<region>); rename it"
+
+- id: model-reserved-shape-rigid-dropped
+  recipe: model_rename
+  file: model/model.json
+  args: {shape: [jawOpen, rigid_dropped]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.shape_names: shape name 'rigid_dropped' is reserved for the dropped-rigid-markers column of weights.csv; rename it"
+
+- id: model-reserved-region-overall
+  recipe: model_rename
+  file: model/model.json
+  args: {region: [lower, overall]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.shape_regions: region name 'overall' is reserved for the whole-face MSE in metrics.json (mse/<split>/overall, the sweep objective); rename it"
+
 # ---------------------------------------------------------------------------------------------- config values
 - id: config-negative-epochs
   overrides: [model=ann, model.epochs=-3]

@@ -221,6 +221,45 @@ def layout_set(path: Path, key: str, value: Any, name: str | list[str] | None = 
     path.write_text(yaml.safe_dump(layout, sort_keys=False))
 
 
+def rename_shape(path: Path, old: str, new: str) -> None:
+    """Rename a blendshape everywhere a user would (path: session.yaml): its key in session.yaml, its column in
+    labels.csv and in any truth/*.csv, so the folder is consistent and only the name is at fault."""
+    text = path.read_text()
+    layout = yaml.safe_load(text)
+    layout["shapes"] = {new if s == old else s: r for s, r in layout["shapes"].items()}
+    path.write_text(yaml.safe_dump(layout, sort_keys=False))
+    for table in [path.parent / "labels.csv", *sorted((path.parent / "truth").glob("*.csv"))]:
+        rows = _labels_rows(table)
+        _write_rows(table, [[new if h == old else h for h in rows[0]], *rows[1:]])
+
+
+def rename_region(path: Path, old: str, new: str) -> None:
+    """Rename a region in session.yaml (path), for its markers and its blendshapes alike."""
+    layout = yaml.safe_load(path.read_text())
+    for key in ("markers", "shapes"):
+        layout[key] = {n: new if r == old else r for n, r in layout[key].items()}
+    path.write_text(yaml.safe_dump(layout, sort_keys=False))
+
+
+def model_rename(path: Path, shape: list[str] | None = None, region: list[str] | None = None) -> None:
+    """Rename a blendshape ([old, new]) or a region in a saved model's model.json (path) everywhere it is named,
+    as a user editing it by hand would: the model stays consistent, only the name is at fault."""
+    manifest = json.loads(path.read_text())
+    lay = manifest["layout"]
+    if shape:
+        old, new = shape
+        lay["shape_names"] = [new if s == old else s for s in lay["shape_names"]]
+        lay["shape_regions"] = {new if s == old else s: r for s, r in lay["shape_regions"].items()}
+    if region:
+        old, new = region
+        for key in ("marker_regions", "shape_regions"):
+            lay[key] = {n: new if r == old else r for n, r in lay[key].items()}
+        manifest["regions"] = [new if r == old else r for r in manifest["regions"]]
+        for key in ("transforms", "models"):
+            manifest[key] = {new if r == old else r: v for r, v in manifest[key].items()}
+    path.write_text(json.dumps(manifest))
+
+
 def occlude_split(path: Path, split: str, marker: str) -> None:
     """Make `marker` missing in every labelled frame of `split` (path: the session folder)."""
     rows = [r for r in csv.DictReader((path / "labels.csv").open(newline="")) if r["split"] == split]
@@ -285,6 +324,9 @@ RECIPES: dict[str, Callable[..., None]] = {
         labels_add_column,
         labels_drop_column,
         layout_set,
+        rename_shape,
+        rename_region,
+        model_rename,
         occlude_split,
         append_text,
         make_fifo,

@@ -16,11 +16,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from retarget_lab.data.reserved import is_flag_column
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io.run_files import unwritable_dir
 from retarget_lab.io.safefile import regular_file
-
-FLAG_PREFIXES = ("unstable", "missing_", "implausible_", "uncertain")
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
@@ -32,7 +31,7 @@ def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
         raise RetargetError(str(path), f"cannot read weights CSV: {' '.join(str(err).split())[:160]}") from None
     if "time" not in table.columns:
         raise RetargetError(str(path), "no 'time' column (expected the output of retarget-lab-retarget)")
-    shapes = [c for c in table.columns if c not in ("frame", "time") and not c.startswith(FLAG_PREFIXES)]
+    shapes = [c for c in table.columns if not is_flag_column(c)]  # frame, time, flags: data.reserved
     try:
         weights = table[shapes].astype(float)
     except ValueError:

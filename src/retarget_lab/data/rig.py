@@ -24,6 +24,7 @@ from matplotlib.path import Path as MplPath
 from scipy.spatial import ConvexHull
 
 from retarget_lab.data.naming import NOT_HALVES, to_camel, to_ict
+from retarget_lab.data.reserved import check_names
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.obj import read_obj
 
@@ -132,12 +133,15 @@ def load_obj_rig(
     index_file = folder / "vertex_indices.json"
     info = json.loads(index_file.read_text()) if index_file.is_file() else {}
     id_files = sorted(folder.glob("identity*.obj")) if identities else []
+    source = folder if shapes is not None else index_file if info.get("expressions") else None  # None: OBJ stems
     if shapes is None:
         shapes = info.get("expressions") or sorted(
             p.stem for p in folder.glob("*.obj") if p.name != neutral and not p.name.startswith("identity")
         )
     if not shapes:
         raise RetargetError(str(folder), "no blendshape OBJs besides the neutral")
+    for s in shapes:  # data.reserved, naming where the name came from: the index file, the OBJ, or the caller
+        check_names(str(source or folder / f"{s}.obj"), [s])
 
     def delta(path: Path) -> np.ndarray:
         v, _ = read_obj(path)

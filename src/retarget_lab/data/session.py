@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from retarget_lab.data.reserved import RIGID, check_names
 from retarget_lab.errors import RetargetError, few
 
 SPLITS = ("train", "val", "test")
-RIGID = "rigid"  # region name of the markers used for stabilisation only
 
 
 @dataclass(frozen=True)
@@ -157,6 +157,8 @@ class CaptureSession:
         missing = [s for s in self.shape_names if s not in self.shape_regions]
         if missing:
             raise RetargetError(where, f"blendshapes without a region: {', '.join(missing[:5])}")
+        # names the tool writes beside the user's (data.reserved): a shape 'unstable' would lose its curve
+        check_names("session.shape_names", self.shape_names, self.regions, regions_where="session.shape_regions")
         for region in self.regions:
             if not self.markers_in(region):
                 raise RetargetError(where, f"region {region!r} has blendshapes but no markers")

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import RIGID, CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import write_c3d
@@ -195,13 +196,12 @@ def _read_layout(path: Path) -> dict:
         if blank:
             raise RetargetError(where, f"{key[:-1]} {blank[0]!r} has no region")
         layout[key] = {str(n): r.strip() for n, r in value.items()}
+    check_names(where, layout["shapes"], dict.fromkeys(layout["shapes"].values()))  # data.reserved
     rigid = [m for m, r in layout["markers"].items() if r == RIGID]
     if len(rigid) < 3:
         raise RetargetError(where, f"needs at least 3 markers in region {RIGID!r} for stabilisation, has {len(rigid)}")
     marker_regions = set(layout["markers"].values()) - {RIGID}
     shape_regions = set(layout["shapes"].values())
-    if RIGID in shape_regions:
-        raise RetargetError(where, f"region {RIGID!r} is for stabilisation markers and cannot hold blendshapes")
     for region in sorted(marker_regions ^ shape_regions):
         has, lacks = ("markers", "blendshapes") if region in marker_regions else ("blendshapes", "markers")
         raise RetargetError(where, f"region {region!r} has {has} but no {lacks}")

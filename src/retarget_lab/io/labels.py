@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import SPLITS
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.io.csvfile import read_csv_rows
@@ -29,6 +30,7 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
     """
     path = Path(path)
     where = str(path)
+    check_names(where, shape_names)  # data.reserved: `take`, `frame`, `split` and the weights CSV's own columns
     header, rows = read_csv_rows(path)
     # Linear in the number of columns (sets and a Counter), and each error names a few columns, not all.
     counts = Counter(header)

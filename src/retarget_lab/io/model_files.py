@@ -31,6 +31,7 @@ import numpy as np
 from sklearn.pipeline import Pipeline
 
 import retarget_lab
+from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import check_model, check_preprocess, memory_budget, nullable, scale_range
@@ -338,6 +339,8 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
     unknown = [m for m in layout.rigid_markers if m not in set(layout.marker_names)]
     if unknown:
         raise RetargetError("layout.rigid_markers", f"not in marker_names: {few(unknown)}")
+    regions = dict.fromkeys(layout.shape_regions.get(s) for s in layout.shape_names if s in layout.shape_regions)
+    check_names("layout.shape_names", layout.shape_names, regions, regions_where="layout.shape_regions")
     pre = _checked("preprocess", lambda: check_preprocess(dict(manifest["preprocess"])))
     models_ = {r: _rebuild(spec, arrays, f"models.{r}") for r, spec in manifest["models"].items()}
     for r, m in models_.items():
