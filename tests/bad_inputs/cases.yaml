@@ -441,6 +441,13 @@
   loader: load_session
   problem: "region name 'overall' is reserved for the whole-face MSE in metrics.json (mse/<split>/overall, the sweep objective); rename it"
 
+- id: yaml-reserved-region-none
+  recipe: rename_region
+  file: session.yaml
+  args: {old: upper, new: none}
+  loader: load_session
+  problem: "region name 'none' is reserved for an unset region option in a sweep's tables (config/region 'none': every region); rename it"
+
 - id: yaml-reserved-region-rigid-for-shapes
   recipe: layout_set
   file: session.yaml

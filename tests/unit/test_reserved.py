@@ -53,7 +53,18 @@ OVERALL = (
     "region name 'overall' is reserved for the whole-face MSE in metrics.json (mse/<split>/overall, the sweep "
     "objective); rename it"
 )
-FREE = ["Overall", "TIME", "Frame", "Unstable", "Missing_upper", "missing", "pinned", "uncertainty", "rigid_residual"]
+FREE = [
+    "Overall",
+    "None",
+    "TIME",
+    "Frame",
+    "Unstable",
+    "Missing_upper",
+    "missing",
+    "pinned",
+    "uncertainty",
+    "rigid_residual",
+]
 
 
 # ---------------------------------------------------------------------------------------------- the declaration
@@ -64,6 +75,10 @@ def test_reserved_shape_names_are_refused_with_the_reason(name):
 
 def test_reserved_region_names():
     assert region_problem("overall") == OVERALL
+    assert region_problem("none") == (
+        "region name 'none' is reserved for an unset region option in a sweep's tables (config/region 'none': "
+        "every region); rename it"
+    )
     assert region_problem("rigid") == (
         "region name 'rigid' is reserved for the stabilisation markers, which hold no blendshapes; "
         "give its blendshapes another region"
@@ -86,7 +101,7 @@ def test_every_column_the_tool_writes_beside_the_shapes_is_reserved():
         assert is_flag_column(column)
     assert {"rigid_residual_mm", "rigid_dropped", "unstable", "uncertain"} <= set(RESERVED_COLUMNS)
     assert set(REGION_FLAG_PREFIXES) == {"missing_", "implausible_", "extrapolated_", "pinned_"}
-    assert set(RESERVED_REGIONS) == {"overall", "rigid"}
+    assert set(RESERVED_REGIONS) == {"overall", "rigid", "none"}
     assert not any(is_flag_column(n) for n in ["jawOpen", *FREE])
 
 

@@ -6,9 +6,10 @@ retarget_lab.inference.retarget's `weights_table`), of `<take>_std.csv` (`frame`
 session folder's labels.csv (`take`, `frame`, `split`, the shapes) and truth/*.csv (`frame`, `split`, the
 shapes). A region name becomes a key beside `overall` (the whole-face MSE) in metrics.json (`mse`,
 `baseline_mse`, `frame_errors`, `every_frame`) and in a sweep's trial attributes (`mse/<split>/<region>`, the
-objective), and the suffix of the per-region flag columns (`missing_<region>`, ...). A user name equal to one
-of these would overwrite the tool's column or key, or be overwritten by it (or, for `frame` and `time`, crash the
-retarget), so it is refused at load with one line naming the file (or the object) and the name.
+objective), the value of the `region` option in a sweep's tables (where an unset option reads `none`), and the
+suffix of the per-region flag columns (`missing_<region>`, ...). A user name equal to one of these would overwrite
+the tool's column or key, or be overwritten by it (or, for `frame` and `time`, crash the retarget), so it is
+refused at load with one line naming the file (or the object) and the name.
 
 Marker names reserve nothing: they are only ever values (a list in model.json, C3D/TRC labels), never a column or
 key beside the tool's own. The match is exact and case-sensitive (`Overall`, `TIME` are free): pandas columns, CSV
@@ -45,6 +46,8 @@ REGION_FLAG_PREFIXES: tuple[str, ...] = ("missing_", "implausible_", "extrapolat
 RESERVED_REGIONS: dict[str, str] = {
     "overall": "the whole-face MSE in metrics.json (mse/<split>/overall, the sweep objective)",
     RIGID: "the stabilisation markers, which hold no blendshapes",
+    # reports.tables writes an unset `region` option as "none" and reads "none" as every region
+    "none": "an unset region option in a sweep's tables (config/region 'none': every region)",
 }
 
 # The weights CSV's own columns: what a reader of it (retarget-lab-preview) leaves out of the shapes.
