@@ -205,13 +205,18 @@ def check_run_dir(argv: list[str]) -> None:
 
 def frame_counts(metrics: dict) -> str:
     """'33 train, 9 val, 8 of 9 test frames; 1 test frame unstable: neutral:802' (frames with a missing marker
-    are left out of every metric, the baseline's included, and named)."""
+    are left out of every metric, the baseline's included, and named; those left out for another reason say
+    it: '31 of 33 train frames; 2 train frames left out: facs:516 (Chin at the origin), ...')."""
     counts, notes = [], []
     for split, n in metrics["n_frames"].items():
         total = metrics.get("n_labelled", {}).get(split, n)
         counts.append(f"{n} {split}" if n == total else f"{n} of {total} {split}")
         left_out = metrics.get("unstable_frames", {}).get(split) or []
-        if left_out:
+        why = metrics.get("excluded_frames", {}).get(split) or {}
+        if left_out and any(why.get(n, "missing markers") != "missing markers" for n in left_out):
+            named = [f"{n} ({why.get(n, 'missing markers')})" for n in left_out]
+            notes.append(f"{len(left_out)} {split} frame{'s' * (len(left_out) > 1)} left out: {few(named)}")
+        elif left_out:
             notes.append(f"{len(left_out)} {split} frame{'s' * (len(left_out) > 1)} unstable: {few(left_out)}")
     return "; ".join([", ".join(counts) + " frames", *notes])
 
