@@ -35,10 +35,12 @@ def test_default_run_beats_mean_baseline_in_every_region(tmp_path, model):
     else:
         assert all(v["selected_on"] == "val" and not v["optimistic"] for v in m["shape"].values())
     assert "objective (val MSE)" in proc.stdout + proc.stderr
-    # every val / test MSE printed with its 95 % bootstrap interval over the frames, which holds the MSE
+    # every val / test MSE printed with its 95 % bootstrap interval, which holds the MSE, naming what it resampled:
+    # the embedded session's labelled frames are few and far apart in six takes, so they count as independent
     for split in ("val", "test"):
         line = next(x for x in (proc.stdout + proc.stderr).splitlines() if x.startswith(f"{split} MSE 95 % CI"))
-        assert f"(bootstrap over {m['n_frames'][split]} frames)" in line
+        assert f"(bootstrap over {m['n_frames'][split]} independent frames of 6 takes)" in line
+        assert len(m["frame_keys"][split]["take"]) == len(m["frame_keys"][split]["frame"]) == m["n_frames"][split]
         for region in ["upper", "eyes", "lower", "overall"]:
             lo, hi = map(float, line.split(f"{region} [", 1)[1].split("]", 1)[0].split(", "))
             assert lo <= m["mse"][split][region] <= hi and lo < hi, (split, region, line)

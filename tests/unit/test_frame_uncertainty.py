@@ -17,6 +17,11 @@ from retarget_lab.reports.summary import summary_markdown
 from retarget_lab.reports.tables import load_sweep, rank_agreement
 
 
+def _frame_names(predictions: pd.DataFrame) -> list[str]:
+    frames = predictions[["take", "frame"]].drop_duplicates()
+    return [f"{t}:{f}" for t, f in zip(frames["take"], frames["frame"], strict=True)]
+
+
 @pytest.fixture(scope="module")
 def rbfn_run():
     return run_experiment(make_session(seed=0), model={"name": "rbfn", "shape_step": 0.2})
@@ -33,6 +38,12 @@ def test_frame_errors_average_to_the_mse(rbfn_run) -> None:
             assert np.mean(errors) == pytest.approx(m["mse"][split][region], rel=1e-12)
     attrs = trial_attrs(m)
     assert attrs["frame_errors/test/eyes"] == m["frame_errors"]["test"]["eyes"]
+    # each frame's take and frame number, beside (not inside) frame_errors, in the same order
+    for split, keys in m["frame_keys"].items():
+        assert len(keys["take"]) == len(keys["frame"]) == m["n_frames"][split]
+        assert attrs[f"frame_keys/{split}/take"] == keys["take"]
+        labels = [f"{t}:{f}" for t, f in zip(keys["take"], keys["frame"], strict=True)]
+        assert labels == [n for n in rbfn_run.predictions.query("split == @split").pipe(_frame_names)]
 
 
 def test_shape_on_the_grid_edge_is_warned(rbfn_run, caplog) -> None:
@@ -74,13 +85,15 @@ def test_epoch_minimum_at_the_last_epoch_is_warned() -> None:
     assert summary["min_at_last_epoch"] == any("last epoch" in w for w in run.metrics["warnings"])
 
 
-def _study(tmp_path, rows):
-    """A sweep directory with an optuna.db whose trials carry the attrs a job stores."""
+def _study(tmp_path, rows, attrs=None):
+    """A sweep directory with an optuna.db whose trials carry the attrs a job stores (and `attrs` besides)."""
     sweep = tmp_path / "sweep"
     sweep.mkdir()
     study = optuna.create_study(study_name="s", storage=f"sqlite:///{sweep / 'optuna.db'}")
     for val, test in rows:
         t = study.ask()
+        for key, value in (attrs or {}).items():
+            t.set_user_attr(key, value)
         t.set_user_attr("mse/val/eyes", float(np.mean(val)))
         t.set_user_attr("mse/test/eyes", float(np.mean(test)))
         t.set_user_attr("frame_errors/val/eyes", list(val))
@@ -106,7 +119,25 @@ def test_sweep_report_intervals_and_rank_correlation(tmp_path) -> None:
     expected = pd.Series([np.mean(v) for v, _ in rows]).corr(pd.Series([np.mean(t) for _, t in rows]), "spearman")
     assert ranks["spearman"].iloc[0] == pytest.approx(expected)
     text = summary_markdown(tables)
-    assert "Does selecting on val pick what is best on test?" in text and "(n 9)" in text
+    # trials that stored no frame keys (as before they were): single frames, and the report says so
+    assert "Does selecting on val pick what is best on test?" in text and "(9 frames, no keys)" in text
+    assert set(t["ci_unit/test/eyes"]) == {"bootstrap over 9 frames, as if independent: no take/frame keys stored"}
     warned = int(tables.trials["warnings"].notna().sum())
     assert warned == sum(v[0] > 1.5 for v, _ in rows) > 0
     assert f"- lowest at the last epoch: {warned} of 5 trials" in text
+
+
+@pytest.mark.slow
+def test_sweep_report_resamples_blocks_where_the_trial_stored_keys(tmp_path) -> None:
+    rng = np.random.default_rng(1)
+    level = rng.exponential(0.02, 3).repeat(27)  # three runs of 27 neighbouring frames, each at its own level
+    test = level * rng.uniform(0.7, 1.3, 81)
+    frames = [1000 * k + 32 * i for k in range(3) for i in range(27)]
+    keys = {"frame_keys/test/take": ["rom"] * 81, "frame_keys/test/frame": frames}
+    sweep = _study(tmp_path, [(rng.uniform(0, 1, 9), test)], keys)
+    row = load_sweep(sweep).trials.iloc[0]
+    expected = bootstrap_interval(test, ["rom"] * 81, frames)
+    assert expected.block > 1
+    assert (row["mse_lo/test/eyes"], row["mse_hi/test/eyes"]) == tuple(expected)
+    assert row["ci_unit/test/eyes"] == expected.unit and row["ci_n/test/eyes"] == f"{expected.n_segments} blocks"
+    assert row["ci_n/val/eyes"] == "9 frames, no keys"  # val stored no keys: single frames, and said

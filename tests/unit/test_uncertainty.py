@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from retarget_lab.data.session import Layout
 from retarget_lab.evaluation.mse import region_mse
@@ -43,6 +44,54 @@ def test_bootstrap_interval_brackets_the_mean_and_narrows_with_frames():
     assert bootstrap_interval(few) == bootstrap_interval(few)  # seeded
     assert bootstrap_interval(np.array([0.5])) == (0.5, 0.5)
     assert all(np.isnan(bootstrap_interval(np.array([np.nan]))))
+    assert bootstrap_interval(few).unit == "bootstrap over 9 frames, as if independent: no take/frame keys stored"
+
+
+def _correlated(rng: np.random.Generator, runs: int = 3, per_run: int = 27) -> tuple[np.ndarray, list, np.ndarray]:
+    """Errors of `runs` runs of evenly spaced frames of one take, each run at its own level (slow drift), as the
+    rig session's test blocks: neighbours alike, runs apart."""
+    level = rng.exponential(0.02, runs).repeat(per_run)
+    errors = level * rng.uniform(0.7, 1.3, runs * per_run)
+    frames = np.concatenate([1000 * k + 32 * np.arange(per_run) for k in range(runs)])
+    return errors, ["take"] * len(errors), frames
+
+
+def test_independent_frames_resample_one_by_one_and_say_so():
+    rng = np.random.default_rng(3)
+    errors = rng.exponential(0.02, 9)
+    takes = ["a", "b", "c", "a", "b", "c", "d", "e", "f"]
+    frames = [100, 200, 300, 800, 900, 1000, 50, 60, 70]
+    interval = bootstrap_interval(errors, takes, frames)
+    assert tuple(interval) == bootstrap_interval(errors)  # too few neighbour pairs: the frames' own bootstrap
+    assert interval.unit == "bootstrap over 9 independent frames of 6 takes" and interval.short == "9 frames"
+
+
+def test_correlated_neighbours_are_resampled_in_blocks():
+    rng = np.random.default_rng(4)
+    errors, takes, frames = _correlated(rng)
+    interval = bootstrap_interval(errors, takes, frames)
+    iid = bootstrap_interval(errors)
+    assert interval.block > 1 and interval.n_segments < len(errors) and interval.short.endswith("blocks")
+    assert interval.unit.startswith(f"block bootstrap over {interval.n_segments} segments of 1 take, blocks of ")
+    assert interval[0] <= errors.mean() <= interval[1]
+    assert interval[1] - interval[0] > 2 * (iid[1] - iid[0])  # the frames' own bootstrap was far too narrow
+    # the order the frames come in does not matter, only their take and frame number
+    order = rng.permutation(len(errors))
+    shuffled = bootstrap_interval(errors[order], [takes[i] for i in order], frames[order])
+    assert (shuffled.block, shuffled.n_segments) == (interval.block, interval.n_segments)
+
+
+def test_one_correlated_run_gives_no_interval():
+    rng = np.random.default_rng(5)
+    # one slow drift: correlated at lag 1, and too few pairs (MIN_PAIRS) to see the correlation end
+    errors = 0.01 + 0.001 * np.arange(11) + rng.normal(0, 1e-4, 11)
+    interval = bootstrap_interval(errors, ["t"] * 11, np.arange(11) * 10)
+    assert all(np.isnan(interval)) and interval.n_segments == 1
+
+
+def test_keys_must_match_the_errors():
+    with pytest.raises(ValueError, match="differ in length"):
+        bootstrap_interval(np.ones(3), ["a", "a"], [1, 2])
 
 
 def test_median_range():

@@ -142,9 +142,12 @@ def trial_attrs(metrics: dict) -> dict:
 
 
 def frame_error_attrs(metrics: dict) -> dict:
-    """frame_errors/<split>/<region>: the per-frame squared errors (lists) behind mse/<split>/<region>, so the
-    report can put a bootstrap interval on a trial's MSE when its job folder is out of reach; the warnings."""
+    """frame_errors/<split>/<region>: the per-frame squared errors (lists) behind mse/<split>/<region>, and
+    frame_keys/<split>/take, frame_keys/<split>/frame: those frames' takes and frame numbers, so the report can
+    put the same interval on a trial's MSE when its job folder is out of reach; the warnings."""
     attrs = {f"frame_errors/{s}/{r}": list(v) for s, t in metrics.get("frame_errors", {}).items() for r, v in t.items()}
+    keys = metrics.get("frame_keys") or {}
+    attrs |= {f"frame_keys/{s}/{k}": list(v) for s, t in keys.items() for k, v in t.items()}
     if metrics.get("warnings"):
         attrs["warnings"] = list(metrics["warnings"])
     return attrs
@@ -247,19 +250,24 @@ def summary(metrics: dict, session: CaptureSession) -> str:
 
 
 def intervals(metrics: dict, regions: list[str]) -> list[str]:
-    """Each val / test MSE's 95 % bootstrap interval over its frames: with 9 labelled frames a region's MSE can
-    move by half its value on another draw of the frames, and the table alone does not show it."""
+    """Each val / test MSE's 95 % bootstrap interval, naming what it resampled: with 9 labelled frames a region's
+    MSE can move by half its value on another draw of the frames, and the table alone does not show it; with
+    neighbouring frames of one take (the rig session's blocks) their correlated errors are resampled together
+    (`uncertainty.bootstrap_interval`; metrics["frame_keys"] gives each frame's take and frame number)."""
     lines = []
     for split, per_region in (metrics.get("frame_errors") or {}).items():
-        parts, n = [], 0
+        keys = (metrics.get("frame_keys") or {}).get(split) or {}
+        found = {}
         for r in regions:
             errors = np.array([np.nan if e is None else e for e in per_region.get(r, [])], dtype=float)
             if np.isfinite(errors).any():
-                lo, hi = bootstrap_interval(errors)
-                parts.append(f"{r} [{lo:.5f}, {hi:.5f}]")
-                n = max(n, int(np.isfinite(errors).sum()))
-        if parts:
-            lines.append(f"{split} MSE 95 % CI (bootstrap over {n} frames): " + ", ".join(parts))
+                found[r] = bootstrap_interval(errors, keys.get("take"), keys.get("frame"))
+        if found:
+            units = {iv.unit for iv in found.values()}
+            shared = len(units) == 1
+            parts = [f"{r} [{iv[0]:.5f}, {iv[1]:.5f}]" + ("" if shared else f" ({iv.unit})") for r, iv in found.items()]
+            head = f"{split} MSE 95 % CI" + (f" ({units.pop()})" if shared else "")
+            lines.append(f"{head}: " + ", ".join(parts))
     return lines
 
 

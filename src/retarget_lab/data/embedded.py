@@ -535,6 +535,39 @@ def make_session(
     return session.validate()
 
 
+def fresh_test_frames(
+    seed: int,
+    performance_seed: int,
+    n_frames: int = 36,
+    noise_mm: float = 0.2,
+    head_rotation_deg: float = 4.0,
+    head_translation_mm: float = 20.0,
+    label_noise: float = 0.05,
+    rate: float = 120.0,
+    identity_jitter: float = 0.03,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(markers (n, M, 3), labels (n, 51)): `n_frames` new test-like frames of `make_session(seed)`'s actor.
+
+    The same actor (make_session draws it first from `seed`), a new performance of the same six clips drawn
+    from `performance_seed`: new AU timelines, head motion, marker noise, test frames picked by the same rule
+    as the session's (every region moving, 0.5 s apart, round robin over the clips) and the artist's labelling
+    noise on them. A model fitted on the session, held fixed, is measured on these to know its expected MSE on
+    frames like its labelled test frames (the estimand of the printed test interval: docs/reliability.md)."""
+    actor = make_actor(np.random.default_rng(seed), identity_jitter)
+    rng = np.random.default_rng([seed, performance_seed, 1])
+    truth, takes = {}, {}
+    for name, sec, n, emo in CLIPS:
+        au = _clip_take(rng, sec, n, emo, rate)
+        truth[name] = arkit_weights(au)
+        takes[name] = _capture(rng, face(actor, au), rate, head_rotation_deg, head_translation_mm, noise_mm)
+    regions = np.array([SHAPE_REGIONS[s] for s in ARKIT_SHAPES])
+    picks = _pick_frames(rng, truth, regions, [c[0] for c in CLIPS], n_frames, [], round(0.5 * rate), strict=True)
+    rows = [(take, f, "test") for take, f in picks]
+    labels = label_table(rng, rows, np.array([truth[t][f] for t, f in picks]), list(ARKIT_SHAPES), label_noise)
+    markers = np.stack([takes[t][f] for t, f in picks])
+    return markers, labels[list(ARKIT_SHAPES)].to_numpy()
+
+
 def _check_knobs(**knobs) -> None:
     check_capture_knobs(knobs)
     need(knobs, "n_poses", is_int(knobs["n_poses"]) and knobs["n_poses"] >= 2, "must be an integer >= 2")

@@ -219,7 +219,7 @@ def assemble_result(
     curves = _curves(rt, fit_regions)
     if name == "ann":
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
-    add_frame_errors(metrics, rt, splits, predicted, fit_regions)
+    add_frame_errors(metrics, rt, splits, predicted, fit_regions, session)
     add_warnings(metrics, selection)
     if name in KERNEL_MODELS:
         metrics[name] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
@@ -480,18 +480,33 @@ def _label_keys(session: CaptureSession, split: str, part: Labelled) -> tuple[np
 
 
 # ---------------------------------------------------------------------------- per-frame errors and warnings
-def add_frame_errors(metrics: dict, rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> None:
+def add_frame_errors(
+    metrics: dict,
+    rt: Retargeter,
+    splits: dict,
+    predicted: dict,
+    fit_regions: list[str],
+    session: CaptureSession | None = None,
+) -> None:
     """metrics["frame_errors"][split][region]: the squared error of each usable labelled val / test frame,
     averaged over the region's shapes (`uncertainty.frame_errors`; their mean is metrics["mse"]), so a report
-    can put a bootstrap interval over the frames on each MSE. NaN (a frame with no prediction) is None."""
-    out = {}
+    can put a bootstrap interval over the frames on each MSE. NaN (a frame with no prediction) is None.
+    With the session, metrics["frame_keys"][split] = {"take": [...], "frame": [...]}: each of those frames'
+    take and frame number, in the same order, so the interval resamples neighbouring frames together
+    (`uncertainty.bootstrap_interval`). A separate key: readers of frame_errors see the same table as before."""
+    out, keys = {}, {}
     for split in (s for s in ("val", "test") if s in splits):
         errors = frame_errors(predicted[split], splits[split][1], rt.layout)
         errors = {r: errors[r] for r in fit_regions} | {
             "overall": errors["overall" if fit_regions == rt.regions else fit_regions[0]]
         }
         out[split] = {r: [float(v) if np.isfinite(v) else None for v in e] for r, e in errors.items()}
+        if session is not None:
+            take, frame = _label_keys(session, split, splits[split])
+            keys[split] = {"take": [str(t) for t in take], "frame": [int(f) for f in frame]}
     metrics["frame_errors"] = out
+    if keys:
+        metrics["frame_keys"] = keys
 
 
 def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:

@@ -3,7 +3,8 @@
 Reads every finished run (a folder with metrics.json, config.json and predictions.csv) under the given run or
 sweep folders and writes into OUT:
 - runs.csv: one row per run: session, model, poses (n, selection, seed), the labelled test frames' MSE with its
-  95 % bootstrap interval over those frames (retarget_lab.evaluation.uncertainty), the every-frame MSE and its baseline,
+  95 % bootstrap interval over those frames, or blocks of neighbouring ones (retarget_lab.evaluation.uncertainty;
+  test_ci_unit says which), the every-frame MSE and its baseline,
   the smoothness ratio (predicted over true mean absolute second difference), the fit time;
 - families.csv and compare.md: per session and model, at each session's largest number of poses: the median
   over the runs (seeds) of each number, with the test interval of the median run and the range over runs;
@@ -55,26 +56,30 @@ def model_label(config: dict) -> str:
     return "gp-iso" if name == "gp" and model.get("ard") is False else name
 
 
-def labelled_test_errors(run: Path) -> np.ndarray:
-    """Squared error per labelled test frame, averaged over its shapes (uncertainty.frame_errors' "overall")."""
+def labelled_test_errors(run: Path) -> pd.Series:
+    """Squared error per labelled test frame, averaged over its shapes (uncertainty.frame_errors' "overall"),
+    indexed by (take, frame): the keys the interval needs to resample neighbouring frames together."""
     table = pd.read_csv(run / "predictions.csv")
     test = table[table["split"] == "test"]
     if test.empty:
-        return np.array([])
+        return pd.Series([], dtype=float, index=pd.MultiIndex.from_tuples([], names=["take", "frame"]))
     err = (test["prediction"] - test["label"]) ** 2
     # a frame with a NaN prediction in any shape is NaN, as uncertainty.frame_errors makes it
     per_frame = err.groupby([test["take"], test["frame"]], sort=False).agg(  # the split's frame order
         lambda e: e.mean() if e.notna().all() else np.nan
     )
-    return per_frame.to_numpy(dtype=float)
+    return per_frame.astype(float)
 
 
 def run_row(run: Path) -> dict:
     metrics = json.loads((run / "metrics.json").read_text())
     config = json.loads((run / "config.json").read_text())
     poses = metrics.get("poses") or {}
-    errors = labelled_test_errors(run)
-    lo, hi = bootstrap_interval(errors)
+    per_frame = labelled_test_errors(run)
+    errors = per_frame.to_numpy(dtype=float)
+    takes, frames = (per_frame.index.get_level_values(k).to_numpy() for k in ("take", "frame"))
+    interval = bootstrap_interval(errors, takes, frames)
+    lo, hi = interval
     every = metrics.get("every_frame") or {}
     smooth = every.get("smoothness") or {}
     return {
@@ -88,6 +93,8 @@ def run_row(run: Path) -> dict:
         "test_lo": lo,
         "test_hi": hi,
         "n_test": int(np.isfinite(errors).sum()),
+        "test_ci_unit": interval.unit,
+        "test_ci_n": interval.short,
         "every_mse": every.get("mse", {}).get("overall", np.nan),
         "every_baseline": every.get("baseline_mse", {}).get("overall", np.nan),
         "smooth_ratio": smooth.get("ratio", np.nan),
@@ -124,6 +131,7 @@ def families(table: pd.DataFrame) -> pd.DataFrame:
                 {"session": session, "model": model, "poses": int(group["poses"].iloc[0]), "runs": len(group)}
                 | _median_range_columns(group, ["test_mse", "every_mse", "smooth_ratio", "fit_seconds"])
                 | {"test_lo": mid["test_lo"], "test_hi": mid["test_hi"], "n_test": int(mid["n_test"])}
+                | {"test_ci_n": mid["test_ci_n"]}
                 | {"every_baseline": float(group["every_baseline"].median())}
             )
     return pd.DataFrame(rows)
@@ -142,7 +150,8 @@ def pose_curves(table: pd.DataFrame) -> pd.DataFrame:
 def markdown(fam: pd.DataFrame, curves: pd.DataFrame) -> str:
     lines = ["# Model families side by side", ""]
     lines += [
-        "MSE in weight units. test: the labelled test frames (95 % bootstrap interval over frames of the median run);",
+        "MSE in weight units. test: the labelled test frames (95 % bootstrap interval of the median run, over its",
+        "frames, or over blocks of neighbouring frames where their errors are correlated: runs.csv test_ci_unit);",
         "every frame: all frames of the performance clips with truth; smoothness: predicted / true mean absolute",
         "second difference (1 = as smooth as the truth). Medians over runs, [min, max] over runs where runs > 1.",
         "",
@@ -156,7 +165,7 @@ def markdown(fam: pd.DataFrame, curves: pd.DataFrame) -> str:
         for _, r in part.iterrows():
             lines.append(
                 f"| {r['model']} | {r['runs']} | {r['test_mse']:.5f} [{r['test_lo']:.5f}, {r['test_hi']:.5f}] "
-                f"(n={r['n_test']}) | {r['every_mse']:.5f}{_spread(r, 'every_mse')} | "
+                f"({r['test_ci_n']}) | {r['every_mse']:.5f}{_spread(r, 'every_mse')} | "
                 f"{r['smooth_ratio']:.1f} | {r['fit_seconds']:.2f} |"
             )
         lines += [f"| mean pose (baseline) | | | {part['every_baseline'].median():.5f} | | |", ""]

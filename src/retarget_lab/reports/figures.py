@@ -251,8 +251,8 @@ def _compare(tables: SweepTables, columns: list[str], path: Path, title: str) ->
 
 # ---------------------------------------------------------------------------- interval bars
 # Each trial's test MSE rests on a handful of frames (9 in the paper): the error bars are its 95 % bootstrap
-# interval over those frames (mse_lo / mse_hi, tables.frame_intervals). A trial without per-frame errors (an
-# older sweep) gets no bar rather than a made-up one.
+# interval over those frames, or blocks of neighbouring ones (mse_lo / mse_hi, tables.frame_intervals). A trial
+# without per-frame errors (an older sweep) gets no bar rather than a made-up one.
 
 
 def kernel_intervals(trials: pd.DataFrame, table: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -301,11 +301,15 @@ def _interval_note(fig: Figure, trials: pd.DataFrame, lo: pd.DataFrame | None = 
     """Say what the error bars are, under the title (nothing when no trial has intervals)."""
     if not any(c.startswith("mse_lo/test/") for c in trials.columns) or (lo is not None and lo.isna().all().all()):
         return
+    columns = [c for c in trials.columns if c.startswith("ci_unit/test/")]
+    units = pd.unique(trials[columns].to_numpy().ravel()) if columns else []
+    units = [u for u in units if isinstance(u, str)]
     frames = pd.to_numeric(trials.get("n_frames/test", pd.Series(dtype=float)), errors="coerce").dropna()
     n = f"{int(frames.median())} " if len(frames) and frames.nunique() == 1 else ""
+    unit = f"({units[0]})" if len(units) == 1 else f"over the {n}test frames or blocks of them (ci_unit)"
     where = " (at each curve's last epoch)" if last_epoch else ""
     text = fig.get_suptitle()
-    fig.suptitle(f"{text}\nerror bars{where}: 95 % bootstrap interval of the test MSE over the {n}test frames")
+    fig.suptitle(f"{text}\nerror bars{where}: 95 % CI of the test MSE {unit}")
 
 
 def _network(row: pd.Series) -> str:

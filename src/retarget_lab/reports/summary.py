@@ -72,8 +72,10 @@ def _best_section(tables: SweepTables, split: str) -> list[str]:
             )
     lines += [
         "",
-        "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames); where two trials' "
-        "intervals overlap, the frames cannot tell them apart.",
+        "MSE [a–b]: the 95 % bootstrap interval over the labelled frames (n frames), or over blocks of "
+        "neighbouring frames where their errors are correlated (n blocks; trials.parquet's ci_unit says which); "
+        "'no keys': a run from before the frames' takes were stored, resampled frame by frame as if independent. "
+        "Where two trials' intervals overlap, the frames cannot tell them apart.",
         "",
     ]
     return [*lines, *_rank_section(trials)]
@@ -102,7 +104,9 @@ def _ci(row: pd.Series, split: str, region: str) -> str:
     lo, hi = row.get(f"mse_lo/{split}/{region}"), row.get(f"mse_hi/{split}/{region}")
     if lo is None or hi is None or pd.isna(lo) or pd.isna(hi):
         return text
-    return f"{text} [{_fmt(lo)}–{_fmt(hi)}] (n {int(row.get(f'n_frames/{split}', 0))})"
+    unit = row.get(f"ci_n/{split}/{region}")
+    unit = unit if isinstance(unit, str) else f"{int(row.get(f'n_frames/{split}', 0))} frames"
+    return f"{text} [{_fmt(lo)}–{_fmt(hi)}] ({unit})"
 
 
 def _rank_section(trials: pd.DataFrame) -> list[str]:

@@ -300,6 +300,7 @@ def trial_shapes(study: str, trial: FrozenTrial, job: JobDir, kernel: Any) -> pd
 # ---------------------------------------------------------------------------- uncertainty over frames
 
 FRAME_ERRORS = "frame_errors"  # trial attrs frame_errors/<split>/<region>, metrics.json["frame_errors"]
+FRAME_KEYS = "frame_keys"  # trial attrs frame_keys/<split>/take|frame, metrics.json["frame_keys"]: newer runs only
 
 
 def trial_frame_errors(trial: FrozenTrial, job: JobDir) -> dict[str, dict[str, np.ndarray]]:
@@ -316,13 +317,34 @@ def trial_frame_errors(trial: FrozenTrial, job: JobDir) -> dict[str, dict[str, n
     return out
 
 
-def frame_intervals(trial: FrozenTrial, job: JobDir) -> dict[str, float]:
+def trial_frame_keys(trial: FrozenTrial, job: JobDir) -> dict[str, dict[str, list]]:
+    """{split: {"take": [...], "frame": [...]}}: the take and frame number of each per-frame error, from the
+    trial's attrs, else its job's metrics.json; a split without both (a run from before they were stored) is
+    left out, and its interval then resamples single frames and says so (`uncertainty.bootstrap_interval`)."""
+    found: dict[str, dict[str, list]] = {}
+    for key, values in trial.user_attrs.items():
+        parts = key.split("/")
+        if parts[0] == FRAME_KEYS and len(parts) == 3 and isinstance(values, list):
+            found.setdefault(parts[1], {})[parts[2]] = values
+    if not found and job.metrics is not None:
+        found = {s: dict(t) for s, t in (job.metrics.get(FRAME_KEYS) or {}).items() if isinstance(t, dict)}
+    return {s: t for s, t in found.items() if isinstance(t.get("take"), list) and isinstance(t.get("frame"), list)}
+
+
+def frame_intervals(trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
     """mse_lo/<split>/<region> and mse_hi/<split>/<region>: the 95 % bootstrap interval of the trial's MSE over
-    its labelled frames (`uncertainty.bootstrap_interval`), and n_frames/<split>: how many frames it rests on."""
-    row: dict[str, float] = {}
+    its labelled frames (`uncertainty.bootstrap_interval`: neighbouring frames of a take resampled together),
+    ci_unit/<split>/<region>: what it resampled, in words (ci_n: the same for a table cell, "9 frames" or
+    "6 blocks"), and n_frames/<split>: how many frames it rests on."""
+    row: dict[str, Any] = {}
+    keys = trial_frame_keys(trial, job)
     for split, table in trial_frame_errors(trial, job).items():
+        take, frame = keys.get(split, {}).get("take"), keys.get(split, {}).get("frame")
         for region, errors in table.items():
-            row[f"mse_lo/{split}/{region}"], row[f"mse_hi/{split}/{region}"] = bootstrap_interval(errors)
+            usable = take is not None and len(take) == len(frame) == len(errors)
+            interval = bootstrap_interval(errors, take if usable else None, frame if usable else None)
+            row[f"mse_lo/{split}/{region}"], row[f"mse_hi/{split}/{region}"] = interval
+            row[f"ci_unit/{split}/{region}"], row[f"ci_n/{split}/{region}"] = interval.unit, interval.short
             row[f"n_frames/{split}"] = int(np.isfinite(errors).sum())
     return row
 

@@ -96,7 +96,9 @@ def _interval(row: pd.Series, region: str) -> str:
     lo, hi = row.get(f"mse_lo/test/{region}"), row.get(f"mse_hi/test/{region}")
     if lo is None or pd.isna(lo):
         return f"{value:.3g}"
-    return f"{value:.3g} [{lo:.3g}–{hi:.3g} over frames]"
+    unit = row.get(f"ci_n/test/{region}")
+    over = "blocks of frames" if isinstance(unit, str) and unit.endswith("blocks") else "frames"
+    return f"{value:.3g} [{lo:.3g}–{hi:.3g} over {over}]"
 
 
 def kernel_claims(source: str, study: str, trials: pd.DataFrame) -> list[SweepClaim]:
