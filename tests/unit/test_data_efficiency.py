@@ -110,9 +110,11 @@ def test_the_comparison_report(embedded_session, krr8, tmp_path):
     result = runs["rbfn"]
     test = labelled_splits(embedded_session)["test"]
     errors = frame_errors(result.retargeter.predict(test[0]), test[1], embedded_session.layout)["overall"]
-    lo, hi = bootstrap_interval(errors)
+    take, frame = zip(*(name.rsplit(":", 1) for name in test.names), strict=True)
+    interval = bootstrap_interval(errors, take, [int(f) for f in frame])  # the frames' keys, as compare reads them
     row = table.loc["rbfn"]
-    assert (row["test_lo"], row["test_hi"]) == pytest.approx((lo, hi), rel=1e-6)
+    assert (row["test_lo"], row["test_hi"]) == pytest.approx(tuple(interval), rel=1e-6)
+    assert row["test_ci_unit"] == interval.unit == "bootstrap over 9 independent frames of 6 takes"
     assert row["test_mse"] == pytest.approx(np.nanmean(errors), rel=1e-9)
     assert row["every_mse"] == pytest.approx(result.metrics["every_frame"]["mse"]["overall"])
     assert sorted(table.loc["krr", "poses"]) == [8, 16] and set(table.loc["krr", "selection"]) == {"farthest"}

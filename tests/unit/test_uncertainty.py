@@ -89,6 +89,10 @@ def test_one_correlated_run_gives_no_interval():
     assert all(np.isnan(interval)) and interval.n_segments == 1
 
 
+def test_no_finite_frame_gives_no_interval_with_keys_too():
+    assert all(np.isnan(bootstrap_interval(np.array([np.nan, np.nan]), ["a", "a"], [1, 2])))
+
+
 def test_keys_must_match_the_errors():
     with pytest.raises(ValueError, match="differ in length"):
         bootstrap_interval(np.ones(3), ["a", "a"], [1, 2])

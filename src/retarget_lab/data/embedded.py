@@ -538,7 +538,7 @@ def make_session(
 def fresh_test_frames(
     seed: int,
     performance_seed: int,
-    n_frames: int = 36,
+    n_frames: int = 24,
     noise_mm: float = 0.2,
     head_rotation_deg: float = 4.0,
     head_translation_mm: float = 20.0,
@@ -555,16 +555,20 @@ def fresh_test_frames(
     frames like its labelled test frames (the estimand of the printed test interval: docs/reliability.md)."""
     actor = make_actor(np.random.default_rng(seed), identity_jitter)
     rng = np.random.default_rng([seed, performance_seed, 1])
-    truth, takes = {}, {}
-    for name, sec, n, emo in CLIPS:
-        au = _clip_take(rng, sec, n, emo, rate)
-        truth[name] = arkit_weights(au)
-        takes[name] = _capture(rng, face(actor, au), rate, head_rotation_deg, head_translation_mm, noise_mm)
+    aus = {name: _clip_take(rng, sec, n, emo, rate) for name, sec, n, emo in CLIPS}
+    truth = {take: arkit_weights(a) for take, a in aus.items()}
     regions = np.array([SHAPE_REGIONS[s] for s in ARKIT_SHAPES])
-    picks = _pick_frames(rng, truth, regions, [c[0] for c in CLIPS], n_frames, [], round(0.5 * rate), strict=True)
+    picks = _pick_frames(rng, truth, regions, list(aus), n_frames, [], round(0.5 * rate), strict=True)
+    markers = np.empty((len(picks), len(actor.names), 3))
+    for take, au in aus.items():  # the capture as _capture's, the face model run on the picked frames only
+        rows = [i for i, (t, _) in enumerate(picks) if t == take]
+        frames = [picks[i][1] for i in rows]
+        rotation, translation = _head_motion(rng, len(au), rate, head_rotation_deg, head_translation_mm)
+        head = face(actor, au[frames])
+        world = np.einsum("tij,tmj->tmi", rotation[frames], head - NECK) + NECK + translation[frames][:, None]
+        markers[rows] = add_noise(rng, world, noise_mm)
     rows = [(take, f, "test") for take, f in picks]
     labels = label_table(rng, rows, np.array([truth[t][f] for t, f in picks]), list(ARKIT_SHAPES), label_noise)
-    markers = np.stack([takes[t][f] for t, f in picks])
     return markers, labels[list(ARKIT_SHAPES)].to_numpy()
 
 

@@ -1,9 +1,12 @@
 """How far a number from few frames or few seeds can be trusted: per-frame errors, bootstrap intervals over
-frames, and a median with its range over replicates.
+frames (or blocks of neighbouring frames), and a median with its range over replicates.
 
 The paper selects and compares on 9 labelled test frames. A mean over 9 frames moves a lot when one frame is
 swapped for another, so every MSE a report shows should carry the interval of that mean over resampled frames,
-and every claim number the spread over seeds. These three functions are the one place that computes them.
+and every claim number the spread over seeds. Neighbouring frames of one take (the rig session's 80 test frames
+in 3 blocks) make alike errors, so they are resampled together: the interval is of the model's expected MSE on
+new frames like these, not of these frames' noise (docs/reliability.md#intervals). These three functions are the
+one place that computes them.
 """
 
 from __future__ import annotations
@@ -106,9 +109,11 @@ def block_length(values: np.ndarray, runs: list[np.ndarray]) -> int:
     """The first lag k (in labelled frames, within runs) at which the error's autocorrelation, pooled over the
     runs about the overall mean, is inside the white-noise band ACF_BAND / sqrt(pairs at lag k); 1 when there
     are fewer than MIN_PAIRS neighbour pairs; the longest run's length when it never gets there."""
+    if not runs:
+        return 1
     x = np.concatenate(runs)
     mean, var = values[x].mean(), values[x].var()
-    longest = max((len(r) for r in runs), default=0)
+    longest = max(len(r) for r in runs)
     if var == 0:
         return 1
     for k in range(1, longest):
