@@ -535,6 +535,43 @@ def make_session(
     return session.validate()
 
 
+def fresh_test_frames(
+    seed: int,
+    performance_seed: int,
+    n_frames: int = 24,
+    noise_mm: float = 0.2,
+    head_rotation_deg: float = 4.0,
+    head_translation_mm: float = 20.0,
+    label_noise: float = 0.05,
+    rate: float = 120.0,
+    identity_jitter: float = 0.03,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(markers (n, M, 3), labels (n, 51)): `n_frames` new test-like frames of `make_session(seed)`'s actor.
+
+    The same actor (make_session draws it first from `seed`), a new performance of the same six clips drawn
+    from `performance_seed`: new AU timelines, head motion, marker noise, test frames picked by the same rule
+    as the session's (every region moving, 0.5 s apart, round robin over the clips) and the artist's labelling
+    noise on them. A model fitted on the session, held fixed, is measured on these to know its expected MSE on
+    frames like its labelled test frames (the estimand of the printed test interval: docs/reliability.md)."""
+    actor = make_actor(np.random.default_rng(seed), identity_jitter)
+    rng = np.random.default_rng([seed, performance_seed, 1])
+    aus = {name: _clip_take(rng, sec, n, emo, rate) for name, sec, n, emo in CLIPS}
+    truth = {take: arkit_weights(a) for take, a in aus.items()}
+    regions = np.array([SHAPE_REGIONS[s] for s in ARKIT_SHAPES])
+    picks = _pick_frames(rng, truth, regions, list(aus), n_frames, [], round(0.5 * rate), strict=True)
+    markers = np.empty((len(picks), len(actor.names), 3))
+    for take, au in aus.items():  # the capture as _capture's, the face model run on the picked frames only
+        rows = [i for i, (t, _) in enumerate(picks) if t == take]
+        frames = [picks[i][1] for i in rows]
+        rotation, translation = _head_motion(rng, len(au), rate, head_rotation_deg, head_translation_mm)
+        head = face(actor, au[frames])
+        world = np.einsum("tij,tmj->tmi", rotation[frames], head - NECK) + NECK + translation[frames][:, None]
+        markers[rows] = add_noise(rng, world, noise_mm)
+    rows = [(take, f, "test") for take, f in picks]
+    labels = label_table(rng, rows, np.array([truth[t][f] for t, f in picks]), list(ARKIT_SHAPES), label_noise)
+    return markers, labels[list(ARKIT_SHAPES)].to_numpy()
+
+
 def _check_knobs(**knobs) -> None:
     check_capture_knobs(knobs)
     need(knobs, "n_poses", is_int(knobs["n_poses"]) and knobs["n_poses"] >= 2, "must be an integer >= 2")
