@@ -217,11 +217,42 @@ def _whole_matrix_every_frame(rt, session, fit_regions, train_weights):
             "n_triples": int(len(p2)),
         },
     }
+    out["flags"] = _whole_matrix_flags(rt, session, parts, fit_regions)
     if stds:
         std = np.concatenate(stds)
         err = np.abs(pred[:, cols] - truth[:, cols])
         ok = np.isfinite(std) & np.isfinite(err)
         out["std"] = {"mean": float(std[ok].mean()), "within_2std": float(np.mean(err[ok] <= 2 * std[ok]))}
+    return out
+
+
+def _whole_matrix_flags(rt, session, parts, fit_regions):
+    """The "flags" entry from the retargeting's own advisory flags on every shape of every frame."""
+    from retarget_lab.inference.retarget import advisory_flags
+
+    seen = {r: ([], [], []) for r in fit_regions}
+    for take, (truth, mask) in parts.items():
+        frames = session.takes[take]
+        pred = rt.predict(frames)
+        flags = advisory_flags(rt, rt.encode(frames), pred)
+        for r in fit_regions:
+            idx = rt.region_shapes_[r]
+            rows = mask & np.isfinite(pred[:, idx]).all(axis=1)
+            seen[r][0].append(flags[f"extrapolated_{r}"][rows])
+            seen[r][1].append(flags[f"pinned_{r}"][rows])
+            seen[r][2].append(np.mean((pred[rows][:, idx] - truth[rows][:, idx]) ** 2, axis=1))
+    out = {}
+    for r, (far, pin, err) in seen.items():
+        far, pin, err = np.concatenate(far), np.concatenate(pin), np.concatenate(err)
+        flagged = far | pin
+        out[r] = {
+            "n_frames": int(len(pin)),
+            "extrapolated": float(far.mean()),
+            "pinned": float(pin.mean()),
+            "n_flagged": int(flagged.sum()),
+            "mse_flagged": float(err[flagged].mean()) if flagged.any() else None,
+            "mse_unflagged": float(err[~flagged].mean()),
+        }
     return out
 
 

@@ -196,6 +196,8 @@ def test_csv_json_and_blender_script(rt, embedded_session, tmp_path):
     table = pd.read_csv(tmp_path / "weights.csv")
     flags = ["unstable", "missing_upper", "missing_eyes", "missing_lower"]
     flags += ["implausible_upper", "implausible_eyes", "implausible_lower"]
+    flags += ["extrapolated_upper", "extrapolated_eyes", "extrapolated_lower"]
+    flags += ["pinned_upper", "pinned_eyes", "pinned_lower"]
     assert list(table.columns) == ["frame", "time", *embedded_session.shape_names, *flags]
     assert len(table) == len(positions) and table["frame"].tolist() == list(range(len(positions)))
     np.testing.assert_allclose(table[embedded_session.shape_names].to_numpy(), result.weights, atol=5e-7)
@@ -234,7 +236,7 @@ def test_cli_one_c3d_take(embedded_session, model_dir, tmp_path, capsys):
     assert out[0].startswith(f"{tmp_path / 'happy.c3d'}: 1200 frames, 10.00 s at 120 Hz, ") and "flagged" in out[0]
     table = pd.read_csv(tmp_path / "out" / "weights.csv")
     assert list(table.columns[:3]) == ["frame", "time", "browDownLeft"] and len(table) == 1200
-    assert table.columns[-1] == "implausible_lower"
+    assert table.columns[-1] == "pinned_lower"
     data = json.loads((tmp_path / "out" / "weights.json").read_text())
     assert data["n_frames"] == 1200 and data["options"]["clip"] is True
     assert (tmp_path / "out" / BLENDER_SCRIPT).is_file()

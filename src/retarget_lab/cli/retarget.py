@@ -4,12 +4,18 @@ For every take (C3D or TRC, by suffix) writes a CSV (frame, time, one column per
 columns), a JSON file with the same curves, and `apply_weights.py`, a Blender script that keys them as
 shape-key animation. With one take, OUT is the CSV file (e.g. weights.csv) or a folder; with several, OUT is a
 folder and each take's files are named after it (happy.csv, happy.json). See retarget_lab.inference.retarget.
+
+The printed line counts the frames with NaN weights ("flagged": unstable, missing_<region>) and, apart, the
+frames the model answers outside its training poses (extrapolated_<region>, pinned_<region>:
+retarget_lab.inference.extrapolation), whose weights are kept unless --strict.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +51,42 @@ def unit_scale(take_units: str, model_units: str | None, path: Path) -> float:
     if take_units not in UNITS_MM or model_units not in UNITS_MM:
         raise RetargetError(str(path), f"units {take_units!r} differ from the model's {model_units!r}")
     return UNITS_MM[take_units] / UNITS_MM[model_units]
+
+
+def flag_counts(result) -> str:
+    """ "N frames flagged (flag n, ...), E frames extrapolated or pinned (flag n, ...)" for the printed line:
+    the frames with NaN weights, then apart the advisory flags (their weights kept unless --strict)."""
+    from retarget_lab.inference.extrapolation import ADVISORY
+
+    def listed(flags) -> str:
+        counts = ", ".join(f"{flag} {int(mask.sum())}" for flag, mask in flags if mask.any())
+        return f" ({counts})" if counts else ""
+
+    nan_flags = [(f, m) for f, m in result.flags.items() if not f.startswith(ADVISORY)]
+    if result.uncertain is not None:
+        nan_flags.append(("uncertain", result.uncertain))
+    advisory = [(f, m) for f, m in result.flags.items() if f.startswith(ADVISORY)]
+    strict = " (NaN: --strict)" if result.options.get("strict") and result.advised.any() else ""
+    return (
+        f"{int(result.flagged.sum())} frames flagged{listed(nan_flags)}, "
+        f"{int(result.advised.sum())} frames extrapolated or pinned{listed(advisory)}{strict}"
+    )
+
+
+def print_warnings(seen: list, printed: set[str]) -> set[str]:
+    """Print each new extrapolation warning caught as one line `warning: <message>` on stderr (any other
+    warning as Python would); return the set printed."""
+    from retarget_lab.inference.extrapolation import ExtrapolationWarning
+
+    for w in seen:
+        if not issubclass(w.category, ExtrapolationWarning):
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+            continue
+        text = str(w.message)
+        if text not in printed:
+            print(f"warning: {text}", file=sys.stderr)
+            printed = printed | {text}
+    return printed
 
 
 @exit_on_error
@@ -84,6 +126,12 @@ def main(argv: list[str] | None = None) -> None:
         help="flag frames where a shape's predictive std (weight units) exceeds STD: column "
         "'uncertain' (models with a std only, model=gp; docs/beyond_paper.md)",
     )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="write NaN (empty cells) for a region's weights in the frames flagged extrapolated_<region> or "
+        "pinned_<region> (default: keep them; the flags say where)",
+    )
     args = parser.parse_args(argv)
     if not (np.isfinite(args.plausibility) and args.plausibility > 0):
         raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
@@ -94,10 +142,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.smooth is not None and not args.smooth > 0:
         raise RetargetError("--smooth", f"must be a cutoff frequency > 0 Hz, got {args.smooth}")
 
+    from retarget_lab.inference.extrapolation import ExtrapolationWarning
     from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, write_blender_script, write_take
     from retarget_lab.io.model_files import load_retargeter, read_manifest
 
-    rt = load_retargeter(args.model_dir)
+    with warnings.catch_warnings(record=True) as seen:  # printed as one "warning:" line each, below
+        warnings.simplefilter("always", ExtrapolationWarning)
+        rt = load_retargeter(args.model_dir)
+    printed = print_warnings(seen, set())
     if args.uncertainty is not None and not rt.has_std:
         raise RetargetError("--uncertainty", f"{args.model_dir} gives no predictive std (only model=gp does)")
     model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
@@ -106,28 +158,29 @@ def main(argv: list[str] | None = None) -> None:
         labels, positions, rate, units = read_take(take)
         positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, take)
         started = time.perf_counter()
-        result = retarget_take(
-            rt,
-            positions,
-            labels,
-            rate,
-            fill_max_gap_s=args.max_gap,
-            smooth=args.smooth,
-            clip=not args.no_clip,
-            name=str(take),
-            plausibility=args.plausibility,
-            units=units,
-            uncertainty=args.uncertainty,
-        )
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always", ExtrapolationWarning)
+            result = retarget_take(
+                rt,
+                positions,
+                labels,
+                rate,
+                fill_max_gap_s=args.max_gap,
+                smooth=args.smooth,
+                clip=not args.no_clip,
+                name=str(take),
+                plausibility=args.plausibility,
+                units=units,
+                uncertainty=args.uncertainty,
+                strict=args.strict,
+            )
         seconds = time.perf_counter() - started
+        printed = print_warnings(seen, printed)
         write_take(result, csv_path, script=False)
-        counts = ", ".join(f"{flag} {int(mask.sum())}" for flag, mask in result.flags.items() if mask.any())
-        if result.uncertain is not None:
-            counts = ", ".join([c for c in (counts, f"uncertain {int(result.uncertain.sum())}") if c])
         print(
             f"{take}: {result.n_frames} frames, {result.n_frames / rate:.2f} s at {rate:g} Hz, "
-            f"{int(result.flagged.sum())} frames flagged{f' ({counts})' if counts else ''}, "
-            f"{int(result.filled.sum())} samples gap-filled, retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
+            f"{flag_counts(result)}, {int(result.filled.sum())} samples gap-filled, "
+            f"retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
         )
 
     # One script per folder: it keys the first take's curves, or the JSON named after "--" on Blender's command line.

@@ -17,6 +17,10 @@ output (no gap filling, filter or clipping: the same predictions as the labelled
   frames, and their ratio (1: as smooth as the truth; 5: five times the frame-to-frame jitter);
 - for a model with a predictive std (model=gp): its mean, and the fraction of weights within 2 std of the
   truth (0.95 for a calibrated Gaussian).
+- flags: per fitted region, over the counted frames with a prediction, the fraction flagged
+  `extrapolated_<region>` (None where the model has no extrapolation calibration) and `pinned_<region>`
+  (retarget_lab.inference.extrapolation), and the region's MSE over the frames with either flag and over the
+  others (None where there is none).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import numpy as np
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.evaluation.mse import region_mse
+from retarget_lab.inference import extrapolation
 from retarget_lab.pipeline.retargeter import Retargeter
 
 
@@ -106,7 +111,7 @@ def every_frame_metrics(
     sel = np.arange(len(cols))  # the fitted columns of a matrix that holds only those
     every_shape = fit_regions == rt.regions
     known = _truth(parts, cols, every_shape, shared)
-    preds, d2_pred, d2_truth, stds = [], [], [], []
+    preds, d2_pred, d2_truth, stds, flag_rows = [], [], [], [], []
     for take, (truth, mask) in parts.items():
         encoded = rt.encode(session.takes[take]) if inputs is None else inputs[take]
         fitted = _decoded(rt, encoded, fit_regions)  # (T, len(cols)), C-ordered: = rt.predict(frames)[:, cols]
@@ -116,6 +121,7 @@ def every_frame_metrics(
             preds.append(pred[mask])
         else:
             preds.append(fitted[mask])
+        flag_rows.append(_flag_rows(rt, encoded, fitted, known.takes[take][0], mask, fit_regions))
         mid = _triples(fitted[:, sel], mask)
         d2_pred.append(_second_difference(fitted[:, sel])[mid])
         d2_truth.append(known.takes[take][1][mid])
@@ -137,11 +143,47 @@ def every_frame_metrics(
             "n_triples": int(len(p2)),
         },
     }
+    out["flags"] = _flag_metrics(flag_rows, fit_regions)
     if stds:
         std = np.concatenate(stds)
         err = np.abs(pred[:, at] - truth[:, at])
         ok = np.isfinite(std) & np.isfinite(err)
         out["std"] = {"mean": float(std[ok].mean()), "within_2std": float(np.mean(err[ok] <= 2 * std[ok]))}
+    return out
+
+
+def _flag_rows(rt, encoded, fitted, truth, mask, fit_regions) -> dict[str, tuple]:
+    """region -> (extrapolated or None, pinned, squared error per frame) over the take's counted frames with a
+    prediction of the region; `fitted` and `truth` hold the fitted regions' shapes side by side."""
+    far = extrapolation.extrapolated(rt, {r: encoded[r] for r in fit_regions})
+    offsets = np.cumsum([0] + [len(rt.region_shapes_[r]) for r in fit_regions])
+    local = {r: np.arange(offsets[i], offsets[i + 1]) for i, r in enumerate(fit_regions)}
+    pinned = extrapolation.pinned(fitted, local)
+    out = {}
+    for r in fit_regions:
+        rows = mask & np.isfinite(fitted[:, local[r]]).all(axis=1)
+        err = np.mean((fitted[rows][:, local[r]] - truth[rows][:, local[r]]) ** 2, axis=1)
+        out[r] = (far[r][rows] if r in far else None, pinned[r][rows], err)
+    return out
+
+
+def _flag_metrics(flag_rows: list[dict], fit_regions: list[str]) -> dict:
+    """The "flags" entry: per region, the fractions flagged and the MSE over flagged and unflagged frames."""
+    out = {}
+    for r in fit_regions:
+        parts = [take[r] for take in flag_rows]
+        pin = np.concatenate([p[1] for p in parts])
+        err = np.concatenate([p[2] for p in parts])
+        far = None if any(p[0] is None for p in parts) else np.concatenate([p[0] for p in parts])
+        flagged = pin | (far if far is not None else False)
+        out[r] = {
+            "n_frames": int(len(pin)),
+            "extrapolated": None if far is None or not len(pin) else float(far.mean()),
+            "pinned": float(pin.mean()) if len(pin) else None,
+            "n_flagged": int(flagged.sum()),
+            "mse_flagged": float(err[flagged].mean()) if flagged.any() else None,
+            "mse_unflagged": float(err[~flagged].mean()) if (~flagged).any() else None,
+        }
     return out
 
 

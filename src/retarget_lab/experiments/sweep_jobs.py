@@ -353,7 +353,7 @@ def _install(trial: _Trial, trained: list[tuple[_Net, PopulationResult]]) -> Non
         for attr in LEARNED:
             setattr(est, attr, getattr(fitted, attr))
         models[net.region] = est
-    rt.adopt_models(models)
+    rt.adopt_models(models, {net.region: net.data["train"][0] for net, _ in trained})  # + extrapolation calibration
     if trained:  # the last step a single run reports is the last region's last epoch (written on close)
         net, result = trained[-1]
         step, curve = net.offset + result.n_epochs_trained, result.eval_curves.get(trial.config["objective"])

@@ -12,6 +12,11 @@ far from the stabilised training distribution) are made missing first, so a shor
 a region left without them is flagged `implausible_<region>` (and `missing_<region>`). A take in other units
 than declared, or with swapped labels, is refused with one line.
 
+Advisory flags (inference.extrapolation) keep their weights: `extrapolated_<region>` where the region's model
+input is far from every labelled training pose, `pinned_<region>` where many of the region's raw outputs are
+beyond [0, 1] at once. `strict=True` (`retarget-lab-retarget --strict`) makes the flagged region's weights NaN
+in those frames too (before the filter, so it never smears them into their neighbours); the flags are kept.
+
 Temporal filter (off by default, as in the paper): a zero-phase Butterworth low-pass (order 2, run forwards
 and backwards with `scipy.signal.sosfiltfilt`, so order 4 in effect and no delay) with the cutoff in Hz,
 applied to each contiguous run of valid frames of a region on its own, never across a NaN gap.
@@ -24,6 +29,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +38,7 @@ import pandas as pd
 from scipy.signal import butter, sosfiltfilt
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.inference import extrapolation
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S, fill_gaps, max_gap_frames
 from retarget_lab.inference.plausibility import (
     DEFAULT_THRESHOLD,
@@ -51,16 +58,17 @@ FILTER_ORDER = 2
 
 @dataclass
 class TakeResult:
-    """Weight curves of one take. `flags` maps "unstable" and "missing_<region>" to (T,) bool arrays."""
+    """Weight curves of one take. `flags` maps "unstable", "missing_<region>", "implausible_<region>" and the
+    advisory "extrapolated_<region>", "pinned_<region>" to (T,) bool arrays."""
 
     name: str
     rate: float
     shape_names: list[str]
-    weights: np.ndarray  # (T, B), NaN where flagged
+    weights: np.ndarray  # (T, B), NaN where flagged (advisory flags: only with options["strict"])
     time: np.ndarray  # (T,) seconds from the first frame
     flags: dict[str, np.ndarray]
     filled: np.ndarray  # (T, M) bool: marker samples filled by gap filling (model marker order)
-    options: dict = field(default_factory=dict)  # max_gap_s, fill_method, smooth_hz, clip
+    options: dict = field(default_factory=dict)  # max_gap_s, fill_method, smooth_hz, clip, strict
     seconds: float = 0.0  # wall time retarget_take took
     std: np.ndarray | None = None  # (T, B) predictive std in weight units (model=gp), NaN where weights are
     uncertain: np.ndarray | None = None  # (T,) bool: a shape's std above the `uncertainty` threshold
@@ -71,8 +79,17 @@ class TakeResult:
 
     @property
     def flagged(self) -> np.ndarray:
-        """(T,) bool: frames with any flag (some or all weights NaN)."""
-        return np.any(list(self.flags.values()), axis=0) if self.flags else np.zeros(self.n_frames, bool)
+        """(T,) bool: frames with some or all weights NaN: any flag but the advisory ones (extrapolated_,
+        pinned_), which keep their weights unless options["strict"]."""
+        strict = bool(self.options.get("strict"))
+        masks = [m for f, m in self.flags.items() if strict or not f.startswith(extrapolation.ADVISORY)]
+        return np.any(masks, axis=0) if masks else np.zeros(self.n_frames, bool)
+
+    @property
+    def advised(self) -> np.ndarray:
+        """(T,) bool: frames with an advisory flag (extrapolated_<region> or pinned_<region>)."""
+        masks = [m for f, m in self.flags.items() if f.startswith(extrapolation.ADVISORY)]
+        return np.any(masks, axis=0) if masks else np.zeros(self.n_frames, bool)
 
 
 def retarget_take(
@@ -88,6 +105,7 @@ def retarget_take(
     plausibility: float | None = DEFAULT_THRESHOLD,
     units: str = "mm",
     uncertainty: float | None = None,
+    strict: bool = False,
 ) -> TakeResult:
     """Weight curves for a take: positions (T, M_take, 3) with NaN gaps, `labels` its M_take marker names.
 
@@ -96,7 +114,8 @@ def retarget_take(
     retarget_lab.inference.plausibility (None: no check of the marker data against the training frames); `units` is
     what the take declares, for the message when its size is not the model's. uncertainty: a threshold on
     the predictive std (weight units) of a model that has one (model=gp): frames where any shape's std
-    exceeds it are `uncertain` (their weights are kept; the flag says how far to trust them).
+    exceeds it are `uncertain` (their weights are kept; the flag says how far to trust them). strict: NaN
+    for a region's weights where it is flagged extrapolated_ or pinned_ too (see the module docstring).
     """
     started = time.perf_counter()
     positions = np.asarray(positions, dtype=float)
@@ -136,6 +155,9 @@ def retarget_take(
     for r in rt.regions:  # a subset of missing_<region>: the marker was there but implausible, and not filled
         flags[f"implausible_{r}"] = implausible[:, rt.region_markers_[r]].any(axis=1) & flags[f"missing_{r}"]
 
+    flags |= advisory_flags(rt, encoded, weights)  # on the raw outputs, before filter and clip
+    if strict:
+        weights = strict_weights(rt, weights, flags)
     std = rt.predict_std(frames) if rt.has_std else None  # of the model's own output, before filter and clip
     if std is not None:
         std[np.isnan(weights)] = np.nan
@@ -145,6 +167,7 @@ def retarget_take(
     if clip:
         weights = np.clip(weights, 0.0, 1.0)  # NaN stays NaN
     options = {"max_gap_s": fill_max_gap_s, "fill_method": fill_method, "smooth_hz": smooth, "clip": clip}
+    options["strict"] = bool(strict)
     return TakeResult(
         name=name,
         rate=float(rate),
@@ -188,6 +211,30 @@ def screen_take(
     implausible |= far
     frames[far] = np.nan
     return frames, implausible, None
+
+
+# ---------------------------------------------------------------------------------------------- advisory flags
+def advisory_flags(rt: Retargeter, encoded: dict[str, np.ndarray], weights: np.ndarray) -> dict[str, np.ndarray]:
+    """extrapolated_<region> and pinned_<region> (inference.extrapolation) from the encoded frames and the raw
+    (T, B) weights; a region without an extrapolation calibration has no extrapolated_ flag, with a warning."""
+    fitted = [r for r in rt.regions if r in rt.models_]
+    far = extrapolation.extrapolated(rt, encoded)
+    missing = extrapolation.unavailable(rt)
+    if missing:
+        warnings.warn(extrapolation.unavailable_message(rt, missing), extrapolation.ExtrapolationWarning, stacklevel=3)
+    pinned = extrapolation.pinned(weights, {r: rt.region_shapes_[r] for r in fitted})
+    return {f"extrapolated_{r}": far[r] for r in fitted if r in far} | {f"pinned_{r}": pinned[r] for r in fitted}
+
+
+def strict_weights(rt: Retargeter, weights: np.ndarray, flags: dict[str, np.ndarray]) -> np.ndarray:
+    """The weights with NaN for each region's shapes in the frames where it is flagged extrapolated or pinned."""
+    out = weights.copy()
+    for r in rt.regions:
+        rows = np.zeros(len(weights), dtype=bool)
+        for prefix in extrapolation.ADVISORY:
+            rows |= flags.get(f"{prefix}{r}", rows)
+        out[np.ix_(np.flatnonzero(rows), rt.region_shapes_[r])] = np.nan
+    return out
 
 
 def match_markers(labels: list[str], needed: tuple[str, ...] | list[str], name: str) -> np.ndarray:

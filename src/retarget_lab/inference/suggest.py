@@ -20,35 +20,31 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.distance import cdist
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.inference.extrapolation import loo_nearest, model_training_inputs, nearest_distances
 from retarget_lab.pipeline.retargeter import Retargeter
-
-TRAINING_INPUTS = ("centres_", "X_fit_", "X_train_")  # RBFN and RBFI, KRR, GP
 
 
 def training_inputs(rt: Retargeter) -> dict[str, np.ndarray]:
     """Each region's labelled poses in model-input space, as its fitted model keeps them."""
     out = {}
     for region, model in rt.models_.items():
-        name = next((a for a in TRAINING_INPUTS if hasattr(model, a)), None)
-        if name is None:
+        inputs = model_training_inputs(model)
+        if inputs is None:
             raise RetargetError(
                 "MODEL_DIR",
                 f"a {type(model).__name__} keeps no training inputs to rank against (use rbfn, krr, gp or rbfi)",
             )
-        out[region] = np.asarray(getattr(model, name), dtype=float)
+        out[region] = inputs
     return out
 
 
 def _unit(points: np.ndarray) -> float:
     """The median distance from each labelled pose to its nearest other one (1 when there is one pose)."""
-    if len(points) < 2:
+    nearest = loo_nearest(points)  # the leave-one-out distances the extrapolation flag is calibrated on
+    if not len(nearest):
         return 1.0
-    d = cdist(points, points)
-    np.fill_diagonal(d, np.inf)
-    nearest = d.min(axis=1)
     return float(np.median(nearest)) if np.median(nearest) > 0 else 1.0
 
 
@@ -73,7 +69,7 @@ def suggest_poses(rt: Retargeter, takes: dict[str, np.ndarray], rate: float, n: 
     X = {r: np.concatenate(inputs[r]) for r in regions}
     units = {r: _unit(labelled[r]) for r in regions}
     # distance of every candidate to its nearest labelled pose, per region (in that region's unit)
-    dist = np.column_stack([cdist(X[r], labelled[r]).min(axis=1) / units[r] for r in regions])
+    dist = np.column_stack([nearest_distances(X[r], labelled[r]) / units[r] for r in regions])
     std = None
     if rt.has_std:
         std = np.concatenate([np.nanmax(rt.predict_std(p[f]), axis=1) for p, f in zip(takes.values(), frames)])

@@ -24,6 +24,7 @@ import os
 import re
 import shutil
 import tempfile
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -34,6 +35,7 @@ import retarget_lab
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import check_model, check_preprocess, memory_budget, nullable, scale_range
+from retarget_lab.inference.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
 from retarget_lab.io.run_files import shared_mode
 from retarget_lab.io.safefile import read_text, regular_file
 from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIRegressor, RBFNRegressor
@@ -91,6 +93,7 @@ def save_retargeter(rt: Retargeter, folder: str | Path, meta: dict | None = None
         },
         "models": {region: _estimator_json(m, f"models/{region}", arrays) for region, m in rt.models_.items()},
         "plausibility": _plausibility_json(rt, arrays),
+        "extrapolation": _extrapolation_json(rt, arrays),
         "arrays": {name: {"shape": list(a.shape), "dtype": a.dtype.str} for name, a in arrays.items()},
         "meta": {k: _encode(v, f"meta/{k}", arrays) for k, v in dict(meta or {}).items()},
     }
@@ -120,6 +123,20 @@ def _plausibility_json(rt: Retargeter, arrays: dict) -> dict | None:
     if getattr(rt, "marker_mean_", None) is None:
         return None
     return {k: _encode(getattr(rt, k), f"plausibility/{k}", arrays) for k in ("marker_mean_", "marker_spread_")}
+
+
+def _extrapolation_json(rt: Retargeter, arrays: dict) -> dict | None:
+    """The extrapolation flags' calibration (retarget_lab.inference.extrapolation): each region's limit on a
+    frame's nearest distance to a labelled pose, and the labelled poses of a model that keeps none (the ANN)."""
+    limits = getattr(rt, "extrapolation_limit_", None)
+    if limits is None:
+        return None
+    poses = getattr(rt, "extrapolation_poses_", {})
+    return {
+        "multiple": EXTRAPOLATION_MULTIPLE,
+        "limits": {r: float(v) for r, v in limits.items()},
+        "poses": {r: _encode(np.asarray(a, dtype=float), f"extrapolation/poses/{r}", arrays) for r, a in poses.items()},
+    }
 
 
 def _estimator_json(est, owner: str, arrays: dict) -> dict:
@@ -200,13 +217,21 @@ def load_retargeter(folder: str | Path) -> Retargeter:
     try:
         rt = _build(manifest, arrays)
         _probe(rt)
-        return rt
     except RetargetError as err:
         raise RetargetError(json_path, f"invalid model: {err}") from None
     except RecursionError:
         raise RetargetError(json_path, "invalid model: nested too deeply") from None
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, RuntimeError) as err:  # torch: RuntimeError
         raise RetargetError(json_path, f"invalid model: {type(err).__name__} {_short(err)}") from None
+    if manifest.get("extrapolation") is None:  # saved before the calibration existed: adopt_models rebuilt it
+        rebuilt = ", ".join(rt.extrapolation_limit_) or "no region"
+        warnings.warn(
+            f"{json_path}: saved without the extrapolation calibration; rebuilt from the models' training inputs "
+            f"({rebuilt})",
+            ExtrapolationWarning,
+            stacklevel=2,
+        )
+    return rt
 
 
 def _short(err: Exception) -> str:
@@ -373,7 +398,11 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
                 pca = {"pca_variance": est.variance, "pca_components": est.n_components}
                 _checked(f"transforms.{region}.{step}", lambda pca=pca: check_preprocess(pca))
     rt.adopt_preprocessing(stabiliser, transforms, *_plausibility(rt, manifest.get("plausibility"), arrays))
-    return rt.adopt_models(models_)
+    rt.adopt_models(models_)  # calibrates extrapolation from the models' own training inputs ...
+    spec = manifest.get("extrapolation")
+    if spec is not None:  # ... which the saved calibration replaces (load_retargeter warns when there is none)
+        rt.extrapolation_limit_, rt.extrapolation_poses_ = _extrapolation(rt, spec, arrays)
+    return rt
 
 
 def _check_fitted_numbers(est, where: str) -> None:
@@ -400,6 +429,30 @@ def _plausibility(rt: Retargeter, spec, arrays: dict) -> tuple[np.ndarray | None
     if (spread < 0).any():
         raise RetargetError("plausibility.marker_spread_", "must be >= 0")
     return mean, spread
+
+
+def _extrapolation(rt: Retargeter, spec, arrays: dict) -> tuple[dict, dict]:
+    """The saved (extrapolation_limit_, extrapolation_poses_), checked: a positive limit per fitted region, and
+    finite (n >= 2, region input width) poses for a model that keeps no training inputs."""
+    if not (isinstance(spec, dict) and isinstance(spec.get("limits"), dict) and isinstance(spec.get("poses"), dict)):
+        raise RetargetError("extrapolation", "must hold 'limits' and 'poses' tables")
+    limits, poses = {}, {}
+    for region, value in spec["limits"].items():
+        if region not in rt.models_:
+            raise RetargetError(f"extrapolation.limits.{region}", "names no fitted region")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise RetargetError(f"extrapolation.limits.{region}", f"must be a distance > 0, got {value!r}")
+        limits[region] = float(value)
+    for region, value in spec["poses"].items():
+        a = _decode(value, arrays)
+        width = getattr(rt.models_.get(region), "n_features_in_", None)  # the region's model-input width
+        ok = isinstance(a, np.ndarray) and a.ndim == 2 and a.dtype.kind == "f" and len(a) >= 2
+        if width is None or not ok or a.shape[1] != width or not np.isfinite(a).all():
+            raise RetargetError(
+                f"extrapolation.poses.{region}", "must be finite floats (poses, the region's model inputs), 2+ poses"
+            )
+        poses[region] = a
+    return limits, poses
 
 
 def _names(value, where: str) -> tuple[str, ...]:

@@ -27,6 +27,7 @@ from sklearn.base import clone
 from retarget_lab.data.session import Layout
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
+from retarget_lab.inference import extrapolation
 from retarget_lab.inference.plausibility import fit_plausibility
 from retarget_lab.pipeline.preprocess import make_region_transform
 from retarget_lab.pipeline.stabilise import Stabiliser
@@ -139,6 +140,12 @@ class Retargeter:
             if callback is not None and "callback" in accepts:
                 kwargs["callback"] = _bind_region(callback, region)
             self.models_[region] = model.fit(inputs[region], targets[region], **kwargs)
+        return self.calibrate_extrapolation(inputs)
+
+    def calibrate_extrapolation(self, inputs: Mapping[str, np.ndarray] | None = None) -> Retargeter:
+        """The extrapolation flags' calibration (inference.extrapolation) from the fitted models' training
+        inputs: the models' own, or `inputs` (region -> encoded training inputs) for a model that keeps none."""
+        self.extrapolation_limit_, self.extrapolation_poses_ = extrapolation.calibrate(self.models_, inputs)
         return self
 
     def adopt_preprocessing(
@@ -161,14 +168,15 @@ class Retargeter:
         self.marker_mean_, self.marker_spread_ = marker_mean, marker_spread
         return self
 
-    def adopt_models(self, models: Mapping) -> Retargeter:
+    def adopt_models(self, models: Mapping, inputs: Mapping[str, np.ndarray] | None = None) -> Retargeter:
         """Take models fitted elsewhere, region -> fitted estimator (as `fit_models` leaves them; a region left
-        out predicts NaN): a population's trained networks, or a loaded model's."""
+        out predicts NaN): a population's trained networks, or a loaded model's. `inputs`: their encoded
+        training inputs, for the extrapolation calibration of a model that keeps none (the ANN)."""
         unknown = sorted(set(models) - set(self.regions))
         if unknown:
             raise RetargetError("models", f"region {unknown[0]!r} is not in the layout")
         self.models_ = dict(models)
-        return self
+        return self.calibrate_extrapolation(inputs)
 
     # ------------------------------------------------------------------ encoding
     def align(self, frames: np.ndarray) -> np.ndarray:
