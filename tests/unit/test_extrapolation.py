@@ -263,7 +263,7 @@ def test_an_old_ann_model_says_the_flag_is_unavailable(ann, embedded_session, tm
     io = pytest.importorskip("retarget_lab.io")
     model_dir = save_retargeter(ann, tmp_path / "model")
     strip_calibration(model_dir)
-    with pytest.warns(ExtrapolationWarning, match="rebuilt"):
+    with pytest.warns(ExtrapolationWarning, match="calibration, which cannot be rebuilt: the ANNRegressor keeps no"):
         loaded = load_retargeter(model_dir)
     assert loaded.extrapolation_limit_ == {} and extrapolation.unavailable(loaded) == REGIONS
     frames = embedded_session.labelled("val")[0]

@@ -17,10 +17,11 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.errors import RetargetError, exit_on_error
+from retarget_lab.inference.extrapolation import ADVISORY
 from retarget_lab.io.run_files import unwritable_dir
 from retarget_lab.io.safefile import regular_file
 
-FLAG_PREFIXES = ("unstable", "missing_", "implausible_", "uncertain")
+FLAG_PREFIXES = ("unstable", "missing_", "implausible_", "uncertain", *ADVISORY)  # extrapolated_, pinned_
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:

@@ -58,18 +58,18 @@ def flag_counts(result) -> str:
     the frames with NaN weights, then apart the advisory flags (their weights kept unless --strict)."""
     from retarget_lab.inference.extrapolation import ADVISORY
 
-    def listed(flags) -> str:
+    def listed(flags, note: str = "") -> str:
         counts = ", ".join(f"{flag} {int(mask.sum())}" for flag, mask in flags if mask.any())
-        return f" ({counts})" if counts else ""
+        return f" ({counts}{note})" if counts else ""
 
     nan_flags = [(f, m) for f, m in result.flags.items() if not f.startswith(ADVISORY)]
     if result.uncertain is not None:
         nan_flags.append(("uncertain", result.uncertain))
     advisory = [(f, m) for f, m in result.flags.items() if f.startswith(ADVISORY)]
-    strict = " (NaN: --strict)" if result.options.get("strict") and result.advised.any() else ""
+    strict = "; NaN by --strict" if result.options.get("strict") else ""
     return (
         f"{int(result.flagged.sum())} frames flagged{listed(nan_flags)}, "
-        f"{int(result.advised.sum())} frames extrapolated or pinned{listed(advisory)}{strict}"
+        f"{int(result.advised.sum())} frames extrapolated or pinned{listed(advisory, strict)}"
     )
 
 

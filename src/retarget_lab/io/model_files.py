@@ -224,14 +224,17 @@ def load_retargeter(folder: str | Path) -> Retargeter:
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, RuntimeError) as err:  # torch: RuntimeError
         raise RetargetError(json_path, f"invalid model: {type(err).__name__} {_short(err)}") from None
     if manifest.get("extrapolation") is None:  # saved before the calibration existed: adopt_models rebuilt it
-        rebuilt = ", ".join(rt.extrapolation_limit_) or "no region"
-        warnings.warn(
-            f"{json_path}: saved without the extrapolation calibration; rebuilt from the models' training inputs "
-            f"({rebuilt})",
-            ExtrapolationWarning,
-            stacklevel=2,
-        )
+        warnings.warn(f"{json_path}: {_rebuilt(rt)}", ExtrapolationWarning, stacklevel=2)
     return rt
+
+
+def _rebuilt(rt: Retargeter) -> str:
+    """What became of the extrapolation calibration of a model saved without it."""
+    said = "saved without the extrapolation calibration"
+    if not rt.extrapolation_limit_:
+        kinds = ", ".join(sorted({type(m).__name__ for m in rt.models_.values()}))
+        return f"{said}, which cannot be rebuilt: the {kinds} keeps no training inputs"
+    return f"{said}; rebuilt from the models' training inputs ({', '.join(rt.extrapolation_limit_)})"
 
 
 def _short(err: Exception) -> str:
