@@ -12,10 +12,11 @@ far from the stabilised training distribution) are made missing first, so a shor
 a region left without them is flagged `implausible_<region>` (and `missing_<region>`). A take in other units
 than declared, or with swapped labels, is refused with one line.
 
-Advisory flags (inference.extrapolation) keep their weights: `extrapolated_<region>` where the region's model
-input is far from every labelled training pose, `pinned_<region>` where many of the region's raw outputs are
-beyond [0, 1] at once. `strict=True` (`retarget-lab-retarget --strict`) makes the flagged region's weights NaN
-in those frames too (before the filter, so it never smears them into their neighbours); the flags are kept.
+Advisory flags (inference.extrapolation) keep their weights, so the rule above holds: `extrapolated_<region>`
+where the region's model input is far from every labelled training pose, `pinned_<region>` where many of the
+region's raw outputs are beyond [0, 1] at once. Only `strict=True` (`retarget-lab-retarget --strict`) makes
+the flagged region's weights NaN in those frames too (before the filter, so it never smears them into their
+neighbours); the flags are kept.
 
 Temporal filter (off by default, as in the paper): a zero-phase Butterworth low-pass (order 2, run forwards
 and backwards with `scipy.signal.sosfiltfilt`, so order 4 in effect and no delay) with the cutoff in Hz,
