@@ -545,6 +545,24 @@
   overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
   problem: "invalid model: ValueError scalar dtype '<c16' is not a real number type"
 
+- id: model-negative-extrapolation-limit
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [extrapolation, limits, lower], value: -1.0}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: extrapolation.limits.lower: must be a distance > 0, got -1.0"
+
+- id: model-extrapolation-limit-of-no-region
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [extrapolation, limits, nose], value: 1.0}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: extrapolation.limits.nose: names no fitted region"
+
 - id: report-out-not-a-folder
   command: retarget-lab-report
   overrides: ["{dir}", "--out", "{dir}/labels.csv"]
