@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
+from scipy import stats
 
 from retarget_lab.data.session import Layout
 from retarget_lab.evaluation.mse import region_mse
-from retarget_lab.evaluation.uncertainty import bootstrap_interval, frame_errors, median_range
+from retarget_lab.evaluation.uncertainty import bootstrap_interval, expanded_alpha, frame_errors, median_range
 
 
 def _layout() -> Layout:
@@ -45,6 +46,26 @@ def test_bootstrap_interval_brackets_the_mean_and_narrows_with_frames():
     assert bootstrap_interval(np.array([0.5])) == (0.5, 0.5)
     assert all(np.isnan(bootstrap_interval(np.array([np.nan]))))
     assert bootstrap_interval(few).unit == "bootstrap over 9 frames, as if independent: no take/frame keys stored"
+
+
+def test_the_interval_is_the_expanded_percentile_of_the_resampled_means():
+    # Hesterberg 2015: a/2 = Phi(-sqrt(n/(n-1)) t_{0.025, n-1}); n = 9: t_{0.025,8} = 2.3060, x sqrt(9/8) = 2.4459
+    assert expanded_alpha(9) / 2 == pytest.approx(0.007225, abs=1e-6)
+    assert expanded_alpha(10**6) / 2 == pytest.approx(0.025, abs=1e-5)  # many units: the plain percentile
+    assert expanded_alpha(1) == expanded_alpha(0) == 0.0
+    rng = np.random.default_rng(0)
+    few = rng.exponential(0.02, 9)
+    means = few[np.random.default_rng(0).integers(0, 9, size=(2000, 9))].mean(axis=1)  # the same draws
+    half = stats.norm.cdf(-np.sqrt(9 / 8) * stats.t.ppf(0.975, 8))
+    np.testing.assert_allclose(bootstrap_interval(few), np.quantile(means, [half, 1 - half]), rtol=1e-12)
+    plain = np.quantile(means, [0.025, 0.975])
+    lo, hi = bootstrap_interval(few)
+    assert lo < plain[0] and hi > plain[1]  # wider than the plain percentile interval, on both sides
+    # n = 2: a/2 is 1.7e-72, the extremes of the resampled means, which 2000 draws of 2 frames reach
+    assert expanded_alpha(2) / 2 < 1e-70 and bootstrap_interval(np.array([1.0, 3.0])) == (1.0, 3.0)
+    # n = 3: a/2 is 6.8e-8, the extremes but for 1.4e-4 of the gap to the next resampled mean
+    three = np.array([1.0, 2.0, 6.0])
+    assert bootstrap_interval(three) == pytest.approx((1.0, 6.0), abs=1e-3)
 
 
 def _correlated(rng: np.random.Generator, runs: int = 3, per_run: int = 27) -> tuple[np.ndarray, list, np.ndarray]:

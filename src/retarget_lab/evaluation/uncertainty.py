@@ -12,6 +12,7 @@ one place that computes them.
 from __future__ import annotations
 
 import numpy as np
+from scipy import stats
 
 from retarget_lab.data.session import Layout
 
@@ -56,8 +57,17 @@ def bootstrap_interval(
     level: float = 0.95,
     seed: int = 0,
 ) -> Interval:
-    """Percentile bootstrap interval of the mean of `per_frame` (NaN frames left out) that resamples the unit
-    the frames are independent in: the (1-level)/2 and (1+level)/2 quantiles of `n_boot` resampled means.
+    """Expanded percentile bootstrap interval of the mean of `per_frame` (NaN frames left out) that resamples
+    the unit the frames are independent in: the a/2 and 1 - a/2 quantiles of `n_boot` resampled means, where
+    a/2 = Phi(-sqrt(n / (n-1)) * t_{(1-level)/2, n-1}) (`expanded_alpha`) and n is the number of resampled
+    units (frames, or segments in a block bootstrap). Why not the plain (1-level)/2 quantiles: over few units
+    the bootstrap's spread of the mean is too small by sqrt((n-1)/n) and its percentiles by the normal's
+    quantile where a t's belongs, so a percentile interval of a mean of 9 skewed errors covers well under
+    `level` (the upper region's 0.80 for 95 %, tests/unit/test_interval_coverage.py); expanding both
+    corrections into the quantile's level fixes that (Hesterberg 2015, "What teachers should know about the
+    bootstrap", The American Statistician 69(4)). For 95 %: n = 9 takes the 0.0072 and 0.9928 quantiles,
+    n = 27 the 0.018 and 0.982; at n = 3 a/2 is 7e-8 and at n = 2 1e-72, so the interval is (all
+    but) the smallest and largest of the resampled means.
 
     With each frame's take and frame number (`takes`, `frames`), neighbouring labelled frames of a take whose
     errors are correlated are resampled together (a block bootstrap): a take's labelled frames, in frame order,
@@ -66,7 +76,8 @@ def bootstrap_interval(
     band ACF_BAND / sqrt(pairs); each run is cut into ceil(len / b) consecutive segments, and the segments are
     resampled with replacement (the mean is their frames' total over their count). b = 1, or too few neighbour
     pairs to estimate it (MIN_PAIRS), resamples single frames. Without keys (a run stored before they were),
-    frames are resampled one by one as if independent, and `.unit` says so. Fewer than 2 segments give NaN.
+    frames are resampled one by one as if independent, and `.unit` says so. No finite frame, or a single segment
+    of a block bootstrap, gives NaN; a single frame gives its own value as both ends (a = 0, the limit n -> 1).
 
     The estimand: the model's expected MSE on new frames like these (docs/reliability.md#intervals)."""
     values = np.asarray(per_frame, dtype=float)
@@ -83,8 +94,18 @@ def bootstrap_interval(
     rng = np.random.default_rng(seed)
     pick = rng.integers(0, len(segments), size=(n_boot, len(segments)))
     means = values[finite][pick].mean(axis=1) if block == 1 else sums[pick].sum(axis=1) / counts[pick].sum(axis=1)
-    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    half = expanded_alpha(len(segments), level) / 2
+    lo, hi = np.quantile(means, [half, 1 - half])
     return Interval(lo, hi, unit, len(segments), block, keyed)
+
+
+def expanded_alpha(n: int, level: float = 0.95) -> float:
+    """The a whose a/2 and 1 - a/2 bootstrap quantiles make Hesterberg's expanded percentile interval at `level`
+    over n resampled units: 2 Phi(-sqrt(n / (n-1)) * t_{(1-level)/2, n-1}); 0 for n < 2 (the limit as the t's
+    degrees of freedom go to 0: the extremes of the resampled means)."""
+    if n < 2:
+        return 0.0
+    return float(2 * stats.norm.cdf(np.sqrt(n / (n - 1)) * stats.t.ppf((1 - level) / 2, n - 1)))
 
 
 def _segments(values: np.ndarray, takes: np.ndarray, frames: np.ndarray, finite: np.ndarray):
