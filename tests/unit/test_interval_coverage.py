@@ -5,8 +5,8 @@ labels, as `retarget-lab` prints it (the default RBFN on the embedded session). 
 it made every frame, so `data.embedded.fresh_test_frames` draws new ones of the same kind: a new performance of
 the same six clips (new timelines, head motion, marker noise, labelling noise), the test frames picked by the
 session's own rule. Their mean squared error over FRESH_PERFORMANCES x FRESH_FRAMES frames estimates the
-estimand (about 8 % relative standard error); the overall interval from the session's 9 test frames should hold
-it for at least 90 % of the seeds.
+estimand (about 8 % relative standard error); the interval from the session's 9 test frames should hold it
+for at least 90 % of the seeds, overall and in each region but the upper one (0.88 measured, bound 0.85).
 """
 
 from __future__ import annotations
@@ -45,10 +45,13 @@ def test_the_printed_test_interval_covers_the_mse_on_fresh_frames() -> None:
     coverage = {r: float(np.mean([c[r] for c in covered])) for r in REGIONS}
     pooled = float(np.mean([c[r] for c in covered for r in REGIONS]))
     print(f"coverage over {len(SEEDS)} seeds: {coverage}, all regions {pooled:.3f}")
-    # measured 2026-12-22: overall 0.96, upper 0.80, eyes 0.94, lower 0.94 (all 0.91). The upper region's skewed
-    # errors make a percentile interval over 9 frames too short on the right: docs/reliability.md#intervals
+    # measured 2026-12-22 with the expanded percentile interval: overall 1.00, upper 0.88, eyes 0.98, lower 0.96
+    # (all 0.955; the plain percentile gave 0.96 / 0.80 / 0.94 / 0.94). The upper region, whose per-frame errors
+    # are skewed, stays short of 0.9 here (44 of 50 seeds; a one-off run on 60 seeds with 288 fresh frames each
+    # gave 0.95): docs/reliability.md#intervals. Its bound is 0.85, below the 0.9 asked for, and says so.
     assert coverage["overall"] >= 0.9, coverage
-    assert min(coverage.values()) >= 0.75, coverage
+    assert coverage["eyes"] >= 0.9 and coverage["lower"] >= 0.9, coverage
+    assert coverage["upper"] >= 0.85, coverage
 
 
 def test_fresh_frames_are_the_sessions_actor_and_kind() -> None:
