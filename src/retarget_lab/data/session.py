@@ -21,6 +21,17 @@ from retarget_lab.data.reserved import RIGID, check_names
 from retarget_lab.errors import RetargetError, few
 
 SPLITS = ("train", "val", "test")
+# A capture's frame rate: no motion-capture system records a face below 1 Hz, and high-speed ones stop near 10 kHz;
+# 1e-300 Hz or 1e300 Hz is a corrupt header, and would turn times and smoothing windows into inf or 0.
+RATE_RANGE = (1.0, 100_000.0)
+
+
+def rate_problem(rate: float) -> str:
+    """The problem with a frame rate in Hz ("" when none): finite, within RATE_RANGE."""
+    lo, hi = RATE_RANGE
+    if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and lo <= rate <= hi):
+        return f"frame rate must be between {lo:g} and {hi:g} Hz, got {rate!r}"
+    return ""
 
 
 @dataclass(frozen=True)
@@ -162,8 +173,9 @@ class CaptureSession:
         for region in self.regions:
             if not self.markers_in(region):
                 raise RetargetError(where, f"region {region!r} has blendshapes but no markers")
-        if not self.rate > 0:
-            raise RetargetError(where, f"frame rate must be positive, got {self.rate}")
+        problem = rate_problem(float(self.rate)) if isinstance(self.rate, (int, float, np.number)) else "no rate"
+        if problem:
+            raise RetargetError(where, problem)
         for take, arr in self.takes.items():
             if arr.ndim != 3 or arr.shape[1:] != (len(self.marker_names), 3):
                 raise RetargetError(

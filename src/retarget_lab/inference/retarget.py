@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import butter, sosfiltfilt
 
+from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference import extrapolation
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S, fill_gaps, max_gap_frames
@@ -129,8 +130,8 @@ def retarget_take(
     labels = [str(s) for s in labels]
     if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3):
         raise RetargetError(name, f"positions must be (frames, {len(labels)}, 3), got {positions.shape}")
-    if not (np.isfinite(rate) and rate > 0):
-        raise RetargetError(name, f"frame rate must be positive, got {rate}")
+    if rate_problem(float(rate)):
+        raise RetargetError(name, rate_problem(float(rate)))
     if smooth is not None and not 0 < smooth < rate / 2:
         raise RetargetError("smooth", f"cutoff must be between 0 and {rate / 2:g} Hz (half the rate), got {smooth}")
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.io.run_files import atomic_write
 
@@ -57,8 +58,9 @@ def read_c3d(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
     positions[~np.isfinite(positions).all(axis=2)] = np.nan
     rate = _first(point.get("RATE", {}).get("value"), c3d["header"]["points"]["frame_rate"])
     units = str(_first(point.get("UNITS", {}).get("value"), "mm")).strip() or "mm"
-    if not (np.isfinite(rate) and rate > 0):
-        raise RetargetError(where, f"invalid point rate {rate}")
+    problem = rate_problem(float(rate))
+    if problem:
+        raise RetargetError(where, f"POINT:RATE: {problem}")
     problem = check_markers(labels, positions)
     if problem:
         raise RetargetError(where, problem)
@@ -74,7 +76,7 @@ def write_c3d(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
     positions = np.asarray(positions, dtype=float)
     if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3):
         raise RetargetError(str(path), f"positions must be (frames, {len(labels)}, 3), got {positions.shape}")
-    problem = check_markers(labels, positions) or ("" if rate > 0 else f"invalid point rate {rate}")
+    problem = check_markers(labels, positions) or rate_problem(float(rate))
     if problem:
         raise RetargetError(str(path), problem)
     occluded = ~np.isfinite(positions).all(axis=2).T  # (M, T)

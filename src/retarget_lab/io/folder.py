@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 from retarget_lab.data.reserved import check_names
-from retarget_lab.data.session import RIGID, CaptureSession
+from retarget_lab.data.session import RIGID, CaptureSession, rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
@@ -207,8 +207,8 @@ def _read_layout(path: Path) -> dict:
         raise RetargetError(where, f"region {region!r} has {has} but no {lacks}")
     if not isinstance(layout.get("takes") or [], list):
         raise RetargetError(where, "'takes' must be a list of take names (the order of the takes)")
-    if "rate" in layout and not (isinstance(layout["rate"], (int, float)) and layout["rate"] > 0):
-        raise RetargetError(where, f"rate must be a positive number of Hz, got {layout['rate']!r}")
+    if "rate" in layout and rate_problem(layout["rate"]):
+        raise RetargetError(where, rate_problem(layout["rate"]))
     if "units" in layout and not (isinstance(layout["units"], str) and layout["units"].strip()):
         raise RetargetError(where, f"units must be a name such as mm, got {layout['units']!r}")
     return layout

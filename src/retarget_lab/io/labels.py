@@ -16,7 +16,7 @@ import pandas as pd
 from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import SPLITS
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.io.csvfile import read_csv_rows
+from retarget_lab.io.csvfile import CsvShape, decimal, read_csv_rows, whole_number
 from retarget_lab.io.run_files import write_csv
 
 KEYS = ["take", "frame", "split"]
@@ -31,7 +31,11 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
     path = Path(path)
     where = str(path)
     check_names(where, shape_names)  # data.reserved: `take`, `frame`, `split` and the weights CSV's own columns
-    header, rows = read_csv_rows(path)
+    what = f"a labels file has take, frame, split and the session's {len(shape_names)} blendshapes"
+    rows_at_most = sum(takes.values())  # each frame of each take labelled at most once
+    header_bytes = 2 * sum(len(s.encode()) + 3 for s in shape_names) + 4096
+    shape = CsvShape(rows=rows_at_most, columns=len(KEYS) + len(shape_names), what=what, header_bytes=header_bytes)
+    header, rows = read_csv_rows(path, shape)
     # Linear in the number of columns (sets and a Counter), and each error names a few columns, not all.
     counts = Counter(header)
     dup = sorted(h for h, n in counts.items() if n > 1)
@@ -61,10 +65,9 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
         take, frame, split = (row[col[k]].strip() for k in KEYS)
         if take not in takes:
             raise RetargetError(where, f"line {line}: unknown take {take!r}")
-        try:
-            frame = int(frame)
-        except ValueError:
-            raise RetargetError(where, f"line {line}, column 'frame': {frame!r} is not a frame number") from None
+        text, frame = frame, whole_number(frame)  # int() would read 8_4, +5 and other scripts' digits
+        if frame is None:
+            raise RetargetError(where, f"line {line}, column 'frame': {text!r} is not a frame number")
         if not 0 <= frame < takes[take]:
             raise RetargetError(
                 where,
@@ -95,10 +98,9 @@ def write_labels(path: str | Path, labels: pd.DataFrame, shape_names: list[str] 
 def _weight(text: str, where: str, line: int, shape: str) -> float:
     if not text.strip():
         raise RetargetError(where, f"line {line}, column {shape!r}: missing weight")
-    try:
-        value = float(text)
-    except ValueError:
-        raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a number") from None
+    value = decimal(text)  # float() would read 1_0 as 10
+    if value is None:
+        raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a number")
     if not math.isfinite(value):
         raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a finite weight")
     if not -TOLERANCE <= value <= 1 + TOLERANCE:

@@ -20,11 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
+from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.options import memory_budget
 from retarget_lab.io.c3d import check_markers
+from retarget_lab.io.csvfile import decimal, whole_number
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.io.safefile import read_text
+
+GAP_FACTOR = 10  # a TRC's frame span is at most 10 x its rows: at most 9 in 10 frames occluded (skipped)
 
 
 def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
@@ -42,33 +46,17 @@ def read_trc(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise RetargetError(where, "not a TRC file (line 1 must start with PathFileType, then 4 header lines)")
     header = dict(zip(lines[1].split("\t"), lines[2].split("\t")))
-    try:
-        rate = float(header.get("DataRate", header.get("CameraRate", "")))
-    except ValueError:
-        raise RetargetError(where, "line 3: DataRate is missing or not a number") from None
-    if not (math.isfinite(rate) and rate > 0):
-        raise RetargetError(where, f"line 3: invalid DataRate {rate}")
+    text = header.get("DataRate", header.get("CameraRate", ""))
+    rate = decimal(text)
+    if rate is None:
+        raise RetargetError(where, "line 3: DataRate is missing or not a number")
+    problem = rate_problem(rate)
+    if problem:
+        raise RetargetError(where, f"line 3: DataRate {text.strip()}: {problem}")
     units = header.get("Units", "mm").strip() or "mm"
     labels = [s.strip() for s in lines[3].split("\t")[2:] if s.strip()]
-    width = 2 + 3 * len(labels)
-    rows, frames = [], []
-    for number, line in enumerate(lines[5:], start=6):
-        if not line.strip():
-            continue
-        cells = line.split("\t")
-        if len(cells) != width:
-            raise RetargetError(
-                where,
-                f"line {number}: {len(cells)} cells, expected {width} "
-                f"(Frame#, Time and 3 per marker for {len(labels)} markers)",
-            )
-        frames.append(_frame_number(cells[0], frames[-1] if frames else None, where, number))
-        try:
-            rows.append([float(c) if c.strip() else math.nan for c in cells[2:]])
-        except ValueError:
-            bad = next(c for c in cells[2:] if c.strip() and not _is_float(c))
-            raise RetargetError(where, f"line {number}: {bad.strip()!r} is not a number") from None
-    positions = _place(np.array(rows, dtype=float).reshape(len(rows), len(labels), 3), frames, where)
+    rows, frames = _data_rows(lines, labels, where)
+    positions = _place(rows.reshape(len(rows), len(labels), 3), frames, where)
     positions[~np.isfinite(positions).all(axis=2)] = np.nan
     problem = check_markers(labels, positions)
     if problem:
@@ -98,12 +86,37 @@ def write_trc(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
     atomic_write(path, lambda tmp: tmp.write_text("\n".join(lines) + "\n", encoding="utf-8"))
 
 
+def _data_rows(lines: list[str], labels: list[str], where: str) -> tuple[np.ndarray, list[int]]:
+    """The data lines' coordinates (rows, 3 M), NaN for an empty cell, and their Frame# numbers; the array is
+    sized from the line count, within the memory budget, before any cell is parsed."""
+    width = 2 + 3 * len(labels)
+    data = [(number, line) for number, line in enumerate(lines[5:], start=6) if line.strip()]
+    if len(data) * (width - 2) * 8 > memory_budget():
+        raise RetargetError(where, f"{len(data)} rows of {len(labels)} markers are too many to hold")
+    rows, frames = np.empty((len(data), width - 2)), []
+    for i, (number, line) in enumerate(data):
+        cells = line.split("\t")
+        if len(cells) != width:
+            raise RetargetError(
+                where,
+                f"line {number}: {len(cells)} cells, expected {width} "
+                f"(Frame#, Time and 3 per marker for {len(labels)} markers)",
+            )
+        frames.append(_frame_number(cells[0], frames[-1] if frames else None, where, number))
+        for j, cell in enumerate(cells[2:]):
+            value = decimal(cell) if cell.strip() else math.nan  # float() would read 1_0 as 10
+            if value is None:
+                raise RetargetError(where, f"line {number}: {cell.strip()!r} is not a number")
+            rows[i, j] = value
+    return rows, frames
+
+
 def _frame_number(text: str, previous: int | None, where: str, line: int) -> int:
-    """Frame# of a data line: an integer above the previous line's (frames missing between them are occluded)."""
-    try:
-        frame = int(text.strip())
-    except ValueError:
-        raise RetargetError(where, f"line {line}: Frame# {text.strip()!r} is not a whole number") from None
+    """Frame# of a data line: an integer above the previous line's (frames missing between them are occluded).
+    ASCII digits only: int() would also read `8_4` (84), `+5`, ` 5` and other scripts' digits."""
+    frame = whole_number(text)
+    if frame is None:
+        raise RetargetError(where, f"line {line}: Frame# {text!r} is not a whole number")
     if previous is not None and frame <= previous:
         raise RetargetError(where, f"line {line}: Frame# {frame} does not follow {previous} (must increase)")
     return frame
@@ -111,20 +124,20 @@ def _frame_number(text: str, previous: int | None, where: str, line: int) -> int
 
 def _place(rows: np.ndarray, frames: list[int], where: str) -> np.ndarray:
     """The rows at their frame numbers, counted from the file's first frame: a frame number the file skips
-    is an occluded frame (all NaN), never a shift of every later frame."""
+    is an occluded frame (all NaN), never a shift of every later frame. The span may be at most `GAP_FACTOR`
+    times the rows the file holds (at least one frame in GAP_FACTOR present): a file of 10 rows that numbers
+    its last frame 3 000 000 describes no take, and would cost what 3 million rows cost."""
     if not frames or frames[-1] - frames[0] + 1 == len(frames):
         return rows
     n = frames[-1] - frames[0] + 1
+    if n > GAP_FACTOR * len(frames):
+        raise RetargetError(
+            where,
+            f"frame numbers {frames[0]}..{frames[-1]} span {n} frames but the file holds {len(frames)} rows; "
+            f"at most {GAP_FACTOR} x the rows (frames the file skips are occluded ones)",
+        )
     if n * rows.shape[1] * 3 * 8 > memory_budget():
         raise RetargetError(where, f"frame numbers {frames[0]}..{frames[-1]} span {n} frames, too many to hold")
     out = np.full((n, *rows.shape[1:]), np.nan)
     out[np.asarray(frames) - frames[0]] = rows
     return out
-
-
-def _is_float(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
