@@ -51,7 +51,7 @@ def read_csv_rows(path: Path, shape: CsvShape | None = None) -> tuple[list[str],
     where = str(path)
     size = regular_file(path, where, MAX_TEXT_BYTES)  # a FIFO or /dev/zero would block or read forever
     if shape and size > shape.max_bytes:
-        raise RetargetError(where, f"is {size} bytes, more than {shape.what} can take ({shape.max_bytes})")
+        raise RetargetError(where, f"is {size} bytes; {shape.what} of {shape.rows} rows fits in {shape.max_bytes}")
     try:
         text = read_text(path, where, MAX_TEXT_BYTES, encoding="utf-8-sig")
     except UnicodeDecodeError as err:
@@ -62,13 +62,13 @@ def read_csv_rows(path: Path, shape: CsvShape | None = None) -> tuple[list[str],
         if header is None:
             raise RetargetError(where, "empty file")
         if shape and len(header) > shape.max_columns:
-            raise RetargetError(where, f"has {len(header)} columns; {shape.what}: {shape.columns}")
+            raise RetargetError(where, f"has {len(header)} columns; {shape.what} has {shape.columns}")
         rows, filled = [], 0
         for row in reader:
             rows.append(row)
             filled += any(c.strip() for c in row)
             if shape and filled > shape.rows:
-                raise RetargetError(where, f"has more than {shape.rows} rows; {shape.what}")
+                raise RetargetError(where, f"has more than {shape.rows} rows; {shape.what} has at most {shape.rows}")
     except csv.Error as err:
         raise RetargetError(where, f"not a readable CSV file ({type(err).__name__})") from None
     return [h.strip() for h in header], rows

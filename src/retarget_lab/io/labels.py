@@ -31,7 +31,7 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
     path = Path(path)
     where = str(path)
     check_names(where, shape_names)  # data.reserved: `take`, `frame`, `split` and the weights CSV's own columns
-    what = f"a labels file has take, frame, split and the session's {len(shape_names)} blendshapes"
+    what = f"a labels file (take, frame, split and the session's {len(shape_names)} blendshapes, a row per frame)"
     rows_at_most = sum(takes.values())  # each frame of each take labelled at most once
     header_bytes = 2 * sum(len(s.encode()) + 3 for s in shape_names) + 4096
     shape = CsvShape(rows=rows_at_most, columns=len(KEYS) + len(shape_names), what=what, header_bytes=header_bytes)

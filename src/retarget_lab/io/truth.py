@@ -46,7 +46,7 @@ def _read_one(path: Path, n: int, shape_names: list[str]) -> tuple[np.ndarray, n
     """One truth file of a take of `n` frames: (weights (n, B), splits (n,) or None). Read through the bounded
     CSV reader: its shape is known before it is opened (n rows; frame, split and one column per blendshape)."""
     where = str(path)
-    what = f"a truth file has frame, split and the session's {len(shape_names)} blendshapes, one row per frame ({n})"
+    what = f"a truth file (frame, split and the session's {len(shape_names)} blendshapes, a row per frame)"
     shape = CsvShape(rows=n, columns=2 + len(shape_names), what=what, header_bytes=_header_bytes(shape_names))
     header, rows = read_csv_rows(path, shape)
     rows = [r for r in rows if any(c.strip() for c in r)]
