@@ -168,6 +168,56 @@
   loader: read_trc
   problem: empty file
 
+# Issue 25: what int() and float() read that a TRC does not mean, an absurd rate, a frame span the rows cannot fill.
+- id: trc-frame-number-underscore
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "8_4"}
+  loader: read_trc
+  problem: "line 8: Frame# '8_4' is not a whole number"
+
+- id: trc-frame-number-sign
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "+2"}
+  loader: read_trc
+  problem: "line 8: Frame# '+2' is not a whole number"
+
+- id: trc-frame-number-arabic-indic
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 0, value: "\u0662"}
+  loader: read_trc
+  problem: "line 8: Frame# '\u0662' is not a whole number"
+
+- id: trc-frame-span-beyond-rows
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 33, cell: 0, value: "3000000"}
+  loader: read_trc
+  problem: "frame numbers 1..3000000 span 3000000 frames but the file holds 27 rows; at most 10 x the rows (frames the file skips are occluded ones)"
+
+- id: trc-coordinate-underscore
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 8, cell: 5, value: "1_0"}
+  loader: read_trc
+  problem: "line 8: '1_0' is not a number"
+
+- id: trc-rate-tiny
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 3, cell: 0, value: "1e-300"}
+  loader: read_trc
+  problem: "line 3: DataRate 1e-300: frame rate must be between 1 and 100000 Hz, got 1e-300"
+
+- id: trc-rate-infinite
+  recipe: trc_edit
+  file: takes/neutral.trc
+  args: {line: 3, cell: 0, value: "inf"}
+  loader: read_trc
+  problem: "line 3: DataRate inf: frame rate must be between 1 and 100000 Hz, got inf"
+
 # ---------------------------------------------------------------------------------------------- labels CSV
 - id: labels-unknown-take
   recipe: labels_set
@@ -287,6 +337,27 @@
   args: {column: split, value: val, all_rows: true}
   loader: load_session
   problem: no frames labelled 'train'
+
+- id: labels-frame-underscore
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 1, column: frame, value: "1_0"}
+  loader: read_labels
+  problem: "line 3, column 'frame': '1_0' is not a frame number"
+
+- id: labels-frame-arabic-indic
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 1, column: frame, value: "\u0661"}
+  loader: read_labels
+  problem: "line 3, column 'frame': '\u0661' is not a frame number"
+
+- id: labels-weight-underscore
+  recipe: labels_set
+  file: labels.csv
+  args: {row: 0, column: jawOpen, value: "0_5"}
+  loader: read_labels
+  problem: "line 2, column 'jawOpen': '0_5' is not a number"
 
 # ---------------------------------------------------------------------------------------------- layout YAML
 - id: yaml-unknown-marker
@@ -499,6 +570,34 @@
   command: retarget-lab-retarget
   overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
   problem: "invalid model: layout.shape_regions: region name 'overall' is reserved for the whole-face MSE in metrics.json (mse/<split>/overall, the sweep objective); rename it"
+
+- id: yaml-name-null
+  recipe: layout_set
+  file: session.yaml
+  args: {key: name, value: null}
+  loader: load_session
+  problem: "name must be a non-empty text (quote it if it looks like a number), got None"
+
+- id: yaml-name-empty
+  recipe: layout_set
+  file: session.yaml
+  args: {key: name, value: "  "}
+  loader: load_session
+  problem: "name must be a non-empty text (quote it if it looks like a number), got '  '"
+
+- id: yaml-name-number
+  recipe: layout_set
+  file: session.yaml
+  args: {key: name, value: 2024}
+  loader: load_session
+  problem: "name must be a non-empty text (quote it if it looks like a number), got 2024"
+
+- id: yaml-rate-tiny
+  recipe: layout_set
+  file: session.yaml
+  args: {key: rate, value: 1.0e-300}
+  loader: load_session
+  problem: "frame rate must be between 1 and 100000 Hz, got 1e-300"
 
 # ---------------------------------------------------------------------------------------------- config values
 - id: config-negative-epochs

@@ -144,6 +144,8 @@ class CaptureSession:
     def validate(self) -> CaptureSession:
         """Raise RetargetError for anything the pipeline cannot work with; return self."""
         where = f"session {self.name!r}"
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise RetargetError("session.name", f"must be a non-empty text, got {self.name!r}")
         if not self.marker_names:
             raise RetargetError(where, "the marker set is empty")
         dup = _duplicates(self.marker_names)

@@ -96,7 +96,7 @@ def load_session(path: str | Path) -> CaptureSession:
         labels=labels,
         rate=float(rate),
         units=units,
-        name=str(layout.get("name", root.name)),
+        name=layout["name"].strip() if "name" in layout else root.name,
         meta={**(layout.get("meta") or {}), "source": str(root), **extra},
     )
     try:
@@ -209,6 +209,10 @@ def _read_layout(path: Path) -> dict:
         raise RetargetError(where, "'takes' must be a list of take names (the order of the takes)")
     if "rate" in layout and rate_problem(layout["rate"]):
         raise RetargetError(where, rate_problem(layout["rate"]))
+    if "name" in layout and not (isinstance(layout["name"], str) and layout["name"].strip()):
+        # `name: null` used to name the session "None"; a number is YAML's reading of an unquoted 2024
+        problem = "name must be a non-empty text (quote it if it looks like a number)"
+        raise RetargetError(where, f"{problem}, got {layout['name']!r}")
     if "units" in layout and not (isinstance(layout["units"], str) and layout["units"].strip()):
         raise RetargetError(where, f"units must be a name such as mm, got {layout['units']!r}")
     return layout

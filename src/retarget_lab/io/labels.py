@@ -65,7 +65,8 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
         take, frame, split = (row[col[k]].strip() for k in KEYS)
         if take not in takes:
             raise RetargetError(where, f"line {line}: unknown take {take!r}")
-        text, frame = frame, whole_number(frame)  # int() would read 8_4, +5 and other scripts' digits
+        text, frame = frame, whole_number(frame.removeprefix("-"))  # int() would read 8_4, +5, other digits
+        frame = -frame if frame is not None and text.startswith("-") else frame  # -1: "out of range" below
         if frame is None:
             raise RetargetError(where, f"line {line}, column 'frame': {text!r} is not a frame number")
         if not 0 <= frame < takes[take]:
