@@ -16,6 +16,8 @@ from pathlib import Path
 import yaml
 
 from retarget_lab import __version__
+from retarget_lab.errors import RetargetError
+from retarget_lab.io.safefile import read_text
 
 CONF_PACKAGE = "retarget_lab.conf"
 CONF_DIR = str(resources.files(CONF_PACKAGE))  # the config folder itself (initialize_config_dir, --help)
@@ -78,7 +80,11 @@ def sweep_files(argv: list[str]) -> dict[str, str]:
     for root in roots:
         for path in sorted((root / "sweeps").rglob("*.yaml")):
             name = path.relative_to(root / "sweeps").with_suffix("").as_posix()
-            comments = [line[1:].strip() for line in path.read_text().splitlines() if line.startswith("#")]
+            try:  # a user's --config-dir may hold anything: a FIFO would hang --help (io/safefile.py)
+                text = read_text(path, limit=16 << 20)
+            except (RetargetError, UnicodeDecodeError):
+                text = ""  # listed without its comment
+            comments = [line[1:].strip() for line in text.splitlines() if line.startswith("#")]
             found.setdefault(name, next((c for c in comments if not c.startswith("@package")), ""))
     return found
 

@@ -131,7 +131,7 @@ def load_obj_rig(
         raise RetargetError(str(folder), "rig folder not found")
     base, polygons = read_obj(folder / neutral, faces=True)
     index_file = folder / "vertex_indices.json"
-    info = json.loads(index_file.read_text()) if index_file.is_file() else {}
+    info = _read_index(index_file) if index_file.exists() else {}
     id_files = sorted(folder.glob("identity*.obj")) if identities else []
     source = folder if shapes is not None else index_file if info.get("expressions") else None  # None: OBJ stems
     if shapes is None:
@@ -329,3 +329,16 @@ def procedural_face_rig(shape_names: list[str]) -> BlendshapeRig:
         name="procedural",
         face_colors=colors,
     )
+
+
+def _read_index(path: Path) -> dict:
+    """vertex_indices.json of a rig folder, through the bounded reader; anything but a JSON object is one line."""
+    from retarget_lab.io.safefile import read_text
+
+    try:
+        info = json.loads(read_text(path, limit=64 << 20))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        raise RetargetError(str(path), "not a JSON object") from None
+    if not isinstance(info, dict):
+        raise RetargetError(str(path), "not a JSON object")
+    return info

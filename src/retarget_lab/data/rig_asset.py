@@ -16,7 +16,6 @@ compressed npz files, so `data=rig`, `retarget-lab-preview --rig ict` and the ri
 from __future__ import annotations
 
 import argparse
-import hashlib
 import io
 import json
 from importlib import resources
@@ -118,7 +117,9 @@ def _save(out: Path, arrays: dict) -> None:
 
 
 def sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    from retarget_lab.experiments.provenance import file_sha256
+
+    return file_sha256(Path(path)).hex()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 
 import retarget_lab
 from retarget_lab.data.session import CaptureSession
+from retarget_lab.io.safefile import regular_file
 
 PACKAGES = ("numpy", "scipy", "pandas", "torch", "scikit-learn", "optuna", "hydra-core")
 PACKAGE_DIR = Path(retarget_lab.__file__).resolve().parent
@@ -120,8 +121,15 @@ def data_fingerprint(data: dict) -> str:
         for f in files:
             if f.is_file():
                 h.update(f"{value}:{f.name}".encode())
-                h.update(hashlib.sha256(f.read_bytes()).digest())
+                h.update(file_sha256(f))
     return h.hexdigest()
+
+
+def file_sha256(path: Path) -> bytes:
+    """The SHA-256 of a regular file, read in blocks (a data file can be gigabytes; read_bytes would hold it)."""
+    regular_file(path)  # is_file() above follows links; this also refuses what changed under us
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").digest()
 
 
 def _strings(value: Any) -> list[str]:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import errno
 import os
-import stat
 import struct
 from pathlib import Path
 
@@ -23,6 +22,7 @@ import numpy as np
 from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.io.run_files import atomic_write
+from retarget_lab.io.safefile import regular_file
 
 BLOCK = 512
 PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian integers), MIPS (big-endian)
@@ -134,16 +134,11 @@ def check_markers(labels: list[str], positions: np.ndarray) -> str:
 def _check_structure(path: Path) -> str:
     """The problem that makes `path` unsafe to hand to ezc3d ("" when none): header, parameter records, size."""
     try:
-        info = path.stat()
-        size = info.st_size
-        if not (stat.S_ISREG(info.st_mode) or stat.S_ISDIR(info.st_mode)):  # a FIFO would block in open()
-            return "not a regular file (a FIFO, socket or device); refused"
+        size = regular_file(path)  # a FIFO would block in open(), /dev/zero read forever
         with path.open("rb") as f:
             head = f.read(BLOCK * 256)  # the header and the largest possible parameter section
-    except FileNotFoundError:
-        return "file not found"
-    except IsADirectoryError:
-        return "is a directory, not a C3D file"
+    except RetargetError as err:
+        return "is a directory, not a C3D file" if err.problem.startswith("is a directory") else err.problem
     except OSError as err:
         return f"cannot read: {err.strerror}"
     if size == 0:

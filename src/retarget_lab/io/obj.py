@@ -11,15 +11,14 @@ from pathlib import Path
 import numpy as np
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.io.safefile import read_text
 
 
 def read_obj(path: Path, faces: bool = False) -> tuple[np.ndarray, list[tuple[int, ...]]]:
     """Vertices (V, 3) of an OBJ file and, if `faces`, its polygons (0-based); other lines are ignored."""
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError:
-        raise RetargetError(str(path), "file not found") from None
+        lines = read_text(path).splitlines()  # a regular file of at most 1 GiB (io/safefile.py)
     except (OSError, UnicodeDecodeError) as err:
         raise RetargetError(str(path), f"cannot read: {err}") from None
     v = [line[2:] for line in lines if line.startswith("v ")]

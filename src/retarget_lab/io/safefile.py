@@ -38,6 +38,34 @@ def regular_file(path: str | Path, where: str | None = None, limit: int | None =
     return info.st_size
 
 
+def is_regular(path: str | Path, limit: int = MAX_TEXT_BYTES) -> bool:
+    """Whether `path` is a regular file of at most `limit` bytes: for files a reader may skip when absent or
+    unusable (a sweep's job files, half-written by a job still running), where `Path.is_file` would let a huge
+    one through."""
+    try:
+        regular_file(path, limit=limit)
+    except RetargetError:
+        return False
+    return True
+
+
+def storage_file(path: str | Path, where: str | None = None) -> None:
+    """A storage file (an SQLite database, an Optuna journal) that may not exist yet: if anything is at `path`,
+    it must be a regular file (Optuna and SQLite would block on a FIFO or write into a device). Its size is
+    not bounded: a database grows with the sweep."""
+    if os.path.lexists(path) or os.path.exists(path):
+        regular_file(path, where)
+
+
+def read_bytes(path: str | Path, where: str | None = None, limit: int = MAX_TEXT_BYTES) -> bytes:
+    """The bytes of a regular file of at most `limit` bytes."""
+    regular_file(path, where, limit)
+    try:
+        return Path(path).read_bytes()
+    except OSError as err:
+        raise RetargetError(where or str(path), f"cannot read: {err.strerror}") from None
+
+
 def read_text(path: str | Path, where: str | None = None, limit: int = MAX_TEXT_BYTES, encoding="utf-8") -> str:
     """The text of a regular file of at most `limit` bytes (UnicodeDecodeError is left to the caller)."""
     regular_file(path, where, limit)

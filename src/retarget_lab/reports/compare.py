@@ -32,6 +32,7 @@ import pandas as pd  # noqa: E402
 from retarget_lab.errors import RetargetError  # noqa: E402
 from retarget_lab.evaluation.uncertainty import bootstrap_interval, median_range  # noqa: E402
 from retarget_lab.io.run_files import write_csv  # noqa: E402
+from retarget_lab.io.safefile import read_text, regular_file  # noqa: E402
 
 MODEL_ORDER = ("rbfn", "ann", "krr", "gp", "gp-iso", "rbfi")
 
@@ -59,6 +60,7 @@ def model_label(config: dict) -> str:
 def labelled_test_errors(run: Path) -> pd.Series:
     """Squared error per labelled test frame, averaged over its shapes (uncertainty.frame_errors' "overall"),
     indexed by (take, frame): the keys the interval needs to resample neighbouring frames together."""
+    regular_file(run / "predictions.csv")  # a FIFO would block pandas; io/safefile.py
     table = pd.read_csv(run / "predictions.csv")
     test = table[table["split"] == "test"]
     if test.empty:
@@ -72,8 +74,8 @@ def labelled_test_errors(run: Path) -> pd.Series:
 
 
 def run_row(run: Path) -> dict:
-    metrics = json.loads((run / "metrics.json").read_text())
-    config = json.loads((run / "config.json").read_text())
+    metrics = json.loads(read_text(run / "metrics.json"))
+    config = json.loads(read_text(run / "config.json"))
     poses = metrics.get("poses") or {}
     per_frame = labelled_test_errors(run)
     errors = per_frame.to_numpy(dtype=float)
@@ -256,7 +258,7 @@ def _session_of(run: Path):
     """The run's session, rebuilt from config.json's data section (its factory called with the other keys)."""
     import importlib
 
-    spec = dict(json.loads((run / "config.json").read_text())["data"])
+    spec = dict(json.loads(read_text(run / "config.json"))["data"])
     module, _, name = spec.pop("_target_").rpartition(".")
     return getattr(importlib.import_module(module), name)(**spec)
 

@@ -29,6 +29,7 @@ from scipy.stats import spearmanr
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluation.uncertainty import bootstrap_interval
 from retarget_lab.io.run_files import CURVES, SHAPE_SEARCH, write_csv, write_parquet
+from retarget_lab.io.safefile import is_regular, read_text
 from retarget_lab.sweep.trial import (
     JOURNAL_PREFIX,
     JOURNAL_SUFFIXES,
@@ -38,6 +39,8 @@ from retarget_lab.sweep.trial import (
     scrub,
     storage_kind,
 )
+
+MAX_CONFIG_BYTES = 64 << 20  # a job's config.json, metrics.json or .hydra/config.yaml: kilobytes
 
 DB_NAME = "optuna.db"
 JOURNAL_NAME = "optuna.journal"  # the journal-file storage's name in a sweep directory (docs/population_sweeps.md)
@@ -204,7 +207,7 @@ class JobDir:
         return cls(path, _job_config(path), _read_json(path / "metrics.json"))
 
     def csv(self, name: str) -> pd.DataFrame | None:
-        if self.path is None or not (self.path / name).is_file():
+        if self.path is None or not is_regular(self.path / name):  # not Path.is_file: a FIFO or a huge file
             return None
         try:
             return pd.read_csv(self.path / name)
@@ -218,7 +221,7 @@ class JobDir:
         if self.path is None:
             return None
         parquet, csv = self.path / CURVES, self.path / "curves.csv"
-        path = parquet if parquet.is_file() else csv if csv.is_file() else None
+        path = parquet if is_regular(parquet) else csv if is_regular(csv) else None
         if path is None:
             return None
         file = None
@@ -424,10 +427,10 @@ def _job_config(path: Path) -> dict[str, Any] | None:
     if config is not None:
         return config
     hydra_config = path / ".hydra" / "config.yaml"
-    if not hydra_config.is_file():
+    if not is_regular(hydra_config, MAX_CONFIG_BYTES):
         return None
     try:
-        loaded = OmegaConf.load(hydra_config)
+        loaded = OmegaConf.create(read_text(hydra_config))
         try:
             return OmegaConf.to_container(loaded, resolve=True)  # type: ignore[return-value]
         except Exception:  # an interpolation that needs Hydra's runtime: keep the raw values
@@ -438,8 +441,8 @@ def _job_config(path: Path) -> dict[str, Any] | None:
 
 def _read_json(path: Path) -> dict[str, Any] | None:
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
+        return json.loads(read_text(path, limit=MAX_CONFIG_BYTES))  # a FIFO or a huge file: RetargetError
+    except (OSError, ValueError, RetargetError):
         return None
 
 

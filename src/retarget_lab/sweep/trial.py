@@ -135,8 +135,13 @@ def open_storage(url: str) -> BaseStorage:
 
 @functools.cache
 def _open_storage(url: str) -> BaseStorage:
+    from retarget_lab.io.safefile import storage_file  # here: retarget_lab.io's imports cost 0.3 s
+
     if storage_kind(url) == "journal":
+        storage_file(journal_path(url))  # a FIFO would block Optuna's open(); io/safefile.py
         return JournalStorage(JournalFileBackend(journal_path(url)))
+    if url.startswith("sqlite:///"):
+        storage_file(url[len("sqlite:///") :].split("?")[0])
     # SQLite serialises writers; wait for a concurrent sweep's write instead of failing at once. A database
     # server's pooled connections die when it restarts: check each before use (pre-ping), so that a server that
     # is back serves the next call instead of failing it (docs/cluster.md).
