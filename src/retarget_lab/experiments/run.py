@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 from sklearn.base import clone
 
 from retarget_lab.data.session import SPLITS, CaptureSession, Layout
@@ -225,7 +226,7 @@ def assemble_result(
     if name == "ann":
         metrics["ann"] = {r: _ann_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     add_frame_errors(metrics, rt, splits, predicted, fit_regions, session)
-    add_warnings(metrics, selection)
+    add_warnings(metrics, selection, splits)
     if name in KERNEL_MODELS:
         metrics[name] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
@@ -574,7 +575,7 @@ def add_frame_errors(
         metrics["frame_keys"] = keys
 
 
-def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
+def add_warnings(metrics: dict, selection: pd.DataFrame, splits: Mapping[str, Labelled] | None = None) -> None:
     """Choices a reader should not trust without a look, logged and listed in metrics["warnings"]: a shape
     parameter at the edge of its grid (the best value may lie outside it), and an ANN whose objective curve is
     lowest at its last epoch (it was still improving: more epochs may help), and grid values whose RBF system was
@@ -601,9 +602,45 @@ def add_warnings(metrics: dict, selection: pd.DataFrame) -> None:
                 f"region {region}: the {split} MSE is lowest at the last epoch ({trained}); the network "
                 "was still improving, more epochs may help"
             )
+    if splits is not None:
+        copies = copied_frames(splits)
+        metrics["copied_frames"] = copies
+        warnings += [copies_warning(split, pairs) for split, pairs in copies.items() if pairs]
     for text in warnings:
         warn_log.warning("%s", text)
     metrics["warnings"] = warnings
+
+
+COPY_TOLERANCE = 1e-6  # x the training frames' extent: two captured frames never agree so closely on every marker
+
+
+def copied_frames(splits: Mapping[str, Labelled]) -> dict[str, dict[str, str]]:
+    """split -> {val or test frame: the training frame it copies}: the frames whose every marker coordinate lies
+    within COPY_TOLERANCE x the training frames' extent (the largest coordinate range) of a training frame's.
+    An interpolating model scores such a frame perfectly (val MSE 0.00000), so its split measures nothing."""
+    train = splits.get("train")
+    if train is None or not len(train[0]):
+        return {}
+    points = train[0].reshape(len(train[0]), -1)
+    extent = float(np.ptp(train[0].reshape(-1, 3), axis=0).max()) if points.size else 0.0
+    tolerance = COPY_TOLERANCE * max(extent, np.finfo(float).tiny)
+    tree = cKDTree(points)
+    out = {}
+    for split, part in splits.items():
+        if split == "train" or not len(part[0]):
+            continue
+        distance, nearest = tree.query(part[0].reshape(len(part[0]), -1), p=np.inf, distance_upper_bound=tolerance)
+        out[split] = {part.names[i]: train.names[j] for i, j in enumerate(nearest) if np.isfinite(distance[i])}
+    return out
+
+
+def copies_warning(split: str, pairs: dict[str, str]) -> str:
+    shown = few([f"{frame} = train {source}" for frame, source in pairs.items()])
+    return (
+        f"{len(pairs)} {split} frame{'s' if len(pairs) > 1 else ''} {'are copies' if len(pairs) > 1 else 'is a copy'} "
+        f"of training frames (every marker within {COPY_TOLERANCE:g} x the frames' extent): {shown}; "
+        f"the {split} MSE does not measure generalisation on them"
+    )
 
 
 def unusable_shapes(selection: pd.DataFrame, region: str) -> list[str]:

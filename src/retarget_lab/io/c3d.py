@@ -76,7 +76,7 @@ def write_c3d(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
     positions = np.asarray(positions, dtype=float)
     if positions.ndim != 3 or positions.shape[1:] != (len(labels), 3):
         raise RetargetError(str(path), f"positions must be (frames, {len(labels)}, 3), got {positions.shape}")
-    problem = check_markers(labels, positions) or rate_problem(float(rate))
+    problem = check_markers(labels, positions) or rate_problem(float(rate)) or float32_problem(positions)
     if problem:
         raise RetargetError(str(path), problem)
     occluded = ~np.isfinite(positions).all(axis=2).T  # (M, T)
@@ -107,6 +107,27 @@ def write_c3d(path: str | Path, labels: list[str], positions: np.ndarray, rate: 
             out.unlink(missing_ok=True)
 
     atomic_write(path, write)
+
+
+FLOAT32_TOLERANCE = 1e-6  # x the take's extent: what storing a coordinate as float32 may move it by
+
+
+def float32_problem(positions: np.ndarray) -> str:
+    """Why `positions` cannot be written as C3D float32 without loss ("" when they can): the rounding moves a
+    coordinate by more than FLOAT32_TOLERANCE x the take's extent (its largest coordinate range). A take far from
+    the origin (1e7 mm: float32 keeps 1 mm there) would silently lose its expressions (max weight error 0.69)."""
+    finite = positions[np.isfinite(positions).all(axis=-1)]
+    if not len(finite):
+        return ""
+    loss = float(np.abs(finite.astype(np.float32).astype(float) - finite).max())
+    extent = float(np.ptp(finite, axis=0).max())
+    if loss <= FLOAT32_TOLERANCE * extent:
+        return ""
+    far = float(np.abs(finite).max())
+    return (
+        f"coordinates up to {far:.3g} from the origin: C3D's float32 would move markers by up to {loss:.3g} "
+        f"(more than {FLOAT32_TOLERANCE:g} x the take's extent {extent:.3g}); centre the take or write TRC"
+    )
 
 
 def check_markers(labels: list[str], positions: np.ndarray) -> str:

@@ -26,11 +26,12 @@ import yaml
 from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import RIGID, CaptureSession, rate_problem
 from retarget_lab.errors import RetargetError
-from retarget_lab.io.c3d import write_c3d
+from retarget_lab.io.c3d import float32_problem, write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.io.safefile import load_yaml, read_text
 from retarget_lab.io.takes import is_take, read_take
+from retarget_lab.io.trc import write_trc
 from retarget_lab.io.truth import TRUTH, read_truth, write_truth
 
 LAYOUT = "session.yaml"
@@ -106,7 +107,8 @@ def load_session(path: str | Path) -> CaptureSession:
 
 
 def save_session(session: CaptureSession, path: str | Path, overwrite: bool = False) -> Path:
-    """Write `session` as a session folder at `path` (C3D takes); refuses a non-empty folder unless `overwrite`."""
+    """Write `session` as a session folder at `path` (C3D takes; TRC for a take float32 would not hold, see
+    `io.c3d.float32_problem`); refuses a non-empty folder unless `overwrite`."""
     root = Path(path)
     if root.exists() and not root.is_dir():
         raise RetargetError(str(root), "exists and is not a folder")
@@ -154,7 +156,12 @@ def _swap_in(stage: Path, root: Path) -> None:
 
 def _write_session_files(session: CaptureSession, root: Path) -> None:
     for name, positions in session.takes.items():
-        write_c3d(root / TAKES / f"{name}.c3d", session.marker_names, positions, session.rate, session.units)
+        # C3D stores float32; a take far from the origin would lose precision there, so it is written as TRC
+        # (float64 text, exact) instead: the folder reads back the same numbers either way.
+        if float32_problem(np.asarray(positions, dtype=float)):
+            write_trc(root / TAKES / f"{name}.trc", session.marker_names, positions, session.rate, session.units)
+        else:
+            write_c3d(root / TAKES / f"{name}.c3d", session.marker_names, positions, session.rate, session.units)
     write_labels(root / LABELS, session.labels, session.shape_names)
     write_truth(session, root)
     layout = {
