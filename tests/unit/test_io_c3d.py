@@ -104,3 +104,24 @@ def test_read_take_by_suffix(tmp_path):
     assert read_take(tmp_path / "t.TRC")[0] == labels
     with pytest.raises(RetargetError, match="unknown take format"):
         read_take(tmp_path / "t.csv")
+
+
+@pytest.mark.parametrize("frames", [9, 11, 1000, 32767])
+def test_a_point_frames_parameter_that_disagrees_with_the_header_is_refused(tmp_path, frames: int) -> None:
+    """POINT:FRAMES above the header's count made ezc3d read the last block's padding as extra frames (16 for a
+    10-frame take), silently; below it, it dropped frames."""
+    import struct
+
+    from retarget_lab.errors import RetargetError
+    from retarget_lab.io import read_c3d, write_c3d
+
+    path = tmp_path / "t.c3d"
+    write_c3d(path, ["a", "b", "c", "d"], np.random.default_rng(0).normal(0, 100, (10, 4, 3)), 120.0)
+    data = bytearray(path.read_bytes())
+    at = data.find(b"FRAMES", 512)
+    assert struct.unpack_from("<bBh", data, at + 8) == (2, 0, 10)  # type int16, a scalar, 10 frames
+    struct.pack_into("<h", data, at + 10, frames)
+    path.write_bytes(bytes(data))
+    with pytest.raises(RetargetError) as err:
+        read_c3d(path)
+    assert err.value.problem.startswith("POINT:FRAMES disagrees with the header's 10 frames (ezc3d read ")

@@ -36,7 +36,7 @@ def read_c3d(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
 
     path = Path(path)
     where = str(path)
-    problem = _check_structure(path)
+    problem, frames = _structure(path)
     if problem:
         raise RetargetError(where, problem)
     try:
@@ -44,6 +44,9 @@ def read_c3d(path: str | Path) -> tuple[list[str], np.ndarray, float, str]:
     except Exception as err:  # ezc3d raises OSError, RuntimeError, ValueError, ... for bad content
         raise RetargetError(where, f"not a readable C3D file ({_one_line(err)})") from None
     point = c3d["parameters"]["POINT"]
+    problem = _frame_count_problem(c3d, frames)
+    if problem:
+        raise RetargetError(where, problem)
     labels = [str(s).strip() for key in _label_keys(point) for s in point[key]["value"]]
     points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, M, T)
     if points.shape[1] and not labels:
@@ -154,42 +157,57 @@ def check_markers(labels: list[str], positions: np.ndarray) -> str:
 
 def _check_structure(path: Path) -> str:
     """The problem that makes `path` unsafe to hand to ezc3d ("" when none): header, parameter records, size."""
+    return _structure(path)[0]
+
+
+def _structure(path: Path) -> tuple[str, int]:
+    """(`_check_structure`'s problem, the header's frame count: last - first + 1; 0 with a problem)."""
     try:
         size = regular_file(path)  # a FIFO would block in open(), /dev/zero read forever
         with path.open("rb") as f:
             head = f.read(BLOCK * 256)  # the header and the largest possible parameter section
     except RetargetError as err:
-        return "is a directory, not a C3D file" if err.problem.startswith("is a directory") else err.problem
+        return "is a directory, not a C3D file" if err.problem.startswith("is a directory") else err.problem, 0
     except OSError as err:
-        return f"cannot read: {err.strerror}"
+        return f"cannot read: {err.strerror}", 0
     if size == 0:
-        return "empty file"
+        return "empty file", 0
     if size < 2 or head[1] != 0x50:
-        return "not a C3D file (no C3D header signature)"
+        return "not a C3D file (no C3D header signature)", 0
     if size < BLOCK:
-        return f"truncated C3D file ({size} bytes, shorter than the {BLOCK}-byte header)"
+        return f"truncated C3D file ({size} bytes, shorter than the {BLOCK}-byte header)", 0
     start = (head[0] - 1) * BLOCK
     if head[0] < 2 or start + 4 > size:
-        return f"truncated or corrupt C3D file (parameter section at block {head[0]}, file has {size} bytes)"
+        return f"truncated or corrupt C3D file (parameter section at block {head[0]}, file has {size} bytes)", 0
     proc = head[start + 3]
     if proc not in PROCESSORS:
-        return f"corrupt C3D file (unknown processor type {proc})"
+        return f"corrupt C3D file (unknown processor type {proc})", 0
     order = PROCESSORS[proc]
     end = start + head[start + 2] * BLOCK
     if end > size:
-        return f"truncated C3D file ({size} bytes, the parameter section ends at byte {end})"
+        return f"truncated C3D file ({size} bytes, the parameter section ends at byte {end})", 0
     problem = _check_parameters(head, start + 4, end, order)
     if problem:
-        return f"corrupt C3D parameter section ({problem})"
+        return f"corrupt C3D parameter section ({problem})", 0
     n_points, n_analog, first, last = struct.unpack_from(f"{order}4H", head, 2)
     data_start = struct.unpack_from(f"{order}H", head, 16)[0]
     n_frames = last - first + 1
     if n_frames <= 0:
-        return "has no frames"
+        return "has no frames", 0
     word = 2 if head[SCALE_SIGN_BYTE[proc]] & 0x80 == 0 else 4  # integer or float storage
     need = (data_start - 1) * BLOCK + n_frames * (4 * n_points + n_analog) * word
     if data_start < 2 or need > size:
-        return f"truncated C3D file ({size} bytes, the header promises {need})"
+        return f"truncated C3D file ({size} bytes, the header promises {need})", 0
+    return "", n_frames
+
+
+def _frame_count_problem(c3d, declared: int) -> str:
+    """The header's frame count (last - first + 1) and what ezc3d read must agree, unless the header's 16-bit
+    last frame is saturated (a take of 65535 frames or more, counted by POINT:FRAMES). A POINT:FRAMES larger than
+    the header's made ezc3d read the padding of the last block as extra frames, silently."""
+    read = np.shape(c3d["data"]["points"])[2]
+    if declared < 65535 and read != declared:  # ezc3d's own header copy is rewritten to what it read
+        return f"POINT:FRAMES disagrees with the header's {declared} frames (ezc3d read {read})"
     return ""
 
 
