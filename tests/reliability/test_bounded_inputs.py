@@ -277,3 +277,31 @@ def test_a_truth_weight_python_reads_is_refused(copy, text: str, problem: str) -
     with pytest.raises(RetargetError) as err:
         load_session(copy)
     assert str(err.value) == f"{path}: {problem} weight on line 4"
+
+
+# ---------------------------------------------------------------------------------------------- storages
+@pytest.mark.parametrize("kind", ["journal.log", "journal:prefixed.journal", "sqlite:///optuna.db"])
+@pytest.mark.parametrize("what", ["fifo", "device", "folder"])
+def test_a_storage_that_is_not_a_regular_file_is_refused(tmp_path, kind: str, what: str) -> None:
+    """Optuna's journal backend opens its file for appending (a FIFO blocks there) and SQLite would open a device."""
+    prefix, _, name = kind.rpartition(":") if kind.startswith("journal:") else ("", "", kind)
+    if kind.startswith("sqlite:///"):
+        prefix, name = "sqlite:///", kind[len("sqlite:///") :]
+    path = tmp_path / name
+    if what == "fifo":
+        os.mkfifo(path)
+    elif what == "device":
+        path.symlink_to("/dev/zero")
+    else:
+        path.mkdir()
+    url = f"{prefix}{':' if prefix == 'journal' else ''}{path}"
+    code = (
+        "from retarget_lab.sweep.trial import open_storage\n"
+        f"try:\n    open_storage({url!r})\n    print('opened')\nexcept RetargetError as err:\n    print(err)\n"
+    )
+    proc = run_capped(code, memory_gb=0.5, seconds=15, setup="from retarget_lab.errors import RetargetError\n")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    problem = (
+        "is a directory, not a file" if what == "folder" else "not a regular file (a FIFO, socket or device); refused"
+    )
+    assert proc.stdout.strip() == f"{path}: {problem}"

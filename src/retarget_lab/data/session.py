@@ -12,6 +12,7 @@ Arrays:
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,7 +30,7 @@ RATE_RANGE = (1.0, 100_000.0)
 def rate_problem(rate: float) -> str:
     """The problem with a frame rate in Hz ("" when none): finite, within RATE_RANGE."""
     lo, hi = RATE_RANGE
-    if not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and lo <= rate <= hi):
+    if not (isinstance(rate, numbers.Real) and not isinstance(rate, bool) and lo <= rate <= hi):
         return f"frame rate must be between {lo:g} and {hi:g} Hz, got {rate!r}"
     return ""
 
@@ -175,7 +176,7 @@ class CaptureSession:
         for region in self.regions:
             if not self.markers_in(region):
                 raise RetargetError(where, f"region {region!r} has blendshapes but no markers")
-        problem = rate_problem(float(self.rate)) if isinstance(self.rate, (int, float, np.number)) else "no rate"
+        problem = rate_problem(self.rate)
         if problem:
             raise RetargetError(where, problem)
         for take, arr in self.takes.items():
