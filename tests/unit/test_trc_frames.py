@@ -87,7 +87,9 @@ def test_a_span_of_10_x_the_rows_is_still_read(tmp_path, rows: int) -> None:
     np.testing.assert_array_equal(got[-1], positions[-1])
 
 
-@pytest.mark.parametrize("text", ["8_4", "+5", " 5", "5 ", "\u0665", "0x10", "5.0", "-3", "1e3", "\uff15", ""])
+@pytest.mark.parametrize(
+    "text", ["8_4", "+5", " 5", "5 ", "\u0665", "0x10", "5.0", "-3", "1e3", "\uff15", "", "9" * 5000, "1" * 19]
+)
 def test_a_frame_number_python_reads_but_a_trc_does_not_is_refused(tmp_path, text: str) -> None:
     """int() reads '8_4' as 84, '+5', ' 5' as 5 and Arabic-Indic or full-width digits as digits."""
     labels, positions = _take(20)
@@ -96,7 +98,8 @@ def test_a_frame_number_python_reads_but_a_trc_does_not_is_refused(tmp_path, tex
     _edit(path, 10, 0, text)
     with pytest.raises(RetargetError) as err:
         read_trc(path)
-    assert err.value.problem == f"line 10: Frame# {text!r} is not a whole number"
+    shown = text if len(text) <= 24 else text[:20] + "..."  # a cell of 5000 digits is quoted short
+    assert err.value.problem == f"line 10: Frame# {shown!r} is not a whole number"
 
 
 @pytest.mark.parametrize("text", ["1_0", "\u0665", "1\u066b5", "0x10"])

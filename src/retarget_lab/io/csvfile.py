@@ -74,9 +74,15 @@ def read_csv_rows(path: Path, shape: CsvShape | None = None) -> tuple[list[str],
     return [h.strip() for h in header], rows
 
 
+def shown(text: str, width: int = 24) -> str:
+    """A cell as an error message quotes it: repr, cut to about `width` characters (a cell can be megabytes)."""
+    return repr(text if len(text) <= width else text[: width - 4] + "...")
+
+
 def whole_number(text: str) -> int | None:
     """The value of a cell of ASCII digits only (no sign, space, underscore or other script's digits), else None."""
-    return int(text) if text.isascii() and text.isdigit() else None
+    # at most 18 digits: int() refuses more than 4300 with a ValueError, and no take has 10**18 frames
+    return int(text) if text.isascii() and text.isdigit() and len(text) <= 18 else None
 
 
 def decimal(text: str) -> float | None:

@@ -16,7 +16,7 @@ import pandas as pd
 from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import SPLITS
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.io.csvfile import CsvShape, decimal, read_csv_rows, whole_number
+from retarget_lab.io.csvfile import CsvShape, decimal, read_csv_rows, shown, whole_number
 from retarget_lab.io.run_files import write_csv
 
 KEYS = ["take", "frame", "split"]
@@ -68,7 +68,7 @@ def read_labels(path: str | Path, takes: dict[str, int], shape_names: list[str])
         text, frame = frame, whole_number(frame.removeprefix("-"))  # int() would read 8_4, +5, other digits
         frame = -frame if frame is not None and text.startswith("-") else frame  # -1: "out of range" below
         if frame is None:
-            raise RetargetError(where, f"line {line}, column 'frame': {text!r} is not a frame number")
+            raise RetargetError(where, f"line {line}, column 'frame': {shown(text)} is not a frame number")
         if not 0 <= frame < takes[take]:
             raise RetargetError(
                 where,
@@ -101,7 +101,7 @@ def _weight(text: str, where: str, line: int, shape: str) -> float:
         raise RetargetError(where, f"line {line}, column {shape!r}: missing weight")
     value = decimal(text)  # float() would read 1_0 as 10
     if value is None:
-        raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a number")
+        raise RetargetError(where, f"line {line}, column {shape!r}: {shown(text.strip())} is not a number")
     if not math.isfinite(value):
         raise RetargetError(where, f"line {line}, column {shape!r}: {text.strip()!r} is not a finite weight")
     if not -TOLERANCE <= value <= 1 + TOLERANCE:

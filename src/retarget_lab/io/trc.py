@@ -24,7 +24,7 @@ from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.options import memory_budget
 from retarget_lab.io.c3d import check_markers
-from retarget_lab.io.csvfile import decimal, whole_number
+from retarget_lab.io.csvfile import decimal, shown, whole_number
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.io.safefile import read_text
 
@@ -106,7 +106,7 @@ def _data_rows(lines: list[str], labels: list[str], where: str) -> tuple[np.ndar
         for j, cell in enumerate(cells[2:]):
             value = decimal(cell) if cell.strip() else math.nan  # float() would read 1_0 as 10
             if value is None:
-                raise RetargetError(where, f"line {number}: {cell.strip()!r} is not a number")
+                raise RetargetError(where, f"line {number}: {shown(cell.strip())} is not a number")
             rows[i, j] = value
     return rows, frames
 
@@ -116,7 +116,7 @@ def _frame_number(text: str, previous: int | None, where: str, line: int) -> int
     ASCII digits only: int() would also read `8_4` (84), `+5`, ` 5` and other scripts' digits."""
     frame = whole_number(text)
     if frame is None:
-        raise RetargetError(where, f"line {line}: Frame# {text!r} is not a whole number")
+        raise RetargetError(where, f"line {line}: Frame# {shown(text)} is not a whole number")
     if previous is not None and frame <= previous:
         raise RetargetError(where, f"line {line}: Frame# {frame} does not follow {previous} (must increase)")
     return frame
