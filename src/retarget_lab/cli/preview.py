@@ -19,12 +19,12 @@ import pandas as pd
 from retarget_lab.data.reserved import is_flag_column
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io.run_files import unwritable_dir
-from retarget_lab.io.safefile import regular_file
+from retarget_lab.io.safefile import MAX_TEXT_BYTES, regular_file
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:
     """(times, weights by shape name) from a weights CSV; flag columns are dropped."""
-    regular_file(path)  # a FIFO would block the CSV reader
+    regular_file(path, limit=MAX_TEXT_BYTES)  # a FIFO would block the CSV reader
     try:
         table = pd.read_csv(path)
     except (OSError, ValueError) as err:

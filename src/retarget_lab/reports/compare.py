@@ -32,7 +32,7 @@ import pandas as pd  # noqa: E402
 from retarget_lab.errors import RetargetError  # noqa: E402
 from retarget_lab.evaluation.uncertainty import bootstrap_interval, median_range  # noqa: E402
 from retarget_lab.io.run_files import write_csv  # noqa: E402
-from retarget_lab.io.safefile import read_text, regular_file  # noqa: E402
+from retarget_lab.io.safefile import MAX_TEXT_BYTES, read_text, regular_file  # noqa: E402
 
 MODEL_ORDER = ("rbfn", "ann", "krr", "gp", "gp-iso", "rbfi")
 
@@ -60,7 +60,7 @@ def model_label(config: dict) -> str:
 def labelled_test_errors(run: Path) -> pd.Series:
     """Squared error per labelled test frame, averaged over its shapes (uncertainty.frame_errors' "overall"),
     indexed by (take, frame): the keys the interval needs to resample neighbouring frames together."""
-    regular_file(run / "predictions.csv")  # a FIFO would block pandas; io/safefile.py
+    regular_file(run / "predictions.csv", limit=MAX_TEXT_BYTES)  # a FIFO would block pandas; io/safefile.py
     table = pd.read_csv(run / "predictions.csv")
     test = table[table["split"] == "test"]
     if test.empty:
