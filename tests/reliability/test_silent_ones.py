@@ -150,3 +150,21 @@ def test_a_session_name_that_is_not_a_text_is_refused(session, name) -> None:
     with pytest.raises(RetargetError) as err:
         dataclasses.replace(session, name=name).validate()
     assert str(err.value) == f"session.name: must be a non-empty text, got {name!r}"
+
+
+def test_a_frame_with_a_missing_marker_copies_nothing() -> None:
+    from retarget_lab.experiments.run import Labelled, copied_frames
+
+    train = np.random.default_rng(1).normal(0, 50, (6, 5, 3))
+    val = train[:3].copy()
+    val[1, 0, 0] = np.nan
+    damaged = train.copy()
+    damaged[2, 1, 1] = np.nan
+
+    def split(frames, name):
+        return Labelled(
+            frames, np.zeros((len(frames), 2)), np.arange(len(frames)), [f"{name}:{i}" for i in range(len(frames))], []
+        )
+
+    assert copied_frames({"train": split(train, "t"), "val": split(val, "v")}) == {"val": {"v:0": "t:0", "v:2": "t:2"}}
+    assert copied_frames({"train": split(damaged, "t"), "val": split(val, "v")}) == {"val": {"v:0": "t:0"}}

@@ -622,15 +622,22 @@ def copied_frames(splits: Mapping[str, Labelled]) -> dict[str, dict[str, str]]:
     if train is None or not len(train[0]):
         return {}
     points = train[0].reshape(len(train[0]), -1)
-    extent = float(np.ptp(train[0].reshape(-1, 3), axis=0).max()) if points.size else 0.0
+    whole = np.flatnonzero(np.isfinite(points).all(axis=1))  # usable frames are complete; a NaN would break the tree
+    if not len(whole):
+        return {}
+    extent = float(np.ptp(train[0][whole].reshape(-1, 3), axis=0).max())
     tolerance = COPY_TOLERANCE * max(extent, np.finfo(float).tiny)
-    tree = cKDTree(points)
+    tree = cKDTree(points[whole])
     out = {}
     for split, part in splits.items():
         if split == "train" or not len(part[0]):
             continue
-        distance, nearest = tree.query(part[0].reshape(len(part[0]), -1), p=np.inf, distance_upper_bound=tolerance)
-        out[split] = {part.names[i]: train.names[j] for i, j in enumerate(nearest) if np.isfinite(distance[i])}
+        query = part[0].reshape(len(part[0]), -1)
+        rows = np.flatnonzero(np.isfinite(query).all(axis=1))  # a frame with a missing marker copies nothing
+        distance, nearest = tree.query(query[rows], p=np.inf, distance_upper_bound=tolerance)
+        out[split] = {
+            part.names[i]: train.names[whole[j]] for i, j, d in zip(rows, nearest, distance) if np.isfinite(d)
+        }
     return out
 
 
