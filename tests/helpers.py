@@ -110,3 +110,12 @@ def assert_same_trials(a: list[tuple[dict, dict]], b: list[tuple[dict, dict]]) -
         assert va.keys() == vb.keys()
         for step in va:
             assert va[step] == vb[step] or (math.isnan(va[step]) and math.isnan(vb[step]))
+
+
+def as_saved_before_hashes(manifest: dict) -> dict:
+    """A model.json as saved before content hashes existed (a model saved before any later check has none
+    either): no content_sha256, no sha256 per array."""
+    manifest.pop("content_sha256", None)
+    for spec in manifest.get("arrays", {}).values():
+        spec.pop("sha256", None)
+    return manifest

@@ -9,6 +9,7 @@ import warnings
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import as_saved_before_hashes
 
 from retarget_lab.cli.retarget import main
 from retarget_lab.errors import RetargetError
@@ -227,7 +228,7 @@ def test_cli_counts_and_strict(rt, embedded_session, tmp_path, capsys):
 def strip_calibration(model_dir):
     """The model folder as saved before the extrapolation fields existed."""
     path = model_dir / "model.json"
-    manifest = json.loads(path.read_text())
+    manifest = as_saved_before_hashes(json.loads(path.read_text()))
     spec = manifest.pop("extrapolation")
     names = [v["array"] for v in spec["poses"].values()]
     manifest["arrays"] = {k: v for k, v in manifest["arrays"].items() if k not in names}
@@ -276,7 +277,8 @@ def test_an_old_ann_model_says_the_flag_is_unavailable(ann, embedded_session, tm
         warnings.simplefilter("error")  # the CLI prints them as lines instead
         main([str(model_dir), str(tmp_path / "val.trc"), "--out", str(tmp_path / "w.csv")])
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 2 and all(line.startswith("warning: ") for line in err) and "unavailable" in err[1]
+    assert len(err) == 3 and all(line.startswith("warning: ") for line in err) and "unavailable" in err[2]
+    assert "saved without a content hash" in err[0]
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import as_saved_before_hashes
 from test_stabilise import RIGID, moving_head
 
 from retarget_lab.data.embedded import make_session
@@ -212,9 +213,19 @@ def test_stabilised_noise_free_frames_stay_exact():
 
 
 # ---------------------------------------------------------------- models saved before these checks
+def _without_plausibility(folder) -> None:
+    """The model as saved before the plausibility ranges: no "plausibility" entry and none of its arrays."""
+    _edit(folder, lambda m: m.update(plausibility=None))
+    names = ("plausibility/marker_mean_", "plausibility/marker_spread_")
+    _edit(folder, lambda m: [m["arrays"].pop(n) for n in names])
+    with np.load(folder / "arrays.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files if k not in names}
+    np.savez(folder / "arrays.npz", **arrays)
+
+
 def _edit(folder, change) -> None:
     path = folder / "model.json"
-    manifest = json.loads(path.read_text())
+    manifest = as_saved_before_hashes(json.loads(path.read_text()))
     change(manifest)
     path.write_text(json.dumps(manifest))
 
@@ -225,10 +236,12 @@ def test_a_model_without_plausibility_ranges_rebuilds_them_and_says_so(embedded_
 
     rt = run_experiment(embedded_session, model=model).retargeter
     folder = save_retargeter(rt, tmp_path / "model")
-    _edit(folder, lambda m: m.update(plausibility=None))
+    _without_plausibility(folder)
     loaded = load_retargeter(folder)
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith(f"warning: {folder / 'model.json'}: saved without plausibility")
+    lines = err.splitlines()
+    assert len(lines) == 2 and lines[0].startswith(f"warning: {folder / 'model.json'}: saved without plausibility")
+    assert "saved without a content hash" in lines[1]
     assert "rebuilt from its 33 training poses" in err
     np.testing.assert_allclose(loaded.marker_mean_, rt.marker_mean_, atol=1e-9)  # the PCA keeps the mean
     assert (loaded.marker_spread_ <= 1.1 * rt.marker_spread_ + 0.5).all()  # mm: about the original range
@@ -243,7 +256,7 @@ def test_an_ann_without_plausibility_ranges_warns_that_the_checks_are_off(embedd
 
     rt = run_experiment(embedded_session, model={"name": "ann", "epochs": 5}).retargeter
     folder = save_retargeter(rt, tmp_path / "model")
-    _edit(folder, lambda m: m.update(plausibility=None))
+    _without_plausibility(folder)
     load_retargeter(folder)
     assert "retargeted without the marker plausibility checks" in capsys.readouterr().err
 

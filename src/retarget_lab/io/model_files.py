@@ -38,6 +38,18 @@ from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import check_model, check_preprocess, memory_budget, nullable, scale_range
 from retarget_lab.inference.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
+from retarget_lab.io.model_integrity import (
+    check_inflation,
+    check_layout,
+    check_references,
+    check_shape,
+    dimension_caps,
+    is_sealed,
+    max_training_poses,
+    seal,
+    verify_arrays,
+    verify_manifest,
+)
 from retarget_lab.io.run_files import shared_mode
 from retarget_lab.io.safefile import read_text, regular_file
 from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIRegressor, RBFNRegressor
@@ -99,7 +111,7 @@ def save_retargeter(rt: Retargeter, folder: str | Path, meta: dict | None = None
         "arrays": {name: {"shape": list(a.shape), "dtype": a.dtype.str} for name, a in arrays.items()},
         "meta": {k: _encode(v, f"meta/{k}", arrays) for k, v in dict(meta or {}).items()},
     }
-    text = json.dumps(manifest, indent=1, allow_nan=False) + "\n"
+    text = json.dumps(seal(manifest, arrays), indent=1, allow_nan=False) + "\n"
     _write_folder(folder, text, arrays)
     return folder
 
@@ -209,28 +221,48 @@ def _is_model_folder(folder: Path) -> bool:
 
 # ---------------------------------------------------------------------------------------------- loading
 def load_retargeter(folder: str | Path) -> Retargeter:
-    """Rebuild a retargeter saved by `save_retargeter`; any problem is a one-line RetargetError naming the file."""
+    """Rebuild a retargeter saved by `save_retargeter`; any problem is a one-line RetargetError naming the file.
+
+    In order: model.json's layout and its invariants, every array's size against the layout and the archive
+    (before anything is decompressed), the values, a probe prediction, and last the content hash (so a
+    hand-edited model gets the specific message where one applies)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RetargetError(str(folder), "no such model folder")
     manifest = read_manifest(folder)
-    arrays = _read_arrays(folder / ARRAYS, manifest)
     json_path = str(folder / MODEL_JSON)
-    try:
-        rt = _build(manifest, arrays)
+    layout = _guarded(json_path, lambda: _layout(manifest))
+    arrays = _read_arrays(folder / ARRAYS, manifest, layout)
+
+    def build() -> tuple[Retargeter, list[str]]:
+        rt = _build(manifest, arrays, layout)
         notes = _old_model_warnings(rt)
         _probe(rt)
+        return rt, notes
+
+    rt, notes = _guarded(json_path, build)
+    if is_sealed(manifest):
+        verify_manifest(manifest, json_path)
+        verify_arrays(arrays, manifest["arrays"], str(folder / ARRAYS))
+    else:
+        notes.append("saved without a content hash: its integrity cannot be checked (save it again to add one)")
+    if manifest.get("extrapolation") is None:  # saved before the calibration existed: adopt_models rebuilt it
+        warnings.warn(f"{json_path}: {_rebuilt(rt)}", ExtrapolationWarning, stacklevel=2)
+    for note in notes:
+        print(f"warning: {json_path}: {note}", file=sys.stderr)
+    return rt
+
+
+def _guarded(json_path: str, step):
+    """`step()`, any error in it one line naming model.json ("invalid model: <key>: <problem>")."""
+    try:
+        return step()
     except RetargetError as err:
         raise RetargetError(json_path, f"invalid model: {err}") from None
     except RecursionError:
         raise RetargetError(json_path, "invalid model: nested too deeply") from None
     except (KeyError, TypeError, ValueError, AttributeError, IndexError, RuntimeError) as err:  # torch: RuntimeError
         raise RetargetError(json_path, f"invalid model: {type(err).__name__} {_short(err)}") from None
-    if manifest.get("extrapolation") is None:  # saved before the calibration existed: adopt_models rebuilt it
-        warnings.warn(f"{json_path}: {_rebuilt(rt)}", ExtrapolationWarning, stacklevel=2)
-    for note in notes:
-        print(f"warning: {json_path}: {note}", file=sys.stderr)
-    return rt
 
 
 def _rebuilt(rt: Retargeter) -> str:
@@ -288,16 +320,18 @@ def read_manifest(folder: str | Path) -> dict:
     return manifest
 
 
-def _read_arrays(path: Path, manifest: dict) -> dict[str, np.ndarray]:
+def _read_arrays(path: Path, manifest: dict, layout: Layout) -> dict[str, np.ndarray]:
     if not path.exists():
         raise RetargetError(str(path), "not found (the model's fitted arrays)")
     regular_file(path)
     declared = manifest.get("arrays")
-    if not isinstance(declared, dict):
+    if not (isinstance(declared, dict) and all(isinstance(s, dict) for s in declared.values())):
         raise RetargetError(str(path.parent / MODEL_JSON), "the 'arrays' table is missing")
+    check_references(manifest, declared, str(path.parent / MODEL_JSON))
+    caps = dimension_caps(layout, manifest, max_training_poses(memory_budget()))
     try:
         with np.load(path, allow_pickle=False) as npz:
-            _check_members(npz, declared, path)
+            _check_members(npz, declared, path, caps)
             arrays = {k: npz[k] for k in declared}  # only the declared members, each of its declared size
     except RetargetError:
         raise
@@ -318,7 +352,7 @@ def _read_arrays(path: Path, manifest: dict) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _check_members(npz, declared: dict, path: Path) -> None:
+def _check_members(npz, declared: dict, path: Path, caps: dict[str, int]) -> None:
     """Before anything is decompressed: the archive holds exactly the declared arrays, each no larger (in the
     zip's own record of its uncompressed size) than its declared shape and dtype make it, and all of them
     within the memory budget. A small archive cannot expand into gigabytes."""
@@ -341,11 +375,13 @@ def _check_members(npz, declared: dict, path: Path) -> None:
             raise RetargetError(
                 str(path.parent / MODEL_JSON), f"array {name!r}: {dtype.str} {shape} is not an array of real numbers"
             )
+        check_shape(name, shape, caps, str(path.parent / MODEL_JSON))
         expected = math.prod(shape) * dtype.itemsize
         total += expected
-        stored = npz.zip.getinfo(f"{name}.npy").file_size
-        if stored > expected + NPY_HEADER_BYTES:
-            raise RetargetError(str(path), f"array {name!r} is {stored} bytes, more than its declared size")
+        info = npz.zip.getinfo(f"{name}.npy")
+        if info.file_size > expected + NPY_HEADER_BYTES:
+            raise RetargetError(str(path), f"array {name!r} is {info.file_size} bytes, more than its declared size")
+        check_inflation(name, info.file_size, info.compress_size, str(path))
         with npz.zip.open(f"{name}.npy") as member:  # the .npy header: what np.load would allocate
             version = np.lib.format.read_magic(member)
             read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
@@ -359,7 +395,8 @@ def _check_members(npz, declared: dict, path: Path) -> None:
         raise RetargetError(str(path), f"the arrays need {total / 2**30:.3g} GiB, more than the memory budget")
 
 
-def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
+def _layout(manifest: dict) -> Layout:
+    """model.json's layout, its names checked and its invariants (`model_integrity.check_layout`)."""
     lay = manifest["layout"]
     layout = Layout(
         _names(lay["marker_names"], "layout.marker_names"),
@@ -373,6 +410,11 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray]) -> Retargeter:
         raise RetargetError("layout.rigid_markers", f"not in marker_names: {few(unknown)}")
     regions = dict.fromkeys(layout.shape_regions.get(s) for s in layout.shape_names if s in layout.shape_regions)
     check_names("layout.shape_names", layout.shape_names, regions, regions_where="layout.shape_regions")
+    check_layout(layout, manifest.get("regions"))
+    return layout
+
+
+def _build(manifest: dict, arrays: dict[str, np.ndarray], layout: Layout) -> Retargeter:
     pre = _checked("preprocess", lambda: check_preprocess(dict(manifest["preprocess"])))
     models_ = {r: _rebuild(spec, arrays, f"models.{r}") for r, spec in manifest["models"].items()}
     for r, m in models_.items():
