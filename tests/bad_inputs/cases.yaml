@@ -687,6 +687,152 @@
   overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
   problem: "invalid model: extrapolation.limits.nose: names no fitted region"
 
+# Model integrity (issue 25): the layout's invariants, every array used and bounded before decompressing, and
+# the content hash: a model changed after it was saved is refused even where every value is plausible.
+- id: model-coefficients-scaled
+  recipe: model_array
+  file: model/arrays.npz
+  args: {name: models/upper/coef_, scale: 1000}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "array 'models/upper/coef_' does not match its sha256 in model.json: changed or damaged after saving"
+
+- id: model-coefficients-int8
+  recipe: model_array
+  file: model/arrays.npz
+  args: {name: models/lower/coef_, dtype: int8}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "array 'models/lower/coef_' is |i1 [33, 30], model.json says <f8 [33, 30]"
+
+- id: model-centres-float32
+  recipe: model_array
+  file: model/arrays.npz
+  args: {name: models/eyes/centres_, dtype: float32}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "array 'models/eyes/centres_' is <f4 [33, 10], model.json says <f8 [33, 10]"
+
+- id: model-coefficients-int8-declared
+  recipe: model_array
+  file: model/model.json
+  args: {name: models/lower/coef_, dtype: int8, declare: true}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "content_sha256 does not match its content: model.json was edited or damaged after it was saved"
+
+- id: model-arrays-truncated
+  recipe: truncate
+  file: model/arrays.npz
+  args: {size: 6000}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "not a readable .npz archive (BadZipFile: File is not a zip file)"
+
+- id: model-hash-removed
+  recipe: model_edits
+  file: model/model.json
+  args: {edits: [], drop: [[content_sha256]]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "content_sha256 is missing but its arrays carry hashes: the hash was removed"
+
+- id: model-hash-edited
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [content_sha256], value: "0000000000000000000000000000000000000000000000000000000000000000"}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "content_sha256 does not match its content: model.json was edited or damaged after it was saved"
+
+- id: model-array-hash-edited
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [arrays, models/upper/coef_, sha256], value: "1111111111111111111111111111111111111111111111111111111111111111"}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "content_sha256 does not match its content: model.json was edited or damaged after it was saved"
+
+- id: model-kernel-edited
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [models, upper, params, kernel], value: gaussian}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "content_sha256 does not match its content: model.json was edited or damaged after it was saved"
+
+- id: model-two-rigid-markers
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [layout, rigid_markers], value: [HeadFrontLeft, HeadFrontRight]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.rigid_markers: needs at least 3 rigid markers to stabilise, has 2"
+
+- id: model-rigid-not-its-region
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [layout, rigid_markers, 6], value: MidForehead}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.rigid_markers: must be exactly the markers of region 'rigid': MidForehead, NoseBridge"
+
+- id: model-region-without-markers
+  recipe: model_edits
+  file: model/model.json
+  args: {edits: [[[layout, marker_regions, LUpperLid], upper], [[layout, marker_regions, RUpperLid], upper], [[layout, marker_regions, LUpperLidOuter], upper], [[layout, marker_regions, RUpperLidOuter], upper], [[layout, marker_regions, LLowerLid], upper], [[layout, marker_regions, RLowerLid], upper], [[layout, marker_regions, LEyeInner], upper], [[layout, marker_regions, REyeInner], upper], [[layout, marker_regions, LEyeOuter], upper], [[layout, marker_regions, REyeOuter], upper], [[layout, marker_regions, LUnderEye], upper], [[layout, marker_regions, RUnderEye], upper]]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.marker_regions: region 'eyes' has blendshapes but no markers"
+
+- id: model-marker-without-region
+  recipe: model_edits
+  file: model/model.json
+  args: {edits: [], drop: [[layout, marker_regions, Chin]]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.marker_regions: no region for Chin"
+
+- id: model-region-of-no-shape
+  recipe: model_edit
+  file: model/model.json
+  args: {key: [layout, shape_regions, notashape], value: upper}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "invalid model: layout.shape_regions: names not in layout.shape_names: notashape"
+
+- id: model-unused-member
+  recipe: model_extra_array
+  file: model/model.json
+  args: {name: junk, size: 268435456}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "declares arrays the model does not use: junk"
+
+- id: model-member-beyond-the-layout
+  recipe: model_extra_array
+  file: model/model.json
+  args: {name: models/upper/junk_, size: 268435456, use: [models, upper, state, junk_]}
+  loader: load_retargeter
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv"]
+  problem: "array 'models/upper/junk_': shape [268435456] has a dimension larger than the layout allows (32768)"
+
 - id: report-out-not-a-folder
   command: retarget-lab-report
   overrides: ["{dir}", "--out", "{dir}/labels.csv"]

@@ -17,6 +17,7 @@ import re
 import shutil
 import struct
 import tempfile
+import zipfile
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -296,6 +297,47 @@ def model_edit(path: Path, key: list, value: Any) -> None:
     path.write_text(json.dumps(manifest))
 
 
+def model_edits(path: Path, edits: list, drop: list | None = None) -> None:
+    """Several model_edit's ([key path, value] each) and keys dropped (key paths), in one model.json (path)."""
+    for key, value in edits:
+        model_edit(path, key, value)
+    manifest = json.loads(path.read_text())
+    for key in drop or []:
+        node = manifest
+        for k in key[:-1]:
+            node = node[k]
+        del node[key[-1]]
+    path.write_text(json.dumps(manifest))
+
+
+def model_array(
+    path: Path, name: str, scale: float | None = None, dtype: str | None = None, declare: bool = False
+) -> None:
+    """One array of a saved model's arrays.npz scaled or cast (path: its arrays.npz or model.json); `declare`: its
+    new dtype written into model.json too (as one who knows the format would), else model.json is left as it was."""
+    npz_path = path.with_name("arrays.npz")
+    with np.load(npz_path) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    a = arrays[name] * scale if scale is not None else arrays[name]
+    arrays[name] = a.astype(dtype) if dtype else a
+    np.savez(npz_path, **arrays)
+    if declare:
+        model_edit(path.with_name("model.json"), ["arrays", name, "dtype"], arrays[name].dtype.str)
+
+
+def model_extra_array(path: Path, name: str, size: int, use: list | None = None) -> None:
+    """A deflated all-zero uint8 member of `size` bytes added to a model's arrays.npz and declared in its
+    model.json (path; a few KB on disk, `size` bytes once decompressed); `use`: a key path that references it."""
+    with zipfile.ZipFile(path.with_name("arrays.npz"), "a", compression=zipfile.ZIP_DEFLATED) as z:
+        with z.open(f"{name}.npy", "w", force_zip64=True) as f:
+            np.lib.format.write_array_header_1_0(f, {"descr": "|u1", "fortran_order": False, "shape": (size,)})
+            block = bytes(min(size, 1 << 22))
+            for start in range(0, size, len(block)):
+                f.write(block[: size - start])
+    edits = [[["arrays", name], {"shape": [size], "dtype": "|u1"}]]
+    model_edits(path.with_name("model.json"), edits + ([[use, {"array": name}]] if use else []))
+
+
 def weights_nan(path: Path) -> None:
     """Every weight of the weights CSV empty (NaN), as for a take flagged in every frame."""
     rows = _labels_rows(path)
@@ -332,6 +374,9 @@ RECIPES: dict[str, Callable[..., None]] = {
         make_fifo,
         scale_take,
         model_edit,
+        model_edits,
+        model_array,
+        model_extra_array,
         weights_nan,
         remove,
     )

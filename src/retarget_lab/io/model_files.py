@@ -329,9 +329,13 @@ def _read_arrays(path: Path, manifest: dict, layout: Layout) -> dict[str, np.nda
         raise RetargetError(str(path.parent / MODEL_JSON), "the 'arrays' table is missing")
     check_references(manifest, declared, str(path.parent / MODEL_JSON))
     caps = dimension_caps(layout, manifest, max_training_poses(memory_budget()))
+    for name, spec in declared.items():  # from model.json alone, before the archive is opened
+        shape = spec.get("shape")
+        if isinstance(shape, list) and all(isinstance(n, int) for n in shape):
+            check_shape(name, shape, caps, str(path.parent / MODEL_JSON))
     try:
         with np.load(path, allow_pickle=False) as npz:
-            _check_members(npz, declared, path, caps)
+            _check_members(npz, declared, path)
             arrays = {k: npz[k] for k in declared}  # only the declared members, each of its declared size
     except RetargetError:
         raise
@@ -352,7 +356,7 @@ def _read_arrays(path: Path, manifest: dict, layout: Layout) -> dict[str, np.nda
     return arrays
 
 
-def _check_members(npz, declared: dict, path: Path, caps: dict[str, int]) -> None:
+def _check_members(npz, declared: dict, path: Path) -> None:
     """Before anything is decompressed: the archive holds exactly the declared arrays, each no larger (in the
     zip's own record of its uncompressed size) than its declared shape and dtype make it, and all of them
     within the memory budget. A small archive cannot expand into gigabytes."""
@@ -375,7 +379,6 @@ def _check_members(npz, declared: dict, path: Path, caps: dict[str, int]) -> Non
             raise RetargetError(
                 str(path.parent / MODEL_JSON), f"array {name!r}: {dtype.str} {shape} is not an array of real numbers"
             )
-        check_shape(name, shape, caps, str(path.parent / MODEL_JSON))
         expected = math.prod(shape) * dtype.itemsize
         total += expected
         info = npz.zip.getinfo(f"{name}.npy")
