@@ -205,11 +205,12 @@ def test_array_with_wrong_shape(saved):
 
 
 def test_pickled_array_is_refused(saved):
-    with zipfile.ZipFile(saved / ARRAYS, "a") as zf, zf.open("evil.npy", "w") as f:
+    with zipfile.ZipFile(saved / ARRAYS, "a") as zf, zf.open("models/eyes/evil_.npy", "w") as f:
         np.lib.format.write_array(f, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+
     def use_evil(m: dict) -> None:  # declared and used, so only its dtype is at fault
-        m["arrays"]["evil"] = {"shape": [1], "dtype": "|O"}
-        m["models"]["eyes"]["state"]["evil_"] = {"array": "evil"}
+        m["arrays"]["models/eyes/evil_"] = {"shape": [1], "dtype": "|O"}
+        m["models"]["eyes"]["state"]["evil_"] = {"array": "models/eyes/evil_"}
 
     edit_manifest(saved, use_evil)
     refused(saved, ARRAYS, "pickled objects")
