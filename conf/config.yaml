@@ -37,3 +37,6 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  callbacks:
+    run_dir:  # claims hydra.run.dir (its lock, a finished run) before Hydra writes .hydra/ into it
+      _target_: retarget_lab.cli.app.RunDirClaim

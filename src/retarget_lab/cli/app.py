@@ -11,6 +11,7 @@ import inspect
 import logging
 import os
 import shutil
+import stat
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -18,9 +19,10 @@ from pathlib import Path
 import hydra
 import numpy as np
 from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from hydra.utils import get_method
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, read_write
 
 from retarget_lab import __version__
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
@@ -29,7 +31,7 @@ from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.evaluation.uncertainty import bootstrap_interval
-from retarget_lab.experiments.options import check_config
+from retarget_lab.experiments.options import boolean, check_config
 from retarget_lab.io.run_files import (
     CURVES,
     METRICS,
@@ -37,6 +39,7 @@ from retarget_lab.io.run_files import (
     SHAPE_SEARCH,
     check_curves_format,
     save_result,
+    shared_mode,
     unwritable_dir,
     write_json,
 )
@@ -84,31 +87,111 @@ def experiment(cfg: DictConfig) -> float | dict:
 
 RUN_FILES = ("config.json", METRICS, CURVES, "curves.csv", PREDICTIONS, SHAPE_SEARCH)
 LOCK = ".runlock"  # not ".*.*": the temporary names of atomic writes
+_HELD: dict[Path, int] = {}  # run dir -> the descriptor of its flocked LOCK, held until the run ends
+
+
+class RunDirClaim(Callback):
+    """Claims a plain run's `hydra.run.dir` in Hydra's on_run_start, which Hydra calls before its run_job creates
+    the folder, opens the job log and writes `.hydra/` (hydra-core 1.3): a refused run changes nothing there.
+    Registered in conf/config.yaml (hydra.callbacks.run_dir); sweeps have their own dirs (the sweeper's)."""
+
+    def on_run_start(self, config: DictConfig, **kwargs) -> None:
+        try:
+            HydraConfig.instance().set_config(config)  # for ${hydra:...} in the dir; run_job sets it again
+            out_dir = _absolute(str(OmegaConf.select(config, "hydra.run.dir")))
+        except Exception:
+            return  # an unresolvable dir: run_job reports it as before, and creates nothing
+        with read_write(config.hydra.run):
+            config.hydra.run.dir = str(out_dir)  # ${now:...} once: the dir claimed is the dir Hydra uses
+        try:
+            overwrite = boolean("overwrite", config.get("overwrite", False))
+            claim(out_dir, overwrite)
+        except RetargetError as err:
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(EXIT_USAGE)
+
+    def on_run_end(self, config: DictConfig, **kwargs) -> None:
+        release(Path(str(config.hydra.run.dir)))
 
 
 @contextmanager
 def claim_run_dir(out_dir: Path, overwrite: bool, plain_run: bool = True):
-    """One run per run dir: a run still going (it holds an flock on LOCK) always stops this one; a finished one
-    (metrics.json) does unless `overwrite=true`, which first removes its results so no file of it is left
-    beside the new run's. Sweep jobs have their own dirs (the sweeper's), and are not checked."""
-    if not plain_run:
+    """The run dir for the experiment: claimed already by RunDirClaim (the app), else here (an app whose config
+    lacks the callback); released at the end either way."""
+    if not plain_run or _absolute(out_dir) in _HELD:
         yield
         return
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with open(out_dir / LOCK, "a") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise RetargetError("hydra.run.dir", f"{out_dir} is in use by a run still going") from None
-        if (out_dir / METRICS).exists():
-            if not overwrite:
-                raise RetargetError(
-                    "hydra.run.dir", f"{out_dir} holds a finished run; choose another folder or pass overwrite=true"
-                )
-            for name in RUN_FILES:  # metrics.json first: the folder no longer looks complete
-                (out_dir / name).unlink(missing_ok=True)
-            shutil.rmtree(out_dir / "model", ignore_errors=True)
+    claim(out_dir, overwrite)
+    try:
         yield
+    finally:
+        release(out_dir)
+
+
+def claim(out_dir: Path, overwrite: bool) -> None:
+    """One run per run dir: a run still going (it holds an flock on LOCK) always stops this one; a finished one
+    (metrics.json) does unless `overwrite`, which first removes its results so no file of it is left beside the
+    new run's. LOCK must be a regular file: a FIFO would block the open, a folder fail it."""
+    out_dir = _absolute(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise RetargetError("hydra.run.dir", f"cannot create {out_dir}: {err.strerror}") from None
+    fd = _open_lock(out_dir / LOCK)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise RetargetError("hydra.run.dir", f"{out_dir} is in use by a run still going") from None
+    if (out_dir / METRICS).exists() and not overwrite:
+        os.close(fd)
+        raise RetargetError(
+            "hydra.run.dir", f"{out_dir} holds a finished run; choose another folder or pass overwrite=true"
+        )
+    if (out_dir / METRICS).exists():
+        for name in RUN_FILES:  # metrics.json first: the folder no longer looks complete
+            (out_dir / name).unlink(missing_ok=True)
+        shutil.rmtree(out_dir / "model", ignore_errors=True)
+    _HELD[out_dir] = fd
+
+
+def release(out_dir: Path) -> None:
+    fd = _HELD.pop(_absolute(out_dir), None)
+    if fd is not None:
+        os.close(fd)  # closing the descriptor drops the flock
+
+
+def _absolute(path: str | Path) -> Path:
+    return Path(os.path.abspath(path))  # as Hydra's run_job names hydra.runtime.output_dir ("a/../b" is "b")
+
+
+def _open_lock(path: Path) -> int:
+    """LOCK opened without following a link and without blocking on a FIFO, and checked to be a regular file."""
+    kind = _kind(path)
+    if kind is None:
+        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+        try:
+            fd = os.open(path, flags, shared_mode())
+        except OSError as err:
+            kind = _kind(path) or err.strerror  # replaced between the check and the open: say what it is now
+        else:
+            if stat.S_ISREG(os.fstat(fd).st_mode):
+                return fd
+            os.close(fd)
+            kind = _kind(path)
+    raise RetargetError("hydra.run.dir", f"{path} is not a regular file ({kind}); remove it")
+
+
+def _kind(path: Path) -> str | None:
+    """What `path` is when it is not a regular file (None: a regular file or nothing)."""
+    try:
+        mode = path.lstat().st_mode
+    except FileNotFoundError:
+        return None
+    for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO")):
+        if test(mode):
+            return name
+    return None if stat.S_ISREG(mode) else "a socket or device"
 
 
 def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> dict:
@@ -199,11 +282,6 @@ def check_run_dir(argv: list[str]) -> None:
         problem = unwritable_dir(path)
         if problem:
             raise RetargetError("hydra.run.dir", f"cannot create {value}: {problem}")
-        # Before Hydra writes .hydra/ into it: a finished run there stops here (claim_run_dir checks again).
-        if "${" not in value and (path / METRICS).exists() and "overwrite=true" not in argv:
-            raise RetargetError(
-                "hydra.run.dir", f"{path} holds a finished run; choose another folder or pass overwrite=true"
-            )
 
 
 def frame_counts(metrics: dict) -> str:
