@@ -23,6 +23,7 @@ import numpy as np
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S
 from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
+from retarget_lab.io.run_files import staged
 from retarget_lab.io.takes import read_take
 
 UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
@@ -155,40 +156,52 @@ def main(argv: list[str] | None = None) -> None:
         raise RetargetError("--uncertainty", f"{args.model_dir} gives no predictive std (only model=gp does)")
     model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
     csv_paths = output_paths(args.takes, args.out)
-    for take, csv_path in zip(args.takes, csv_paths):
-        labels, positions, rate, units = read_take(take)
-        positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, take)
-        started = time.perf_counter()
-        with warnings.catch_warnings(record=True) as seen:
-            warnings.simplefilter("always", ExtrapolationWarning)
-            result = retarget_take(
-                rt,
-                positions,
-                labels,
-                rate,
-                fill_max_gap_s=args.max_gap,
-                smooth=args.smooth,
-                clip=not args.no_clip,
-                name=str(take),
-                plausibility=args.plausibility,
-                units=units,
-                uncertainty=args.uncertainty,
-                strict=args.strict,
+    folder = csv_paths[0].parent
+    lines = []
+    # Every output (each take's weights CSV, JSON and _std.csv, and the Blender script) is written into a staging
+    # folder and swapped in as one set at the end: a failure anywhere leaves the folder's earlier set whole, and
+    # apply_weights.py never keys another take's JSON than the CSV beside it.
+    with staged(folder, inside=True) as stage:
+        for take, csv_path in zip(args.takes, csv_paths):
+            labels, positions, rate, units = read_take(take)
+            positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, take)
+            started = time.perf_counter()
+            with warnings.catch_warnings(record=True) as seen:
+                warnings.simplefilter("always", ExtrapolationWarning)
+                result = retarget_take(
+                    rt,
+                    positions,
+                    labels,
+                    rate,
+                    fill_max_gap_s=args.max_gap,
+                    smooth=args.smooth,
+                    clip=not args.no_clip,
+                    name=str(take),
+                    plausibility=args.plausibility,
+                    units=units,
+                    uncertainty=args.uncertainty,
+                    strict=args.strict,
+                )
+            seconds = time.perf_counter() - started
+            printed = print_warnings(seen, printed)
+            write_take(result, stage.path / csv_path.name, script=False)
+            stage.replace(*take_files(csv_path))  # an older _std.csv of this take goes with the rest of its set
+            lines.append(
+                f"{take}: {result.n_frames} frames, {result.n_frames / rate:.2f} s at {rate:g} Hz, "
+                f"{flag_counts(result)}, {int(result.filled.sum())} samples gap-filled, "
+                f"retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
             )
-        seconds = time.perf_counter() - started
-        printed = print_warnings(seen, printed)
-        write_take(result, csv_path, script=False)
-        print(
-            f"{take}: {result.n_frames} frames, {result.n_frames / rate:.2f} s at {rate:g} Hz, "
-            f"{flag_counts(result)}, {int(result.filled.sum())} samples gap-filled, "
-            f"retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
-        )
-        for line in rigid_lines(result.rigid, units) if result.rigid else []:
-            print(f"  {line}")
+            lines += [f"  {line}" for line in (rigid_lines(result.rigid, units) if result.rigid else [])]
+        # One script per folder: it keys the first take's curves, or the JSON named after "--" on Blender's
+        # command line.
+        write_blender_script(stage.path / BLENDER_SCRIPT, csv_paths[0].with_suffix(".json").name)
+    print("\n".join(lines))
+    print(f"Blender: blender scene.blend --python {folder / BLENDER_SCRIPT}")
 
-    # One script per folder: it keys the first take's curves, or the JSON named after "--" on Blender's command line.
-    script = write_blender_script(csv_paths[0].parent / BLENDER_SCRIPT, csv_paths[0].with_suffix(".json").name)
-    print(f"Blender: blender scene.blend --python {script}")
+
+def take_files(csv_path: Path) -> list[str]:
+    """The names of one take's outputs (write_take): weights CSV, JSON and the per-shape std CSV."""
+    return [csv_path.name, csv_path.with_suffix(".json").name, f"{csv_path.stem}_std.csv"]
 
 
 if __name__ == "__main__":

@@ -14,10 +14,7 @@ without session.yaml is an interrupted save).
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +25,7 @@ from retarget_lab.data.session import RIGID, CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
-from retarget_lab.io.run_files import atomic_write
+from retarget_lab.io.run_files import atomic_write, staged
 from retarget_lab.io.safefile import load_yaml, read_text
 from retarget_lab.io.takes import is_take, read_take
 from retarget_lab.io.truth import TRUTH, read_truth, write_truth
@@ -121,35 +118,10 @@ def save_session(session: CaptureSession, path: str | Path, overwrite: bool = Fa
         raise RetargetError(f"session {session.name!r}", f"the rigid markers must be exactly those of region {RIGID!r}")
     # Everything is written into a staging folder beside `root` first; only when every file is complete are the
     # session's entries swapped in (renames), so a failure (a full disk) leaves `root` exactly as it was.
-    try:
-        root.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{root.name}.", suffix=".tmp", dir=root.parent))
-    except OSError as err:
-        raise RetargetError(str(root.parent), f"cannot write here: {err.strerror}") from None
-    try:
-        _write_session_files(session, stage)
-        _swap_in(stage, root)
-    except RetargetError as err:  # name the file the user asked for, not its staging copy
-        raise RetargetError(err.where.replace(str(stage), str(root)), err.problem) from None
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    with staged(root, last=LAYOUT) as stage:  # session.yaml last: it marks the folder complete
+        _write_session_files(session, stage.path)
+        stage.replace(TAKES, LABELS, TRUTH, LAYOUT)  # an old folder's truth/ goes even if this session has none
     return root
-
-
-def _swap_in(stage: Path, root: Path) -> None:
-    """Move the staged session entries into `root`, the old ones aside first (and removed at the end)."""
-    try:
-        root.mkdir(exist_ok=True)
-        old = stage / ".old"
-        old.mkdir()
-        for name in (TAKES, LABELS, TRUTH, LAYOUT):  # session.yaml last: it marks the folder complete
-            if (root / name).exists() or (root / name).is_symlink():
-                os.rename(root / name, old / name)
-        for name in (TAKES, LABELS, TRUTH, LAYOUT):
-            if (stage / name).exists():
-                os.rename(stage / name, root / name)
-    except OSError as err:
-        raise RetargetError(str(root), f"cannot write: {err.strerror}") from None
 
 
 def _write_session_files(session: CaptureSession, root: Path) -> None:

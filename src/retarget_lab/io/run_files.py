@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +70,74 @@ def atomic_write(path: Path, write) -> None:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+class Stage:
+    """A staging folder for files that belong together (`staged`): write them under `path`; `replace(name)` marks
+    an entry of the destination that the set replaces even when this write has none (a stale file of the set)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.replaced: list[str] = []
+
+    def replace(self, *names: str) -> None:
+        self.replaced += [n for n in names if n not in self.replaced]
+
+
+@contextmanager
+def staged(root: Path, inside: bool = False, last: str | None = None) -> Iterator[Stage]:
+    """Write a set of files as one: into a staging folder beside `root`'s entries (in root's parent, or in `root`
+    itself with `inside`, where root's parent may not be writable), then swapped into `root` only when all are
+    complete; `last` is renamed in last (the file that marks the set complete). On any failure `root` is left
+    exactly as it was and the staging folder removed; errors name `root`'s paths, not the staging copies."""
+    root = Path(root)
+    parent = root if inside else root.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        stage = Stage(Path(tempfile.mkdtemp(prefix=f".{root.name or 'out'}.", suffix=".tmp", dir=parent)))
+    except OSError as err:
+        raise RetargetError(str(parent), f"cannot write here: {err.strerror}") from None
+    try:
+        yield stage
+        names = [*stage.replaced, *(p.name for p in sorted(stage.path.iterdir()) if p.name not in stage.replaced)]
+        if last in names:
+            names = [n for n in names if n != last] + [last]
+        swap_in(stage.path, root, names)
+    except RetargetError as err:
+        where, problem = (text.replace(str(stage.path), str(root)) for text in (err.where, err.problem))
+        raise RetargetError(where, problem) from None
+    finally:
+        shutil.rmtree(stage.path, ignore_errors=True)
+
+
+def swap_in(stage: Path, root: Path, names: list[str]) -> None:
+    """Move the entries `names` of `stage` into `root`, root's own first moved aside into the stage (and removed
+    with it); a rename that fails puts back what was moved, so `root` holds the old set or the new one."""
+    old, moved, placed = stage / ".old", [], []
+    try:
+        root.mkdir(exist_ok=True)
+        old.mkdir()
+        for name in names:
+            if (root / name).exists() or (root / name).is_symlink():
+                os.rename(root / name, old / name)
+                moved.append(name)
+        for name in names:
+            if (stage / name).exists():
+                os.rename(stage / name, root / name)
+                placed.append(name)
+    except OSError as err:
+        for name in reversed(placed):
+            _undo(root / name, stage / name)
+        for name in reversed(moved):
+            _undo(old / name, root / name)
+        raise RetargetError(str(root), f"cannot write: {err.strerror}") from None
+
+
+def _undo(src: Path, dst: Path) -> None:
+    try:
+        os.rename(src, dst)
+    except OSError:
+        pass  # best effort: the error that stopped the swap is the one to report
 
 
 def unwritable_dir(path: Path) -> str:
