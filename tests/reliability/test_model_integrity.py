@@ -51,6 +51,7 @@ def test_the_hash_covers_the_content_not_the_formatting(saved, tmp_path, capsys)
     "change",
     [
         lambda m: m["meta"].update(units="cm"),  # provenance the retarget command acts on
+        lambda m: m["meta"].update(rate=float("nan")),  # a NaN literal (json reads it), which save never writes
         lambda m: m["transforms"]["upper"][0]["state"].update(n_features_in_=42.0),
         lambda m: m["preprocess"].update(refine_iterations=m["preprocess"]["refine_iterations"] + 1),
     ],

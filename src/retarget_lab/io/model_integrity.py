@@ -39,7 +39,8 @@ def array_sha256(name: str, a: np.ndarray) -> str:
 
 def manifest_sha256(manifest: dict) -> str:
     body = {k: v for k, v in manifest.items() if k != HASH_KEY}
-    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
+    # allow_nan: save never writes a NaN literal (model_files encodes them), but a hand-edited file may hold one
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True, ensure_ascii=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
