@@ -53,6 +53,7 @@ ALLOWED = {
     ("retarget_lab/io/run_files.py", "current_umask", "read_text"),
     # writers: /dev/null for stdout, the run dir's lock file (opened for append)
     ("retarget_lab/errors.py", "wrapper", "os.open"),
+    ("retarget_lab/cli/app.py", "_open_lock", "os.open"),  # O_WRONLY | O_APPEND, checked to be a regular file
     # C3D: _check_structure has checked the file (regular, header, parameter records, data size against the
     # file's size) before ezc3d opens it
     ("retarget_lab/io/c3d.py", "read_c3d", "ezc3d.c3d"),
