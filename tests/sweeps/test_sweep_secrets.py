@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from urllib.parse import quote
 
 import optuna
 import pytest
@@ -17,7 +18,7 @@ from helpers import ROOT, run_cli
 from optuna.trial import TrialState
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.sweep.trial import mask_url, scrub, unmask_url
+from retarget_lab.sweep.trial import check_url, mask_url, scrub, unmask_url, url_secrets
 
 FIXTURES = ROOT / "tests" / "fixtures"
 PASSWORD = "hunter2"
@@ -56,36 +57,113 @@ def test_mask_scrub_unmask(monkeypatch: pytest.MonkeyPatch) -> None:
         unmask_url(mask_url(url))
 
 
+# Every form a secret takes in a URL (never connected): (URL, its secret as decoded, the masked URL).
+FORMS = [
+    ("postgresql://ann:s3cret@db/rl", "s3cret", "postgresql://ann:***@db/rl"),
+    ("postgresql://ann:pa/ss@db:5432/rl", "pa/ss", "postgresql://ann:***@db:5432/rl"),
+    ("postgresql://ann:pa:ss:w@db/rl?sslmode=require", "pa:ss:w", "postgresql://ann:***@db/rl?sslmode=require"),
+    ("postgresql+psycopg2://ann:p%40ss%2Fw%3A0@db/rl", "p@ss/w:0", "postgresql+psycopg2://ann:***@db/rl"),
+    ("postgresql://ann:p%40ss/w@db/rl", "p@ss/w", "postgresql://ann:***@db/rl"),
+    ("postgresql://ann@db/rl?password=hunter%2F2&sslmode=require", "hunter/2", None),
+    ("postgresql://db/rl?user=ann&PASSWORD=x%26y", "x&y", None),
+    ("postgresql://:tok3n@db/rl", "tok3n", "postgresql://:***@db/rl"),
+    ("mysql+pymysql://ann:%25weird%25@db/rl", "%weird%", "mysql+pymysql://ann:***@db/rl"),
+]
+
+
+@pytest.mark.parametrize(("url", "secret", "masked"), FORMS)
+def test_every_form_of_a_secret_is_masked(url: str, secret: str, masked: str | None, monkeypatch) -> None:
+    """Parsed as SQLAlchemy parses it to connect: the mask holds no form of the secret (as given, %-escaped or
+    decoded), is stable, and the job side gets the full URL back from $RETARGET_LAB_STORAGE."""
+    shown = mask_url(url)
+    assert "***" in shown and mask_url(shown) == shown
+    if masked is not None:
+        assert shown == masked
+    forms = {secret, *url_secrets(url)}
+    assert secret in url_secrets(url)
+    assert not any(form in shown for form in forms)
+    message = scrub(f"cannot open {url}: connection to {url.split('://')[1]} refused for {secret}", url)
+    assert not any(form in message for form in forms) and shown in message
+    monkeypatch.setenv("RETARGET_LAB_STORAGE", url)
+    assert unmask_url(shown) == url
+
+
+def test_a_raw_at_sign_in_a_password_is_refused_masked() -> None:
+    """SQLAlchemy splits `ann:p@ss@db` at the first @ (host 'ss@db'): masked anyway, and refused before use."""
+    url = "postgresql://ann:p@ss@db/rl"
+    assert mask_url(url) == "postgresql://ann:***@db/rl" and "ss" not in mask_url(url).replace("postgresql", "")
+    with pytest.raises(RetargetError, match=r"^hydra.sweeper.storage: postgresql://ann:\*\*\*@db/rl: the password"):
+        check_url(url, "hydra.sweeper.storage")
+
+
+def test_urls_without_a_secret_are_unchanged() -> None:
+    for url in ("sqlite:////a/b.db", "sqlite:///rel.db", "/a/b.journal", "journal:/a/b.log", "postgresql://ann@db/rl"):
+        assert mask_url(url) == url and url_secrets(url) == [] and scrub(f"x {url}", url) == f"x {url}"
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("given", ["command line", "environment", "sweep file"])
 def test_a_password_is_never_written(tmp_path: Path, given: str) -> None:
-    url = f"sqlitepw://ann:{PASSWORD}@/{tmp_path}/study.db"
+    check_nothing_written(tmp_path, given, f"sqlitepw://ann:{PASSWORD}@/{tmp_path}/study.db", PASSWORD)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("given", "password", "form"),
+    [
+        ("command line", "hu/nt:er@2", "escaped"),  # every character the regex mask let through
+        ("environment", "pa:ss/w", "raw"),
+        ("command line", "query/pw:1", "query"),
+        ("environment", "query/pw:1", "query"),
+    ],
+)
+def test_a_password_of_any_form_is_never_written(tmp_path: Path, given: str, password: str, form: str) -> None:
+    """The jobs connect (the dialect checks the password) with the masked URL in their configs and the full one
+    in $RETARGET_LAB_STORAGE; nothing under tmp_path holds the password in any form."""
+    if form == "escaped":
+        url = f"sqlitepw://ann:{quote(password, safe='')}@/{tmp_path}/study.db"
+    elif form == "raw":
+        url = f"sqlitepw://ann:{password}@/{tmp_path}/study.db"
+    else:
+        url = f"sqlitepw://ann@/{tmp_path}/study.db?password={quote(password, safe='')}"
+    check_nothing_written(tmp_path, given, url, password)
+
+
+def check_nothing_written(tmp_path: Path, given: str, url: str, password: str) -> None:
+    env = {"SQLITEPW_PASSWORD": password}
     if given == "command line":
-        result = app(tmp_path, f"hydra.sweeper.storage={url}")
+        result = app(tmp_path, f"hydra.sweeper.storage='{url}'", env=env)
     elif given == "environment":
-        result = app(tmp_path, env={"RETARGET_LAB_STORAGE": url})
+        result = app(tmp_path, env={**env, "RETARGET_LAB_STORAGE": url})
     else:
         sweep_file = tmp_path / "conf" / "secret" / "db.yaml"
         sweep_file.parent.mkdir(parents=True)
         sweep_file.write_text(f"# @package _global_\nhydra:\n  sweeper:\n    storage: {url}\n")
-        result = app(tmp_path, f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "+secret=db")
+        result = app(tmp_path, f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "+secret=db", env=env)
         sweep_file.unlink()  # the user's file holds the password; nothing the sweep wrote may
     assert result.returncode == 0, result.stderr[-3000:]
-    assert PASSWORD not in result.stdout + result.stderr
-    assert f"study 'secret' in sqlitepw://ann:***@/{tmp_path}/study.db: 0/2" in result.stderr
+    forms = [password, *url_secrets(url)]
+    assert not any(f in result.stdout + result.stderr for f in forms)
+    assert f"study 'secret' in {mask_url(url)}: 0/2" in result.stderr and "***" in mask_url(url)
     # The jobs reached the study (their values and metrics are there) with the masked URL in their configs.
     sys.path.insert(0, str(FIXTURES))
     try:
         import sqlitepw  # noqa: F401 - the dialect, for this process
     finally:
         sys.path.remove(str(FIXTURES))
-    study = optuna.load_study(study_name="secret", storage=url)
+    os.environ["SQLITEPW_PASSWORD"] = password
+    try:
+        study = optuna.load_study(study_name="secret", storage=url)
+    finally:
+        del os.environ["SQLITEPW_PASSWORD"]
     assert [t.state for t in study.trials] == [TrialState.COMPLETE] * 2
     assert all("mse/val/overall" in t.user_attrs for t in study.trials)
     job = Path(study.trials[0].user_attrs["job_dir"])
-    assert "ann:***@" in (job / "config.json").read_text()
-    assert "ann:***@" in (job / ".hydra" / "overrides.yaml").read_text()
-    assert files_holding(tmp_path, PASSWORD) == []  # multirun.yaml, .hydra/*.yaml, config.json, logs, the study
+    assert mask_url(url) in (job / "config.json").read_text()
+    assert mask_url(url) in (job / ".hydra" / "overrides.yaml").read_text()
+    assert mask_url(url) in (job / ".hydra" / "config.yaml").read_text()
+    # multirun.yaml, .hydra/*.yaml, config.json, logs, the study (its trials' stored configs, the study's attrs)
+    assert [(f, files_holding(tmp_path, f)) for f in forms if files_holding(tmp_path, f)] == []
 
 
 @pytest.mark.slow

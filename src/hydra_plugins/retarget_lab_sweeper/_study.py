@@ -17,7 +17,7 @@ from optuna.samplers import BaseSampler, BruteForceSampler, CmaEsSampler, GridSa
 from optuna.storages import BaseStorage
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.sweep.trial import JOURNAL_PREFIX, open_storage, scrub, storage_kind
+from retarget_lab.sweep.trial import JOURNAL_PREFIX, check_url, open_storage, scrub, storage_kind
 
 from ._params import one_line
 from .config import SAMPLER_DEFAULTS, SamplerConf
@@ -34,6 +34,7 @@ def absolute_storage_url(url: str, where: str = "hydra.sweeper.storage") -> str:
         kind = storage_kind(url)
     except ValueError as err:
         raise RetargetError(where, str(err)) from None
+    check_url(url, where)
     prefix = ""
     if kind == "journal":
         prefix = JOURNAL_PREFIX if url.startswith(JOURNAL_PREFIX) else ""

@@ -27,16 +27,17 @@ import functools
 import logging
 import math
 import os
-import re
 import uuid
 from collections.abc import Mapping, Sequence
 from typing import Any
+from urllib.parse import quote, quote_plus
 
 import optuna
 from optuna.pruners import BasePruner, HyperbandPruner, MedianPruner, NopPruner
 from optuna.storages import BaseStorage, InMemoryStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend, JournalStorage
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import ArgumentError, SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.sweep import optuna_private
@@ -48,7 +49,11 @@ STORAGE_ENV = "RETARGET_LAB_STORAGE"  # the storage URL from the environment (ke
 MASK = "***"
 PRUNER_ATTR = "pruner"  # study user attr: the pruner spec, written by the sweeper, read by every job
 PRUNERS = ("median", "hyperband", "none")
-_PASSWORD = re.compile(r"^([A-Za-z][A-Za-z0-9+.\-]*://[^/:@]*):([^@/]*)@")
+# Query parameters that carry a secret (libpq's password and sslpassword, tokens of cloud databases' drivers).
+SECRET_KEYS = frozenset(
+    {"password", "passwd", "pwd", "pass", "sslpassword", "secret", "token", "access_token", "auth_token", "api_key"}
+)
+_PLACEHOLDER = "RETARGETLABMASKED"  # rendered in place of each secret, then replaced by MASK (no %-escaping)
 _MEMORY: dict[str, BaseStorage] = {}
 _FALLBACKS: list[BaseException] = []  # why batched writes fell back to the setters (the first, once logged)
 log = logging.getLogger("retarget_lab")
@@ -86,16 +91,78 @@ def journal_path(url: str) -> str:
     return url[len(JOURNAL_PREFIX) :] if url.startswith(JOURNAL_PREFIX) else url
 
 
+def _parsed(url: str) -> URL | None:
+    """`url` parsed as SQLAlchemy parses it to connect (None for a journal file, memory or a non-URL)."""
+    if "://" not in url or url.startswith(MEMORY_PREFIX):
+        return None
+    try:
+        return make_url(url)
+    except (ArgumentError, ValueError):
+        return None
+
+
+def _masked_url(parsed: URL) -> tuple[URL, list[str]]:
+    """`parsed` with every secret replaced by the placeholder, and the secrets. A raw `@` in the password makes
+    SQLAlchemy split at the first `@` (host 'rest@db'): the part of the host before its last `@` is password."""
+    secrets, host = [], parsed.host
+    password = parsed.password
+    if host and "@" in host:
+        extra, _, host = host.rpartition("@")
+        password = f"{password or ''}@{extra}"
+    if password:
+        secrets.append(str(password))
+    query = {}
+    for key, value in parsed.query.items():
+        if key.lower() in SECRET_KEYS:
+            values = [value] if isinstance(value, str) else list(value)
+            secrets += [v for v in values if v]
+            value = _PLACEHOLDER
+        query[key] = value
+    masked = parsed.set(host=host, query=query, password=_PLACEHOLDER if password else parsed.password)
+    return masked, secrets
+
+
+def url_secrets(url: str) -> list[str]:
+    """The secrets of storage URL `url` (its password, secret query parameters), as given and %-decoded."""
+    parsed = _parsed(url)
+    if parsed is None:
+        return []
+    decoded = _masked_url(parsed)[1]
+    forms = set(decoded)
+    for secret in decoded:
+        forms |= {quote(secret, safe=""), quote_plus(secret), quote(secret)}
+    userinfo = url.split("://", 1)[1].split("?", 1)[0].rpartition("@")[0]
+    if ":" in userinfo:  # the password exactly as written (partly %-escaped, say)
+        forms.add(userinfo.partition(":")[2])
+    return sorted((f for f in forms if f and f != MASK), key=len, reverse=True)  # the longest first
+
+
 def mask_url(url: str) -> str:
-    """`url` with its password (scheme://user:PASSWORD@host) replaced by ***: for every message, log and config."""
-    return _PASSWORD.sub(rf"\1:{MASK}@", url)
+    """`url` with every secret replaced by ***, found by parsing it as SQLAlchemy does (`make_url`): the
+    password (with any `/`, `@`, `:` or %-escape in it) and secret query parameters (`?password=`). For every
+    message, log, job config and the study. A URL without a secret is returned as it is."""
+    parsed = _parsed(url)
+    if parsed is None:
+        return url
+    masked, secrets = _masked_url(parsed)
+    if not secrets:
+        return url
+    return masked.render_as_string(hide_password=False).replace(_PLACEHOLDER, MASK)
+
+
+def check_url(url: str, where: str) -> None:
+    """A password with a raw `@` makes SQLAlchemy connect to host 'rest-of-password@host': refused, masked."""
+    parsed = _parsed(url)
+    if parsed is not None and "@" in (parsed.host or ""):
+        raise RetargetError(where, f"{mask_url(url)}: the password holds a raw '@'; write it %-escaped, as %40")
 
 
 def scrub(text: str, url: str) -> str:
-    """`text` (a message about `url`) with `url`'s password masked wherever it appears."""
-    match = _PASSWORD.match(url)
+    """`text` (a message about `url`) with `url`'s secrets masked wherever they appear."""
     text = text.replace(url, mask_url(url))
-    return text.replace(f":{match.group(2)}@", f":{MASK}@") if match and match.group(2) else text
+    for secret in url_secrets(url):
+        text = text.replace(secret, MASK)
+    return text
 
 
 def unmask_url(url: str) -> str:
