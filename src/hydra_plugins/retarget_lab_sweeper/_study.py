@@ -54,6 +54,8 @@ def connect(url: str, attempts: int = 5) -> BaseStorage:
     for attempt in range(attempts):
         try:
             return open_storage(url)
+        except RetargetError:  # already one line naming the file (a journal damaged in the middle)
+            raise
         except Exception as err:  # a missing driver, a refused connection, a file that is not a database...
             # Processes opening a new storage together (workers, a report) race to create its tables and to
             # stamp its schema version ("table ... already exists", "UNIQUE constraint failed:

@@ -25,12 +25,23 @@ from optuna.distributions import check_distribution_compatibility
 from optuna.trial import TrialState
 from sqlalchemy.exc import SQLAlchemyError
 
-from retarget_lab.errors import RetargetError
+from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.provenance import record_study_provenance
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER, unwritable_dir
 from retarget_lab.sweep.console import MODES, Console
 from retarget_lab.sweep.identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
-from retarget_lab.sweep.ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, surplus
+from retarget_lab.sweep.ledger import (
+    FAIL_REASON,
+    FAULT_ATTR,
+    OWNER,
+    counts,
+    discard,
+    environment_fault,
+    holds_place,
+    is_stale,
+    me,
+    surplus,
+)
 from retarget_lab.sweep.trial import (
     PRUNER_ATTR,
     STORAGE_ENV,
@@ -182,7 +193,7 @@ class OptunaSweep:
             raise RetargetError(
                 "hydra.sweeper.storage",
                 f"lost {self.shown} during the sweep ({scrub(cause(err), self.url)}); "
-                "the trials stored so far are kept: re-run the same command to resume",
+                f"the trials stored so far are kept: re-run the same command to resume{self._missing()}",
             ) from None
         finally:
             sys.unraisablehook = self.previous_unraisablehook
@@ -403,17 +414,37 @@ class OptunaSweep:
                     raise RetargetError(
                         where,
                         f"{why}; its trials are marked FAIL (interrupted) and the others of the batch are kept: "
-                        "re-run the same command to train them",
+                        f"re-run the same command to train them{self._missing()}",
                     )
                 if failures > self.conf.max_failure_rate * budget:
                     raise RetargetError(
                         "hydra.sweeper.max_failure_rate",
-                        f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); stopping",
+                        f"{failures} of the {budget} trials of this run failed (last: {failed[-1]}); "
+                        f"stopping{self._missing()}",
                     )
         except BaseException:
             self.console.close(final=False)  # the error (or the interruption) is the last line
             raise
-        self.console.close()
+        self.console.close(note=self._missing())
+
+    def _missing(self) -> str:
+        """'' when the study counts all n_trials; else '; N of ... still missing: <grid points>', for the last line.
+        A point (or place) only held by a RUNNING trial of a concurrent sweep is missing too: it may never end."""
+        try:
+            done = [t for t in self.study.get_trials(deepcopy=False) if counts(t)]
+        except Exception:  # the storage is gone: the error line says so already
+            return ""
+        if not (
+            self.exhaustive and self.n_trials == math.prod(len(p.points or ()) for p in self.space.params.values())
+        ):
+            left = self.n_trials - len(done)
+            return f"; {left} of the {self.n_trials} trials still missing" if left > 0 else ""
+        have = {self._point(t.params) for t in done}
+        points = [p for p in self.space.grid() if self._point(p) not in have]
+        if not points:
+            return ""
+        shown = [" ".join(f"{k}={v}" for k, v in p.items()) for p in points]
+        return f"; {len(points)} of the grid's {self.n_trials} points still missing: {few(shown)}"
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         """Ctrl-C or SIGTERM: a KeyboardInterrupt wherever the sweep is (the SLURM launcher cancels the jobs it
@@ -601,14 +632,21 @@ class OptunaSweep:
             self._unfinished(members, err)
             return []
         except Exception as err:
+            if environment_fault(err):  # e.g. batch.json on a full disk: every trial runs again on resume
+                self._unfinished(members, err)
+                return []
             outcomes, job_reason = {}, f"{type(err).__name__}: {one_line(err)}"
         attrs, tells = [], []  # the trials' job_dir / fail_reason attrs go in one transaction, then each tell
+        faulted: list[tuple[Asked, str]] = []
         for asked in members:
             outcome = outcomes.get(asked.number, outcomes.get(str(asked.number))) if job_reason is None else None
             if outcome is None:
                 outcome = {"state": "FAIL", "reason": job_reason or "the batch job returned no outcome for it"}
             attrs.append((asked.trial_id, JOB_DIR, str(outcome.get("job_dir") or batch_dir)))
             state, reason = outcome.get("state"), outcome.get("reason")
+            if outcome.get(FAULT_ATTR):  # the trial hit a full disk (or the like): run it again on resume
+                faulted.append((asked, f"{outcome[FAULT_ATTR]}: {reason}"))
+                continue
             if state == "PRUNED":
                 tells.append((asked, {"state": TrialState.PRUNED}, None))
                 continue
@@ -625,6 +663,8 @@ class OptunaSweep:
             self._finish(asked, **outcome)
             if reason is not None:
                 self.console.say(f"trial #{asked.number} failed: {reason}")
+        for asked, why in faulted:
+            self._free([asked], "hydra.sweep.dir", f"a job could not write ({why})")
         return [reason for _, _, reason in tells]
 
     def _tell(self, asked: Asked, ret: JobReturn) -> str | None:
@@ -639,6 +679,9 @@ class OptunaSweep:
             self._finish(asked, state=TrialState.PRUNED)
             return None
         except Exception as err:
+            if environment_fault(err):  # a full disk, not the trial's config: run it again on resume
+                self._unfinished([asked], err)
+                return None
             reason = f"{type(err).__name__}: {one_line(err)}"
         else:
             reason = _bad_objective(value)
@@ -656,8 +699,16 @@ class OptunaSweep:
         not counted) for a re-run to train them; the sweep stops after telling the rest of the batch."""
         if isinstance(err, JobNotFinished):
             where, why = "hydra.launcher", str(err)
+        elif fault := environment_fault(err):
+            where = getattr(err, "where", None) or getattr(err, "filename", None) or "hydra.sweep.dir"
+            problem = getattr(err, "problem", None) or one_line(err)
+            where, why = str(where), f"a job could not write ({fault}: {problem})"
         else:
             where, why = "hydra.sweeper.storage", f"a job lost the storage ({cause(err)})"
+        self._free(members, where, why)
+
+    def _free(self, members: list[Asked], where: str, why: str) -> None:
+        """Mark `members` FAIL (interrupted, not counted) for `why`; the sweep stops after this batch."""
         why = scrub(why, self.url)
         for asked in members:
             self._discard(asked.number, f"interrupted: {why}")

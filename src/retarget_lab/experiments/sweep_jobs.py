@@ -50,6 +50,7 @@ from retarget_lab.experiments.run import (
 from retarget_lab.io.run_files import write_json
 from retarget_lab.models.population import NetSpec, PopulationResult, train_population
 from retarget_lab.models.topology import huang_topology
+from retarget_lab.sweep.ledger import FAULT_ATTR, environment_fault
 from retarget_lab.sweep.trial import NullReporter, flush, interrupted_by, open_reporter
 
 log = logging.getLogger("retarget_lab")
@@ -120,6 +121,9 @@ class _Trial:
         if interrupted_by(err):  # Ctrl-C, turned into another exception by the code it hit: stop the job
             raise KeyboardInterrupt from err
         self.decide("FAIL", reason=f"{type(err).__name__}: {' '.join(str(err).split()) or type(err).__name__}")
+        fault = environment_fault(err)
+        if fault and self.outcome is not None and self.outcome["state"] == "FAIL":  # the disk, not the config:
+            self.outcome[FAULT_ATTR] = fault  # the sweeper runs the trial again on resume
 
 
 @dataclass

@@ -123,6 +123,8 @@ def storage_url(source: str | Path) -> str:
 def connect(url: str) -> BaseStorage:
     try:
         return open_storage(url)
+    except RetargetError:  # already one line naming the file (a journal damaged in the middle)
+        raise
     except Exception as err:  # a missing driver, a refused connection, a file that is not a database
         problem = scrub(f"cannot open the storage: {' '.join(str(err).split())}", url)
         raise RetargetError(mask_url(url), problem) from None

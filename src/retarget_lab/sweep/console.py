@@ -215,8 +215,9 @@ class Console:
             elif self.mode != "quiet" or message.startswith("error"):
                 print(message, file=self.stream, flush=True)
 
-    def close(self, final: bool = True) -> None:
-        """Stop the display; print the final line (not after an error: that is the last line)."""
+    def close(self, final: bool = True, note: str = "") -> None:
+        """Stop the display; print the final line, ending with `note` (not after an error: that is the last
+        line)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
@@ -227,7 +228,7 @@ class Console:
         if final:
             s = stats(self.read(), self.maximize)
             now = time.monotonic()
-            print(line(s, self.total, now - self._start, self._eta(s, now)), file=self.stream, flush=True)
+            print(line(s, self.total, now - self._start, self._eta(s, now)) + note, file=self.stream, flush=True)
 
     def _eta(self, s: Stats, now: float) -> float | None:
         made = s.progress - self._start_progress

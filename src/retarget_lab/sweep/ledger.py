@@ -9,10 +9,14 @@
   So after asking, each re-reads the study and walks the place-holders in trial-number order: a trial beyond
   the n_trials-th place, or with a grid point an earlier trial holds, is surplus, and its owner discards it
   before launching anything. Every process sees the earlier trials, so they agree on who keeps a place.
+- A trial that failed on the machine, not on its config (a full disk, a quota, an I/O error, a read-only or
+  size-limited file system: `environment_fault`), did not run out: it is marked FAIL + discarded like an
+  interrupted one, and runs again once the machine is fixed.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import socket
 from collections.abc import Callable, Hashable, Iterable
@@ -27,6 +31,30 @@ FAIL_REASON = "fail_reason"  # user attr: why a trial failed
 OWNER = "sweeper"  # user attr: host:pid of the sweeper process that runs the trial
 ENDED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
 OWNERLESS_GRACE = timedelta(minutes=1)  # a trial is created before its owner is written
+
+
+# OSError numbers that say the machine failed the write (not the trial's own config): re-run them on resume.
+ENVIRONMENT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS, errno.EFBIG)
+FAULT_ATTR = "io_fault"  # a population job's outcome key: the errno name of a trial's environment fault
+
+
+def environment_fault(err: BaseException | None) -> str | None:
+    """The errno name ('ENOSPC', ...) when `err`, or an error it was raised from or while handling, is an
+    OSError of ENVIRONMENT_ERRNOS; else None. An error that crossed a process boundary (pickled: a SLURM job's)
+    has lost that chain, so its message is also matched: OSError's "[Errno N]", or atomic_write's "cannot
+    write: <strerror>" (not a bare strerror, which a reader's own "File too large" could be)."""
+    seen: set[int] = set()
+    top = err
+    while err is not None and id(err) not in seen:
+        if isinstance(err, OSError) and err.errno in ENVIRONMENT_ERRNOS:
+            return errno.errorcode[err.errno]
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    text = str(top) if top is not None else ""
+    for code in ENVIRONMENT_ERRNOS:
+        if f"[Errno {code}]" in text or any(f"{w}: {os.strerror(code)}" in text for w in ("write", "write here")):
+            return errno.errorcode[code]
+    return None
 
 
 def me() -> str:

@@ -27,6 +27,7 @@ import functools
 import logging
 import math
 import os
+import sys
 import uuid
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -41,6 +42,7 @@ from sqlalchemy.exc import ArgumentError, SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.sweep import optuna_private
+from retarget_lab.sweep.journal import repair_torn_tail
 
 JOURNAL_PREFIX = "journal:"  # the project's older spelling of a journal file, kept as an alias
 JOURNAL_SUFFIXES = (".log", ".journal")  # a plain path ending so is a journal file (as optuna-dashboard reads it)
@@ -203,6 +205,9 @@ def open_storage(url: str) -> BaseStorage:
 @functools.cache
 def _open_storage(url: str) -> BaseStorage:
     if storage_kind(url) == "journal":
+        warning = repair_torn_tail(journal_path(url))  # before Optuna replays it (or appends to a torn line)
+        if warning:
+            print(f"warning: {warning}", file=sys.stderr, flush=True)
         return JournalStorage(JournalFileBackend(journal_path(url)))
     # SQLite serialises writers; wait for a concurrent sweep's write instead of failing at once. A database
     # server's pooled connections die when it restarts: check each before use (pre-ping), so that a server that
