@@ -512,7 +512,8 @@ def test_a_sweeper_stopped_by_sigterm_cancels_its_slurm_jobs(cluster: Cluster, t
             slurm("scancel", job[0])
     log = (tmp_path / "first.log").read_text()
     assert rc == 143, log[-3000:]
-    assert last_line(log) == f"interrupted: 4 running trials marked FAIL (interrupted); {RESUME}"
+    assert last_line(log).startswith(f"interrupted: 4 running trials marked FAIL (interrupted); {RESUME}; ")
+    assert "still missing" in last_line(log)  # the grid is incomplete: how much, said
     assert "Traceback" not in log
 
     def states() -> list[str]:  # slurmdbd records the cancel a moment later
@@ -548,7 +549,8 @@ def test_sigterm_stops_a_sweep_on_this_machine_as_ctrl_c_does(tmp_path: Path) ->
         if proc.poll() is None:
             proc.kill()
     log = (tmp_path / "sweep.log").read_text()
-    assert rc == 143 and last_line(log) == f"interrupted: 1 running trial marked FAIL (interrupted); {RESUME}", log
+    assert rc == 143, log
+    assert last_line(log).startswith(f"interrupted: 1 running trial marked FAIL (interrupted); {RESUME}"), log
     trials = study_of(journal, "local").get_trials()
     stopped = [t for t in trials if "discarded" in t.user_attrs]
     assert len(stopped) == 1 and stopped[0].state == TrialState.FAIL

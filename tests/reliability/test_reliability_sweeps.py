@@ -243,7 +243,9 @@ def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: s
     assert "Traceback" not in err
     lines = err.strip().splitlines()
     assert lines[0].startswith("study 'app' in sqlite:///") and len(lines) == 2, err
-    assert lines[-1] == INTERRUPTED.format(n=running, s="s" * (running != 1))
+    assert lines[-1].startswith(INTERRUPTED.format(n=running, s="s" * (running != 1)) + "; ")
+    missing = len(grid_points(args)) - len(counted(load(url)))
+    assert lines[-1].split("; ")[-1].startswith(f"{missing} of the grid's {len(grid_points(args))} points still missing")
     study = load(url)
     assert not [t for t in study.trials if t.state == TrialState.RUNNING]
     interrupted = [t for t in study.trials if "discarded" in t.user_attrs]
@@ -451,7 +453,7 @@ def test_storage_that_goes_away_mid_sweep(tmp_path: Path) -> None:
             process.communicate()
     result = subprocess.CompletedProcess(process.args, process.returncode, "", err)
     line = one_error_line(result, "error: hydra.sweeper.storage: lost journal:")
-    assert line.endswith("re-run the same command to resume")
+    assert "re-run the same command to resume" in line  # then, if the storage still reads, what is missing
     away.rename(store)
 
     before = {t.number: (t.params, t.value) for t in load(storage()).trials if t.state == TrialState.COMPLETE}

@@ -72,7 +72,7 @@ STORAGE_ERRORS = (optuna.exceptions.StorageInternalError, SQLAlchemyError)
 
 class Interrupted(Exception):
     """Ctrl-C or SIGTERM ended the sweep; args: how many running trials were marked FAIL (interrupted), the
-    signal's number."""
+    signal's number, and what is still missing (`OptunaSweep._missing`)."""
 
 
 # The signals that stop a sweep cleanly, each with the handler it has when nobody set one: Ctrl-C and SIGTERM (a
@@ -186,7 +186,7 @@ class OptunaSweep:
         try:
             self._loop()
         except KeyboardInterrupt:
-            raise Interrupted(self._interrupt(), int(self.stopped_by)) from None
+            raise Interrupted(self._interrupt(), int(self.stopped_by), self._missing()) from None
         except (OSError, optuna.exceptions.StorageInternalError, SQLAlchemyError) as err:
             # The storage went away mid-sweep (a removed folder, a dropped database server). Every trial told so
             # far is stored; the running ones stay RUNNING there and the next run discards them as stale.

@@ -37,10 +37,10 @@ class RetargetOptunaSweeper(Sweeper):
         try:
             self.sweep_impl.run(arguments)
         except (Interrupted, KeyboardInterrupt) as err:
-            n, signum = err.args if isinstance(err, Interrupted) else (0, signal.SIGINT)
+            n, signum, missing = err.args if isinstance(err, Interrupted) else (0, signal.SIGINT, "")
             print(
                 f"interrupted: {n} running trial{'s' * (n != 1)} marked FAIL (interrupted); "
-                "re-run the same command to resume",
+                f"re-run the same command to resume{missing}",
                 file=sys.stderr,
                 flush=True,
             )
