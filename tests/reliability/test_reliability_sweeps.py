@@ -227,7 +227,8 @@ def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: s
     completes the grid, each point once."""
     url = sqlite(tmp_path / "sweep" / "optuna.db")
     args, running = (KILL_GRID, 1) if mode == "one job per trial" else (POPULATION, 4)
-    process = sweep(tmp_path, *args, wait=False)
+    # no periodic progress line (every 30 s without a terminal) on a loaded machine: the interruption is line 2
+    process = sweep(tmp_path, *args, "hydra.sweeper.progress_every=3600", wait=False)
     first = ""
     try:
         if mode.endswith("early"):
@@ -245,7 +246,9 @@ def test_ctrl_c_is_one_line_exit_130_and_a_rerun_resumes(tmp_path: Path, mode: s
     assert lines[0].startswith("study 'app' in sqlite:///") and len(lines) == 2, err
     assert lines[-1].startswith(INTERRUPTED.format(n=running, s="s" * (running != 1)) + "; ")
     missing = len(grid_points(args)) - len(counted(load(url)))
-    assert lines[-1].split("; ")[-1].startswith(f"{missing} of the grid's {len(grid_points(args))} points still missing")
+    assert (
+        lines[-1].split("; ")[-1].startswith(f"{missing} of the grid's {len(grid_points(args))} points still missing")
+    )
     study = load(url)
     assert not [t for t in study.trials if t.state == TrialState.RUNNING]
     interrupted = [t for t in study.trials if "discarded" in t.user_attrs]
