@@ -6,6 +6,7 @@ so the real app runs a real sweep whose jobs can only reach the study with the f
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -129,12 +130,34 @@ def test_a_password_of_any_form_is_never_written(tmp_path: Path, given: str, pas
     check_nothing_written(tmp_path, given, url, password)
 
 
-def check_nothing_written(tmp_path: Path, given: str, url: str, password: str) -> None:
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is None, reason="no submitit")
+@pytest.mark.parametrize("given", ["command line", "environment"])
+def test_submitit_job_folders_hold_no_password(tmp_path: Path, given: str) -> None:
+    """Hydra's submitit launcher, locally: the SLURM launcher's path (the launcher, its config and Hydra's state
+    pickled into `.submitit/<job>/`, each job a new process that reaches the study through $RETARGET_LAB_STORAGE),
+    without SLURM. The job processes learn the dialect from a sitecustomize."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text("import sqlitepw\n")
+    password = "sub/mit:it"  # raw: the regex mask printed and copied it
+    url = f"sqlitepw://ann:{password}@/{tmp_path}/study.db"
+    check_nothing_written(tmp_path, given, url, password, "hydra/launcher=submitit_local", path=site)
+    submitted = list((tmp_path / "sweep" / ".submitit").rglob("*_submitted.pkl"))
+    assert len(submitted) == 2  # the two jobs' pickles, checked by check_nothing_written with everything else
+    assert all(mask_url(url).encode() in p.read_bytes() for p in submitted)  # they carry the masked URL
+
+
+def check_nothing_written(
+    tmp_path: Path, given: str, url: str, password: str, *args: str, path: Path | None = None
+) -> None:
     env = {"SQLITEPW_PASSWORD": password}
+    if path is not None:
+        env["PYTHONPATH"] = f"{path}{os.pathsep}{FIXTURES}"
     if given == "command line":
-        result = app(tmp_path, f"hydra.sweeper.storage='{url}'", env=env)
+        result = app(tmp_path, f"hydra.sweeper.storage='{url}'", *args, env=env)
     elif given == "environment":
-        result = app(tmp_path, env={**env, "RETARGET_LAB_STORAGE": url})
+        result = app(tmp_path, *args, env={**env, "RETARGET_LAB_STORAGE": url})
     else:
         sweep_file = tmp_path / "conf" / "secret" / "db.yaml"
         sweep_file.parent.mkdir(parents=True)
