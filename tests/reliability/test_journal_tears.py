@@ -100,6 +100,32 @@ def test_a_torn_tail_is_cut_backed_up_and_the_study_resumes(
     assert repair_torn_tail(path) is None  # whole now: nothing to do
 
 
+def test_an_append_in_flight_is_not_a_tear(tmp_path: Path, whole: tuple[bytes, list[tuple]]) -> None:
+    """A writer holding Optuna's journal lock, half-way through its append: the repair waits for the lock and
+    then finds the record whole; nothing is cut, no backup."""
+    import threading
+
+    from optuna.storages.journal import JournalFileSymlinkLock
+
+    path = tmp_path / "optuna.journal"
+    record = whole[0][last_line_start(whole[0]) :]
+    path.write_bytes(whole[0])
+    lock = JournalFileSymlinkLock(str(path))
+    lock.acquire()
+    with open(path, "ab") as f:
+        f.write(record[:5])
+        f.flush()
+        outcome: list = []
+        repair = threading.Thread(target=lambda: outcome.append(repair_torn_tail(path)))
+        repair.start()
+        repair.join(0.5)
+        assert repair.is_alive()  # waiting for the writer's lock
+        f.write(record[5:])
+    lock.release()
+    repair.join(30)
+    assert outcome == [None] and path.read_bytes() == whole[0] + record and not list(tmp_path.glob("*.torn-*"))
+
+
 def test_a_whole_journal_is_left_alone(tmp_path: Path, whole: tuple[bytes, list[tuple]]) -> None:
     path = tmp_path / "optuna.journal"
     path.write_bytes(whole[0])

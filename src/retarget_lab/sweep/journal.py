@@ -30,6 +30,12 @@ def repair_torn_tail(path: str | Path) -> str | None:
     path = Path(path)
     if not path.is_file() or path.stat().st_size == 0:
         return None
+    try:  # a whole journal (nearly always) needs no lock: a read-only copy opens, concurrent jobs do not queue
+        keep, size = _good_length(path)
+        if keep == size:
+            return None
+    except RetargetError:  # perhaps an append in flight: decided under the lock
+        pass
     lock = JournalFileSymlinkLock(str(path))
     lock.acquire()
     try:
@@ -59,8 +65,12 @@ def _good_length(path: Path) -> tuple[int, int]:
     """(bytes up to the end of the last good record, file size); RetargetError if a bad record is followed by
     good ones."""
     offset, bad_at, bad_line = 0, None, 0
+    size = path.stat().st_size  # what is there now: a record appended meanwhile is not read half
     with open(path, "rb") as f:
         for number, line in enumerate(f, start=1):
+            if offset >= size:
+                break
+            line = line[: size - offset]
             if bad_at is not None:  # a record after the bad one: the damage is not a torn tail
                 raise RetargetError(
                     str(path),
@@ -70,7 +80,7 @@ def _good_length(path: Path) -> tuple[int, int]:
             if not _whole(line):
                 bad_at, bad_line = offset, number
             offset += len(line)
-    return (offset if bad_at is None else bad_at), offset
+    return (offset if bad_at is None else bad_at), size
 
 
 def _whole(line: bytes) -> bool:
