@@ -205,3 +205,29 @@ def test_a_password_is_masked_in_errors(tmp_path: Path) -> None:
     report = run_cli("retarget-lab-report", "--storage", url, "--out", str(tmp_path / "r"), cwd=tmp_path)
     assert report.returncode == 2 and PASSWORD not in report.stdout + report.stderr
     assert report.stderr.startswith("error: postgresql://ann:***@127.0.0.1:9/none: cannot open the storage")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("url", "given"),
+    [
+        ("postgresql://ann:pa/ss:w0rd@127.0.0.1:9/none", "command line"),
+        ("postgresql://ann:pa%2Fss%40w0rd@127.0.0.1:9/none", "environment"),
+        ("postgresql://ann@127.0.0.1:9/none?password=pa%2Fss%3Aw0rd&sslmode=disable", "environment"),
+        ("postgresql://ann:pa@ss@127.0.0.1:9/none", "command line"),  # a raw @: refused before connecting
+    ],
+)
+def test_every_form_is_masked_in_errors(tmp_path: Path, url: str, given: str) -> None:
+    """A PostgreSQL URL that is never reached (port 9): the sweeper's and the report's one-line errors hold the
+    masked URL and no form of the secret, from the command line or $RETARGET_LAB_STORAGE."""
+    env = {"RETARGET_LAB_STORAGE": url} if given == "environment" else {}
+    args = [] if env else [f"hydra.sweeper.storage='{url}'"]
+    result = run_cli("retarget-lab", "-m", f"hydra.sweep.dir={tmp_path / 'sweep'}", *GRID, *args, cwd=tmp_path, env=env)
+    forms = url_secrets(url)
+    printed = result.stdout + result.stderr
+    assert result.returncode == 2 and forms and not any(f in printed for f in forms), printed[-2000:]
+    assert result.stderr.strip().splitlines() == [result.stderr.strip()]  # one line
+    assert result.stderr.startswith("error: hydra.sweeper.storage: ") and mask_url(url) in result.stderr
+    report = run_cli("retarget-lab-report", "--storage", url, "--out", str(tmp_path / "r"), cwd=tmp_path)
+    printed = report.stdout + report.stderr
+    assert report.returncode == 2 and not any(f in printed for f in forms) and mask_url(url) in printed, printed
