@@ -43,6 +43,7 @@ from retarget_lab.sweep.ledger import (
     surplus,
 )
 from retarget_lab.sweep.trial import (
+    MEMORY_PREFIX,
     PRUNER_ATTR,
     STORAGE_ENV,
     create_trials,
@@ -50,6 +51,7 @@ from retarget_lab.sweep.trial import (
     mask_url,
     memory_storage,
     scrub,
+    storage_kind,
     write_trials,
 )
 
@@ -193,7 +195,7 @@ class OptunaSweep:
             raise RetargetError(
                 "hydra.sweeper.storage",
                 f"lost {self.shown} during the sweep ({scrub(cause(err), self.url)}); "
-                f"the trials stored so far are kept: re-run the same command to resume{self._missing()}",
+                f"the trials stored so far are kept: re-run the same command to resume{self._missing_if_local()}",
             ) from None
         finally:
             sys.unraisablehook = self.previous_unraisablehook
@@ -426,6 +428,12 @@ class OptunaSweep:
             self.console.close(final=False)  # the error (or the interruption) is the last line
             raise
         self.console.close(note=self._missing())
+
+    def _missing_if_local(self) -> str:
+        """_missing() for a storage in a file (read at once, or failing at once); a lost database server could
+        hold the error line for a connection timeout, so its line says nothing of the missing trials."""
+        local = self.url.startswith(("sqlite:", MEMORY_PREFIX)) or storage_kind(self.url) == "journal"
+        return self._missing() if local else ""
 
     def _missing(self) -> str:
         """'' when the study counts all n_trials; else '; N of ... still missing: <grid points>', for the last line.
