@@ -17,7 +17,7 @@ from optuna.samplers import BaseSampler, BruteForceSampler, CmaEsSampler, GridSa
 from optuna.storages import BaseStorage
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.sweep.trial import JOURNAL_PREFIX, open_storage, scrub, storage_kind
+from retarget_lab.sweep.trial import JOURNAL_PREFIX, check_url, open_storage, scrub, storage_kind
 
 from ._params import one_line
 from .config import SAMPLER_DEFAULTS, SamplerConf
@@ -34,6 +34,7 @@ def absolute_storage_url(url: str, where: str = "hydra.sweeper.storage") -> str:
         kind = storage_kind(url)
     except ValueError as err:
         raise RetargetError(where, str(err)) from None
+    check_url(url, where)
     prefix = ""
     if kind == "journal":
         prefix = JOURNAL_PREFIX if url.startswith(JOURNAL_PREFIX) else ""
@@ -53,6 +54,8 @@ def connect(url: str, attempts: int = 5) -> BaseStorage:
     for attempt in range(attempts):
         try:
             return open_storage(url)
+        except RetargetError:  # already one line naming the file (a journal damaged in the middle)
+            raise
         except Exception as err:  # a missing driver, a refused connection, a file that is not a database...
             # Processes opening a new storage together (workers, a report) race to create its tables and to
             # stamp its schema version ("table ... already exists", "UNIQUE constraint failed:
