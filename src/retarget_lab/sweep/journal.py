@@ -28,7 +28,12 @@ def repair_torn_tail(path: str | Path) -> str | None:
     """Cut a torn last record off journal file `path`; the warning to show (one line), or None if it was whole.
     RetargetError for a bad record in the middle (not cut), or a backup that cannot be written (nothing cut)."""
     path = Path(path)
-    if not path.is_file() or path.stat().st_size == 0:
+    if not os.path.lexists(path):
+        return None
+    from retarget_lab.io.safefile import storage_file  # here: retarget_lab.io's imports cost 0.3 s
+
+    storage_file(path)  # a FIFO or a device: refused before it is read
+    if path.stat().st_size == 0:
         return None
     try:  # a whole journal (nearly always) needs no lock: a read-only copy opens, concurrent jobs do not queue
         keep, size = _good_length(path)
@@ -64,7 +69,10 @@ def repair_torn_tail(path: str | Path) -> str | None:
 def _good_length(path: Path) -> tuple[int, int]:
     """(bytes up to the end of the last good record, file size); RetargetError if a bad record is followed by
     good ones."""
+    from retarget_lab.io.safefile import storage_file
+
     offset, bad_at, bad_line = 0, None, 0
+    storage_file(path)
     size = path.stat().st_size  # what is there now: a record appended meanwhile is not read half
     with open(path, "rb") as f:
         for number, line in enumerate(f, start=1):
