@@ -26,7 +26,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.models.online import OnlineNet
+from retarget_lab.models.online import OnlineNet, epoch_orders
 from retarget_lab.models.topology import huang_topology
 
 ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
@@ -102,6 +102,42 @@ def init_weights(sizes: Sequence[int], init: str, seed: int) -> tuple[list[np.nd
     return coefs, intercepts
 
 
+def check_initial_weights(state, sizes: Sequence[int]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """`state` as (coefs, intercepts) float64 copies, after checking it is one (W, b) pair per layer of
+    `sizes` ([n_in, *hidden, n_out]) with W (fan_in, fan_out) and b (fan_out,), all finite; a
+    RetargetError naming model.initial_weights otherwise."""
+    where = "model.initial_weights"
+    expected = ", ".join(f"({a}, {b}) + ({b},)" for a, b in zip(sizes[:-1], sizes[1:]))
+    try:
+        pairs = [(np.array(w, dtype=np.float64), np.array(b, dtype=np.float64)) for w, b in state]
+    except (TypeError, ValueError) as err:
+        raise RetargetError(where, f"must be a sequence of (W, b) pairs of numbers ({err})") from None
+    got = ", ".join(f"{w.shape} + {b.shape}" for w, b in pairs)
+    shapes_ok = len(pairs) == len(sizes) - 1 and all(
+        w.shape == (a, c) and b.shape == (c,) for (w, b), a, c in zip(pairs, sizes[:-1], sizes[1:])
+    )
+    if not shapes_ok:
+        raise RetargetError(where, f"shapes {got or 'none'} do not fit the topology {list(sizes)}: need {expected}")
+    if not all(np.isfinite(w).all() and np.isfinite(b).all() for w, b in pairs):
+        raise RetargetError(where, "holds a NaN or infinite value")
+    return [w for w, _ in pairs], [b for _, b in pairs]
+
+
+def check_sample_orders(orders, epochs: int, n: int) -> np.ndarray:
+    """`orders` as a contiguous (epochs, n) int64 array whose every row is a permutation of range(n) (rows
+    past `epochs` dropped); a RetargetError naming model.sample_orders otherwise."""
+    where = "model.sample_orders"
+    a = np.asarray(orders)
+    if a.ndim != 2 or a.shape[0] < epochs or a.shape[1] != n or not np.issubdtype(a.dtype, np.integer):
+        problem = f"need an integer array of shape ({epochs}, {n}) (epochs, training samples)"
+        raise RetargetError(where, f"{problem}, got {a.dtype} {a.shape}")
+    a = np.ascontiguousarray(a[:epochs], dtype=np.int64)
+    bad = np.flatnonzero((np.sort(a, axis=1) != np.arange(n)).any(axis=1))
+    if len(bad):
+        raise RetargetError(where, f"row {bad[0]} (epoch {bad[0] + 1}) is not a permutation of 0..{n - 1}")
+    return a
+
+
 class ANNRegressor(RegressorMixin, BaseEstimator):
     """Feed-forward network on all outputs at once. The defaults suit any scikit-learn data set; the paper's
     settings are `ANNRegressor.paper()` (`PAPER_ANN`).
@@ -125,6 +161,14 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
     seed : seeds the weight initialisation (and the online trainer's sample orders, `epoch_orders`); the same
         seed gives bitwise identical results on the CPU.
     device : "cpu" or "cuda" (or "cuda:N") for batch training; predict always runs on the CPU.
+    initial_weights : None (drawn by `init` from `seed`) or the starting state, a sequence of (W, b) per
+        layer from the input to the output layer, W of shape (fan_in, fan_out) and b of shape (fan_out,): the
+        orientation of coefs_ / intercepts_ (h_out = h_in @ W + b), so a fitted model's
+        `list(zip(coefs_, intercepts_))` restarts it. Both trainers; copied, never modified.
+    sample_orders : online trainer only (the batch trainer uses every sample at once): None (a fresh
+        permutation per epoch from `seed`, `epoch_orders`), an int (that seed for the orders alone, the
+        weights keeping `seed`), an (epochs, n_samples) int array whose row t is the permutation of the
+        training rows in epoch t (more rows are ignored), or a callable (epochs, n_samples) -> such an array.
 
     Learned: coefs_ / intercepts_ (lists of float64 arrays, (in, out) and (out,)), hidden_layers_,
     train_curve_ (train MSE after every epoch, in y's units), eval_curve_ / eval_curves_ (with eval_set),
@@ -144,6 +188,8 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         init: str = "uniform",
         seed: int = 0,
         device: str = "cpu",
+        initial_weights: Sequence[tuple] | None = None,
+        sample_orders: np.ndarray | int | Callable[[int, int], np.ndarray] | None = None,
     ) -> None:
         self.hidden = hidden
         self.activation = activation
@@ -155,6 +201,8 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         self.init = init
         self.seed = seed
         self.device = device
+        self.initial_weights = initial_weights
+        self.sample_orders = sample_orders
 
     @classmethod
     def paper(cls, **overrides) -> ANNRegressor:
@@ -195,6 +243,9 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
                 raise RetargetError("model.loss_reduction", problem)
             if self.device != "cpu":
                 raise RetargetError("model.device", "the online trainer runs on the CPU only")
+        elif self.sample_orders is not None:
+            raise RetargetError("model.sample_orders", "the batch trainer uses every sample at once; only "
+                                "trainer='online' takes sample orders")  # fmt: skip
         return torch.device(self.device)
 
     def fit(self, X, y, eval_set: tuple | dict | None = None, callback: Callback | None = None) -> ANNRegressor:
@@ -219,7 +270,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
             if evals[name][1].shape[1] != m:
                 raise RetargetError("eval_set", f"y_eval has {evals[name][1].shape[1]} outputs, y has {m}")
 
-        coefs, intercepts = init_weights([X.shape[1], *hidden, m], self.init, self.seed)
+        coefs, intercepts = self._initial_state([X.shape[1], *hidden, m])
         self.pass_curve_ = None
         if self.trainer == "online":
             eval_data = {name: (x.numpy(), y.numpy()) for name, (x, y) in evals.items()}
@@ -243,6 +294,21 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         self.y_ndim_ = y.ndim
         self._net = _MLP(self.coefs_, self.intercepts_, self.activation)  # CPU cache, from exactly the arrays
         return self
+
+    def _initial_state(self, sizes: Sequence[int]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The starting (coefs, intercepts): `initial_weights` checked against the topology and copied, or
+        drawn by `init_weights`."""
+        if self.initial_weights is None:
+            return init_weights(sizes, self.init, self.seed)
+        return check_initial_weights(self.initial_weights, sizes)
+
+    def _sample_orders(self, n: int) -> np.ndarray:
+        """The online trainer's (epochs, n) sample orders from `sample_orders` (see the class docstring)."""
+        given = self.sample_orders
+        if given is None or isinstance(given, (int, np.integer)):
+            return epoch_orders(self.seed if given is None else int(given), n, self.epochs)
+        orders = given(self.epochs, n) if callable(given) else given
+        return check_sample_orders(orders, self.epochs, n)
 
     def _train(
         self,
@@ -285,7 +351,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         net = OnlineNet(
             coefs, intercepts, self.activation, self.learning_rate, self.seed,
             np.vstack([X, *(x for x, _ in evals.values())]), np.vstack([Y, *(y for _, y in evals.values())]),
-            [len(x) for x, _ in evals.values()], self.epochs,
+            [len(x) for x, _ in evals.values()], self.epochs, self._sample_orders(len(X)),
         )  # fmt: skip
         done = 0
         for stop in range(1, self.epochs + 1) if callback else [self.epochs]:

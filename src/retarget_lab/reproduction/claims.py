@@ -247,11 +247,14 @@ def _timing(m, seed) -> dict:
 
 
 def c_p16(m, seed, sel):
+    """One ANN fit against the RBFN fit *with its shape-parameter search* (`rbfn_search_s`: the paper's RBFN
+    'to the final standard'); the fit at a fixed shape (`rbfn_fit_s`) is shown beside it, not judged."""
     t = _timing(m, seed)
-    return (t["ann_fit_s"], t["rbfn_fit_s"]), {
+    return (t["ann_fit_s"], t["rbfn_search_s"]), {
         "one ANN fit (s)": t["ann_fit_s"],
-        "one RBFN fit (s)": t["rbfn_fit_s"],
-        "ratio": t["ann_fit_s"] / t["rbfn_fit_s"],
+        "RBFN fit with shape search (s)": t["rbfn_search_s"],
+        "ratio": t["ann_fit_s"] / t["rbfn_search_s"],
+        "RBFN fit at one shape (s)": t["rbfn_fit_s"],
     }
 
 
@@ -376,7 +379,11 @@ CLAIMS: list[ClaimSpec] = [
         "P15", "final ANN and RBFN test MSE very similar (6)", "'very similar'", c_p15, R.rule_p15_final_similar, True
     ),
     ClaimSpec(
-        "P16", "RBFN trains in seconds, an ANN in minutes (6)", "seconds vs 'several minutes'", c_p16, R.rule_p16_speed
+        "P16",
+        "RBFN trains in seconds, an ANN in minutes (6)",
+        "seconds (with the shape search) vs 'several minutes'",
+        c_p16,
+        R.rule_p16_speed,
     ),
     ClaimSpec(
         "P17",
@@ -407,10 +414,16 @@ class Claim:
 
     @property
     def verdict(self) -> str:
+        """Both sessions' verdicts, each with the rule's reason (why "partly" / "does not hold") after it."""
         return (
-            f"embedded: **{self.verdict_embedded}** ({self.seeds_embedded}); rig: **{self.verdict_rig}** "
-            f"({self.seeds_rig})"
+            f"embedded: {verdict_text(self.verdict_embedded)} ({self.seeds_embedded}); rig: "
+            f"{verdict_text(self.verdict_rig)} ({self.seeds_rig})"
         )
+
+
+def verdict_text(verdict: str) -> str:
+    reason = R.reason_of(verdict)
+    return f"**{verdict}** — {reason}" if reason else f"**{verdict}**"
 
 
 def combine(values: Sequence, fn: Callable[[np.ndarray], float]):

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from retarget_lab.reproduction.claims import (
     Claim,
     md_table,
+    verdict_text,
 )
 from retarget_lab.reproduction.runs import (
     REGIONS,
@@ -93,8 +94,8 @@ def render_report(
         "",
         "MSE is in weight units (blendshape weights in [0, 1]); each number is the median [min–max] over "
         f"{len(settings.seeds)} seeds. Rows Pn select shape parameters and epochs on the test frames, as the "
-        "paper did; rows Pnv select on the validation frames. The sentence each row tests and its rule are "
-        "under *Verdict rules*.",
+        "paper did; rows Pnv select on the validation frames. A verdict other than *holds* is followed by its "
+        "rule's reason (the condition not met). The sentence each row tests and its rule are under *Verdict rules*.",
         "",
     ]
     lines.append(
@@ -165,7 +166,7 @@ def _sweep_section(from_sweeps: Sequence) -> list[str]:
     lines.append(
         md_table(
             ["#", "claim", "paper", "sweep", "ours", "verdict", "rule"],
-            [[c.id, c.claim, c.paper, c.sweep, c.shown, f"**{c.verdict}**", c.rule] for c in from_sweeps],
+            [[c.id, c.claim, c.paper, c.sweep, c.shown, verdict_text(c.verdict), c.rule] for c in from_sweeps],
         )
     )
     return lines
