@@ -7,8 +7,9 @@ embedded session's `data.seed` (or the rig session's) and the ANNs' initial weig
 selected on the test frames (the paper) and on the validation frames (honest); `rbf_kernel_study` for the seven
 kernels; `train_population` for the ANN curves of the final topologies (10-10 / 15-10 / 25) and of Huang's (with
 and without regions), sigmoid vs tanh, [0, 1] vs [-1, 1], with and without whitening and scaling; and the wall
-time of one RBFN fit against one ANN fit. Each claim's verdict comes from a pure rule in
-`retarget_lab.reproduction.rules`, applied to the medians over seeds, and to each seed for the agreement count.
+time of one ANN fit against the RBFN's fit with its shape-parameter search. Each claim's verdict comes from a pure
+rule in `retarget_lab.reproduction.rules`, applied to the medians over seeds, and to each seed for the agreement
+count.
 It writes report.md, claims.json, measurements CSVs and figures/*.png into `out`, all atomically.
 
 `retarget-lab-report --paper [SWEEP_DIR...] [--out DIR] [--quick] [--no-rig] [--seeds N]` is the command
@@ -24,6 +25,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from retarget_lab.io.run_files import atomic_write, write_csv, write_json
+from retarget_lab.reproduction import rules as R
 from retarget_lab.reproduction.claims import (
     CLAIMS,
     Claim,
@@ -84,8 +86,9 @@ def paper_report(
         "quick": quick, "seconds": seconds, "rig_skipped": rig_note or None, "settings": asdict(settings),
         "sessions": {m.name: {"description": m.description, "seconds": m.seconds, "seeds": list(m.seeds)}
                      for m in sessions},
-        "claims": [asdict(c) | {"verdict": c.verdict} for c in claims],
-        "sweep_claims": [asdict(c) for c in from_sweeps],
+        "claims": [asdict(c) | {"verdict": c.verdict, "reason_embedded": R.reason_of(c.verdict_embedded),
+                                "reason_rig": R.reason_of(c.verdict_rig)} for c in claims],
+        "sweep_claims": [asdict(c) | {"reason": R.reason_of(c.verdict)} for c in from_sweeps],
     }  # fmt: skip
     write_json(out / "claims.json", claims_json)
     command = command or _command(quick, rig, out, seeds, sweeps)
