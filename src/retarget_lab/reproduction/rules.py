@@ -342,12 +342,13 @@ def rule_p16_speed(ann_seconds: float, rbfn_seconds: float) -> Verdict:
     on the other hand, could take several minutes.' and 'it only took a few seconds to train the RBFN network
     to the final standard ... It took over a minute to train a single ANN' [6]. The RBFN's side is its fit
     *to the final standard*, i.e. with its shape-parameter search (every grid value fitted and scored), not
-    one fit at a fixed shape; the ANN's is one network's training. 'Seconds' against 'minutes' is x10 or more
+    one fit at a fixed shape; the ANN's is its fit at the final topologies (`ann_fit_s`: one network per region,
+    1500 epochs; both sides cover the three regions). 'Seconds' against 'minutes' is x10 or more
     (a few seconds against over a minute): >= x10 -> holds, >= x2 -> partly."""
     ratio = ann_seconds / rbfn_seconds if rbfn_seconds > 0 else float("inf")
     if ratio >= SECONDS_VS_MINUTES:
         return Verdict(HOLDS)
-    reason = f"one ANN fit is x{ratio:.2g} the RBFN's fit with its shape search (x{SECONDS_VS_MINUTES:g} needed)"
+    reason = f"the ANN fit is x{ratio:.2g} the RBFN's fit with its shape search (x{SECONDS_VS_MINUTES:g} needed)"
     return Verdict(PARTLY if ratio >= 2 else NOT, reason)
 
 
