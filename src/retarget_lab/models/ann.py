@@ -244,8 +244,8 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
             if self.device != "cpu":
                 raise RetargetError("model.device", "the online trainer runs on the CPU only")
         elif self.sample_orders is not None:
-            raise RetargetError("model.sample_orders", "the batch trainer uses every sample at once; only "
-                                "trainer='online' takes sample orders")  # fmt: skip
+            problem = "the batch trainer uses every sample at once; only trainer='online' takes sample orders"
+            raise RetargetError("model.sample_orders", problem)
         return torch.device(self.device)
 
     def fit(self, X, y, eval_set: tuple | dict | None = None, callback: Callback | None = None) -> ANNRegressor:
