@@ -1,12 +1,14 @@
 """The paper's figures from a sweep's tables, as PNG files (matplotlib's Agg canvas, no pyplot state).
 
-Each `plot_*` returns the path it wrote, or None when the sweep has no data for that figure (e.g. no ANN
-curves, a single kernel). Selections are made on the objective split (val by default) per region; the plotted
+Each `figure_*` returns the matplotlib Figure (tests read its legends and axes), or None when the sweep has no
+data for that figure (e.g. no ANN curves, a single kernel: a chart only for a parameter that was swept);
+`write_figures` saves them. Selections are made on the objective split (val by default) per region; the plotted
 error is the testing error, as in the paper.
 """
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Callable
 from pathlib import Path
 
@@ -64,21 +66,21 @@ def label(row: pd.Series, columns: list[str]) -> str:
 # ---------------------------------------------------------------------------- figures
 
 
+FIGURES: dict[str, Callable[[SweepTables], Figure | None]] = {}  # file stem -> figure maker, filled below
+
+
 def write_figures(tables: SweepTables, out_dir: Path) -> list[Path]:
     """Every figure the sweep has data for, into `out_dir`."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    makers: list[Callable[[SweepTables, Path], Path | None]] = [
-        plot_best_curves,
-        plot_kernels,
-        plot_shape_parameter,
-        plot_activation,
-        plot_whitening_scaling,
-        plot_epochs,
-    ]
-    return [path for make in makers if (path := make(tables, out_dir)) is not None]
+    written = []
+    for stem, make in FIGURES.items():
+        fig = make(tables)
+        if fig is not None:
+            written.append(_save(fig, out_dir / f"{stem}.png"))
+    return written
 
 
-def plot_best_curves(tables: SweepTables, out_dir: Path) -> Path | None:
+def figure_best_curves(tables: SweepTables) -> Figure | None:
     """Train and test MSE versus epoch for the best trial of each region (paper figures 6, 7 and 12)."""
     curves, trials = tables.curves, tables.trials
     curves = curves[curves["source"] == "job"] if len(curves) else curves
@@ -100,22 +102,36 @@ def plot_best_curves(tables: SweepTables, out_dir: Path) -> Path | None:
     for ax, (region, row, mine) in zip(axes, panels):
         for name, group in mine.groupby("split"):
             color, style = SPLIT_STYLE.get(str(name), ("gray", "-"))
-            ax.plot(group["epoch"], group["mse"], color=color, linestyle=style, label=f"{name}")
-        test = mine[mine["split"] == "test"]
-        if len(test):
-            low = test.loc[test["mse"].idxmin()]
-            ax.axvline(low["epoch"], color="tab:red", alpha=0.3, linewidth=1)
+            ax.plot(group["epoch"], group["mse"], color=color, linestyle=style, label=f"{name} MSE")
+        _epoch_marks(ax, mine, split)
         _style(ax, f"{region}: trial #{row['number']} ({_network(row)})", "epoch", "MSE", log=True)
-    fig.suptitle(f"Training and testing MSE per epoch (best trial per region on {split})")
-    return _save(fig, out_dir / "curves_best.png")
+    fig.suptitle(f"MSE per epoch of the trial with the lowest final {split} MSE per region")
+    return fig
 
 
-def plot_kernels(tables: SweepTables, out_dir: Path) -> Path | None:
-    """Testing MSE per RBF kernel and region (paper figures 5 and 10)."""
+def _epoch_marks(ax, mine: pd.DataFrame, split: str) -> None:
+    """The epoch where the selection split's curve is lowest (what an epoch chosen on it would be) as a
+    vertical line, and the test curve's own minimum as a cross: both named in the legend, never one for the
+    other."""
+    chosen = mine[mine["split"] == split]
+    if len(chosen):
+        at = chosen.loc[chosen["mse"].idxmin(), "epoch"]
+        ax.axvline(at, color=SPLIT_STYLE.get(split, ("gray",))[0], alpha=0.6, linewidth=1, linestyle="--",
+                   label=f"lowest {split} MSE (epoch {int(at)})")  # fmt: skip
+    test = mine[mine["split"] == "test"]
+    if len(test) and split != "test":
+        low = test.loc[test["mse"].idxmin()]
+        ax.plot([low["epoch"]], [low["mse"]], "x", color="tab:red", markersize=8,
+                label=f"test minimum (epoch {int(low['epoch'])}; not a selection)")  # fmt: skip
+
+
+def figure_kernels(tables: SweepTables) -> Figure | None:
+    """Testing MSE per RBF kernel and region (paper figures 5 and 10), kernels sorted by their mean testing MSE
+    over the regions; only when the sweep tried more than one kernel."""
     trials = tables.trials
     column = "config/model.kernel"
     rbfn = trials[trials.get("config/model.name", pd.Series(index=trials.index, dtype=object)) == "rbfn"]
-    if not len(rbfn) or column not in rbfn or not len(complete(rbfn)):
+    if not len(rbfn) or not varying(rbfn, column):
         return None
     table = kernel_table(rbfn)
     if table.empty:
@@ -125,9 +141,12 @@ def plot_kernels(tables: SweepTables, out_dir: Path) -> Path | None:
     lo, hi = kernel_intervals(rbfn, table)
     _bar_intervals(axes[0], table, lo, hi)
     _style(axes[0], "", "kernel", "testing MSE", log=bool((table.to_numpy() > 0).all()))
-    fig.suptitle(f"Testing MSE per RBF kernel and region (trial selected on {objective_split(trials)})")
+    fig.suptitle(
+        f"Testing MSE per RBF kernel and region (trial selected on {objective_split(trials)}; "
+        "kernels sorted by mean testing MSE)"
+    )
     _interval_note(fig, rbfn, lo)
-    return _save(fig, out_dir / "kernels.png")
+    return fig
 
 
 def kernel_table(trials: pd.DataFrame) -> pd.DataFrame:
@@ -137,54 +156,102 @@ def kernel_table(trials: pd.DataFrame) -> pd.DataFrame:
     for region in regions(trials):
         best = best_per(trials, region, split, "config/model.kernel")
         out[region] = best.set_index("config/model.kernel")[f"mse/test/{region}"]
-    return pd.DataFrame(out).dropna(how="all")
+    table = pd.DataFrame(out).dropna(how="all")
+    # sorted by value, not by name: the reader looks for the ranking (the mean skips a region a kernel lacks)
+    return table.loc[table.mean(axis=1).sort_values(kind="stable").index] if len(table.columns) else table
 
 
-def plot_shape_parameter(tables: SweepTables, out_dir: Path) -> Path | None:
-    """Testing (else validation) MSE versus the RBF shape parameter, per region and kernel."""
+def figure_shape_parameter(tables: SweepTables) -> Figure | None:
+    """Testing MSE versus the RBF shape parameter, per region and kernel (the trial with the best objective per
+    kernel), with its selection-split curve where the search stored one. The epsilon the trial chose (the
+    minimum of its selection split's curve, what the model uses) is a filled dot on the testing curve; the
+    testing curve's own minimum, where it differs, a cross: each named in the legend."""
     shapes, trials = tables.shape_search, tables.trials
     if not len(shapes):
         return None
-    split = "test" if (shapes["split"] == "test").any() else str(shapes["split"].iloc[0])
-    shapes = shapes[shapes["split"] == split]
-    keyed = trials.set_index(["study", "number"])["value"] if len(trials) else pd.Series(dtype=float)
+    keyed = trials.set_index(["study", "number"]) if len(trials) else pd.DataFrame()
     panel_regions = [r for r in REGION_ORDER if r in set(shapes["region"])] + sorted(
         set(shapes["region"]) - set(REGION_ORDER)
     )
     fig, axes = _panels(len(panel_regions))
+    picked_on = set()
     for ax, region in zip(axes, panel_regions):
-        mine = shapes[shapes["region"] == region]
-        for kernel, group in mine.groupby("kernel", dropna=False):
-            # one curve per kernel: the trial with the best objective among those that searched on `split`
-            runs = group[["study", "trial"]].drop_duplicates()
-            scores = [keyed.get((s, t), np.nan) for s, t in runs.itertuples(index=False)]
-            pick = runs.iloc[int(np.nanargmin(scores))] if not np.all(np.isnan(scores)) else runs.iloc[0]
-            line = group[(group["study"] == pick["study"]) & (group["trial"] == pick["trial"])]
-            line = line.sort_values("epsilon")
-            ax.plot(line["epsilon"], line["mse"], label=f"{kernel} (#{pick['trial']})")
-            low = line.loc[line["mse"].idxmin()]
-            ax.plot([low["epsilon"]], [low["mse"]], "o", color=ax.lines[-1].get_color())
-        _style(ax, region, "shape parameter (epsilon)", f"{'testing' if split == 'test' else split} MSE", log=True)
-    fig.suptitle(f"{'Testing' if split == 'test' else split.capitalize()} MSE versus the RBF shape parameter")
-    return _save(fig, out_dir / "shape_parameter.png")
+        for kernel, group in shapes[shapes["region"] == region].groupby("kernel", dropna=False):
+            line, chosen_on = _shape_lines(group, keyed, objective_split(trials) if len(trials) else "val")
+            picked_on.add(chosen_on)
+            _shape_curves(ax, kernel, line, chosen_on)
+        _shape_legend_marks(ax, picked_on)
+        _style(ax, region, "shape parameter (epsilon, scaled input units)", "MSE", log=True)
+        if _log_spaced_or_near_zero(shapes["epsilon"]):
+            ax.set_xscale("log")
+    on = "/".join(sorted(picked_on))
+    fig.suptitle(f"MSE versus the RBF shape parameter (dot: the epsilon chosen on {on}; cross: the test minimum)")
+    return fig
 
 
-def plot_activation(tables: SweepTables, out_dir: Path) -> Path | None:
+def _shape_lines(group: pd.DataFrame, keyed: pd.DataFrame, split: str) -> tuple[pd.DataFrame, str]:
+    """The search of the trial with the best objective among `group`'s trials, and the split it chose on (its
+    `model.select_on`, else the sweep's objective split)."""
+    runs = group[["study", "trial"]].drop_duplicates()
+    scores = [keyed["value"].get((s, t), np.nan) if "value" in keyed else np.nan for s, t in runs.itertuples(False)]
+    pick = runs.iloc[int(np.nanargmin(scores))] if not np.all(np.isnan(scores)) else runs.iloc[0]
+    line = group[(group["study"] == pick["study"]) & (group["trial"] == pick["trial"])].assign(trial_no=pick["trial"])
+    select_on = keyed["config/model.select_on"].get(tuple(pick), None) if "config/model.select_on" in keyed else None
+    chosen_on = str(select_on) if select_on in ("train", "val", "test") else split
+    if chosen_on not in set(line["split"]):  # a search stored on one split only chose on that one
+        chosen_on = str(line["split"].iloc[0])
+    return line.sort_values("epsilon"), chosen_on
+
+
+def _shape_curves(ax, kernel, line: pd.DataFrame, chosen_on: str) -> None:
+    shown = "test" if (line["split"] == "test").any() else chosen_on
+    test = line[line["split"] == shown]
+    (drawn,) = ax.plot(test["epsilon"], test["mse"], label=f"{kernel} (#{line['trial_no'].iloc[0]}) {shown}")
+    color = drawn.get_color()
+    crit = line[line["split"] == chosen_on]
+    if chosen_on != shown:
+        ax.plot(crit["epsilon"], crit["mse"], color=color, linestyle=":", label=f"{kernel} {chosen_on}")
+    eps = crit.loc[crit["mse"].idxmin(), "epsilon"]
+    at = test.iloc[int(np.argmin(np.abs(test["epsilon"].to_numpy(float) - eps)))]
+    ax.plot([at["epsilon"]], [at["mse"]], "o", color=color, label="_chosen")
+    low = test.loc[test["mse"].idxmin()]
+    if low["epsilon"] != at["epsilon"]:
+        ax.plot([low["epsilon"]], [low["mse"]], "x", color=color, markersize=8, label="_test minimum")
+
+
+def _shape_legend_marks(ax, picked_on: set[str]) -> None:
+    """One legend entry per kind of mark (black proxies; each curve's marks take its colour)."""
+    on = "/".join(sorted(picked_on))
+    ax.plot([], [], "o", color="black", label=f"epsilon chosen on {on} (at its test MSE)")
+    if any(line.get_label() == "_test minimum" for line in ax.lines):
+        ax.plot([], [], "x", color="black", label="test minimum (not a selection)")
+
+
+def _log_spaced_or_near_zero(values: pd.Series) -> bool:
+    """A log axis when the values are positive and span a factor of 10 or more: a grid that reaches close to
+    zero (or a log-spaced one) puts its action in a sliver of a linear axis."""
+    v = pd.to_numeric(values, errors="coerce").dropna().to_numpy(float)
+    return bool(len(v) and (v > 0).all() and v.max() / v.min() >= 10)
+
+
+def figure_activation(tables: SweepTables) -> Figure | None:
     """Sigmoid versus tanh: testing MSE of the best network of each (paper figure 9)."""
-    return _compare(tables, ["config/model.activation"], out_dir / "activation.png", "Sigmoid versus tanh")
+    return _compare(tables, ["config/model.activation"], "Sigmoid versus tanh")
 
 
-def plot_whitening_scaling(tables: SweepTables, out_dir: Path) -> Path | None:
+WHITEN_SCALE = ["config/preprocess.whiten", "config/preprocess.scale"]
+
+
+def figure_whitening_scaling(tables: SweepTables) -> Figure | None:
     """With and without whitening and scaling: testing MSE of the best trial of each (paper figure 7)."""
     return _compare(
         tables,
-        ["config/preprocess.whiten", "config/preprocess.scale"],
-        out_dir / "whitening_scaling.png",
+        WHITEN_SCALE,
         "With and without whitening and scaling",
     )
 
 
-def plot_epochs(tables: SweepTables, out_dir: Path) -> Path | None:
+def figure_epochs(tables: SweepTables) -> Figure | None:
     """Final training and testing MSE versus the number of epochs trained (the paper's refinement, 5.3)."""
     column = "config/model.epochs"
     trials = tables.trials
@@ -205,18 +272,28 @@ def plot_epochs(tables: SweepTables, out_dir: Path) -> Path | None:
         _style(ax, region, "epochs", "MSE", log=True)
     fig.suptitle("MSE after training for N epochs")
     _interval_note(fig, trials)
-    return _save(fig, out_dir / "epochs.png")
+    return fig
+
+
+FIGURES.update(
+    curves_best=figure_best_curves,
+    kernels=figure_kernels,
+    shape_parameter=figure_shape_parameter,
+    activation=figure_activation,
+    whitening_scaling=figure_whitening_scaling,
+    epochs=figure_epochs,
+)
 
 
 # ---------------------------------------------------------------------------- helpers
 
 
-def _compare(tables: SweepTables, columns: list[str], path: Path, title: str) -> Path | None:
+def _compare(tables: SweepTables, columns: list[str], title: str) -> Figure | None:
     """Per region, the best trial of each value of `columns`: its test curve if it has one, else a bar."""
     trials = tables.trials
     if not any(varying(trials, c) for c in columns):
         return None
-    columns = [c for c in columns if c in trials.columns]
+    columns = [c for c in columns if varying(trials, c)]  # a setting the sweep never changed is no axis
     split = objective_split(trials)
     curves = tables.curves
     curves = curves[(curves["source"] == "job") & (curves["split"] == "test")] if len(curves) else curves
@@ -240,13 +317,83 @@ def _compare(tables: SweepTables, columns: list[str], path: Path, title: str) ->
                     _point_intervals(ax, [end], best.loc[[row.name]], region, ax.lines[-1].get_color())
             _style(ax, region, "epoch", "testing MSE", log=True)
         else:
+            best = best.sort_values(f"mse/test/{region}", kind="stable")  # bars by value, lowest first
             heights = best.set_index(best.apply(lambda r: label(r, columns), axis=1))[f"mse/test/{region}"]
             _bars(ax, pd.DataFrame({region: heights}))
             _bar_intervals(ax, pd.DataFrame({region: heights}), *_row_intervals(best, region, heights.index))
-            _style(ax, region, "", "testing MSE")
+            _style(ax, region, "", "testing MSE", log=_log_spaced_or_near_zero(heights))
     fig.suptitle(f"{title} (best trial of each on {split})")
     _interval_note(fig, trials, last_epoch=bool(with_curves))
-    return _save(fig, path)
+    note = identical_note(trials, columns)
+    if note:
+        fig.suptitle(f"{fig.get_suptitle()}\n{note}")
+    return fig
+
+
+TIE = 1e-12  # relative: equal up to float round-off, not "close"
+
+
+def ties(trials: pd.DataFrame, columns: list[str]) -> list[list[str]]:
+    """Groups (2 or more) of settings of `columns` whose best trials have the same objective-split and test
+    MSE to TIE (relative) in every region: their bars and curves are one result drawn twice."""
+    split = objective_split(trials)
+    keys = None
+    for region in regions(trials):
+        best = best_per(trials, region, split, columns)
+        names = best.apply(lambda r: label(r, columns), axis=1).tolist()
+        values = best[[f"mse/{split}/{region}", f"mse/test/{region}"]].to_numpy(float)
+        keys = {n: [] for n in names} if keys is None else keys
+        for n, v in zip(names, values):
+            keys.setdefault(n, []).append(v)
+    if not keys:
+        return []
+    groups: list[list[str]] = []
+    for name, vals in keys.items():
+        for g in groups:
+            other = keys[g[0]]
+            if len(other) == len(vals) and all(np.allclose(a, b, rtol=TIE, atol=0) for a, b in zip(other, vals)):
+                g.append(name)
+                break
+        else:
+            groups.append([name])
+    return [g for g in groups if len(g) > 1]
+
+
+def identical_note(trials: pd.DataFrame, columns: list[str]) -> str | None:
+    """The figure's (and summary's) sentence for settings that tie: whitening followed by per-component scaling
+    is undone by it (each component is rescaled to [0, 1] whatever its variance), so it cannot change a result."""
+    groups = ties(trials, [c for c in columns if varying(trials, c)])
+    if not groups:
+        return None
+    text = "; ".join(" = ".join(g) for g in groups)
+    scale = complete(trials).get("config/preprocess.scale", pd.Series(dtype=object)).astype(str)
+    scaled = not (scale.nunique() == 1 and scale.iloc[0].lower() in ("none", "false", "nan"))
+    why = ": whitening is undone by per-component scaling" if scaled and _only_whitening_differs(groups) else ""
+    return f"identical{why} ({text}; {TIE:g} relative)"
+
+
+def _only_whitening_differs(groups: list[list[str]]) -> bool:
+    """Each group's settings differ in whiten= only, and none of them leaves the scaling off."""
+
+    def rest(name: str) -> str:
+        return ", ".join(p for p in name.split(", ") if not p.startswith("whiten="))
+
+    return all(
+        len({rest(n) for n in g}) == 1 and len({n for n in g if "whiten=" in n}) == len(g) and "scale=none" not in g[0]
+        for g in groups
+    )
+
+
+def figure_notes(tables: SweepTables) -> dict[str, str]:
+    """figure stem -> the note the figure carries about settings that tie (for summary.md's figure list)."""
+    columns = {"whitening_scaling": WHITEN_SCALE, "activation": ["config/model.activation"]}
+    notes = {}
+    for stem, cols in columns.items():
+        if any(varying(tables.trials, c) for c in cols):
+            note = identical_note(tables.trials, [c for c in cols if c in tables.trials])
+            if note:
+                notes[stem] = note
+    return notes
 
 
 # ---------------------------------------------------------------------------- interval bars
@@ -326,6 +473,16 @@ def _panels(n: int, width: float = 4.2) -> tuple[Figure, list]:
     return fig, list(axes)
 
 
+def _wrap_title(fig: Figure) -> None:
+    """Wrap the title to the figure's width: a one-panel figure's long title (with its notes) ran off both
+    edges."""
+    title = fig.get_suptitle()
+    if title:
+        width = max(40, int(fig.get_figwidth() * 10))
+        lines = [w for line in title.split("\n") for w in (textwrap.wrap(line, width) or [""])]
+        fig.suptitle("\n".join(lines), fontsize=10)
+
+
 def _bars(ax, table: pd.DataFrame) -> None:
     """Grouped bars: one group per row of `table`, one bar per column."""
     x = np.arange(len(table))
@@ -347,5 +504,6 @@ def _style(ax, title: str, xlabel: str, ylabel: str, log: bool = False) -> None:
 
 
 def _save(fig: Figure, path: Path) -> Path:
+    _wrap_title(fig)
     fig.savefig(path, dpi=DPI)
     return path

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from retarget_lab.reports.figures import best_per, complete, kernel_table, objective_split, regions
+from retarget_lab.reports.figures import best_per, complete, figure_notes, kernel_table, objective_split, regions
 from retarget_lab.reports.tables import SweepTables, rank_agreement
 
 STATES = ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
@@ -36,7 +36,10 @@ def summary_markdown(tables: SweepTables, figures: Sequence[Path] = ()) -> str:
     lines += _warnings_section(trials)
     lines += _failures(trials)
     if figures:
-        lines += ["## Figures", ""] + [f"- [{f.stem}]({f.as_posix()})" for f in figures] + [""]
+        notes = figure_notes(tables)  # what a figure draws twice is said here too, not only on the figure
+        lines += ["## Figures", ""]
+        lines += [f"- [{f.stem}]({f.as_posix()})" + (f": {notes[f.stem]}" if f.stem in notes else "") for f in figures]
+        lines += [""]
     lines += [
         "Tables (one pandas call each): `pd.read_parquet('trials.parquet')`, `curves.parquet`, "
         "`shape_search.parquet` (CSV beside the trials and shape search; curves.csv with `--curves-csv`); or "
@@ -144,7 +147,8 @@ def _kernel_section(trials: pd.DataFrame) -> list[str]:
     lines = [
         "## RBF kernels",
         "",
-        f"Testing MSE per kernel and region (the trial with the lowest {objective_split(trials)} MSE per kernel).",
+        f"Testing MSE per kernel and region (the trial with the lowest {objective_split(trials)} MSE per kernel; "
+        "sorted by the mean over the regions).",
         "",
         "| kernel | " + " | ".join(table.columns) + " |",
         "|---|" + "---|" * len(table.columns),
