@@ -130,7 +130,10 @@ def test_shape_parameter_marks_the_val_choice_and_names_the_test_minimum() -> No
     ax = F.figure_shape_parameter(_shape_tables("val")).axes[0]
     labels = _legend(ax)
     assert "epsilon chosen on val (at its test MSE)" in labels and "test minimum (not a selection)" in labels
-    assert {"multiquadric (#0) test", "multiquadric val", "gaussian (#1) test", "gaussian val"} <= set(labels)
+    assert {"multiquadric (#0) test, chosen on val", "multiquadric val", "gaussian (#1) test, chosen on val"} <= set(
+        labels
+    )
+    assert "gaussian val" in labels
     assert ax.get_xscale() == "log"
     dots = [ln for ln in ax.lines if ln.get_label() == "_chosen"]
     crosses = [ln for ln in ax.lines if ln.get_label() == "_test minimum"]

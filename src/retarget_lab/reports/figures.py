@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
 from retarget_lab.reports.tables import SweepTables
 
@@ -182,8 +183,8 @@ def figure_shape_parameter(tables: SweepTables) -> Figure | None:
             _shape_curves(ax, kernel, line, chosen_on)
         _shape_legend_marks(ax, picked_on)
         _style(ax, region, "shape parameter (epsilon, scaled input units)", "MSE", log=True)
-        if _log_spaced_or_near_zero(shapes["epsilon"]):
-            ax.set_xscale("log")
+        if _log_spaced_or_near_zero(shapes.loc[shapes["region"] == region, "epsilon"]):
+            _log_x(ax)
     on = "/".join(sorted(picked_on))
     fig.suptitle(f"MSE versus the RBF shape parameter (dot: the epsilon chosen on {on}; cross: the test minimum)")
     return fig
@@ -206,7 +207,8 @@ def _shape_lines(group: pd.DataFrame, keyed: pd.DataFrame, split: str) -> tuple[
 def _shape_curves(ax, kernel, line: pd.DataFrame, chosen_on: str) -> None:
     shown = "test" if (line["split"] == "test").any() else chosen_on
     test = line[line["split"] == shown]
-    (drawn,) = ax.plot(test["epsilon"], test["mse"], label=f"{kernel} (#{line['trial_no'].iloc[0]}) {shown}")
+    name = f"{kernel} (#{line['trial_no'].iloc[0]}) {shown}, chosen on {chosen_on}"
+    (drawn,) = ax.plot(test["epsilon"], test["mse"], label=name)
     color = drawn.get_color()
     crit = line[line["split"] == chosen_on]
     if chosen_on != shown:
@@ -222,9 +224,20 @@ def _shape_curves(ax, kernel, line: pd.DataFrame, chosen_on: str) -> None:
 def _shape_legend_marks(ax, picked_on: set[str]) -> None:
     """One legend entry per kind of mark (black proxies; each curve's marks take its colour)."""
     on = "/".join(sorted(picked_on))
-    ax.plot([], [], "o", color="black", label=f"epsilon chosen on {on} (at its test MSE)")
+    ax.plot([], [], "o", color="black", label=f"epsilon chosen on {on} (at its test MSE)" if len(picked_on) == 1
+            else "epsilon chosen (on the split its line names; at its test MSE)")  # fmt: skip
     if any(line.get_label() == "_test minimum" for line in ax.lines):
         ax.plot([], [], "x", color="black", label="test minimum (not a selection)")
+
+
+def _log_x(ax) -> None:
+    """A log x axis with plain numbers (at 1, 2 and 5 of each decade when it spans less than 30x): otherwise a
+    short span gets overlapping minor labels (2x10^-1, 3x10^-1, ...)."""
+    ax.set_xscale("log")
+    low, high = ax.dataLim.intervalx
+    ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0) if high / low < 30 else (1.0,)))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _log_spaced_or_near_zero(values: pd.Series) -> bool:
