@@ -164,7 +164,8 @@ def test_preprocessing_rbfn(tmp_path: Path) -> None:
     assert list(trials["config/preprocess.scale"]) == [scales[s] for s in trials["+sweeps/scale@preprocess"]]
     shapes = tables["shape_search"]
     assert set(shapes["region"]) == {"upper", "eyes", "lower"} and set(shapes["trial"]) == set(trials["number"])
-    assert {"kernels.png", "shape_parameter.png", "whitening_scaling.png"} <= set(tables["figures"])
+    assert {"shape_parameter.png", "whitening_scaling.png"} <= set(tables["figures"])
+    assert "kernels.png" not in tables["figures"]  # one kernel: no chart of kernels
 
 
 @pytest.mark.slow
