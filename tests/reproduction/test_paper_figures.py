@@ -104,6 +104,7 @@ def test_fig8_ann_bars_are_the_1500_epoch_numbers_not_test_minima(m) -> None:
     minima = {round(float(np.median([_curve("test", v, s).min() for s in SEEDS])), 12) for v in range(3)}
     assert set(heights) == at_1500 and not set(heights) & minima
     assert "at 1500 epochs" in ax.get_title()
+    assert {F.WHISKER, "0.1 (paper)", *F.PREPROCESSING_LABELS} <= set(_labels(ax))
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from retarget_lab.io.run_files import atomic_write
@@ -282,7 +283,17 @@ def _bars(ax, groups: Sequence[str], series: Mapping[str, list[np.ndarray]], pap
     ax.set_yscale("log")
     ax.set_ylabel("test " + MSE_LABEL)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=LEGEND)
+    _bar_legend(ax)
+
+
+WHISKER = "bar: median, whisker: min-max over seeds"
+
+
+def _bar_legend(ax) -> None:
+    """The legend of `_bars`' axes, with an entry for the whiskers (a black bar with caps)."""
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], color="black", lw=1.2, marker="_", markersize=7, markeredgewidth=1.2))
+    ax.legend([*handles], [*labels, WHISKER], fontsize=LEGEND)
 
 
 PREPROCESSING_LABELS = ("whitening + [0,1] scaling", "neither", "whitening only")
@@ -303,7 +314,7 @@ def figure8(sessions) -> Figure:
         }
         _bars(row[0], REGIONS, dict(zip(PREPROCESSING_LABELS, series.values())))
         row[0].axhline(R.ABOVE, color="black", ls="--", lw=0.8, label="0.1 (paper)")
-        row[0].legend(fontsize=LEGEND)
+        _bar_legend(row[0])
         row[0].set_title(
             f"{_seeds_note(m, True)}: ANN (Huang's topology, sigmoid) test MSE at {FINAL_EPOCHS} epochs", fontsize=9
         )
