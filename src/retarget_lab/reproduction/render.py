@@ -50,9 +50,9 @@ DATA_DIFFERENCES = [
 FIGURE_CAPTIONS = {
     "fig05_rbfn_shape.png": "Figure 5: RBFN MSE against the shape parameter per region and for the whole face",
     "fig06_ann_huang.png": "Figure 6: ANN (Huang's topology) train / val / test MSE per epoch",
-    "fig07_no_whitening.png": "Figure 7: ANN test MSE without whitening and scaling",
+    "fig07_no_whitening.png": "Figure 7: ANN train / val / test MSE without whitening and scaling",
     "fig08_preprocessing.png": "Figure 8: sensitivity of the ANN and the RBFN to preprocessing",
-    "fig09_activation.png": "Figure 9: sigmoid against tanh, [0,1] against [-1,1]",
+    "fig09_activation.png": "Figure 9: sigmoid against tanh, [0,1] against [-1,1] (val and test MSE)",
     "fig10_kernels.png": "Figure 10: the seven RBF kernels",
     "fig11_mq_linear.png": "Figure 11: multiquadric against linear",
     "fig12_final_ann.png": "Figure 12: the final ANN's MSE per epoch",
