@@ -25,10 +25,12 @@ from optuna.distributions import check_distribution_compatibility
 from optuna.trial import TrialState
 from sqlalchemy.exc import SQLAlchemyError
 
+from retarget_lab.cli.overrides import check_resolves
 from retarget_lab.errors import RetargetError
+from retarget_lab.experiments.options import TRIAL, check_sweeper, check_trial
 from retarget_lab.experiments.provenance import record_study_provenance
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER, unwritable_dir
-from retarget_lab.sweep.console import MODES, Console
+from retarget_lab.sweep.console import Console
 from retarget_lab.sweep.identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
 from retarget_lab.sweep.ledger import FAIL_REASON, OWNER, discard, holds_place, is_stale, me, surplus
 from retarget_lab.sweep.trial import (
@@ -235,27 +237,10 @@ class OptunaSweep:
                 self.config.hydra.overrides.hydra += [f"{key}.handlers=[file]", f"{key}.propagate=false"]
 
     def _check_options(self) -> None:
-        conf = self.conf
-        if conf.n_trials < 1:
-            raise RetargetError("hydra.sweeper.n_trials", f"must be at least 1, got {conf.n_trials}")
-        if conf.n_jobs < 1:
-            raise RetargetError("hydra.sweeper.n_jobs", f"must be at least 1, got {conf.n_jobs}")
-        if conf.direction not in ("minimize", "maximize"):
-            raise RetargetError("hydra.sweeper.direction", f"must be minimize or maximize, got '{conf.direction}'")
-        if not 0 <= conf.max_failure_rate <= 1:
-            raise RetargetError("hydra.sweeper.max_failure_rate", f"must lie in [0, 1], got {conf.max_failure_rate}")
-        if not conf.study_name:
-            raise RetargetError("hydra.sweeper.study_name", "must not be empty")
-        if conf.console not in MODES:
-            raise RetargetError("hydra.sweeper.console", f"must be one of {', '.join(MODES)}, got '{conf.console}'")
-        if not conf.progress_every > 0:
-            raise RetargetError("hydra.sweeper.progress_every", f"must be > 0 seconds, got {conf.progress_every}")
-        if conf.population_size is not None and (isinstance(conf.population_size, bool) or conf.population_size < 1):
-            raise RetargetError(
-                "hydra.sweeper.population_size", f"must be at least 1 (or null), got {conf.population_size}"
-            )
-        if conf.resume not in ("auto", "force"):
-            raise RetargetError("hydra.sweeper.resume", f"must be auto or force, got '{conf.resume}'")
+        """Every hydra.sweeper.* value typed and bounded (options.check_sweeper), and the sweep dir's
+        interpolations resolved, before the search space, the sampler or the storage is looked at."""
+        check_sweeper(asdict(self.conf))
+        check_resolves(self.config, ["hydra.sweep.dir"])
 
     def _n_trials(self, space: SearchSpace) -> int:
         if not self.exhaustive:
@@ -281,15 +266,18 @@ class OptunaSweep:
                 f"the job config has no block '{key}' with {', '.join(sorted(needed))} for the sweeper to fill; "
                 f"add `{key}: {{storage: null, study: null, id: null, batch: null, report_every: 10}}`",
             )
+        check_trial({k: v for k, v in block.items() if k in TRIAL}, f"{key}.")  # report_every, workers
         for param in space.params.values():
             self._check_key(param)
         # Compose one job as the launcher will: catches what the key check cannot (bad group option, type).
         first = Asked(0, 0, {name: p.points[0] if p.points else p.distribution.low for name, p in space.params.items()})
         overrides = self._population_jobs([first])[0][0] if self.conf.population else self._job_overrides(first)
         try:
-            self.config_loader.load_sweep_config(self.config, overrides)
+            job = self.config_loader.load_sweep_config(self.config, overrides)
         except Exception as err:
             raise RetargetError("hydra.sweeper.params", f"a job config cannot be composed: {one_line(err)}") from None
+        # `data.path=${oc.env:UNSET}`: every job would fail on it; ${hydra.job.num} and the like resolve in a job
+        check_resolves(job, [k for k in job if k != "hydra"], definite_only=True)
 
     def _check_key(self, param: Param) -> None:
         override = param.override

@@ -1,4 +1,10 @@
-"""The sweeper's structured config, registered as `hydra/sweeper=retarget_optuna`."""
+"""The sweeper's structured config, registered as `hydra/sweeper=retarget_optuna`.
+
+Every value field is typed `Any` here (the comment says what it holds): OmegaConf would refuse `n_trials=abc` or
+`n_jobs=1.5` at composition as a multi-line error, before the sweeper runs. The sweeper checks each value
+itself, against the one declaration of every option (`retarget_lab.experiments.options.SWEEPER`, `SAMPLER`,
+`PRUNER`), before any trial runs or the storage is touched: one line naming `hydra.sweeper.<key>`, exit 2.
+An unknown key is still refused by Hydra's composition (the node is closed), which the app reports as one line."""
 
 # No `from __future__ import annotations`: Hydra's plugin scan runs this module before it is in sys.modules,
 # where dataclasses cannot resolve string annotations; OmegaConf wants typing's Dict and Optional here.
@@ -29,13 +35,13 @@ SAMPLER_DEFAULTS = {k: v.default for k, v in SamplerConf.__dataclass_fields__.it
 class PrunerConf:
     """Which Optuna pruner stops hopeless trials, judging the values jobs report (retarget_lab.sweep.trial)."""
 
-    type: str = "none"  # median | hyperband | none (grids usually want full curves, hence off by default)
-    n_startup_trials: int = 5  # median: trials that finish before any trial is pruned
-    n_warmup_steps: int = 0  # median: steps of each trial that are never pruned
-    interval_steps: int = 1  # median: check every k-th reported step
-    min_resource: int = 1  # hyperband: steps before the first rung
+    type: Any = "none"  # median | hyperband | none (grids usually want full curves, hence off by default)
+    n_startup_trials: Any = 5  # median: trials that finish before any trial is pruned
+    n_warmup_steps: Any = 0  # median: steps of each trial that are never pruned
+    interval_steps: Any = 1  # median: check every k-th reported step
+    min_resource: Any = 1  # hyperband: steps before the first rung
     max_resource: Any = "auto"  # hyperband: the most steps a trial reports, or "auto"
-    reduction_factor: int = 3  # hyperband: 1/reduction_factor of the trials survive each rung
+    reduction_factor: Any = 3  # hyperband: 1/reduction_factor of the trials survive each rung
 
 
 @dataclass
@@ -50,14 +56,14 @@ class RetargetOptunaSweeperConf:
     params: Dict[str, Any] = field(default_factory=dict)  # noqa: UP006
     # The total number of trials the study should hold: a re-run tops up to it. COMPLETE, PRUNED and FAIL
     # trials count; trials left RUNNING by a killed sweep do not (they are marked FAIL with "discarded").
-    n_trials: int = 20
-    n_jobs: int = 1  # trials asked per batch = one launcher call; match the launcher's parallelism
-    direction: str = "minimize"  # minimize | maximize; must agree with a stored study
-    study_name: Optional[str] = "${hydra.job.name}"  # noqa: UP045 - null: the job name too
+    n_trials: Any = 20  # int
+    n_jobs: Any = 1  # int: trials asked per batch = one launcher call; match the launcher's parallelism
+    direction: Any = "minimize"  # minimize | maximize; must agree with a stored study
+    study_name: Any = "${hydra.job.name}"  # str; null: the job name too
     # As Optuna spells it: an RDB URL (sqlite:///PATH, postgresql://...), an Optuna journal file (a path ending
     # in .log or .journal; journal:PATH too), or null: in memory (nothing to resume; Hydra's basic launcher).
     # $RETARGET_LAB_STORAGE, when set, wins over this (not over hydra.sweeper.storage= on the command line).
-    storage: Optional[str] = "sqlite:///${hydra.sweep.dir}/optuna.db"  # noqa: UP045
+    storage: Any = "sqlite:///${hydra.sweep.dir}/optuna.db"  # str or null
     # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}. The keys are present (so
     # `hydra.sweeper.sampler.seed=1` overrides without a `+`) but null: make_sampler fills SamplerConf's
     # defaults into the type form, and a `_target_` sampler receives exactly the keys the sweep file sets.
@@ -67,25 +73,25 @@ class RetargetOptunaSweeperConf:
     pruner: PrunerConf = field(default_factory=PrunerConf)
     # Stop with an error once more than this fraction of the trials this run set out to run have failed
     # (0: at the first failure; 1: never).
-    max_failure_rate: float = 0.5
-    trial_key: str = "trial"  # the job config block that receives storage, study and id
+    max_failure_rate: Any = 0.5  # float
+    trial_key: Any = "trial"  # the job config block that receives storage, study and id
     # Train each batch of n_jobs asked trials as one population inside one job (docs/population_sweeps.md):
     # the job gets `<trial_key>.batch` (the trials' ids, numbers and params as JSON) instead of one id and
     # returns each trial's outcome; Hydra's per-job overhead is paid per batch. Config-group params (model=...,
     # +group@pkg=...) cannot be applied inside a job: trials that differ in them go to separate jobs.
-    population: bool = False
+    population: Any = False  # bool
     # Population mode: at most this many trials per job, so that a batch (a grid) is split into several jobs
     # that a cluster launcher (hydra/launcher=slurm) runs at once on several nodes or CPUs (docs/cluster.md).
     # null: the whole batch in one job (one per set of config-group params).
-    population_size: Optional[int] = None  # noqa: UP045
+    population_size: Any = None  # int or null
     # A re-run of a sweep whose stored configuration (everything but the swept params and `hydra`) differs
     # stops with exit 2 naming the keys (docs/sweeps.md): auto. force: add to the stored study anyway.
-    resume: str = "auto"
+    resume: Any = "auto"
     # What the sweep prints (docs/sweeps.md): progress (a live bar on a terminal, else a line every
     # progress_every seconds; jobs log to their files) | quiet (start, failures, final line) | verbose (every
     # job's log and the launcher's lines too, a line per batch; also with hydra.verbose=true).
-    console: str = "progress"
-    progress_every: float = 30.0
+    console: Any = "progress"
+    progress_every: Any = 30.0  # float
 
 
 ConfigStore.instance().store(

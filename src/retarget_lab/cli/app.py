@@ -24,12 +24,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from retarget_lab import __version__
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
-from retarget_lab.cli.overrides import check_overrides
+from retarget_lab.cli.overrides import check_overrides, check_resolves, hydra_errors_as_one_line
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.evaluation.uncertainty import bootstrap_interval
-from retarget_lab.experiments.options import check_config
+from retarget_lab.experiments.options import check_config, unknown_option
+from retarget_lab.experiments.options import seed as check_seed
 from retarget_lab.io.run_files import (
     CURVES,
     METRICS,
@@ -53,17 +54,34 @@ def load_data(data: DictConfig) -> CaptureSession:
         factory = get_method(target)
     except Exception:
         raise RetargetError("data._target_", f"cannot import {target!r}") from None
+    unknown_option("data.", spec, factory_options(factory))  # `data.sed`: named, not a TypeError or ignored
     try:
         inspect.signature(factory).bind(**spec)
     except TypeError as err:
         raise RetargetError("data", f"{target}: {err}") from None
+    if "seed" in spec:  # the factories draw from numpy with it
+        spec["seed"] = check_seed("data.seed", spec["seed"])
     return factory(**spec)
+
+
+def factory_options(factory) -> list[str]:
+    """The keyword arguments a data factory takes: its own, and those of the function its `**knobs` go to
+    (`factory.forwards_to`)."""
+    known: list[str] = []
+    while factory is not None:
+        params = inspect.signature(factory).parameters.values()
+        known += [p.name for p in params if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and p.name not in known]
+        factory = getattr(factory, "forwards_to", None) if any(p.kind == p.VAR_KEYWORD for p in params) else None
+    return known
 
 
 def experiment(cfg: DictConfig) -> float | dict:
     """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper, or, for a population
     job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    check_resolves(cfg, list(cfg.keys()))  # `data.path=${oc.env:UNSET}`: one line naming the option, not Hydra's
+    # every option's type and range, and no unknown key (one an interpolation reads is a sweep file's helper)
+    check_config(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_container(cfg, resolve=False))
     check_curves_format(cfg.curves_format)  # before training, not after
     # sweep_jobs is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
     # that stops at its data (a bad file, a missing folder) should say so at once.
@@ -71,7 +89,6 @@ def experiment(cfg: DictConfig) -> float | dict:
         from retarget_lab.experiments.sweep_jobs import run_batch
 
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
-    check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
     with claim_run_dir(out_dir, bool(cfg.overwrite), HydraConfig.get().mode == RunMode.RUN):
         session = load_data(cfg.data)
         from retarget_lab.data.poses import select_poses  # the poses.* options: which training labels to fit on
@@ -180,7 +197,8 @@ def main() -> None:
     # so that `retarget-lab -m +sweeps=...` works from any working directory, in any install.
     os.environ.setdefault("RETARGET_LAB_ROOT", str(sweeps_root()))
     try:
-        _hydra_entry()
+        with hydra_errors_as_one_line(sys.argv[1:]):  # composition and interpolation errors: one line, exit 2
+            _hydra_entry()
     except KeyboardInterrupt:  # Ctrl-C outside a sweep's loop (which ends with its own line): no traceback
         print("interrupted", file=sys.stderr)
         sys.exit(130)

@@ -460,3 +460,6 @@ def _check(**knobs) -> None:
     need(knobs, "expressiveness", is_num(expressiveness) and 0 <= expressiveness < 1, "must be a number in [0, 1)")
     block = knobs["block_seconds"]
     need(knobs, "block_seconds", is_num(block) and block > 0, "must be a positive number of seconds")
+
+
+load_rig_session.forwards_to = make_rig_session  # its **knobs: the app names an unknown data.* key

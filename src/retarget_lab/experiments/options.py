@@ -17,8 +17,10 @@ bounded by an explicit estimate of the bytes they allocate (`ann_bytes`, `shape_
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
+import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -49,6 +51,8 @@ MODEL_NAMES = ("rbfn", "ann", "krr", "gp", "rbfi")
 MAX_GRID_VALUES = 100  # a cross-validated hyper-parameter list (KRR, RBFI): each value is a leave-one-out pass
 MAX_LAYER_UNITS = 100_000  # an ANN layer wider than this is a typo, whatever the memory
 MAX_GRID_POINTS = 100_000  # shape-grid values (the paper's grid has 401)
+MAX_SEED = 2**32 - 1  # numpy's RandomState (Optuna's samplers, the legacy seeding) refuses larger or negative seeds
+MAX_WORKERS = 1024  # threads of a population job: more is a typo, whatever the machine
 
 
 def memory_budget() -> float:
@@ -93,16 +97,33 @@ def integer(low: int | None = None, high: int | None = None) -> Check:
 
     def check(where: str, v: Any) -> int:
         if not _is_int(v) or (low is not None and v < low) or (high is not None and v > high):
-            raise RetargetError(where, f"must be an integer{rng}, got {_got(v)}")
+            raise RetargetError(where, f"must be an integer{rng}, got {_got(v)}{_as_integer(v)}")
         return int(v)
 
     return check
+
+
+def _as_integer(v: Any) -> str:
+    """A hint for a whole number written as a float (`1e3`, `2.0`): integers are refused in float spelling, as
+    2.7 is, rather than cut, so the hint says how to write it."""
+    if isinstance(v, (float, np.floating)) and math.isfinite(v) and float(v).is_integer() and abs(v) < 1e16:
+        return f" (write {int(v)})"
+    return ""
+
+
+def seed(where: str, v: Any) -> int:
+    """A random seed: an integer numpy accepts everywhere (RandomState's [0, 2**32 - 1])."""
+    if not _is_int(v) or not 0 <= v <= MAX_SEED:
+        raise RetargetError(where, f"must be an integer seed in [0, {MAX_SEED}], got {_got(v)}{_as_integer(v)}")
+    return int(v)
 
 
 def number(gt: float | None = None, ge: float | None = None, le: float | None = None) -> Check:
     """A finite number with the given bounds (gt: >, ge: >=, le: <=)."""
     if gt is not None and le is not None:
         rng = f" in ({_num(gt)}, {_num(le)}]"
+    elif ge is not None and le is not None:
+        rng = f" in [{_num(ge)}, {_num(le)}]"
     else:
         rng = "".join(f" {op} {_num(b)}" for op, b in ((">", gt), (">=", ge), ("<=", le)) if b is not None)
 
@@ -229,7 +250,7 @@ ANN: dict[str, Check] = {
     "loss_reduction": choice(REDUCTIONS),
     "init": choice(INITS),
     "trainer": choice(TRAINERS),
-    "seed": integer(0),
+    "seed": seed,
     "device": device,
 }
 ANN_PARAMS = tuple(k for k in ANN if k not in ("hidden", "region_hidden"))  # ANNRegressor's, but for hidden
@@ -240,7 +261,7 @@ GP: dict[str, Check] = {
     "n_restarts": integer(0, 100),
     "length_scale_bounds": positive_range,
     "noise_bounds": positive_range,
-    "seed": integer(0),
+    "seed": seed,
 }
 RBFI: dict[str, Check] = {
     "kernel": choice(RBFI_KERNEL_NAMES, "kernel"),
@@ -259,18 +280,22 @@ def poses(where: str, v: Any) -> dict:
     unknown = sorted(set(v) - {"n", "selection", "seed"})
     if unknown:
         raise RetargetError(f"{where}.{unknown[0]}", "unknown option (known: n, selection, seed)")
-    schema = {"n": nullable(integer(2)), "selection": choice(POSE_SELECTIONS, "selection"), "seed": integer(0)}
+    schema = {"n": nullable(integer(2)), "selection": choice(POSE_SELECTIONS, "selection"), "seed": seed}
     return _apply(schema, v, f"{where}.")
 
 
 TOP: dict[str, Check] = {
     "poses": poses,
-    "seed": integer(0),
+    "seed": seed,
     "objective": choice(("train", "val", "test")),
     "region": nullable(text),
     "overwrite": boolean,
     "curves_format": choice(("parquet", "csv")),
 }
+# The sweeper's block (`trial.*`): storage, study, id and batch are filled in per job by the sweeper.
+TRIAL: dict[str, Check] = {"report_every": integer(1), "workers": integer(1, MAX_WORKERS)}
+TRIAL_FILLED = ("storage", "study", "id", "batch")
+BLOCKS = ("data", "model", "preprocess", "trial", "hydra")  # the top-level keys that are config blocks
 
 
 def _apply(schema: Mapping[str, Check], values: Mapping, prefix: str) -> dict:
@@ -281,11 +306,21 @@ def _apply(schema: Mapping[str, Check], values: Mapping, prefix: str) -> dict:
     return out
 
 
+def unknown_option(prefix: str, keys, known) -> None:
+    """Refuse the first of `keys` not in `known`, naming the closest known key when one is close (a typo:
+    `model.kernal` -> model.kernel), else listing them: an unknown key would be recorded and silently ignored."""
+    unknown = sorted(set(keys) - set(known), key=str)
+    if unknown:
+        key = str(unknown[0])
+        close = difflib.get_close_matches(key, [str(k) for k in known], n=1, cutoff=0.6)
+        hint = f"; did you mean {prefix}{close[0]}?" if close else ""
+        listed = ", ".join(str(k) for k in known)
+        raise RetargetError(f"{prefix}{key}", f"unknown option{hint} (known: {listed})")
+
+
 def check_preprocess(options: Mapping) -> dict:
     """The `preprocess.*` options, type- and range-checked; an unknown key is an error."""
-    unknown = sorted(set(options) - set(PREPROCESS))
-    if unknown:
-        raise RetargetError(f"preprocess.{unknown[0]}", f"unknown option (known: {', '.join(PREPROCESS)})")
+    unknown_option("preprocess.", options, PREPROCESS)
     return _apply(PREPROCESS, options, "preprocess.")
 
 
@@ -312,7 +347,20 @@ def check_model(spec: Mapping) -> dict:
         for hidden in layers:
             if not isinstance(hidden, str):
                 check_ann_memory(hidden, n_in=1, n_out=1, n_samples=1)  # hidden-to-hidden weights alone
+        if "epochs" in spec:  # one sample, one curve: what any data needs at least
+            check_epoch_memory(spec["epochs"], n_samples=1 if spec.get("trainer") != "batch" else 0, n_curves=1)
     return spec
+
+
+MODEL_KEYS = tuple(dict.fromkeys(k for schema in (COMMON_MODEL, *SCHEMAS.values()) for k in schema))
+
+
+def check_model_keys(spec: Mapping) -> None:
+    """No `model.*` key that no model has (`model.kernal`); a key of another model is left alone (a sweep over
+    `model` may carry both models' keys)."""
+    name = spec.get("name")
+    known = [*COMMON_MODEL, *SCHEMAS[name]] if name in SCHEMAS else list(MODEL_KEYS)
+    unknown_option("model.", [k for k in spec if k not in MODEL_KEYS], known)
 
 
 def model_options(spec: Mapping) -> dict:
@@ -323,6 +371,7 @@ def model_options(spec: Mapping) -> dict:
     name = _apply(COMMON_MODEL, spec, "model.").get("name")
     if name not in MODEL_NAMES:
         raise RetargetError("model.name", f"unknown model {_got(name)} (choose from {', '.join(MODEL_NAMES)})")
+    check_model_keys(spec)
     return check_model(group_defaults("model", name) | dict(spec))
 
 
@@ -337,11 +386,92 @@ def check_top(config: Mapping) -> dict:
     return _apply(TOP, config, "")
 
 
-def check_config(config: Mapping) -> None:
-    """Every option of a composed run config (top level, model, preprocess), before any data is loaded."""
+def check_trial(block: Mapping, prefix: str = "trial.") -> dict:
+    """The `trial.*` block: report_every and workers typed; the keys the sweeper fills; nothing else."""
+    unknown_option(prefix, block, [*TRIAL_FILLED, *TRIAL])
+    return _apply(TRIAL, {k: v for k, v in block.items() if v is not None}, prefix)
+
+
+def interpolated_keys(raw: Any) -> set[str]:
+    """The top-level keys that an interpolation `${key...}` anywhere in `raw` (a config not yet resolved) reads:
+    a sweep file's helper key (`network: {...}` read by `region: ${network.region}`) is used, not unknown."""
+    if isinstance(raw, Mapping):
+        return set().union(*(interpolated_keys(v) for v in raw.values()))
+    if isinstance(raw, (list, tuple)):
+        return set().union(*(interpolated_keys(v) for v in raw))
+    return set(re.findall(r"\$\{\s*([A-Za-z_][\w-]*)[\w.\-\[\]]*\s*\}", raw)) if isinstance(raw, str) else set()
+
+
+def check_config(config: Mapping, raw: Mapping | None = None) -> None:
+    """Every option of a composed run config (top level, model, preprocess, trial), before any data is loaded.
+    An unknown key is an error, at the top level too, unless an interpolation of `raw` (the same config
+    unresolved) reads it."""
+    unknown_option("", [k for k in config if k not in interpolated_keys(raw or {})], [*TOP, *BLOCKS])
     check_top(config)
+    check_model_keys(config.get("model") or {})
     check_model(config.get("model") or {})
     check_preprocess(config.get("preprocess") or {})
+    check_trial(config.get("trial") or {})
+
+
+# ---------------------------------------------------------------------------------------------- the sweeper
+# `hydra.sweeper.*` of hydra/sweeper=retarget_optuna (hydra_plugins.retarget_lab_sweeper.config: its fields are
+# typed Any there, so that a wrong value reaches these checks instead of OmegaConf's multi-line error).
+MAX_TRIALS = 10_000_000  # a study's trials (a million trials of a second each is 12 days)
+MAX_BATCH = 10_000  # trials asked, composed and launched together (n_jobs, population_size): each is a job config
+SAMPLER_TYPES = ("tpe", "random", "grid", "cmaes", "bruteforce")
+PRUNER_TYPES = ("median", "hyperband", "none")
+CONSOLE_MODES = ("progress", "quiet", "verbose")  # retarget_lab.sweep.console.MODES
+
+
+def resource(where: str, v: Any) -> Any:
+    return v if v == "auto" else integer(1, MAX_TRIALS)(where, v)
+
+
+SWEEPER: dict[str, Check] = {
+    "n_trials": integer(1, MAX_TRIALS),
+    "n_jobs": integer(1, MAX_BATCH),
+    "direction": choice(("minimize", "maximize"), "direction"),
+    "study_name": nullable(text),
+    "storage": nullable(text),
+    "max_failure_rate": number(ge=0, le=1),
+    "trial_key": text,
+    "population": boolean,
+    "population_size": nullable(integer(1, MAX_BATCH)),
+    "resume": choice(("auto", "force")),
+    "console": choice(CONSOLE_MODES, "console mode"),
+    "progress_every": number(gt=0),
+}
+SAMPLER: dict[str, Check] = {
+    "type": choice(SAMPLER_TYPES, "sampler"),
+    "seed": nullable(seed),
+    "n_startup_trials": integer(0, MAX_TRIALS),
+    "multivariate": boolean,
+    "constant_liar": boolean,
+}
+PRUNER: dict[str, Check] = {
+    "type": choice(PRUNER_TYPES, "pruner"),
+    "n_startup_trials": integer(0, MAX_TRIALS),
+    "n_warmup_steps": integer(0),
+    "interval_steps": integer(1),
+    "min_resource": integer(1),
+    "max_resource": resource,
+    "reduction_factor": integer(2, 1000),
+}
+
+
+def check_sweeper(conf: Mapping) -> None:
+    """Every `hydra.sweeper.*` value but `params` (the search space has its own grammar) typed and bounded; the
+    sampler's keys as SAMPLER, or, for a `_target_` class, its seed (the class checks its other arguments)."""
+    prefix = "hydra.sweeper."
+    _apply(SWEEPER, conf, prefix)
+    if isinstance(conf.get("pruner"), Mapping):
+        _apply(PRUNER, conf["pruner"], f"{prefix}pruner.")
+    sampler = conf.get("sampler")
+    if isinstance(sampler, Mapping):
+        given = {k: v for k, v in sampler.items() if v is not None}  # null: the default
+        schema = {"seed": SAMPLER["seed"]} if "_target_" in given else SAMPLER
+        _apply(schema, given, f"{prefix}sampler.")
 
 
 # ---------------------------------------------------------------------------------------------- memory
@@ -365,6 +495,22 @@ def check_ann_memory(hidden: tuple[int, ...], n_in: int, n_out: int, n_samples: 
             where,
             f"layers {list(hidden)} need about {need / 2**30:.3g} GiB, more than the "
             f"{budget / 2**30:.3g} GiB budget (RETARGET_LAB_MAX_MEMORY_GB)",
+        )
+
+
+def epoch_bytes(epochs: int, n_samples: int, n_curves: int) -> float:
+    """The arrays that grow with the epochs: the online trainer's sample orders (`epoch_orders`: (epochs, n)
+    float64 keys and their int64 argsort) and every epoch's float64 MSE on each curve (train, each eval split)."""
+    return 8.0 * epochs * (2 * n_samples + n_curves)
+
+
+def check_epoch_memory(epochs: int, n_samples: int, n_curves: int, where: str = "model.epochs") -> None:
+    need, budget = epoch_bytes(epochs, n_samples, n_curves), memory_budget()
+    if need > budget:
+        raise RetargetError(
+            where,
+            f"{epochs} epochs need about {need / 2**30:.3g} GiB for the per-epoch sample orders and curves, more "
+            f"than the {budget / 2**30:.3g} GiB budget (RETARGET_LAB_MAX_MEMORY_GB)",
         )
 
 

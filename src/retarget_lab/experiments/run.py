@@ -26,6 +26,7 @@ from retarget_lab.evaluation.uncertainty import frame_errors
 from retarget_lab.experiments.options import (
     ANN_PARAMS,
     check_ann_memory,
+    check_epoch_memory,
     check_grid_memory,
     check_top,
     model_options,
@@ -173,6 +174,8 @@ def check_fit(plan: ExperimentPlan, data: EncodedSplits) -> None:
         if not isinstance(est.hidden, str):
             where = "model.hidden" if not isinstance(rt.models, Mapping) else f"model.region_hidden.{r}"
             check_ann_memory(tuple(est.hidden), x.shape[1], y.shape[1], n_samples, where)
+        rows = len(x) if est.trainer == "online" else 0  # only the online trainer draws sample orders
+        check_epoch_memory(int(est.epochs), rows, n_curves=len(encoded))
         for split, (inputs, targets) in encoded.items():
             if not (np.isfinite(inputs[r]).all() and np.isfinite(targets[r]).all()):
                 raise RetargetError("data", f"region {r!r}: the {split!r} frames have missing markers (NaN inputs)")

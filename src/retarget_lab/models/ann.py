@@ -26,6 +26,7 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.experiments.options import seed as check_seed
 from retarget_lab.models.online import OnlineNet
 from retarget_lab.models.topology import huang_topology
 
@@ -178,6 +179,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
             raise RetargetError("model.learning_rate", f"must be > 0, got {self.learning_rate}")
         if not (isinstance(self.epochs, (int, np.integer)) and self.epochs >= 1):
             raise RetargetError("model.epochs", f"must be an integer >= 1, got {self.epochs!r}")
+        check_seed("model.seed", self.seed)  # numpy's and torch's seeding refuse negative or > 2**32 - 1
         if isinstance(self.hidden, str):
             if self.hidden != "huang":
                 raise RetargetError("model.hidden", f"must be 'huang' or a list of sizes, got {self.hidden!r}")

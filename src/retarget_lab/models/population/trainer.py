@@ -30,6 +30,7 @@ from functools import partial
 import numpy as np
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.experiments.options import check_epoch_memory
 from retarget_lab.models.ann import PAPER_ANN, ANNRegressor, init_weights
 from retarget_lab.models.online import LANES, OnlineLanes, epoch_orders
 from retarget_lab.models.population.backend import array_backend
@@ -145,6 +146,15 @@ def _check_spec(spec: NetSpec, epochs: int, device: str) -> None:
         raise RetargetError("model.hidden", f"a population needs explicit layer sizes, got {spec.hidden!r}")
     if spec.trainer == "online" and device != "cpu":
         raise RetargetError("model.device", "the online trainer runs on the CPU only")
+
+
+def _check_epoch_memory(epochs: int, lane_groups: dict[tuple, list[int]], n_nets: int, n_evals: int) -> None:
+    """The population's arrays that grow with the epochs, against the memory budget before any is allocated:
+    the sample orders of each (seed, rows) its online lanes share, and the curves (train and each eval split) of
+    every network and of every lane block (`OnlineLanes` keeps LANES columns)."""
+    rows = {(key[0], key[1] - sum(key[2])) for key in lane_groups}
+    blocks = sum(-(-len(members) // LANES) for members in lane_groups.values())
+    check_epoch_memory(epochs, sum(n for _, n in rows), (n_evals + 1) * (2 * n_nets + LANES * blocks))
 
 
 def _run_epochs(bucket: Bucket, epochs: range, curves, trained, reason, active, limits) -> None:
@@ -274,6 +284,7 @@ def train_population(
             n_eval = tuple(len(evals_data[name][i][0]) for name in names)
             key = (spec.seed, len(data[i][0]), n_eval, spec.hidden, data[i][1].shape[1], spec.activation, limits[i])
             lane_groups.setdefault(key, []).append(i)
+    _check_epoch_memory(E, lane_groups, P, len(names))
     online: list[tuple[OnlineLanes, list[int]]] = []
     orders: dict[tuple[int, int], np.ndarray] = {}
     for (seed, rows, n_eval, *_), members in lane_groups.items():
