@@ -565,7 +565,7 @@
 - id: config-seed-as-text
   overrides: [seed=abc]
   option: seed
-  problem: must be an integer >= 0, got 'abc'
+  problem: must be an integer seed in [0, 4294967295], got 'abc'
 
 - id: config-layer-size-as-text
   overrides: [model=ann, "model.hidden=[10,x]"]

@@ -316,7 +316,7 @@ def test_a_population_size_below_one_is_refused(tmp_path: Path, size: str) -> No
         "retarget-lab", "-m", *CHEAP, f"hydra.sweeper.population_size={size}", f"hydra.sweep.dir={tmp_path}"
     )
     assert result.returncode == 2
-    assert last_line(result.stderr) == f"error: hydra.sweeper.population_size: must be at least 1 (or null), got {size}"
+    assert last_line(result.stderr) == f"error: hydra.sweeper.population_size: must be an integer in [1, 10000], got {size}"
 
 
 # ---------------------------------------------------------------------------------------------- two login nodes

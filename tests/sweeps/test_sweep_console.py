@@ -118,7 +118,7 @@ def test_quiet_and_verbose(tmp_path: Path) -> None:
     assert "Launching 1 jobs locally" in verbose.stdout  # Hydra's launcher lines, and the jobs' log
     assert sum(line.startswith("trials ") for line in verbose.stderr.splitlines()) == 5  # one per batch + final
     bad = toy(tmp_path, "hydra.sweeper.console=loud")
-    assert bad.returncode == 2 and bad.stderr.startswith("error: hydra.sweeper.console: must be one of")
+    assert bad.returncode == 2 and bad.stderr.startswith("error: hydra.sweeper.console: unknown console mode")
 
 
 @pytest.mark.slow

@@ -22,7 +22,7 @@ RBFN = {"name": "rbfn"}
         (RBFN, {"stabilise": 1}, "preprocess.stabilise", "must be true or false, got 1"),
         (RBFN | {"shape_search": "no"}, {}, "model.shape_search", "must be true or false, got 'no'"),
         (ANN | {"epochs": True}, {}, "model.epochs", "must be an integer >= 1, got True"),
-        (ANN | {"epochs": 2.0}, {}, "model.epochs", "must be an integer >= 1, got 2.0"),
+        (ANN | {"epochs": 2.0}, {}, "model.epochs", "must be an integer >= 1, got 2.0 (write 2)"),
         (RBFN, {"pca_components": 2.7}, "preprocess.pca_components", "must be an integer >= 1, got 2.7"),
         (RBFN, {"pca_variance": "abc"}, "preprocess.pca_variance", "must be a number in (0, 1], got 'abc'"),
         (RBFN, {"pca_variance": float("nan")}, "preprocess.pca_variance", "must be a number in (0, 1], got nan"),
@@ -35,7 +35,7 @@ RBFN = {"name": "rbfn"}
         (ANN | {"hidden": [10, "x"]}, {}, "model.hidden[1]", "must be an integer layer size in [1, 100000], got 'x'"),
         (ANN | {"hidden": [10, 2.5]}, {}, "model.hidden[1]", "must be an integer layer size in [1, 100000], got 2.5"),
         (ANN | {"hidden": "[10,10]"}, {}, "model.hidden", "must be 'huang' or a list of layer sizes, got '[10,10]'"),
-        (ANN | {"seed": "abc"}, {}, "model.seed", "must be an integer >= 0, got 'abc'"),
+        (ANN | {"seed": "abc"}, {}, "model.seed", "must be an integer seed in [0, 4294967295], got 'abc'"),
         (ANN | {"init": "zeros"}, {}, "model.init", "unknown value 'zeros' (choose from pybrain, uniform, normal)"),
         (
             ANN | {"hidden": None, "region_hidden": {"upper": [0]}},
@@ -54,7 +54,7 @@ def test_every_option_is_typed(embedded_session, model, preprocess, where, probl
 def test_top_level_options_are_typed(embedded_session) -> None:
     with pytest.raises(RetargetError, match=r"^objective: unknown value 1"):
         run_experiment(embedded_session, model=RBFN, objective=1)
-    with pytest.raises(RetargetError, match=r"^seed: must be an integer >= 0, got 'abc'$"):
+    with pytest.raises(RetargetError, match=r"^seed: must be an integer seed in \[0, 4294967295\], got 'abc'$"):
         options.check_config({"seed": "abc", "model": RBFN, "preprocess": {}})
 
 
@@ -99,3 +99,139 @@ def test_the_declared_choices_are_the_models() -> None:
     assert options.INITS == tuple(ann.INITS) and options.REDUCTIONS == tuple(ann.REDUCTIONS)
     assert options.TRAINERS == tuple(ann.TRAINERS)
     assert options.KERNEL_NAMES == tuple(rbfn.KERNELS)
+
+
+# ---------------------------------------------------------------------------------------------- issue 25, item 6
+@pytest.mark.parametrize("value", [-1, 2**32, 10**24, 1.5, 1e3, "7", True, None])
+@pytest.mark.parametrize("where", ["seed", "model.seed", "poses.seed"])
+def test_every_seed_is_bounded_to_numpys_range(where: str, value) -> None:
+    """numpy's RandomState refuses a seed < 0 or >= 2**32 (a traceback deep in the ANN or a sampler)."""
+    model = {"name": "ann", "hidden": [3]} | ({"seed": value} if where == "model.seed" else {})
+    config = {"model": model, "preprocess": {}} | ({"seed": value} if where == "seed" else {})
+    if where == "poses.seed":
+        config["poses"] = {"n": None, "selection": "random", "seed": value}
+    with pytest.raises(RetargetError) as err:
+        options.check_config(config)
+    assert err.value.where == where and err.value.problem.startswith("must be an integer seed in [0, 4294967295]")
+    assert options.seed(where, 2**32 - 1) == 2**32 - 1 and options.seed(where, 0) == 0
+
+
+def test_whole_numbers_written_as_floats_are_refused_with_the_spelling() -> None:
+    with pytest.raises(RetargetError, match=r"^model.epochs: must be an integer >= 1, got 1000.0 \(write 1000\)$"):
+        options.check_model({"name": "ann", "epochs": 1e3})
+    with pytest.raises(RetargetError, match=r"got 2.5$"):  # a real fraction: no hint
+        options.check_model({"name": "ann", "epochs": 2.5})
+
+
+@pytest.mark.parametrize("trainer", ["online", "batch"])
+def test_epochs_are_bounded_by_the_memory_of_their_orders_and_curves(trainer: str) -> None:
+    """model.epochs=1e12 once tried a 240 TiB (epochs, n) float64 array of sample orders."""
+    assert options.epoch_bytes(1000, 33, 3) == 8.0 * 1000 * (66 + 3)
+    with pytest.raises(RetargetError, match=r"^model.epochs: 1000000000000 epochs need about [\d.e+]+ GiB"):
+        options.check_model({"name": "ann", "epochs": 10**12, "trainer": trainer})
+    options.check_model({"name": "ann", "epochs": 5000, "trainer": trainer})  # the paper's sweeps
+
+
+def test_epochs_are_bounded_with_the_real_sample_count(embedded_session, monkeypatch) -> None:
+    # 20000 epochs x 33 rows: ~10 MiB of orders, within 8 GiB but not within 1 MiB
+    monkeypatch.setenv("RETARGET_LAB_MAX_MEMORY_GB", str(1 / 1024))
+    with pytest.raises(RetargetError, match=r"^model.epochs: 20000 epochs need about"):
+        run_experiment(embedded_session, model=ANN | {"epochs": 20000, "trainer": "online"})
+
+
+def test_the_population_trainer_bounds_its_epochs(monkeypatch) -> None:
+    import numpy as np
+
+    from retarget_lab.models.population import NetSpec, train_population
+
+    monkeypatch.setenv("RETARGET_LAB_MAX_MEMORY_GB", str(1 / 1024))
+    rng = np.random.default_rng(0)
+    spec = NetSpec((3,), "sigmoid", "sgd", 0.01, "sum", "pybrain", 0, 100_000, "online")
+    with pytest.raises(RetargetError, match=r"^model.epochs: 100000 epochs need about"):
+        train_population([spec] * 3, rng.normal(size=(20, 4)), rng.normal(size=(20, 2)), epochs=100_000)
+
+
+@pytest.mark.parametrize(
+    "config, where, hint",
+    [
+        ({"model": {"name": "rbfn", "kernal": "linear"}}, "model.kernal", "did you mean model.kernel?"),
+        ({"model": {"name": "ann", "epoch": 3}}, "model.epoch", "did you mean model.epochs?"),
+        ({"model": RBFN, "preprocess": {"whitn": True}}, "preprocess.whitn", "did you mean preprocess.whiten?"),
+        ({"model": RBFN, "sed": 1}, "sed", "did you mean seed?"),
+        ({"model": RBFN, "trial": {"report_evry": 3}}, "trial.report_evry", "did you mean trial.report_every?"),
+        ({"model": RBFN, "zzz": 1}, "zzz", "unknown option (known: poses, seed"),
+    ],
+)
+def test_unknown_keys_are_refused_with_the_closest_known_one(config: dict, where: str, hint: str) -> None:
+    with pytest.raises(RetargetError) as err:
+        options.check_config(config)
+    assert err.value.where == where and hint in err.value.problem
+
+
+def test_keys_a_sweep_file_uses_are_known() -> None:
+    """A helper key that an interpolation reads (sweeps/ann_search.yaml's `network`, ann_trainers' `pairing`)
+    is used, not unknown; a key of another model is left alone (a sweep over `model` carries both)."""
+    raw = {
+        "network": {"region": "upper", "hidden": [5]},
+        "region": "${network.region}",
+        "model": {"hidden": "${network.hidden}"},
+    }
+    config = {
+        "network": {"region": "upper", "hidden": [5]},
+        "region": "upper",
+        "model": {"name": "rbfn", "hidden": [5]},
+    }
+    options.check_config(config, raw)
+    with pytest.raises(RetargetError, match=r"^network: unknown option"):
+        options.check_config(config)
+    assert options.interpolated_keys({"a": ["${b.c}", "${oc.env:X}", "x ${d[0]} ${.rel}"]}) == {"b", "d"}
+
+
+def test_trial_options_are_typed() -> None:
+    with pytest.raises(RetargetError, match=r"^trial.report_every: must be an integer >= 1, got 0$"):
+        options.check_trial({"report_every": 0})
+    with pytest.raises(RetargetError, match=r"^trial.workers: must be an integer in \[1, 1024\], got 1.5$"):
+        options.check_trial({"workers": 1.5})
+    options.check_trial({"storage": None, "study": None, "id": None, "batch": None, "report_every": 10, "workers": 2})
+
+
+@pytest.mark.parametrize(
+    "conf, where, problem",
+    [
+        ({"n_trials": "abc"}, "n_trials", "must be an integer in [1, 10000000], got 'abc'"),
+        ({"n_trials": -1}, "n_trials", "must be an integer in [1, 10000000], got -1"),
+        ({"n_jobs": 1.5}, "n_jobs", "must be an integer in [1, 10000], got 1.5"),
+        ({"n_jobs": 0}, "n_jobs", "must be an integer in [1, 10000], got 0"),
+        ({"population_size": True}, "population_size", "must be an integer in [1, 10000], got True"),
+        ({"max_failure_rate": float("nan")}, "max_failure_rate", "must be a number in [0, 1], got nan"),
+        ({"storage": 5}, "storage", "must be a non-empty string, got 5"),
+        ({"population": "yes"}, "population", "must be true or false, got 'yes'"),
+        ({"sampler": {"seed": 2**32}}, "sampler.seed", "must be an integer seed in [0, 4294967295], got 4294967296"),
+        (
+            {"sampler": {"_target_": "optuna.samplers.TPESampler", "seed": -1}},
+            "sampler.seed",
+            "must be an integer seed",
+        ),
+        ({"sampler": {"type": "tpee"}}, "sampler.type", "unknown sampler 'tpee' (choose from tpe, random, grid"),
+        ({"pruner": {"reduction_factor": 1}}, "pruner.reduction_factor", "must be an integer in [2, 1000], got 1"),
+        ({"pruner": {"max_resource": "many"}}, "pruner.max_resource", "must be an integer in [1, 10000000]"),
+    ],
+)
+def test_the_sweepers_options_are_typed(conf: dict, where: str, problem: str) -> None:
+    from dataclasses import asdict
+
+    from hydra_plugins.retarget_lab_sweeper.config import RetargetOptunaSweeperConf
+
+    options.check_sweeper(asdict(RetargetOptunaSweeperConf()))  # the defaults pass
+    with pytest.raises(RetargetError) as err:
+        options.check_sweeper(conf)
+    assert err.value.where == f"hydra.sweeper.{where}" and err.value.problem.startswith(problem)
+
+
+def test_the_declared_sweeper_choices_are_the_sweepers() -> None:
+    from hydra_plugins.retarget_lab_sweeper._study import SAMPLERS
+    from retarget_lab.sweep.console import MODES
+    from retarget_lab.sweep.trial import PRUNERS
+
+    assert options.SAMPLER_TYPES == tuple(SAMPLERS) and options.CONSOLE_MODES == tuple(MODES)
+    assert set(options.PRUNER_TYPES) == set(PRUNERS)

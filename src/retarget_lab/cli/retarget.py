@@ -89,9 +89,48 @@ def print_warnings(seen: list, printed: set[str]) -> set[str]:
     return printed
 
 
+MAX_GAP_S = 60.0  # a gap longer than a minute is no occlusion: a spline across it invents the motion
+MIN_CUTOFF = 1e-4  # of the Nyquist frequency: below it the Butterworth sections lose float64 precision
+# (measured: a cutoff of 1e-8 x the rate makes sosfiltfilt's initial conditions singular, 1e-300 Hz a traceback)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse's usage errors (a missing argument, `--smooth abc`) as one RetargetError line, not usage + error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        where, sep, problem = message.partition(": ")
+        if where.startswith("argument ") and sep:
+            raise RetargetError(where.removeprefix("argument ").split("/")[0], problem)
+        raise RetargetError(self.prog, message)
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Every float option finite and in its range (nan, inf, negative and absurd values: one line each); the
+    cutoff against each take's rate is checked again per take (`retarget_take`)."""
+    if not (np.isfinite(args.plausibility) and args.plausibility > 0):
+        raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
+    if args.uncertainty is not None and not (np.isfinite(args.uncertainty) and args.uncertainty > 0):
+        raise RetargetError("--uncertainty", f"must be a std > 0 in weight units, got {args.uncertainty}")
+    if not 0 <= args.max_gap <= MAX_GAP_S:
+        raise RetargetError("--max-gap", f"must be a number of seconds in [0, {MAX_GAP_S:g}], got {args.max_gap}")
+    if args.smooth is not None and not (np.isfinite(args.smooth) and args.smooth > 0):
+        raise RetargetError("--smooth", f"must be a cutoff frequency > 0 Hz, got {args.smooth}")
+
+
+def check_cutoff(smooth: float | None, rate: float, take: Path) -> None:
+    """The cutoff between MIN_CUTOFF x and 1 x the take's Nyquist frequency (half its rate)."""
+    nyquist = rate / 2
+    if smooth is not None and not MIN_CUTOFF * nyquist <= smooth < nyquist:
+        raise RetargetError(
+            "--smooth",
+            f"must be between {MIN_CUTOFF * nyquist:.3g} and {nyquist:g} Hz for {take} ({rate:g} Hz: "
+            f"at least {MIN_CUTOFF:g} x and below half the rate), got {smooth:g}",
+        )
+
+
 @exit_on_error
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="retarget-lab-retarget", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="retarget-lab-retarget", description=__doc__.splitlines()[0])
     parser.add_argument("model_dir", metavar="MODEL_DIR", type=Path, help="a saved model folder (model.json)")
     parser.add_argument("takes", metavar="TAKE", type=Path, nargs="+", help="C3D or TRC takes")
     parser.add_argument("--out", required=True, type=Path, help="weights.csv for one take, or a folder")
@@ -133,14 +172,7 @@ def main(argv: list[str] | None = None) -> None:
         "pinned_<region> (default: keep them; the flags say where)",
     )
     args = parser.parse_args(argv)
-    if not (np.isfinite(args.plausibility) and args.plausibility > 0):
-        raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
-    if args.uncertainty is not None and not (np.isfinite(args.uncertainty) and args.uncertainty > 0):
-        raise RetargetError("--uncertainty", f"must be a std > 0 in weight units, got {args.uncertainty}")
-    if not args.max_gap >= 0:
-        raise RetargetError("--max-gap", f"must be a number of seconds >= 0, got {args.max_gap}")
-    if args.smooth is not None and not args.smooth > 0:
-        raise RetargetError("--smooth", f"must be a cutoff frequency > 0 Hz, got {args.smooth}")
+    check_options(args)
 
     from retarget_lab.inference.extrapolation import ExtrapolationWarning
     from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, write_blender_script, write_take
@@ -157,6 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     csv_paths = output_paths(args.takes, args.out)
     for take, csv_path in zip(args.takes, csv_paths):
         labels, positions, rate, units = read_take(take)
+        check_cutoff(args.smooth, rate, take)
         positions = positions * unit_scale(units, model_units if isinstance(model_units, str) else None, take)
         started = time.perf_counter()
         with warnings.catch_warnings(record=True) as seen:
