@@ -582,6 +582,108 @@
   option: model.shape_step
   problem: the shape grid would have 4e+07 values (2 * shape_width / shape_step + 1); at most 100000 (raise shape_step)
 
+# every option typed and bounded (issue 25): seeds within numpy's range, epochs against memory, unknown keys
+# named (with the closest known one), interpolations that do not resolve, Hydra's own errors: one line each
+- id: config-seed-beyond-numpy
+  overrides: [model=ann, model.epochs=2, "seed=999999999999999999999999"]
+  option: seed
+  problem: "must be an integer seed in [0, 4294967295], got 999999999999999999999999"
+
+- id: config-seed-negative
+  overrides: [seed=-1]
+  option: seed
+  problem: "must be an integer seed in [0, 4294967295], got -1"
+
+- id: config-seed-2-to-the-32
+  overrides: [model=ann, model.seed=4294967296]
+  option: model.seed
+  problem: "must be an integer seed in [0, 4294967295], got 4294967296"
+
+- id: config-seed-fraction
+  overrides: [poses.seed=1.5]
+  option: poses.seed
+  problem: "must be an integer seed in [0, 4294967295], got 1.5"
+
+- id: config-seed-float-spelling
+  overrides: [seed=1e3]
+  option: seed
+  problem: "must be an integer seed in [0, 4294967295], got 1000.0 (write 1000)"
+
+- id: config-epochs-over-memory
+  overrides: [model=ann, model.epochs=1000000000000]
+  option: model.epochs
+  problem: 1000000000000 epochs need about 2.24e+04 GiB for the per-epoch sample orders and curves, more than the 8 GiB budget (RETARGET_LAB_MAX_MEMORY_GB)
+
+- id: config-epochs-float-spelling
+  overrides: [model=ann, model.epochs=1e3]
+  option: model.epochs
+  problem: must be an integer >= 1, got 1000.0 (write 1000)
+
+- id: config-data-path-unset-variable
+  overrides: ["data.path=${oc.env:RETARGET_LAB_TEST_UNSET}"]
+  option: data.path
+  problem: "${oc.env:RETARGET_LAB_TEST_UNSET}: environment variable RETARGET_LAB_TEST_UNSET is not set (or give a default: ${oc.env:RETARGET_LAB_TEST_UNSET,...})"
+
+- id: config-run-dir-unset-variable
+  overrides: ["hydra.run.dir=${oc.env:RETARGET_LAB_TEST_UNSET}/out"]
+  option: hydra.run.dir
+  problem: "${oc.env:RETARGET_LAB_TEST_UNSET}: environment variable RETARGET_LAB_TEST_UNSET is not set (or give a default: ${oc.env:RETARGET_LAB_TEST_UNSET,...})"
+
+- id: config-model-key-unset-variable
+  overrides: ["model.kernel=${oc.env:RETARGET_LAB_TEST_UNSET}"]
+  option: model.kernel
+  problem: "${oc.env:RETARGET_LAB_TEST_UNSET}: environment variable RETARGET_LAB_TEST_UNSET is not set (or give a default: ${oc.env:RETARGET_LAB_TEST_UNSET,...})"
+
+- id: config-interpolation-to-no-key
+  overrides: ["model.smooth=${nope}"]
+  option: model.smooth
+  problem: "${nope}: no key 'nope' in the config"
+
+- id: config-unknown-model-key
+  overrides: [+model.kernal=linear]
+  option: model.kernal
+  problem: "unknown option; did you mean model.kernel? (known: name, kernel, epsilon, smooth, shape_search, shape_width, shape_step, select_on)"
+
+- id: config-unknown-ann-key
+  overrides: [model=ann, +model.learning_rte=0.1]
+  option: model.learning_rte
+  problem: "unknown option; did you mean model.learning_rate? (known: name, hidden, region_hidden, activation, optimizer, learning_rate, epochs, loss_reduction, init, trainer, seed, device)"
+
+- id: config-unknown-top-level-key
+  overrides: [+sed=3]
+  option: sed
+  problem: "unknown option; did you mean seed? (known: poses, seed, objective, region, overwrite, curves_format, data, model, preprocess, trial, hydra)"
+
+- id: config-unknown-preprocess-key
+  overrides: [+preprocess.whitten=false]
+  option: preprocess.whitten
+  problem: "unknown option; did you mean preprocess.whiten? (known: stabilise, refine_iterations, regions, standardise, pca_variance, pca_components, whiten, scale)"
+
+- id: config-unknown-data-key
+  overrides: [+data.pth=x]
+  option: data.pth
+  problem: "unknown option; did you mean data.path? (known: path)"
+
+- id: config-report-every-zero
+  overrides: [trial.report_every=0]
+  option: trial.report_every
+  problem: must be an integer >= 1, got 0
+
+- id: config-key-not-in-config
+  overrides: [objectiv=test]
+  option: objectiv
+  problem: "unknown option; did you mean objective? (known: hydra, data, preprocess, model, seed, poses, objective, region, curves_format, overwrite, trial)"
+
+- id: config-no-such-group-option
+  overrides: [model=rbfm]
+  option: model
+  problem: "no config 'rbfm' (choose from ann, gp, krr, rbfi, rbfn)"
+
+- id: config-hydra-option-of-wrong-type
+  overrides: [hydra.job.chdir=maybe]
+  option: hydra.job.chdir
+  problem: "Value 'maybe' is not a valid bool (type str)"
+
 # labelled frames with missing markers: left out of every metric; a split left with none is an error
 - id: config-every-val-frame-unstable
   recipe: occlude_split
@@ -632,6 +734,48 @@
   overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--plausibility", "0"]
   option: --plausibility
   problem: must be a number > 0, got 0.0
+
+- id: retarget-smooth-below-precision
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--smooth", "1e-300"]
+  option: --smooth
+  problem: "must be between 0.006 and 60 Hz for {dir}/takes/happy.c3d (120 Hz: at least 0.0001 x and below half the rate), got 1e-300"
+
+- id: retarget-smooth-not-a-number
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--smooth", "abc"]
+  option: --smooth
+  problem: "invalid float value: 'abc'"
+
+- id: retarget-smooth-infinite
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--smooth", "inf"]
+  option: --smooth
+  problem: must be a cutoff frequency > 0 Hz, got inf
+
+- id: retarget-max-gap-absurd
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--max-gap", "1e300"]
+  option: --max-gap
+  problem: "must be a number of seconds in [0, 60], got 1e+300"
+
+- id: retarget-max-gap-nan
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--max-gap", "nan"]
+  option: --max-gap
+  problem: "must be a number of seconds in [0, 60], got nan"
+
+- id: retarget-uncertainty-negative
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--uncertainty", "-1"]
+  option: --uncertainty
+  problem: must be a std > 0 in weight units, got -1.0
+
+- id: retarget-unknown-flag
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--smoth", "5"]
+  option: retarget-lab-retarget
+  problem: "unrecognized arguments: --smoth 5"
 
 - id: model-unknown-kernel
   recipe: model_edit
