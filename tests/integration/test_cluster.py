@@ -316,7 +316,8 @@ def test_a_population_size_below_one_is_refused(tmp_path: Path, size: str) -> No
         "retarget-lab", "-m", *CHEAP, f"hydra.sweeper.population_size={size}", f"hydra.sweep.dir={tmp_path}"
     )
     assert result.returncode == 2
-    assert last_line(result.stderr) == f"error: hydra.sweeper.population_size: must be an integer in [1, 10000], got {size}"
+    expected = f"error: hydra.sweeper.population_size: must be an integer in [1, 10000], got {size}"
+    assert last_line(result.stderr) == expected
 
 
 # ---------------------------------------------------------------------------------------------- two login nodes

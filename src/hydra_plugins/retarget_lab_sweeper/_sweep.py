@@ -138,10 +138,11 @@ class OptunaSweep:
         problem = unwritable_dir(sweep_dir)  # before the storage, which by default lives in it
         if problem:
             raise RetargetError("hydra.sweep.dir", f"cannot create {sweep_dir}: {problem}")
+        self.shown = None  # one job is composed (and checked) without the storage, before its URL makes its folder
+        self._check_job_config(space)
         self.url = self._storage_url()
         self.shown = mask_url(self.url)  # what every message, log and job config holds (no password)
         self._hide_password()
-        self._check_job_config(space)
 
         if not (conf.console == "verbose" or self.config.hydra.get("verbose")):
             optuna.logging.set_verbosity(optuna.logging.WARNING)  # "A new study created ..." and the like

@@ -197,7 +197,8 @@ def main() -> None:
     # so that `retarget-lab -m +sweeps=...` works from any working directory, in any install.
     os.environ.setdefault("RETARGET_LAB_ROOT", str(sweeps_root()))
     try:
-        with hydra_errors_as_one_line(sys.argv[1:]):  # composition and interpolation errors: one line, exit 2
+        # composition and interpolation errors: one line, exit 2
+        with hydra_errors_as_one_line(sys.argv[1:], CONF_PACKAGE):
             _hydra_entry()
     except KeyboardInterrupt:  # Ctrl-C outside a sweep's loop (which ends with its own line): no traceback
         print("interrupted", file=sys.stderr)

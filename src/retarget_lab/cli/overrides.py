@@ -54,9 +54,10 @@ def check_overrides(argv: Sequence[str]) -> None:
 
 
 @contextmanager
-def hydra_errors_as_one_line(argv: Sequence[str]) -> Iterator[None]:
+def hydra_errors_as_one_line(argv: Sequence[str], config_module: str | None = None) -> Iterator[None]:
     """Around the call into Hydra: its config errors as one RetargetError (a user's own HYDRA_FULL_ERROR=1
-    keeps Hydra's report and traceback)."""
+    keeps Hydra's report and traceback). `config_module`: the app's primary config package (config.yaml), to
+    name the key of an interpolation error that Hydra raises without one."""
     if os.environ.get("HYDRA_FULL_ERROR") == "1":
         yield
         return
@@ -64,12 +65,12 @@ def hydra_errors_as_one_line(argv: Sequence[str]) -> Iterator[None]:
     try:
         yield
     except (HydraException, OmegaConfBaseException) as err:
-        raise hydra_error(err, argv) from None
+        raise hydra_error(err, argv, config_module) from None
     finally:
         os.environ.pop("HYDRA_FULL_ERROR", None)
 
 
-def hydra_error(err: BaseException, argv: Sequence[str] = ()) -> RetargetError:
+def hydra_error(err: BaseException, argv: Sequence[str] = (), config_module: str | None = None) -> RetargetError:
     """The option and the problem of a Hydra or OmegaConf exception, on one line."""
     if isinstance(err, MissingConfigException) and err.missing_cfg_file:
         group, _, name = err.missing_cfg_file.rpartition("/")
@@ -77,7 +78,12 @@ def hydra_error(err: BaseException, argv: Sequence[str] = ()) -> RetargetError:
     cause = err if isinstance(err, OmegaConfBaseException) else err.__cause__
     if not isinstance(cause, OmegaConfBaseException):
         return RetargetError("config", _first_line(err))
-    where = _full_key(cause, argv) or _override_reading(cause, argv) or "config"
+    where = _full_key(cause, argv) or _override_reading(cause, argv)
+    if not where and isinstance(cause, InterpolationResolutionError):
+        named = _hydra_key_failing(argv, config_module)  # e.g. the sweeper instantiated with a failing sweep dir
+        if named is not None:
+            return named
+    where = where or "config"
     if isinstance(cause, (ConfigAttributeError, ConfigKeyError)) and "not in" in _first_line(cause):
         parent = getattr(cause, "parent_node", None)
         known = [str(k) for k in parent.keys()] if isinstance(parent, DictConfig) else []
@@ -136,6 +142,29 @@ def _full_key(err: OmegaConfBaseException, argv: Sequence[str]) -> str:
         given = [a.partition("=")[0].lstrip("+") for a in argv if "=" in a]
         key = next((g for g in given if g.endswith(f".{key}")), key)
     return key
+
+
+def _hydra_key_failing(argv: Sequence[str], config_module: str | None) -> RetargetError | None:
+    """The first of Hydra's own paths (the sweep and run dirs, the sweeper's options) that does not resolve, as
+    one RetargetError: Hydra resolves the sweeper's options when it instantiates it, and its error names no key.
+    Only on that error path, the config is composed again (Hydra's compose API) to find it; None if that fails."""
+    from hydra import compose, initialize_config_module
+
+    if config_module is None:
+        return None
+    try:
+        given = get_args_parser().parse_known_args(list(argv))[0].overrides
+        parsed = OverridesParser.create().parse_overrides(given)
+        overrides = [text for text, o in zip(given, parsed) if not o.is_sweep_override()]  # as a sweep's master
+        with initialize_config_module(config_module=config_module, version_base="1.3"):
+            cfg = compose("config", overrides, return_hydra_config=True)
+    except Exception:  # noqa: BLE001 - a diagnosis only: the caller says "config"
+        return None
+    try:
+        check_resolves(cfg, ["hydra.sweep.dir", "hydra.run.dir", "hydra.sweeper"], definite_only=True)
+    except RetargetError as err:
+        return err
+    return None
 
 
 def _override_reading(err: BaseException, argv: Sequence[str]) -> str:
