@@ -10,9 +10,12 @@ Every option's default lives in the packaged config (conf/, read by `retarget_la
 `preprocess_options` complete what a caller leaves out from conf/model/<name>.yaml and conf/preprocess/paper.yaml,
 so the Python API and the app run the same experiment for the same words.
 
-Options that cost memory in proportion to their value (an ANN's layer sizes, the RBF shape grid) are also
-bounded by an explicit estimate of the bytes they allocate (`ann_bytes`, `shape_grid_bytes`) against
-`MEMORY_BUDGET` (default 8 GiB, `RETARGET_LAB_MAX_MEMORY_GB` to change it).
+Options that cost memory in proportion to their value (an ANN's layer sizes, the RBF shape grid, the epochs) are
+also bounded by an explicit estimate of the bytes they allocate (`ann_bytes`, `shape_grid_bytes`, `epoch_bytes`)
+against `memory_budget()` (default 8 GiB, `RETARGET_LAB_MAX_MEMORY_GB` to change it). Every seed lies in numpy's
+range (`seed`). An unknown key is an error naming the closest known one (`unknown_option`), at the top level too
+unless an interpolation reads it (a sweep file's helper key). The sweeper's own options (`hydra.sweeper.*`:
+`SWEEPER`, `SAMPLER`, `PRUNER`, `check_sweeper`) are declared here as well, and checked by the sweeper.
 """
 
 from __future__ import annotations
