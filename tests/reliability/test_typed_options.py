@@ -93,6 +93,11 @@ CASES = {
     "sweep dir unset variable": ([f"hydra.sweep.dir={UNSET}"], f"hydra.sweep.dir: {UNSET_PROBLEM}"),
     "storage unset variable": ([f"hydra.sweeper.storage={UNSET}"], f"hydra.sweeper.storage: {UNSET_PROBLEM}"),
     "job key unset variable": ([f"model.kernel={UNSET}"], f"model.kernel: {UNSET_PROBLEM}"),
+    # the app's own checks, on one composed job config before any trial (the task function's check_job)
+    "unknown model key": (["+model.kernal=linear"], "model.kernal: unknown option; did you mean model.kernel?"),
+    "unknown data key": (["+data.sed=3"], "data.sed: unknown option; did you mean data.seed?"),
+    "unknown top-level key": (["+sed=3"], "sed: unknown option; did you mean seed?"),
+    "seed beyond numpy": (["seed=99999999999999999999"], f"seed: {SEED}, got 99999999999999999999"),
     "job key to no key": (["model.smooth=${nope}"], "model.smooth: ${nope}: no key 'nope' in the config"),
 }
 

@@ -111,6 +111,7 @@ class OptunaSweep:
         if self.conf.study_name is None:  # hydra-optuna-sweeper's `study_name: null`
             self.conf.study_name = str(config.hydra.job.name)
         self.config = config
+        self.task_function = task_function
         self.config_loader = hydra_context.config_loader
         self.launcher = Plugins.instance().instantiate_launcher(
             hydra_context=hydra_context, task_function=task_function, config=config
@@ -279,6 +280,9 @@ class OptunaSweep:
             raise RetargetError("hydra.sweeper.params", f"a job config cannot be composed: {one_line(err)}") from None
         # `data.path=${oc.env:UNSET}`: every job would fail on it; ${hydra.job.num} and the like resolve in a job
         check_resolves(job, [k for k in job if k != "hydra"], definite_only=True)
+        check_job = getattr(self.task_function, "check_job", None)  # the app's own checks (retarget-lab's options)
+        if check_job is not None:
+            check_job(job)
 
     def _check_key(self, param: Param) -> None:
         override = param.override

@@ -170,8 +170,7 @@ def frame_error_attrs(metrics: dict) -> dict:
     return attrs
 
 
-@hydra.main(version_base="1.3", config_path=f"pkg://{CONF_PACKAGE}", config_name="config")
-def _hydra_entry(cfg: DictConfig) -> float:
+def job(cfg: DictConfig) -> float:
     try:
         return experiment(cfg)
     except RetargetError as err:
@@ -179,6 +178,35 @@ def _hydra_entry(cfg: DictConfig) -> float:
             raise  # the sweeper records it as the trial's failure reason and goes on
         print(f"error: {err}", file=sys.stderr)
         sys.exit(EXIT_USAGE)
+
+
+def check_job(job_cfg: DictConfig) -> None:
+    """What `experiment` checks before any work, on one job config the sweeper composed before any trial
+    (it calls a task function's `check_job`): a wrong option stops the sweep with one line instead of failing
+    every trial. A value that resolves only inside a job (`${hydra.job.num}`) is left to the job."""
+    keys = [k for k in job_cfg if k != "hydra"]
+    try:
+        config = {
+            k: OmegaConf.to_container(v, resolve=True) if OmegaConf.is_config(v) else v
+            for k in keys
+            for v in [job_cfg[k]]
+        }
+    except Exception:  # noqa: BLE001 - an interpolation for the job to resolve (check_resolves named the definite ones)
+        return
+    raw = OmegaConf.to_container(job_cfg, resolve=False)
+    check_config(config, {k: raw[k] for k in keys})
+    spec = dict(config.get("data") or {})
+    target = spec.pop("_target_", None)
+    if isinstance(target, str):
+        try:
+            factory = get_method(target)
+        except Exception:  # noqa: BLE001 - the job says so (load_data)
+            return
+        unknown_option("data.", spec, factory_options(factory))
+
+
+job.check_job = check_job  # type: ignore[attr-defined]
+_hydra_entry = hydra.main(version_base="1.3", config_path=f"pkg://{CONF_PACKAGE}", config_name="config")(job)
 
 
 @exit_on_error
