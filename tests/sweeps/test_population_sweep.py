@@ -195,7 +195,10 @@ def test_bad_trial_workers_fails_the_batch_with_one_line(tmp_path: Path, workers
     assert result.returncode == 2
     error = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
     assert len(error) == 1 and "Traceback" not in result.stderr
-    assert f"trial.workers: must be an integer >= 1, got {workers if workers == '0' else repr(workers)}" in error[0]
+    assert (
+        f"trial.workers: must be an integer in [1, 1024], got {workers if workers == '0' else repr(workers)}"
+        in error[0]
+    )
 
 
 def test_a_journal_storage_sweep_and_its_report(tmp_path: Path) -> None:

@@ -54,7 +54,9 @@ def load_data(data: DictConfig) -> CaptureSession:
         factory = get_method(target)
     except Exception:
         raise RetargetError("data._target_", f"cannot import {target!r}") from None
-    unknown_option("data.", spec, factory_options(factory))  # `data.sed`: named, not a TypeError or ignored
+    known = factory_options(factory)
+    if known is not None:  # `data.sed`: named, not a TypeError deep in the factory, nor ignored
+        unknown_option("data.", spec, known)
     try:
         inspect.signature(factory).bind(**spec)
     except TypeError as err:
@@ -64,15 +66,23 @@ def load_data(data: DictConfig) -> CaptureSession:
     return factory(**spec)
 
 
-def factory_options(factory) -> list[str]:
+def factory_options(factory) -> list[str] | None:
     """The keyword arguments a data factory takes: its own, and those of the function its `**knobs` go to
     (`factory.forwards_to`)."""
     known: list[str] = []
     while factory is not None:
         params = inspect.signature(factory).parameters.values()
         known += [p.name for p in params if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and p.name not in known]
-        factory = getattr(factory, "forwards_to", None) if any(p.kind == p.VAR_KEYWORD for p in params) else None
-    return known
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            return known
+        factory = getattr(factory, "forwards_to", None)
+    return None  # **kwargs that go nowhere declared: any key may be the factory's
+
+
+def added_keys(overrides) -> set[str]:
+    """The top-level keys a command line adds (`+key=`, `++key=`): an unknown one there is a typo, where a sweep
+    file's own helper key (`network`, `pairing`) is not, even when an override replaces what read it."""
+    return {o.partition("=")[0].lstrip("+").split(".")[0] for o in overrides if o.startswith("+")}
 
 
 def experiment(cfg: DictConfig) -> float | dict:
@@ -81,7 +91,8 @@ def experiment(cfg: DictConfig) -> float | dict:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     check_resolves(cfg, list(cfg.keys()))  # `data.path=${oc.env:UNSET}`: one line naming the option, not Hydra's
     # every option's type and range, and no unknown key (one an interpolation reads is a sweep file's helper)
-    check_config(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_container(cfg, resolve=False))
+    added = added_keys(HydraConfig.get().overrides.task)
+    check_config(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_container(cfg, resolve=False), added)
     check_curves_format(cfg.curves_format)  # before training, not after
     # sweep_jobs is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
     # that stops at its data (a bad file, a missing folder) should say so at once.
@@ -194,7 +205,8 @@ def check_job(job_cfg: DictConfig) -> None:
     except Exception:  # noqa: BLE001 - an interpolation for the job to resolve (check_resolves named the definite ones)
         return
     raw = OmegaConf.to_container(job_cfg, resolve=False)
-    check_config(config, {k: raw[k] for k in keys})
+    added = added_keys(OmegaConf.select(job_cfg, "hydra.overrides.task", default=None) or [])
+    check_config(config, {k: raw[k] for k in keys}, added)
     spec = dict(config.get("data") or {})
     target = spec.pop("_target_", None)
     if isinstance(target, str):
@@ -202,7 +214,9 @@ def check_job(job_cfg: DictConfig) -> None:
             factory = get_method(target)
         except Exception:  # noqa: BLE001 - the job says so (load_data)
             return
-        unknown_option("data.", spec, factory_options(factory))
+        known = factory_options(factory)
+        if known is not None:
+            unknown_option("data.", spec, known)
 
 
 job.check_job = check_job  # type: ignore[attr-defined]

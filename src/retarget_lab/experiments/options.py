@@ -24,7 +24,7 @@ import difflib
 import math
 import os
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from typing import Any
 
 import numpy as np
@@ -405,11 +405,12 @@ def interpolated_keys(raw: Any) -> set[str]:
     return set(re.findall(r"\$\{\s*([A-Za-z_][\w-]*)[\w.\-\[\]]*\s*\}", raw)) if isinstance(raw, str) else set()
 
 
-def check_config(config: Mapping, raw: Mapping | None = None) -> None:
+def check_config(config: Mapping, raw: Mapping | None = None, added: Collection[str] | None = None) -> None:
     """Every option of a composed run config (top level, model, preprocess, trial), before any data is loaded.
     An unknown key is an error, at the top level too, unless an interpolation of `raw` (the same config
-    unresolved) reads it."""
-    unknown_option("", [k for k in config if k not in interpolated_keys(raw or {})], [*TOP, *BLOCKS])
+    unresolved) reads it; with `added` (the top-level keys the command line adds), only those are checked there."""
+    top = [k for k in config if k not in interpolated_keys(raw or {}) and (added is None or k in added)]
+    unknown_option("", top, [*TOP, *BLOCKS])
     check_top(config)
     check_model_keys(config.get("model") or {})
     check_model(config.get("model") or {})
