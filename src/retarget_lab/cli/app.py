@@ -90,10 +90,10 @@ def experiment(cfg: DictConfig) -> float | dict:
     job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     check_resolves(cfg, list(cfg.keys()))  # `data.path=${oc.env:UNSET}`: one line naming the option, not Hydra's
+    check_curves_format(cfg.curves_format)  # before training, not after
     # every option's type and range, and no unknown key (one an interpolation reads is a sweep file's helper)
     added = added_keys(HydraConfig.get().overrides.task)
     check_config(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_container(cfg, resolve=False), added)
-    check_curves_format(cfg.curves_format)  # before training, not after
     # sweep_jobs is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
     # that stops at its data (a bad file, a missing folder) should say so at once.
     if cfg.trial.get("batch") is not None:
