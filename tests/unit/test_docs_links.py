@@ -206,3 +206,26 @@ def test_the_checks_find_what_they_look_for(tmp_path: Path) -> None:
     other = tmp_path / "b.md"
     other.write_text(f"# Other\n\n{para}\n")
     assert sentences(page) & sentences(other)
+
+
+def corpus_sections() -> dict[str, list[dict]]:
+    """The bad-input corpus's cases by its `# ---- kind` section comments."""
+    import yaml
+
+    text = (ROOT / "tests/bad_inputs/cases.yaml").read_text()
+    parts = re.split(r"^# -{5,} *(.*)$", text, flags=re.M)
+    return {parts[i].strip(): yaml.safe_load(parts[i + 1]) or [] for i in range(1, len(parts), 2)}
+
+
+def test_the_corpus_table_counts_the_corpus() -> None:
+    """docs/reliability.md's bad-input table and totals are the corpus's own counts, not typed ones."""
+    page = (ROOT / "docs/reliability.md").read_text()
+    sections = corpus_sections()
+    table = dict(re.findall(r"^\| ([A-Za-z0-9 ]+?) \| (\d+) \|", page, flags=re.M))
+    for kind, cases in sections.items():
+        row = next((name for name in table if name.startswith(kind)), None)
+        assert row is not None, f"reliability.md's corpus table has no row for {kind!r}"
+        assert int(table[row]) == len(cases), f"{row}: the table says {table[row]}, the corpus holds {len(cases)}"
+    everything = [case for cases in sections.values() for case in cases]
+    assert f"the corpus: {len(everything)} broken inputs" in page
+    assert f"{sum(1 for case in everything if case.get('loader'))} cases with a loader" in page

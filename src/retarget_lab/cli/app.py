@@ -26,12 +26,13 @@ from omegaconf import DictConfig, OmegaConf, read_write
 
 from retarget_lab import __version__
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
-from retarget_lab.cli.overrides import check_overrides
+from retarget_lab.cli.overrides import check_overrides, check_resolves, hydra_errors_as_one_line
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.evaluation.uncertainty import bootstrap_interval
-from retarget_lab.experiments.options import boolean, check_config
+from retarget_lab.experiments.options import boolean, check_config, unknown_option
+from retarget_lab.experiments.options import seed as check_seed
 from retarget_lab.io.run_files import (
     CURVES,
     METRICS,
@@ -56,25 +57,52 @@ def load_data(data: DictConfig) -> CaptureSession:
         factory = get_method(target)
     except Exception:
         raise RetargetError("data._target_", f"cannot import {target!r}") from None
+    known = factory_options(factory)
+    if known is not None:  # `data.sed`: named, not a TypeError deep in the factory, nor ignored
+        unknown_option("data.", spec, known)
     try:
         inspect.signature(factory).bind(**spec)
     except TypeError as err:
         raise RetargetError("data", f"{target}: {err}") from None
+    if "seed" in spec:  # the factories draw from numpy with it
+        spec["seed"] = check_seed("data.seed", spec["seed"])
     return factory(**spec)
+
+
+def factory_options(factory) -> list[str] | None:
+    """The keyword arguments a data factory takes: its own, and those of the function its `**knobs` go to
+    (`factory.forwards_to`)."""
+    known: list[str] = []
+    while factory is not None:
+        params = inspect.signature(factory).parameters.values()
+        known += [p.name for p in params if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and p.name not in known]
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            return known
+        factory = getattr(factory, "forwards_to", None)
+    return None  # **kwargs that go nowhere declared: any key may be the factory's
+
+
+def added_keys(overrides) -> set[str]:
+    """The top-level keys a command line adds (`+key=`, `++key=`): an unknown one there is a typo, where a sweep
+    file's own helper key (`network`, `pairing`) is not, even when an override replaces what read it."""
+    return {o.partition("=")[0].lstrip("+").split(".")[0] for o in overrides if o.startswith("+")}
 
 
 def experiment(cfg: DictConfig) -> float | dict:
     """The job: returns the objective (overall MSE of `cfg.objective`) for the sweeper, or, for a population
     job (`trial.batch` set by `hydra.sweeper.population=true`), every trial's outcome."""
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    check_resolves(cfg, list(cfg.keys()))  # `data.path=${oc.env:UNSET}`: one line naming the option, not Hydra's
     check_curves_format(cfg.curves_format)  # before training, not after
+    # every option's type and range, and no unknown key (one an interpolation reads is a sweep file's helper)
+    added = added_keys(HydraConfig.get().overrides.task)
+    check_config(OmegaConf.to_container(cfg, resolve=True), OmegaConf.to_container(cfg, resolve=False), added)
     # sweep_jobs is imported here, not at the top: torch and scikit-learn take ~3 s to import, and a run
     # that stops at its data (a bad file, a missing folder) should say so at once.
     if cfg.trial.get("batch") is not None:
         from retarget_lab.experiments.sweep_jobs import run_batch
 
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
-    check_config(OmegaConf.to_container(cfg, resolve=True))  # every option's type and range, before any work
     with claim_run_dir(out_dir, bool(cfg.overwrite), HydraConfig.get().mode == RunMode.RUN):
         session = load_data(cfg.data)
         from retarget_lab.data.poses import select_poses  # the poses.* options: which training labels to fit on
@@ -236,8 +264,7 @@ def frame_error_attrs(metrics: dict) -> dict:
     return attrs
 
 
-@hydra.main(version_base="1.3", config_path=f"pkg://{CONF_PACKAGE}", config_name="config")
-def _hydra_entry(cfg: DictConfig) -> float:
+def job(cfg: DictConfig) -> float:
     try:
         return experiment(cfg)
     except RetargetError as err:
@@ -245,6 +272,38 @@ def _hydra_entry(cfg: DictConfig) -> float:
             raise  # the sweeper records it as the trial's failure reason and goes on
         print(f"error: {err}", file=sys.stderr)
         sys.exit(EXIT_USAGE)
+
+
+def check_job(job_cfg: DictConfig) -> None:
+    """What `experiment` checks before any work, on one job config the sweeper composed before any trial
+    (it calls a task function's `check_job`): a wrong option stops the sweep with one line instead of failing
+    every trial. A value that resolves only inside a job (`${hydra.job.num}`) is left to the job."""
+    keys = [k for k in job_cfg if k != "hydra"]
+    try:
+        config = {
+            k: OmegaConf.to_container(v, resolve=True) if OmegaConf.is_config(v) else v
+            for k in keys
+            for v in [job_cfg[k]]
+        }
+    except Exception:  # noqa: BLE001 - an interpolation for the job to resolve (check_resolves named the definite ones)
+        return
+    raw = OmegaConf.to_container(job_cfg, resolve=False)
+    added = added_keys(OmegaConf.select(job_cfg, "hydra.overrides.task", default=None) or [])
+    check_config(config, {k: raw[k] for k in keys}, added)
+    spec = dict(config.get("data") or {})
+    target = spec.pop("_target_", None)
+    if isinstance(target, str):
+        try:
+            factory = get_method(target)
+        except Exception:  # noqa: BLE001 - the job says so (load_data)
+            return
+        known = factory_options(factory)
+        if known is not None:
+            unknown_option("data.", spec, known)
+
+
+job.check_job = check_job  # type: ignore[attr-defined]
+_hydra_entry = hydra.main(version_base="1.3", config_path=f"pkg://{CONF_PACKAGE}", config_name="config")(job)
 
 
 @exit_on_error
@@ -263,7 +322,9 @@ def main() -> None:
     # so that `retarget-lab -m +sweeps=...` works from any working directory, in any install.
     os.environ.setdefault("RETARGET_LAB_ROOT", str(sweeps_root()))
     try:
-        _hydra_entry()
+        # composition and interpolation errors: one line, exit 2
+        with hydra_errors_as_one_line(sys.argv[1:], CONF_PACKAGE):
+            _hydra_entry()
     except KeyboardInterrupt:  # Ctrl-C outside a sweep's loop (which ends with its own line): no traceback
         print("interrupted", file=sys.stderr)
         sys.exit(130)
