@@ -832,7 +832,13 @@
   command: retarget-lab-retarget
   overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--plausibility", "0"]
   option: --plausibility
-  problem: must be a number > 0, got 0.0
+  problem: must be a number in (0, 100], got 0
+
+- id: retarget-plausibility-switches-the-check-off
+  command: retarget-lab-retarget
+  overrides: ["{dir}/model", "{dir}/takes/happy.c3d", "--out", "{out}/w.csv", "--plausibility", "1e300"]
+  option: --plausibility
+  problem: must be a number in (0, 100], got 1e+300
 
 - id: retarget-smooth-below-precision
   command: retarget-lab-retarget

@@ -113,4 +113,4 @@ def test_paper_flags_only_with_paper(tmp_path: Path) -> None:
     assert done.returncode == 2 and "--paper" in done.stderr
     cmd = [sys.executable, "-m", "retarget_lab.cli.report", "--paper", "--seeds", "0"]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and done.stderr.strip() == "error: --seeds: must be at least 1, got 0"
+    assert done.returncode == 2 and done.stderr.strip() == "error: --seeds: must be an integer in [1, 100], got 0"

@@ -3,16 +3,16 @@ retarget_lab.reports.compare."""
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.errors import exit_on_error
 from retarget_lab.reports.compare import compare
 
 
 @exit_on_error
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="retarget-lab-compare", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="retarget-lab-compare", description=__doc__.split("\n\n")[0])
     p.add_argument("sources", nargs="+", type=Path, metavar="DIR", help="run or sweep folders (searched recursively)")
     p.add_argument("--out", type=Path, default=Path("compare"), help="output folder (default ./compare)")
     p.add_argument("--curves", metavar="SHAPE", default=None, help="also draw SHAPE's curves (figures/curves.png)")

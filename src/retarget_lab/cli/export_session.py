@@ -6,18 +6,19 @@ The result is a complete example of the folder format (docs/session_format.md) t
 
 from __future__ import annotations
 
-import argparse
-
+from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.errors import exit_on_error
+from retarget_lab.experiments.options import seed
 
 
 @exit_on_error
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="retarget-lab-export-session", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="retarget-lab-export-session", description=__doc__.splitlines()[0])
     parser.add_argument("out_dir", metavar="OUT_DIR", help="folder to create (must be empty or absent)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the embedded session (data.seed)")
     parser.add_argument("--overwrite", action="store_true", help="replace the session files in a non-empty folder")
     args = parser.parse_args(argv)
+    seed("--seed", args.seed)  # numpy's range: a larger one was a traceback from deep inside the generator
 
     from retarget_lab.data.embedded import make_session
     from retarget_lab.io import save_session

@@ -10,12 +10,12 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.data.reserved import is_flag_column
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io.run_files import unwritable_dir
@@ -60,7 +60,7 @@ def load_rig(spec: str, shape_names: list[str]):
 
 @exit_on_error
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="retarget-lab-preview", description=__doc__.split("\n\n")[0])
+    parser = OneLineParser(prog="retarget-lab-preview", description=__doc__.split("\n\n")[0])
     parser.add_argument("weights", type=Path, help="weights CSV from retarget-lab-retarget")
     rig_help = "'ict' (the packed ICT-FaceKit rig), an OBJ rig folder (ICT layout) or 'procedural'"
     parser.add_argument("--rig", default="procedural", help=rig_help)

@@ -19,15 +19,18 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io.run_files import unwritable_dir
 from retarget_lab.reports.figures import write_figures
 from retarget_lab.reports.summary import write_summary
 from retarget_lab.reports.tables import load_sweeps, storage_url
 
+MAX_SEEDS = 100  # about a minute of experiments per seed on 2 cores: 100 seeds is a night
+
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="retarget-lab-report", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter
     )
     p.add_argument("sweeps", nargs="*", metavar="SWEEP_DIR", help="sweep directories (each holds optuna.db)")
@@ -92,8 +95,8 @@ def paper_main(args: argparse.Namespace) -> None:
     check_out(out)
     for sweep in args.sweeps:  # before any experiment runs
         storage_url(sweep)
-    if args.seeds is not None and args.seeds < 1:
-        raise RetargetError("--seeds", f"must be at least 1, got {args.seeds}")
+    if args.seeds is not None and not 1 <= args.seeds <= MAX_SEEDS:
+        raise RetargetError("--seeds", f"must be an integer in [1, {MAX_SEEDS}], got {args.seeds}")
     written = paper_report(out, quick=args.quick, rig=not args.no_rig, seeds=args.seeds, sweeps=args.sweeps)
     print(f"wrote {len(written)} files to {out}; the report is {out / 'report.md'}", file=sys.stderr)
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S
 from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
@@ -91,25 +92,20 @@ def print_warnings(seen: list, printed: set[str]) -> set[str]:
 
 
 MAX_GAP_S = 60.0  # a gap longer than a minute is no occlusion: a spline across it invents the motion
+# At K = 100 a marker may stray its range of motion x 100 plus 5 face radii from its mean: off the head. A larger K
+# switches the check off without saying so.
+MAX_PLAUSIBILITY = 100.0
 MIN_CUTOFF = 1e-4  # of the Nyquist frequency: below it the Butterworth sections lose float64 precision
 # (measured: a cutoff of 1e-8 x the rate makes sosfiltfilt's initial conditions singular, 1e-300 Hz a traceback)
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse's usage errors (a missing argument, `--smooth abc`) as one RetargetError line, not usage + error."""
-
-    def error(self, message: str):  # type: ignore[override]
-        where, sep, problem = message.partition(": ")
-        if where.startswith("argument ") and sep:
-            raise RetargetError(where.removeprefix("argument ").split("/")[0], problem)
-        raise RetargetError(self.prog, message)
 
 
 def check_options(args: argparse.Namespace) -> None:
     """Every float option finite and in its range (nan, inf, negative and absurd values: one line each); the
     cutoff against each take's rate is checked again per take (`retarget_take`)."""
-    if not (np.isfinite(args.plausibility) and args.plausibility > 0):
-        raise RetargetError("--plausibility", f"must be a number > 0, got {args.plausibility}")
+    if not (np.isfinite(args.plausibility) and 0 < args.plausibility <= MAX_PLAUSIBILITY):
+        raise RetargetError(
+            "--plausibility", f"must be a number in (0, {MAX_PLAUSIBILITY:g}], got {args.plausibility:g}"
+        )
     if args.uncertainty is not None and not (np.isfinite(args.uncertainty) and args.uncertainty > 0):
         raise RetargetError("--uncertainty", f"must be a std > 0 in weight units, got {args.uncertainty}")
     if not 0 <= args.max_gap <= MAX_GAP_S:

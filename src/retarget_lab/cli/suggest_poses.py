@@ -3,16 +3,16 @@ to label next. The method is in retarget_lab.inference.suggest."""
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.inference.suggest import suggest_poses
 
 
 @exit_on_error
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="retarget-lab-suggest-poses", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="retarget-lab-suggest-poses", description=__doc__.splitlines()[0])
     p.add_argument("model_dir", metavar="MODEL_DIR", type=Path, help="a saved model folder (model.json)")
     p.add_argument("takes", metavar="TAKE", type=Path, nargs="+", help="C3D or TRC takes to choose frames from")
     p.add_argument("--n", type=int, default=10, help="how many frames to suggest (default 10)")
@@ -27,8 +27,8 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     if args.n < 1:
         raise RetargetError("--n", f"must be an integer >= 1, got {args.n}")
-    if not args.min_gap >= 0:
-        raise RetargetError("--min-gap", f"must be a number of seconds >= 0, got {args.min_gap}")
+    if not 0 <= args.min_gap < float("inf"):
+        raise RetargetError("--min-gap", f"must be a finite number of seconds >= 0, got {args.min_gap}")
 
     from retarget_lab.cli.retarget import unit_scale
     from retarget_lab.inference.retarget import match_markers
