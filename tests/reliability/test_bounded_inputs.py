@@ -109,17 +109,22 @@ def test_duplicate_keys_in_session_yaml_are_refused(copy) -> None:
     assert str(err.value) == f"{layout}: duplicate key 'rate' (line {n})"
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["labels.csv", "session.yaml", "takes/neutral.c3d"])
-def test_a_fifo_or_a_device_is_refused_at_once(copy, name: str) -> None:
-    path = copy / name
+def assert_fifo_and_device_refused(folder, path) -> None:
+    """`path` in session `folder` as a FIFO, then as a link to /dev/zero: one line at once, not a hang or a read
+    without end."""
     path.unlink()
     os.mkfifo(path)
-    message = capped_load(f"load_session({str(copy)!r})", seconds=20)
+    message = capped_load(f"load_session({str(folder)!r})", seconds=20)
     assert message == f"{path}: not a regular file (a FIFO, socket or device); refused"
     path.unlink()
     path.symlink_to("/dev/zero")
-    assert capped_load(f"load_session({str(copy)!r})", seconds=20) == message
+    assert capped_load(f"load_session({str(folder)!r})", seconds=20) == message
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["labels.csv", "session.yaml", "takes/neutral.c3d"])
+def test_a_fifo_or_a_device_is_refused_at_once(copy, name: str) -> None:
+    assert_fifo_and_device_refused(copy, copy / name)
 
 
 @pytest.fixture(scope="module")
@@ -186,13 +191,7 @@ def _with_truth(folder: Path) -> tuple[Path, list[str], int]:
 def test_a_truth_fifo_or_device_is_refused_at_once(copy) -> None:
     """Before, a FIFO as truth/<take>.csv hung the run and a link to /dev/zero read 22 GB."""
     path, _, _ = _with_truth(copy)
-    path.unlink()
-    os.mkfifo(path)
-    message = capped_load(f"load_session({str(copy)!r})", seconds=20)
-    assert message == f"{path}: not a regular file (a FIFO, socket or device); refused"
-    path.unlink()
-    path.symlink_to("/dev/zero")
-    assert capped_load(f"load_session({str(copy)!r})", seconds=20) == message
+    assert_fifo_and_device_refused(copy, path)
 
 
 @pytest.mark.slow
