@@ -146,10 +146,11 @@ def test_a_sweep_keeps_its_runs_warnings_off_the_console(sweeps) -> None:
     logs = "".join(p.read_text() for p in sweeps["kernels"].glob("*/app.log"))
     assert "edge of its grid" in logs
     warned = [json.loads(p.read_text())["warnings"] for p in sweeps["kernels"].glob("*/metrics.json")]
-    assert sum(bool(w) for w in warned) == int(sweeps["kernels.console"].split(" | ")[-1].split()[0])
     console = sweeps["kernels.console"]
+    counted = [part for part in console.splitlines()[-1].split(" | ") if " with warnings (" in part]
+    assert len(counted) == 1 and counted[0].endswith("with warnings (their metrics.json, job logs)")
+    assert sum(bool(w) for w in warned) == int(counted[0].split()[0])
     assert "edge of its grid" not in console
-    assert console.splitlines()[-1].endswith("with warnings (their metrics.json, job logs; retarget-lab-report)")
 
 
 def test_sweep_figures_carry_the_bootstrap_intervals(sweeps, tmp_path) -> None:

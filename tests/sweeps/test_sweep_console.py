@@ -16,7 +16,7 @@ from helpers import ROOT
 from optuna.trial import TrialState, create_trial
 
 from hydra_plugins.retarget_lab_sweeper._params import hydra_text
-from retarget_lab.sweep.console import best_text, line, shorten_batches, stats
+from retarget_lab.sweep.console import STEP_SHARE, best_text, line, shorten_batches, stats
 
 APP = ROOT / "tests" / "sweeper_app" / "app.py"
 BIN = Path(sys.executable).parent
@@ -56,7 +56,7 @@ def test_stats_count_states_and_the_share_of_running_trials() -> None:
     pruned = create_trial(state=TrialState.PRUNED)
     s = stats([trial(0, 1.0), running, failed, discarded, pruned])
     assert (s.done, s.running, s.failed, s.pruned) == (3, 1, 1, 1)
-    assert s.progress == 3.25  # 500 of 2000 steps reported
+    assert s.progress == 3 + 0.25 * STEP_SHARE  # 500 of 2000 steps reported
 
 
 def test_launcher_lines_show_how_many_trials_a_batch_holds() -> None:
@@ -102,7 +102,7 @@ def test_a_terminal_gets_one_bar(tmp_path: Path) -> None:
     assert process.wait(timeout=60) == 0
     text = out.decode()
     assert "\r" in text  # redrawn in place
-    assert FINAL in text
+    assert text.count(FINAL) == 1  # the final line once: the bar is cleared, not left above it
     assert process.stdout.read() == b""
 
 
@@ -111,12 +111,13 @@ def test_quiet_and_verbose(tmp_path: Path) -> None:
     quiet = toy(tmp_path, "hydra.sweeper.console=quiet")
     assert quiet.returncode == 0, quiet.stderr[-3000:]
     lines = quiet.stderr.splitlines()
-    assert len(lines) == 2 and lines[1].startswith(FINAL)
+    assert len(lines) == 4 and lines[1].startswith("Best parameters: {'x': ") and lines[3].startswith(FINAL)
     (tmp_path / "v").mkdir()
     verbose = toy(tmp_path / "v", "hydra.sweeper.console=verbose")
     assert verbose.returncode == 0, verbose.stderr[-3000:]
     assert "Launching 1 jobs locally" in verbose.stdout  # Hydra's launcher lines, and the jobs' log
-    assert sum(line.startswith("trials ") for line in verbose.stderr.splitlines()) == 5  # one per batch + final
+    trials_lines = [line for line in verbose.stderr.splitlines() if line.startswith("trials ")]
+    assert len(trials_lines) == 4 and trials_lines[-1].startswith(FINAL)  # one per batch but the last, + final
     bad = toy(tmp_path, "hydra.sweeper.console=loud")
     assert bad.returncode == 2 and bad.stderr.startswith("error: hydra.sweeper.console: unknown console mode")
 

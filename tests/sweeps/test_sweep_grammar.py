@@ -74,9 +74,10 @@ def test_a_lightning_template_sweep_file_runs_without_dash_m(tmp_path: Path) -> 
     for name in ("a", "b"):
         (tmp_path / name).mkdir()
         result = ok(toy(tmp_path / name, *args, multirun=False))  # no -m: hydra.mode: MULTIRUN sweeps anyway
-        assert "study 'app' in inmemory:" in result.stderr  # study_name null: the job name; storage null: memory
+        sweep = tmp_path / name / "sweep"
+        assert f"study 'app' in {sweep / 'optuna.journal'}:" in result.stderr  # study_name null: the job name;
+        # storage null: a journal in the sweep dir (hydra-optuna-sweeper's memory would leave nothing to report)
         assert result.stderr.splitlines()[-1].startswith("trials 4/4 done, 0 running, 0 failed, 0 pruned | best ")
-        assert not list((tmp_path / name / "sweep").glob("optuna.*"))  # nothing stored on disk
         runs.append(job_params(tmp_path / name / "sweep"))
     assert len(runs[0]) == 4 and runs[0] == runs[1]  # TPESampler(seed=1234): the same draws
 

@@ -10,6 +10,7 @@ import random
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from hydra.core.override_parser.types import OverrideType
 from hydra.core.plugins import Plugins
 from hydra.core.utils import JobReturn
 from hydra.types import HydraContext, TaskFunction
+from hydra.utils import get_method
 from omegaconf import DictConfig, OmegaConf, open_dict
 from optuna.distributions import check_distribution_compatibility
 from optuna.trial import TrialState
@@ -51,13 +53,13 @@ from retarget_lab.sweep.trial import (
     create_trials,
     make_pruner,
     mask_url,
-    memory_storage,
     scrub,
     storage_kind,
     write_trials,
 )
 
 from ._params import Param, SearchSpace, hydra_text, one_line, parse_search_space
+from ._results import RESULTS_FILE, report_command, result_lines, results, write_results
 from ._study import EXHAUSTIVE, absolute_storage_url, connect, make_sampler, open_study
 from .config import RetargetOptunaSweeperConf
 from .slurm_launcher import JobNotFinished
@@ -66,6 +68,7 @@ log = logging.getLogger(__name__)
 
 JOB_DIR = "job_dir"  # user attr: the job's output directory
 DEFAULT_SUBDIR = "${hydra.job.num}"
+NULL_STORAGE = "optuna.journal"  # `storage: null`: the study's journal file in the sweep dir (the report's name)
 BATCH_KEY = "batch"  # population mode: the trial block's key that receives the batch (JSON)
 _ABSENT = object()
 
@@ -141,6 +144,7 @@ class OptunaSweep:
         sampler, self.sampler_kind = make_sampler(conf.sampler)
         self.exhaustive = self.sampler_kind in EXHAUSTIVE
         self.n_trials = self._n_trials(space)
+        self.extend = self._custom_search_space()
         pruner_spec = asdict(conf.pruner)
         try:
             pruner = make_pruner(pruner_spec)
@@ -208,14 +212,15 @@ class OptunaSweep:
 
     def _storage_url(self) -> str:
         """hydra.sweeper.storage= on the command line, else $RETARGET_LAB_STORAGE, else the sweep file's (or the
-        default) storage; null: a new in-memory storage."""
+        default) storage; null (hydra-optuna-sweeper's "in memory"): a journal file in the sweep dir, which the
+        report and a re-run find, and any launcher's jobs reach."""
         overrides = self.config.hydra.overrides.hydra
         on_command_line = any(o.lstrip("+").startswith("hydra.sweeper.storage=") for o in overrides)
         from_env = os.environ.get(STORAGE_ENV)
         if from_env and not on_command_line:
             return absolute_storage_url(from_env, where=STORAGE_ENV)
         if self.conf.storage is None:
-            return memory_storage()
+            return absolute_storage_url(str(Path(self.config.hydra.sweep.dir) / NULL_STORAGE))
         return absolute_storage_url(self.conf.storage)
 
     def _hide_password(self) -> None:
@@ -256,6 +261,21 @@ class OptunaSweep:
         interpolations resolved, before the search space, the sampler or the storage is looked at."""
         check_sweeper(asdict(self.conf))
         check_resolves(self.config, ["hydra.sweep.dir"])
+
+    def _custom_search_space(self) -> Callable[[DictConfig, optuna.trial.Trial], None] | None:
+        """hydra-optuna-sweeper's `custom_search_space`: the function that suggests more params of each trial."""
+        target = self.conf.custom_search_space
+        if target is None:
+            return None
+        where = "hydra.sweeper.custom_search_space"
+        if self.exhaustive or self.conf.population:
+            mode = "population" if self.conf.population else f"the {self.sampler_kind} sampler"
+            raise RetargetError(where, f"cannot be combined with {mode} (its trials' params are known in advance)")
+        try:
+            function = get_method(target)
+        except Exception as err:  # Hydra's ImportError / ValueError, several lines
+            raise RetargetError(where, f"cannot import {target!r}: {one_line(err)}") from None
+        return function
 
     def _n_trials(self, space: SearchSpace) -> int:
         if not self.exhaustive:
@@ -420,7 +440,17 @@ class OptunaSweep:
         except BaseException:
             self.console.close(final=False)  # the error (or the interruption) is the last line
             raise
-        self.console.close(note=self._missing())
+        self._conclude()
+
+    def _conclude(self) -> None:
+        """hydra-optuna-sweeper's end (Best parameters / Best value, optimization_results.yaml in the sweep dir),
+        then the final line: what is missing, where the sweep is and the report command to run next."""
+        found = results(self.study)
+        sweep_dir = str(self.config.hydra.sweep.dir)
+        written = f" ({RESULTS_FILE})" if found is not None and write_results(Path(sweep_dir), found) else ""
+        report = report_command(sweep_dir, self.url, self.shown, self.conf.study_name)
+        tail = f"{self._missing()} | sweep dir {sweep_dir}{written} | next: {report}"
+        self.console.close(note=tail, lines=result_lines(found))
 
     def _missing_if_local(self) -> str:
         """_missing() for a storage in a file (read at once, or failing at once); a lost database server could
@@ -482,6 +512,13 @@ class OptunaSweep:
         trial_id = self.storage.get_trial_id_from_study_id_trial_number(self.study_id, trial.number)
         self.live.add(trial.number)
         self.storage.set_trial_user_attr(trial_id, OWNER, me())
+        if self.extend is not None:
+            try:
+                self.extend(self.config, trial)
+            except Exception as err:  # the user's function: its trial is given back, the sweep stops on one line
+                self._discard(trial.number, f"interrupted: custom_search_space raised {type(err).__name__}")
+                where, target = "hydra.sweeper.custom_search_space", self.conf.custom_search_space
+                raise RetargetError(where, f"{target} raised {type(err).__name__}: {one_line(err)}") from None
         return Asked(trial.number, trial_id, trial.params)
 
     def _ask_grid(self, k: int, trials: list[optuna.trial.FrozenTrial]) -> list[Asked]:
@@ -544,8 +581,10 @@ class OptunaSweep:
         return [reason for reasons in told for reason in reasons]
 
     def _job_overrides(self, asked: Asked) -> list[str]:
+        custom = [f"{k}={hydra_text(v)}" for k, v in asked.params.items() if k not in self.space.params]
         overrides = [
             *self.space.job_overrides(asked.params),
+            *custom,  # suggested by custom_search_space
             *self._storage_overrides(),
             f"{self.conf.trial_key}.id={asked.trial_id}",
         ]

@@ -1,4 +1,5 @@
-"""The sweeper's structured config, registered as `hydra/sweeper=retarget_optuna`.
+"""The sweeper's structured config, registered as `hydra/sweeper=retarget_optuna` and, for sweep files written
+for hydra-optuna-sweeper (lightning-hydra-template's `override /hydra/sweeper: optuna`), as `optuna` too.
 
 Every value field is typed `Any` here (the comment says what it holds): OmegaConf would refuse `n_trials=abc` or
 `n_jobs=1.5` at composition as a multi-line error, before the sweeper runs. The sweeper checks each value
@@ -61,7 +62,8 @@ class RetargetOptunaSweeperConf:
     direction: Any = "minimize"  # minimize | maximize; must agree with a stored study
     study_name: Any = "${hydra.job.name}"  # str; null: the job name too
     # As Optuna spells it: an RDB URL (sqlite:///PATH, postgresql://...), an Optuna journal file (a path ending
-    # in .log or .journal; journal:PATH too), or null: in memory (nothing to resume; Hydra's basic launcher).
+    # in .log or .journal; journal:PATH too), or null (hydra-optuna-sweeper's "in memory"): a journal file
+    # `${hydra.sweep.dir}/optuna.journal`, so that the report and a re-run (resume) find the study.
     # $RETARGET_LAB_STORAGE, when set, wins over this (not over hydra.sweeper.storage= on the command line).
     storage: Any = "sqlite:///${hydra.sweep.dir}/optuna.db"  # str or null
     # SamplerConf's keys, or {_target_: optuna.samplers.XSampler, kwarg: value, ...}. The keys are present (so
@@ -92,8 +94,14 @@ class RetargetOptunaSweeperConf:
     # job's log and the launcher's lines too, a line per batch; also with hydra.verbose=true).
     console: Any = "progress"
     progress_every: Any = 30.0  # float
+    # hydra-optuna-sweeper's: a dotpath to `f(cfg: DictConfig, trial: optuna.trial.Trial) -> None`, called after
+    # the params are suggested, that suggests more (`trial.suggest_float("z", ...)`); each becomes `name=value`.
+    custom_search_space: Any = None  # str or null
 
 
-ConfigStore.instance().store(
-    group="hydra/sweeper", name="retarget_optuna", node=RetargetOptunaSweeperConf, provider="retarget_lab"
-)
+# `optuna`: hydra-optuna-sweeper's name, so that its sweep files select this sweeper unchanged; their
+# `_target_: hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper` resolves to it too (sweeper.py).
+for _name in ("retarget_optuna", "optuna"):
+    ConfigStore.instance().store(
+        group="hydra/sweeper", name=_name, node=RetargetOptunaSweeperConf, provider="retarget_lab"
+    )

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import signal
 import sys
+import types
 from typing import Any
 
 from hydra.plugins.sweeper import Sweeper
@@ -45,3 +47,33 @@ class RetargetOptunaSweeper(Sweeper):
                 flush=True,
             )
             sys.exit(EXIT_INTERRUPTED + signum)
+
+
+# hydra-optuna-sweeper's class path, which sweep files written for it name (`hydra.sweeper._target_`). Hydra finds
+# a plugin by `f"{cls.__module__}.{cls.__name__}"` of each class its scan meets (Plugins._register), then imports
+# that path again to build it (hydra.utils.instantiate). So this subclass carries that path, and the path is made
+# importable as a module holding it: such a file runs this sweeper instead of a 16-line "Error locating target".
+# Only where hydra-optuna-sweeper is not installed (it needs Optuna < 3, this project Optuna >= 4): its own class,
+# where it is, is left alone.
+HYDRA_OPTUNA_SWEEPER = "hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper"
+
+
+class OptunaSweeper(RetargetOptunaSweeper):
+    """`RetargetOptunaSweeper` under hydra-optuna-sweeper's class path."""
+
+
+def _alias_hydra_optuna_sweeper() -> None:
+    module_name, _, class_name = HYDRA_OPTUNA_SWEEPER.rpartition(".")
+    package_name, _, leaf = module_name.rpartition(".")
+    if package_name in sys.modules or importlib.util.find_spec(package_name) is not None:
+        return  # the real plugin
+    package, module = types.ModuleType(package_name), types.ModuleType(module_name)
+    package.__path__ = []  # a package that holds nothing on disk
+    setattr(package, leaf, module)
+    OptunaSweeper.__module__, OptunaSweeper.__qualname__ = module_name, class_name
+    setattr(module, class_name, OptunaSweeper)
+    sys.modules[package_name], sys.modules[module_name] = package, module
+    setattr(sys.modules[package_name.partition(".")[0]], package_name.rpartition(".")[2], package)
+
+
+_alias_hydra_optuna_sweeper()

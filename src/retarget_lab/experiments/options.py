@@ -445,6 +445,7 @@ SWEEPER: dict[str, Check] = {
     "resume": choice(("auto", "force")),
     "console": choice(CONSOLE_MODES, "console mode"),
     "progress_every": number(gt=0),
+    "custom_search_space": nullable(text),
 }
 SAMPLER: dict[str, Check] = {
     "type": choice(SAMPLER_TYPES, "sampler"),

@@ -36,6 +36,9 @@ REGION_PARAM = "region"  # a study whose trials differ in this param shows the b
 STEPS_ATTR = "steps_total"  # trial user attr: the steps a job will report in all (population jobs write it)
 BAR_POLL_S = 1.0  # the shortest time between two reads of the study for the bar
 READ_SHARE = 0.05  # at most this share of the time is spent reading the study
+# The share of a trial its reported steps stand for: the rest is its evaluation, its folder and its tell, which a
+# population job does after the last epoch. Counting all steps as the whole trial, the time left sat at 0 then.
+STEP_SHARE = 0.9
 _REGION_IN_TEXT = re.compile(r"[{,]\s*region\s*:\s*['\"]?([A-Za-z_][\w-]*)")
 _BATCH = re.compile(r"(\S*\.batch=)'(?:[^'\\]|\\.)*'")
 
@@ -58,7 +61,7 @@ def stats(trials: Sequence[FrozenTrial], maximize: bool = False) -> Stats:
     for trial in running:
         total = trial.user_attrs.get(STEPS_ATTR)
         if isinstance(total, (int, float)) and total > 0 and trial.intermediate_values:
-            share += min(max(trial.intermediate_values) / total, 1.0)
+            share += STEP_SHARE * min(max(trial.intermediate_values) / total, 1.0)
     return Stats(
         done=done,
         running=len(running),
@@ -114,6 +117,16 @@ def line(s: Stats, total: int, elapsed: float, eta: float | None) -> str:
     ) + (f" | {s.warned} with warnings (their metrics.json, job logs; retarget-lab-report)" if s.warned else "")
 
 
+def final_line(s: Stats, total: int, elapsed: float, tail: str = "") -> str:
+    """The sweep's last line: the count, the best, the time it took, then `tail` (what is missing, where the
+    sweep is, what to run next)."""
+    warnings = f" | {s.warned} with warnings (their metrics.json, job logs)" if s.warned else ""
+    return (
+        f"trials {s.done}/{total} done, {s.running} running, {s.failed} failed, {s.pruned} pruned | "
+        f"best {s.best} | {clock(elapsed)} elapsed{warnings}{tail}"
+    )
+
+
 def clock(seconds: float) -> str:
     return str(timedelta(seconds=round(seconds)))
 
@@ -155,6 +168,8 @@ class Console:
         self._start = time.monotonic()
         self._start_progress = 0.0
         self._last_line = 0.0
+        self._end: float | None = None  # the estimated end (monotonic), counted down between estimates
+        self._estimated_at = -1.0  # the progress it was estimated at
 
     # ---- the launcher and the jobs
 
@@ -185,6 +200,7 @@ class Console:
                 file=self.stream,
                 bar_format="{bar:20} {desc}",
                 dynamic_ncols=True,
+                leave=False,  # cleared at the end: the final line replaces it (not a second copy above it)
             )
         self._thread = threading.Thread(target=self._poll, name="sweep-progress", daemon=True)
         self._thread.start()
@@ -195,6 +211,8 @@ class Console:
         if trials is None:
             trials = self.read()
         s = stats(trials, self.maximize)
+        if s.done >= self.total:
+            return  # the final line says it, once (not a last redraw or line with the same count above it)
         now = time.monotonic()
         text = line(s, self.total, now - self._start, self._eta(s, now))
         with self._lock:
@@ -215,9 +233,9 @@ class Console:
             elif self.mode != "quiet" or message.startswith("error"):
                 print(message, file=self.stream, flush=True)
 
-    def close(self, final: bool = True, note: str = "") -> None:
-        """Stop the display; print the final line, ending with `note` (not after an error: that is the last
-        line)."""
+    def close(self, final: bool = True, note: str = "", lines: Sequence[str] = ()) -> None:
+        """Stop the display; print `lines`, then the final line, ending with `note` (neither after an error: that
+        is the last line)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
@@ -227,16 +245,23 @@ class Console:
                 self._bar = None
         if final:
             s = stats(self.read(), self.maximize)
-            now = time.monotonic()
-            print(line(s, self.total, now - self._start, self._eta(s, now)) + note, file=self.stream, flush=True)
+            for text in lines:
+                print(text, file=self.stream, flush=True)
+            print(final_line(s, self.total, time.monotonic() - self._start, note), file=self.stream, flush=True)
 
     def _eta(self, s: Stats, now: float) -> float | None:
+        """The time left, counted down between the moments the progress moves. Re-estimated from the rate so far
+        when the progress moved, or when the countdown ran out without the sweep ending (the rate was lower):
+        without that, it rose while no trial ended and sat at 0 while the last ones were written."""
         made = s.progress - self._start_progress
         if s.done >= self.total:
             return 0.0
         if made <= 0:
             return None
-        return (now - self._start) / made * (self.total - s.progress)
+        if s.progress != self._estimated_at or self._end is None or self._end <= now + 0.5:
+            rate = made / (now - self._start)
+            self._end, self._estimated_at = now + (self.total - s.progress) / rate, s.progress
+        return self._end - now
 
     def _poll(self) -> None:
         wait = BAR_POLL_S if self.tty else min(self.every, BAR_POLL_S * 5)
