@@ -33,6 +33,8 @@ def run(cfg: DictConfig) -> float:
             if reporter.should_prune():
                 raise optuna.TrialPruned(f"pruned at epoch {epoch}")
         reporter.set_user_attrs({"final_loss": loss, "epochs_trained": cfg.epochs})
+    if cfg.mode == "two":  # two objectives: the loss and the epochs (cost) it took
+        return [loss, float(cfg.epochs)]
     return float("nan") if cfg.mode == "diverge" else loss
 
 

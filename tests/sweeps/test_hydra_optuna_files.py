@@ -218,3 +218,66 @@ def test_the_time_left_counts_down_between_progress_and_not_to_zero_before_the_e
     assert trained.progress == pytest.approx(3 * STEP_SHARE)
     assert population._eta(trained, 60.0) == pytest.approx(60.0 * (1 - STEP_SHARE) / STEP_SHARE)
     assert population._eta(stats(done * 3), 70.0) == 0.0
+
+
+@pytest.mark.slow
+def test_a_two_direction_study_writes_its_pareto_set(tmp_path: Path) -> None:
+    """`direction: [minimize, minimize]` (item 2, the sweeper's side): the study has both directions, the final
+    line shows the Pareto front's size, optimization_results.yaml its solutions as hydra-optuna-sweeper writes
+    them; a job that returns one value in such a study fails with the reason; a stored study's directions hold."""
+    sweep_file(tmp_path / "mine", TOY_PARAMS, n_trials=6, name="two")
+    text = (tmp_path / "mine" / "hparams_search" / "two.yaml").read_text()
+    (tmp_path / "mine" / "hparams_search" / "two.yaml").write_text(
+        text.replace("direction: minimize", "direction: [minimize, minimize]")
+    )
+    sweep = tmp_path / "sweep"
+    base = [sys.executable, str(APP), f"hydra.searchpath=[file://{tmp_path / 'mine'}]", "+hparams_search=two"]
+    base += [f"hydra.sweep.dir={sweep}"]
+    lines = ok(subprocess.run([*base, "mode=two"], cwd=tmp_path, capture_output=True, text=True, timeout=300))
+    study = journal_study(sweep, "app")
+    assert [d.name for d in study.directions] == ["MINIMIZE", "MINIMIZE"]
+    front = sorted(study.best_trials, key=lambda t: t.number)
+    solutions = yaml.safe_load((sweep / "optimization_results.yaml").read_text())
+    assert solutions == {"name": "optuna", "solutions": [{"params": t.params, "values": t.values} for t in front]}
+    assert f"Number of Pareto solutions: {len(front)}" in lines
+    assert lines[-1].startswith(f"trials 6/6 done, 0 running, 0 failed, 0 pruned | best Pareto front {len(front)} (#")
+    assert f"| sweep dir {sweep} (optimization_results.yaml) | next: retarget-lab-report {sweep}" in lines[-1]
+    single = [*base, "hydra.sweeper.n_trials=7", "hydra.sweeper.resume=force"]  # mode=ok: one value
+    one = subprocess.run(single, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert "trial #6 failed: the job returned " in one.stderr and "not a list of 2 floats" in one.stderr
+    other = subprocess.run(
+        [*base, "mode=two", "hydra.sweeper.direction=[minimize,maximize]"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert other.returncode == 2 and other.stderr.startswith(
+        "error: hydra.sweeper.direction: 'minimize and maximize' but study 'app' in "
+    ), other.stderr
+
+
+def test_pareto_front_and_direction_lists() -> None:
+    from retarget_lab.experiments.options import directions
+    from retarget_lab.sweep.console import pareto_front, pareto_text
+
+    def done(number: int, values: list[float]) -> optuna.trial.FrozenTrial:
+        trial = create_trial(values=values)
+        trial.number = number
+        return trial
+
+    trials = [done(0, [1, 5]), done(1, [2, 2]), done(2, [3, 3]), done(3, [5, 1]), running(3)]
+    assert [t.number for t in pareto_front(trials, ["minimize", "minimize"])] == [0, 1, 3]
+    assert [t.number for t in pareto_front(trials, ["minimize", "maximize"])] == [0]
+    assert [t.number for t in pareto_front(trials, ["maximize", "maximize"])] == [0, 2, 3]
+    assert pareto_text(trials, ["minimize", "minimize"]) == "Pareto front 3 (#0, #1, #3)"
+    assert pareto_text([running(3)], ["minimize", "minimize"]) == "-"
+    assert directions("d", ["minimize", "maximize"]) == ["minimize", "maximize"]
+    for bad, problem in [
+        (["minimize", "up"], "d[1]: unknown direction 'up'"),
+        ([], "d: must be minimize, maximize or a non-empty list of them"),
+        ("down", "d: unknown direction 'down'"),
+    ]:
+        with pytest.raises(Exception) as err:
+            directions("d", bad)
+        assert str(err.value).startswith(problem), str(err.value)

@@ -136,9 +136,10 @@ def _target_sampler(spec: dict[str, Any]) -> tuple[BaseSampler, str]:
 
 
 def open_study(
-    storage: BaseStorage, url: str, name: str, direction: str, sampler: BaseSampler, pruner: BasePruner
+    storage: BaseStorage, url: str, name: str, directions: list[str], sampler: BaseSampler, pruner: BasePruner
 ) -> optuna.Study:
-    """Load study `name` or create it; a stored study that optimises the other way is an error (untouched)."""
+    """Load study `name` or create it (one objective per direction); a stored study that optimises another way
+    is an error (untouched)."""
     try:
         study = optuna.load_study(study_name=name, storage=storage, sampler=sampler, pruner=pruner)
     except KeyError:  # not there yet; another process may be creating it right now, hence load_if_exists
@@ -147,14 +148,14 @@ def open_study(
             storage=storage,
             sampler=sampler,
             pruner=pruner,
-            direction=direction,
+            directions=directions,
             load_if_exists=True,
         )
     stored = [d.name.lower() for d in study.directions]
-    if stored != [direction]:
+    if stored != directions:
         raise RetargetError(
             "hydra.sweeper.direction",
-            f"'{direction}' but study '{name}' in {url} was created to {' and '.join(stored)}; "
+            f"'{' and '.join(directions)}' but study '{name}' in {url} was created to {' and '.join(stored)}; "
             "use that direction or another study_name",
         )
     return study

@@ -145,6 +145,7 @@ class OptunaSweep:
         self.exhaustive = self.sampler_kind in EXHAUSTIVE
         self.n_trials = self._n_trials(space)
         self.extend = self._custom_search_space()
+        self.directions = self._directions()
         pruner_spec = asdict(conf.pruner)
         try:
             pruner = make_pruner(pruner_spec)
@@ -165,7 +166,7 @@ class OptunaSweep:
         if not (conf.console == "verbose" or self.config.hydra.get("verbose")):
             optuna.logging.set_verbosity(optuna.logging.WARNING)  # "A new study created ..." and the like
         self.storage = connect(self.url)
-        self.study = open_study(self.storage, self.shown, conf.study_name, conf.direction, sampler, pruner)
+        self.study = open_study(self.storage, self.shown, conf.study_name, self.directions, sampler, pruner)
         self.study_id = self.storage.get_study_id_from_name(conf.study_name)
         self._check_identity()
         self._check_stored_space()
@@ -184,7 +185,8 @@ class OptunaSweep:
             self.n_trials,
             mode=mode,
             every=conf.progress_every,
-            maximize=conf.direction == "maximize",
+            maximize=self.directions == ["maximize"],
+            directions=self.directions if len(self.directions) > 1 else None,
         )
         self.live: set[int] = set()  # numbers of the trials this process asked and has not told yet
         self.interrupted = False
@@ -276,6 +278,16 @@ class OptunaSweep:
         except Exception as err:  # Hydra's ImportError / ValueError, several lines
             raise RetargetError(where, f"cannot import {target!r}: {one_line(err)}") from None
         return function
+
+    def _directions(self) -> list[str]:
+        """One direction per value a job returns; several make a multi-objective study (its Pareto set)."""
+        given = self.conf.direction
+        found = [given] if isinstance(given, str) else list(given)
+        if len(found) > 1 and self.conf.population:
+            raise RetargetError("hydra.sweeper.direction", "several directions cannot be combined with population")
+        if len(found) > 1 and self.conf.pruner.type != "none":
+            raise RetargetError("hydra.sweeper.pruner.type", "Optuna prunes no multi-objective study: use none")
+        return found
 
     def _n_trials(self, space: SearchSpace) -> int:
         if not self.exhaustive:
@@ -724,9 +736,9 @@ class OptunaSweep:
                 return None
             reason = f"{type(err).__name__}: {one_line(err)}"
         else:
-            reason = _bad_objective(value)
+            reason = _bad_objective(value, len(self.directions))
             if reason is None:
-                self._finish(asked, values=float(value))
+                self._finish(asked, values=_objective_values(value))
                 return None
         self.storage.set_trial_user_attr(asked.trial_id, FAIL_REASON, reason)
         self._finish(asked, state=TrialState.FAIL)
@@ -779,10 +791,18 @@ def say(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _bad_objective(value: Any) -> str | None:
-    """Why `value` is no objective, or None."""
+def _bad_objective(value: Any, n: int = 1) -> str | None:
+    """Why `value` is no objective (a float; a list of `n` floats for n directions), or None."""
+    if n > 1:
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            return f"the job returned {value!r}, not a list of {n} floats (one per hydra.sweeper.direction)"
+        return next(filter(None, map(_bad_objective, value)), None)
     try:
         number = float(value)
     except (TypeError, ValueError):
         return f"the job returned {value!r}, not a float"
     return "the job returned NaN" if math.isnan(number) else None
+
+
+def _objective_values(value: Any) -> float | list[float]:
+    return [float(v) for v in value] if isinstance(value, (list, tuple)) else float(value)

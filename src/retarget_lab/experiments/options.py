@@ -153,6 +153,16 @@ def choice(options: tuple[str, ...], noun: str = "value") -> Check:
     return check
 
 
+def directions(where: str, v: Any) -> str | list[str]:
+    """`minimize` | `maximize`, or a list of them (a multi-objective study: one per value the job returns)."""
+    one = choice(("minimize", "maximize"), "direction")
+    if isinstance(v, str):
+        return one(where, v)
+    if isinstance(v, (list, tuple)) and v:
+        return [one(f"{where}[{i}]", d) for i, d in enumerate(v)]
+    raise RetargetError(where, f"must be minimize, maximize or a non-empty list of them, got {_got(v)}")
+
+
 def nullable(inner: Check) -> Check:
     def check(where: str, v: Any) -> Any:
         return None if v is None else inner(where, v)
@@ -435,7 +445,7 @@ def resource(where: str, v: Any) -> Any:
 SWEEPER: dict[str, Check] = {
     "n_trials": integer(1, MAX_TRIALS),
     "n_jobs": integer(1, MAX_BATCH),
-    "direction": choice(("minimize", "maximize"), "direction"),
+    "direction": directions,
     "study_name": nullable(text),
     "storage": nullable(text),
     "max_failure_rate": number(ge=0, le=1),

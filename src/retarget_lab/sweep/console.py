@@ -28,6 +28,7 @@ from typing import Any, TextIO
 from optuna.trial import FrozenTrial, TrialState
 from tqdm import tqdm
 
+from retarget_lab.errors import few
 from retarget_lab.sweep.ledger import DISCARDED, counts
 
 MODES = ("progress", "quiet", "verbose")
@@ -54,7 +55,7 @@ class Stats:
     warned: int = 0  # complete trials whose run warned (their user attr `warnings`; the texts: job logs)
 
 
-def stats(trials: Sequence[FrozenTrial], maximize: bool = False) -> Stats:
+def stats(trials: Sequence[FrozenTrial], maximize: bool = False, directions: Sequence[str] | None = None) -> Stats:
     running = [t for t in trials if t.state == TrialState.RUNNING]
     done = sum(map(counts, trials))
     share = 0.0
@@ -68,7 +69,7 @@ def stats(trials: Sequence[FrozenTrial], maximize: bool = False) -> Stats:
         failed=sum(t.state == TrialState.FAIL and DISCARDED not in t.user_attrs for t in trials),
         pruned=sum(t.state == TrialState.PRUNED for t in trials),
         progress=done + share,
-        best=best_text(trials, maximize),
+        best=pareto_text(trials, directions) if directions else best_text(trials, maximize),
         warned=warned(trials),
     )
 
@@ -95,6 +96,30 @@ def best_text(trials: Sequence[FrozenTrial], maximize: bool = False) -> str:
     if len(groups) == 1:
         return best(complete)
     return ", ".join(f"{region} {best(group)}" for region, group in groups.items())
+
+
+def pareto_front(trials: Sequence[FrozenTrial], directions: Sequence[str]) -> list[FrozenTrial]:
+    """The COMPLETE trials no other COMPLETE trial dominates (as good in every objective, better in one)."""
+    signs = [1.0 if d == "minimize" else -1.0 for d in directions]
+    points = [
+        (t, [s * v for s, v in zip(signs, t.values, strict=True)])
+        for t in trials
+        if t.state == TrialState.COMPLETE and t.values is not None and len(t.values) == len(signs)
+    ]
+
+    def dominated(p: list[float]) -> bool:
+        return any(all(a <= b for a, b in zip(q, p)) and q != p for _, q in points)
+
+    return [t for t, p in points if not dominated(p)]
+
+
+def pareto_text(trials: Sequence[FrozenTrial], directions: Sequence[str]) -> str:
+    """'Pareto front 3 (#2, #5, #7)' of a multi-objective study, '-' before any complete trial."""
+    front = pareto_front(trials, directions)
+    if not front:
+        return "-"
+    numbers = [f"#{t.number}" for t in front]
+    return f"Pareto front {len(front)} ({few(numbers)})"
 
 
 def trial_region(trial: FrozenTrial) -> str | None:
@@ -157,8 +182,10 @@ class Console:
         every: float = 30.0,
         maximize: bool = False,
         stream: TextIO | None = None,
+        directions: Sequence[str] | None = None,
     ) -> None:
         self.read, self.total, self.mode, self.every, self.maximize = read, total, mode, every, maximize
+        self.directions = directions  # several: a multi-objective study, whose best is its Pareto front
         self.stream = stream or sys.stderr
         self.tty = self.stream.isatty()
         self._lock = threading.Lock()
@@ -189,7 +216,7 @@ class Console:
 
     def start(self, trials: Sequence[FrozenTrial]) -> None:
         self._start = time.monotonic()
-        self._start_progress = stats(trials, self.maximize).progress
+        self._start_progress = stats(trials, self.maximize, self.directions).progress
         self._last_line = self._start
         if self.mode != "progress":
             return
@@ -210,7 +237,7 @@ class Console:
         """Redraw (the bar), or print a line when due (no terminal) or always (verbose)."""
         if trials is None:
             trials = self.read()
-        s = stats(trials, self.maximize)
+        s = stats(trials, self.maximize, self.directions)
         if s.done >= self.total:
             return  # the final line says it, once (not a last redraw or line with the same count above it)
         now = time.monotonic()
@@ -244,7 +271,7 @@ class Console:
                 self._bar.close()
                 self._bar = None
         if final:
-            s = stats(self.read(), self.maximize)
+            s = stats(self.read(), self.maximize, self.directions)
             for text in lines:
                 print(text, file=self.stream, flush=True)
             print(final_line(s, self.total, time.monotonic() - self._start, note), file=self.stream, flush=True)

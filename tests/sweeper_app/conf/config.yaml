@@ -9,7 +9,7 @@ opt: adam        # adam | sgd (sgd is worse by 1)
 layers: [10]     # each layer adds 0.01
 epochs: 10
 sleep: 0.0       # seconds per epoch, so that a test can kill a sweep mid-trial
-mode: ok         # ok | raise | diverge (returns NaN) | prune
+mode: ok         # ok | raise | diverge (returns NaN) | prune | two (returns [loss, epochs])
 
 trial:           # filled by the sweeper for each job
   storage: null
