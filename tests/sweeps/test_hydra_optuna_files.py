@@ -6,6 +6,7 @@ a final line, printed once, naming the sweep dir and the report command; custom_
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -281,3 +282,66 @@ def test_pareto_front_and_direction_lists() -> None:
         with pytest.raises(Exception) as err:
             directions("d", bad)
         assert str(err.value).startswith(problem), str(err.value)
+
+
+@pytest.mark.slow
+def test_the_app_optimises_an_objective_list_and_the_report_draws_the_front(tmp_path: Path) -> None:
+    """`objective: [val, fit_seconds]` with two directions on the real app (the LHT file shape): each trial's
+    values are its val MSE and fit seconds from metrics.json; the report tables and draws the front."""
+    sweep_file(tmp_path / "configs", RBFN_PARAMS, n_trials=3)
+    path = tmp_path / "configs" / "hparams_search" / "mine_optuna.yaml"
+    path.write_text(path.read_text().replace("direction: minimize", "direction: [minimize, minimize]"))
+    sweep = tmp_path / "sweep"
+    command = [str(BIN / "retarget-lab"), "--config-dir", "configs", "+hparams_search=mine_optuna"]
+    command += [f"hydra.sweep.dir={sweep}", "model.shape_search=false", "objective=[val,fit_seconds]"]
+    lines = ok(subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300))
+    study = journal_study(sweep, "app")
+    for trial in study.trials:
+        metrics = json.loads((Path(trial.user_attrs["job_dir"]) / "metrics.json").read_text())
+        assert trial.values == [metrics["objective"], metrics["fit_seconds"]]
+    front = sorted(t.number for t in study.best_trials)
+    assert f"best Pareto front {len(front)} (" in lines[-1]
+    report = subprocess.run([str(BIN / "retarget-lab-report"), str(sweep)], capture_output=True, text=True, timeout=300)
+    assert report.returncode == 0, report.stderr[-3000:]
+    assert (sweep / "report" / "figures" / "pareto_front.png").is_file()
+    summary = (sweep / "report" / "summary.md").read_text()
+    table = summary.split("## Pareto front")[1].split("\n## ")[0]
+    assert "| study | trial | val MSE | fit_seconds | params |" in table
+    assert sorted(int(r.split("| #")[1].split(" ")[0]) for r in table.splitlines() if "| #" in r) == front
+
+
+def test_objective_lists_are_checked_and_read_from_the_metrics() -> None:
+    import pandas as pd
+
+    from retarget_lab.errors import RetargetError
+    from retarget_lab.experiments.options import objective_split, objective_values, objectives
+    from retarget_lab.reports.pareto import pareto_trials
+
+    assert objectives("objective", ["val", "smoothness", "fit_seconds"]) == ["val", "smoothness", "fit_seconds"]
+    assert objective_split(["test", "fit_seconds"]) == "test" and objective_split("val") == "val"
+    for bad, problem in [
+        (["val", "speed"], "objective[1]: unknown objective 'speed'"),
+        (["smoothness"], "objective[0]: unknown split 'smoothness'"),
+        ([], "objective: must be a split or a list"),
+    ]:
+        with pytest.raises(RetargetError) as err:
+            objectives("objective", bad)
+        assert str(err.value).startswith(problem), str(err.value)
+    metrics = {"objective": 0.01, "fit_seconds": 2.5, "every_frame": {"smoothness": {"ratio": 3.0}}}
+    assert objective_values(metrics, ["val", "smoothness", "fit_seconds"]) == [0.01, 3.0, 2.5]
+    assert objective_values(metrics, "val") == 0.01
+    with pytest.raises(RetargetError, match="smoothness: the run has no every_frame.smoothness.ratio"):
+        objective_values({"objective": 0.01, "fit_seconds": 1.0}, ["val", "smoothness"])
+    trials = pd.DataFrame(
+        {
+            "study": "s",
+            "number": [0, 1, 2, 3],
+            "state": ["COMPLETE", "COMPLETE", "COMPLETE", "FAIL"],
+            "value": [1.0, 2.0, 3.0, 0.0],
+            "value_1": [3.0, 1.0, 3.0, 0.0],
+            "directions": "minimize,minimize",
+        }
+    )
+    assert list(pareto_trials(trials)["number"]) == [0, 1]
+    assert list(pareto_trials(trials.assign(directions="maximize,maximize"))["number"]) == [2]
+    assert not len(pareto_trials(trials.drop(columns="value_1")))

@@ -102,6 +102,9 @@ def experiment(cfg: DictConfig) -> float | dict:
     if cfg.trial.get("batch") is not None:
         from retarget_lab.experiments.sweep_jobs import run_batch
 
+        if OmegaConf.is_list(cfg.objective):  # a population trial returns one value (the sweeper refuses too)
+            raise RetargetError("objective", "a list (several objectives) cannot be combined with population sweeps")
+
         return run_batch(cfg, out_dir, load_data=lambda data: load_data(OmegaConf.create(data)), save=save_run)
     with claim_run_dir(out_dir, bool(cfg.overwrite), HydraConfig.get().mode == RunMode.RUN):
         session = load_data(cfg.data)

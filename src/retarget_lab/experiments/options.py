@@ -24,7 +24,7 @@ import difflib
 import math
 import os
 import re
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -297,10 +297,52 @@ def poses(where: str, v: Any) -> dict:
     return _apply(schema, v, f"{where}.")
 
 
+# What may follow the split in a list `objective: [val, <name>, ...]` (a multi-objective sweep, one
+# hydra.sweeper.direction each): the run's metric each name stands for, as a path into metrics.json.
+EXTRA_OBJECTIVES: dict[str, tuple[str, ...]] = {
+    "smoothness": ("every_frame", "smoothness", "ratio"),  # predicted / true frame-to-frame jitter, every frame
+    "fit_seconds": ("fit_seconds",),
+}
+
+
+def objectives(where: str, v: Any) -> str | list[str]:
+    """`objective`: a split (train | val | test: its overall MSE), or a list of the split then EXTRA_OBJECTIVES."""
+    split = choice(("train", "val", "test"), "split")
+    if isinstance(v, str):
+        return split(where, v)
+    if isinstance(v, (list, tuple)) and v:
+        extra = choice(tuple(EXTRA_OBJECTIVES), "objective")
+        return [split(f"{where}[0]", v[0]), *(extra(f"{where}[{i}]", x) for i, x in enumerate(v[1:], 1))]
+    raise RetargetError(where, f"must be a split or a list [split, {', '.join(EXTRA_OBJECTIVES)}...], got {_got(v)}")
+
+
+def objective_split(objective: str | Sequence[str]) -> str:
+    """The split whose MSE a run optimises: `objective` itself, or a list's first entry."""
+    return objective if isinstance(objective, str) else str(objective[0])
+
+
+def objective_values(metrics: Mapping, objective: str | Sequence[str]) -> float | list[float]:
+    """What a job returns: metrics["objective"], or, for an objective list, it and each extra's metric."""
+    if isinstance(objective, str):
+        return metrics["objective"]
+    values = [metrics["objective"]]
+    for name in objective[1:]:
+        value: Any = metrics
+        for key in EXTRA_OBJECTIVES[name]:
+            value = value.get(key) if isinstance(value, Mapping) else None
+        if not isinstance(value, (int, float)):
+            path = ".".join(EXTRA_OBJECTIVES[name])
+            raise RetargetError(
+                "objective", f"{name}: the run has no {path} (a session without true weights on every frame?)"
+            )
+        values.append(float(value))
+    return values
+
+
 TOP: dict[str, Check] = {
     "poses": poses,
     "seed": seed,
-    "objective": choice(("train", "val", "test")),
+    "objective": objectives,
     "region": nullable(text),
     "overwrite": boolean,
     "curves_format": choice(("parquet", "csv")),

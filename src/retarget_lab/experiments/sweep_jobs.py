@@ -37,6 +37,7 @@ from sklearn.base import clone
 from retarget_lab.data.poses import select_poses
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
+from retarget_lab.experiments.options import objective_split, objective_values
 from retarget_lab.experiments.run import (
     EncodedSplits,
     ExperimentPlan,
@@ -72,8 +73,9 @@ LEARNED = (
 
 
 # ---------------------------------------------------------------------------------------------- one trial
-def run_trial(config: dict, session: CaptureSession, out_dir: Path, save: SaveRun) -> float:
-    """One experiment as a sweep job runs it: reports to the job's trial, saves, raises TrialPruned when pruned."""
+def run_trial(config: dict, session: CaptureSession, out_dir: Path, save: SaveRun) -> float | list[float]:
+    """One experiment as a sweep job runs it: reports to the job's trial, saves, raises TrialPruned when pruned.
+    Returns the objective, or for an `objective` list its values (options.objective_values)."""
     with open_reporter(config.get("trial")) as reporter:
         pruned = []
 
@@ -87,14 +89,14 @@ def run_trial(config: dict, session: CaptureSession, out_dir: Path, save: SaveRu
             session,
             model=config["model"],
             preprocess=config["preprocess"],
-            objective=config["objective"],
+            objective=objective_split(config["objective"]),
             region=config["region"],
             report=report,
         )
         reporter.set_user_attrs(save(result, config, out_dir, session))
     if pruned:
         raise optuna.TrialPruned(f"pruned at step {pruned[0]}")
-    return result.objective
+    return objective_values(result.metrics, config["objective"])
 
 
 # ---------------------------------------------------------------------------------------------- a batch

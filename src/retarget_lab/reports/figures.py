@@ -17,7 +17,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from retarget_lab.reports.tables import SweepTables
+from retarget_lab.reports.pareto import figure_pareto
+from retarget_lab.reports.tables import SweepTables, first_objective
 
 REGION_ORDER = ("upper", "eyes", "lower", "face")
 SPLIT_STYLE = {"train": ("tab:blue", "-"), "val": ("tab:green", ":"), "test": ("tab:red", "-")}
@@ -33,7 +34,7 @@ def regions(trials: pd.DataFrame) -> list[str]:
 
 
 def objective_split(trials: pd.DataFrame) -> str:
-    values = trials.get("config/objective", pd.Series(dtype=object)).dropna()
+    values = trials.get("config/objective", pd.Series(dtype=object)).dropna().map(first_objective)
     values = values[values.isin(["train", "val", "test"])]
     return str(values.mode().iloc[0]) if len(values) else "val"
 
@@ -295,6 +296,7 @@ FIGURES.update(
     activation=figure_activation,
     whitening_scaling=figure_whitening_scaling,
     epochs=figure_epochs,
+    pareto_front=figure_pareto,  # a multi-objective sweep (reports.pareto)
 )
 
 

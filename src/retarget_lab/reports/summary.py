@@ -9,6 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from retarget_lab.reports.figures import best_per, complete, figure_notes, kernel_table, objective_split, regions
+from retarget_lab.reports.pareto import pareto_section
 from retarget_lab.reports.tables import SweepTables, rank_agreement
 
 STATES = ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
@@ -30,6 +31,7 @@ def summary_markdown(tables: SweepTables, figures: Sequence[Path] = ()) -> str:
         "",
     ]
     split = objective_split(trials)
+    lines += pareto_section(trials, tables.params)  # a multi-objective sweep's front (nothing otherwise)
     lines += _best_section(tables, split)
     lines += _kernel_section(trials)
     lines += _epoch_section(tables, split)

@@ -161,13 +161,17 @@ def load_sweeps(sources: Iterable[str | Path], studies: Sequence[str] | None = N
             where = f"none of {', '.join(studies)} in {mask_url(url)}"
             raise RetargetError("--study", f"{where} (studies: {', '.join(present)})")
         for name in chosen:
-            trials = optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False)
+            loaded = optuna.load_study(study_name=name, storage=storage)
+            trials, directions = loaded.get_trials(deepcopy=False), ",".join(d.name.lower() for d in loaded.directions)
+            directions = directions if "," in directions else ""
             names.append(name)
             for trial in trials:
                 if DISCARDED in trial.user_attrs:
                     continue
                 job = JobDir.of(trial)
                 row = trial_row(name, trial, job)
+                if directions:  # a multi-objective study: reports.pareto reads its front's sense
+                    row["directions"] = directions
                 row |= frame_intervals(trial, job) | trial_warnings(trial, job)
                 params |= dict.fromkeys(trial.params)
                 metrics |= dict.fromkeys(k for k in trial.user_attrs if _is_metric(k))
@@ -255,7 +259,9 @@ def trial_row(study: str, trial: FrozenTrial, job: JobDir) -> dict[str, Any]:
         "study": study,
         "number": trial.number,
         "state": trial.state.name,
-        "value": trial.value if trial.value is not None else math.nan,
+        # a multi-objective trial has values, not a value (FrozenTrial.value raises): the first, then value_1, ...
+        "value": trial.values[0] if trial.values else math.nan,
+        **{f"value_{i}": v for i, v in enumerate((trial.values or [])[1:], 1)},
         "datetime_start": trial.datetime_start,
         "datetime_complete": trial.datetime_complete,
         "duration_s": duration,
@@ -283,6 +289,7 @@ def trial_curves(study: str, trial: FrozenTrial, job: JobDir, curves: pd.DataFra
     regions = _regions(job, trial)
     epochs = _config_value(job.config, trial.params, "model.epochs")
     split = _config_value(job.config, trial.params, "objective")
+    split = first_objective(split)
     rows = []
     for step, value in sorted(trial.intermediate_values.items()):
         if len(regions) > 1 and isinstance(epochs, int) and epochs > 0:
@@ -463,6 +470,11 @@ def _config_value(config: Mapping[str, Any] | None, params: Mapping[str, Any], k
     if not found and key in params:
         value = params[key]
     return _scalar(value)
+
+
+def first_objective(value: Any) -> Any:
+    """The split of a `config/objective` value: itself, or the first of an objective list ("[val,fit_seconds]")."""
+    return value.strip("[]").split(",")[0] if isinstance(value, str) and value.startswith("[") else value
 
 
 def _scalar(value: Any) -> Any:
