@@ -308,9 +308,9 @@ EXTRA_OBJECTIVES: dict[str, tuple[str, ...]] = {
 def objectives(where: str, v: Any) -> str | list[str]:
     """`objective`: a split (train | val | test: its overall MSE), or a list of the split then EXTRA_OBJECTIVES."""
     split = choice(("train", "val", "test"), "split")
-    if isinstance(v, str):
-        return split(where, v)
-    if isinstance(v, (list, tuple)) and v:
+    if not isinstance(v, (list, tuple)):
+        return choice(("train", "val", "test"))(where, v)
+    if v:
         extra = choice(tuple(EXTRA_OBJECTIVES), "objective")
         return [split(f"{where}[0]", v[0]), *(extra(f"{where}[{i}]", x) for i, x in enumerate(v[1:], 1))]
     raise RetargetError(where, f"must be a split or a list [split, {', '.join(EXTRA_OBJECTIVES)}...], got {_got(v)}")
