@@ -11,6 +11,7 @@ poses:              # training poses to fit on (docs/beyond_paper.md, data effic
   selection: random # random | farthest (greedy farthest-pose-first in stabilised marker space, no labels)
   seed: 0           # random: the draw; farthest: 0 starts at the pose nearest the mean, k > 0 at a drawn one
 objective: val      # split whose overall MSE the run returns and sweeps optimise: val | test | train
+                    # or a list [val, smoothness | fit_seconds] for a sweep with several directions
 region: null        # fit and evaluate one region only (upper | eyes | lower), as in the paper's ANN search
 curves_format: parquet  # a run's ANN curves file: parquet (curves.parquet) | csv (curves.csv)
 overwrite: false    # true: a run may replace a finished run in its hydra.run.dir (a running one always stops it)

@@ -59,7 +59,9 @@ class RetargetOptunaSweeperConf:
     # trials count; trials left RUNNING by a killed sweep do not (they are marked FAIL with "discarded").
     n_trials: Any = 20  # int
     n_jobs: Any = 1  # int: trials asked per batch = one launcher call; match the launcher's parallelism
-    direction: Any = "minimize"  # minimize | maximize; must agree with a stored study
+    # minimize | maximize, or a list of them (a multi-objective study: the job returns one value each); must agree
+    # with a stored study
+    direction: Any = "minimize"
     study_name: Any = "${hydra.job.name}"  # str; null: the job name too
     # As Optuna spells it: an RDB URL (sqlite:///PATH, postgresql://...), an Optuna journal file (a path ending
     # in .log or .journal; journal:PATH too), or null (hydra-optuna-sweeper's "in memory"): a journal file
