@@ -345,3 +345,15 @@ def test_objective_lists_are_checked_and_read_from_the_metrics() -> None:
     assert list(pareto_trials(trials)["number"]) == [0, 1]
     assert list(pareto_trials(trials.assign(directions="maximize,maximize"))["number"]) == [2]
     assert not len(pareto_trials(trials.drop(columns="value_1")))
+
+
+def test_a_results_file_that_cannot_be_written_is_one_line_and_keeps_the_study(tmp_path: Path) -> None:
+    sweep = tmp_path / "s"
+    (sweep / "optimization_results.yaml").mkdir(parents=True)  # a folder in its place: the rename fails
+    command = [sys.executable, str(APP), "-m", f"hydra.sweep.dir={sweep}", "x=interval(0, 4)", "epochs=1"]
+    result = subprocess.run([*command, "hydra.sweeper.n_trials=2"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"error: {sweep / 'optimization_results.yaml'}: cannot write: "), result.stderr
+    study = optuna.load_study(study_name="app", storage=f"sqlite:///{sweep / 'optuna.db'}")
+    assert [t.state for t in study.trials] == [TrialState.COMPLETE] * 2

@@ -459,7 +459,11 @@ class OptunaSweep:
         then the final line: what is missing, where the sweep is and the report command to run next."""
         found = results(self.study)
         sweep_dir = str(self.config.hydra.sweep.dir)
-        written = f" ({RESULTS_FILE})" if found is not None and write_results(Path(sweep_dir), found) else ""
+        try:
+            written = f" ({RESULTS_FILE})" if found is not None and write_results(Path(sweep_dir), found) else ""
+        except RetargetError:  # the sweep dir went read-only: the error is the last line (the study holds all)
+            self.console.close(final=False)
+            raise
         report = report_command(sweep_dir, self.url, self.shown, self.conf.study_name)
         tail = f"{self._missing()} | sweep dir {sweep_dir}{written} | next: {report}"
         self.console.close(note=tail, lines=result_lines(found))
