@@ -177,7 +177,7 @@ def test_paper_preset():
         ({"trainer": "online", "optimizer": "adam", "loss_reduction": "sum"}, "model.optimizer"),
         ({"trainer": "online", "optimizer": "sgd", "loss_reduction": "mean"}, "model.loss_reduction"),
         ({**PAPER_ANN, "device": "cuda"}, "model.device"),
-        ({"hidden": (5, 0)}, "model.hidden"),
+        ({"hidden": (5, 0)}, "model.hidden[1]"),  # the bad layer, as the config option names it
         ({"hidden": "big"}, "model.hidden"),
         ({"device": "tpu"}, "model.device"),
     ],

@@ -165,12 +165,12 @@ def test_the_declared_choices_are_the_models():
     """options.py repeats the names so that the app checks them without importing scipy or scikit-learn."""
     from retarget_lab.data import poses
     from retarget_lab.experiments import options
-    from retarget_lab.experiments import run as experiment
+    from retarget_lab.models.kernel_spec import KERNEL_MODELS
     from retarget_lab.models.rbfi import RBFI_KERNELS
 
-    assert options.RBFI_KERNEL_NAMES == tuple(RBFI_KERNELS)
+    assert options.SCHEMAS["rbfi"]["kernel"].choices == tuple(RBFI_KERNELS)
     assert options.POSE_SELECTIONS == poses.SELECTIONS
-    assert options.MODEL_NAMES == experiment.MODEL_NAMES
+    assert options.MODEL_NAMES == ("rbfn", "ann", *KERNEL_MODELS)
 
 
 def _whole_matrix_every_frame(rt, session, fit_regions, train_weights):

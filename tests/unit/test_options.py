@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import pytest
 
+from retarget_lab import checks
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments import options
 from retarget_lab.experiments.run import run_experiment
-from retarget_lab.models import ann, rbfn
+from retarget_lab.models import ann, params, rbfn
 
 ANN = {"name": "ann", "hidden": [3], "epochs": 2}
 RBFN = {"name": "rbfn"}
@@ -67,14 +68,14 @@ def test_the_shape_grid_is_bounded_before_any_work(embedded_session) -> None:
 
 def test_the_grid_memory_estimate_uses_the_real_sizes(embedded_session, monkeypatch) -> None:
     # a few hundred values x 33 training frames: ~5 MB; a 1 MiB budget refuses it with the estimate in the message
-    assert options.shape_grid_bytes(401, 33, 9, 10) == 8.0 * 401 * (2 * 33**2 + 9 * 33 + 42 * 10)
+    assert checks.shape_grid_bytes(401, 33, 9, 10) == 8.0 * 401 * (2 * 33**2 + 9 * 33 + 42 * 10)
     monkeypatch.setenv("RETARGET_LAB_MAX_MEMORY_GB", str(1 / 1024))
     with pytest.raises(RetargetError, match=r"^model.shape_step: the shape search over \d+ values needs about"):
         run_experiment(embedded_session, model=RBFN)
 
 
 def test_ann_layers_are_bounded_by_a_memory_estimate(embedded_session, monkeypatch) -> None:
-    assert options.ann_bytes([4, 3, 2], 10) == 8.0 * (4 * (5 * 3 + 4 * 2) + 3 * 10 * 9)
+    assert checks.ann_bytes([4, 3, 2], 10) == 8.0 * (4 * (5 * 3 + 4 * 2) + 3 * 10 * 9)
     with pytest.raises(RetargetError, match=r"^model.hidden: layers \[50000, 50000\] need about 74.5 GiB"):
         run_experiment(embedded_session, model=ANN | {"hidden": [50000, 50000]})
     # with the region's real input width and sample count (checked after encoding, before training)
@@ -92,13 +93,10 @@ def test_valid_values_pass_and_are_normalised() -> None:
     assert options.check_preprocess({"scale": [-1, 1], "pca_variance": None})["scale"] == (-1.0, 1.0)
 
 
-def test_the_declared_choices_are_the_models() -> None:
-    """options.py repeats the models' names so that the app checks them without importing torch."""
-    assert options.ACTIVATIONS == tuple(ann.ACTIVATIONS)
-    assert options.OPTIMIZERS == tuple(ann.OPTIMIZERS)
-    assert options.INITS == tuple(ann.INITS) and options.REDUCTIONS == tuple(ann.REDUCTIONS)
-    assert options.TRAINERS == tuple(ann.TRAINERS)
-    assert options.KERNEL_NAMES == tuple(rbfn.KERNELS)
+def test_the_models_maps_cover_the_declared_choices() -> None:
+    """ann.py maps the declared names (models.params) to torch's functions; rbfn's kernels are the declaration."""
+    assert tuple(ann.ACTIVATIONS) == params.ACTIVATIONS and tuple(ann.OPTIMIZERS) == params.OPTIMIZERS
+    assert options.SCHEMAS["rbfn"]["kernel"].choices == tuple(rbfn.KERNELS)
 
 
 # ---------------------------------------------------------------------------------------------- issue 25, item 6
@@ -126,7 +124,7 @@ def test_whole_numbers_written_as_floats_are_refused_with_the_spelling() -> None
 @pytest.mark.parametrize("trainer", ["online", "batch"])
 def test_epochs_are_bounded_by_the_memory_of_their_orders_and_curves(trainer: str) -> None:
     """model.epochs=1e12 once tried a 240 TiB (epochs, n) float64 array of sample orders."""
-    assert options.epoch_bytes(1000, 33, 3) == 8.0 * 1000 * (66 + 3)
+    assert checks.epoch_bytes(1000, 33, 3) == 8.0 * 1000 * (66 + 3)
     with pytest.raises(RetargetError, match=r"^model.epochs: 1000000000000 epochs need about [\d.e+]+ GiB"):
         options.check_model({"name": "ann", "epochs": 10**12, "trainer": trainer})
     options.check_model({"name": "ann", "epochs": 5000, "trainer": trainer})  # the paper's sweeps

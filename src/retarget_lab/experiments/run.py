@@ -18,21 +18,14 @@ import pandas as pd
 from scipy.spatial import cKDTree
 from sklearn.base import clone
 
+from retarget_lab.checks import check_ann_memory, check_epoch_memory, check_grid_memory
 from retarget_lab.data.session import SPLITS, CaptureSession, Layout
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluation.every_frame import every_frame_metrics, truth_inputs
 from retarget_lab.evaluation.mse import mean_baseline, region_mse
 from retarget_lab.evaluation.uncertainty import frame_errors
-from retarget_lab.experiments.options import (
-    ANN_PARAMS,
-    check_ann_memory,
-    check_epoch_memory,
-    check_grid_memory,
-    check_top,
-    model_options,
-    preprocess_options,
-)
+from retarget_lab.experiments.options import ANN_PARAMS, check_top, model_options, preprocess_options
 from retarget_lab.inference.plausibility import (
     DEFAULT_THRESHOLD,
     displaced_samples,
@@ -42,7 +35,7 @@ from retarget_lab.inference.plausibility import (
     zero_samples,
 )
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
-from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
 from retarget_lab.models.linalg import RCOND_MIN
 from retarget_lab.pipeline.retargeter import Retargeter
@@ -50,10 +43,9 @@ from retarget_lab.pipeline.retargeter import Retargeter
 log = logging.getLogger(__name__)
 warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console
 
-MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)  # what make_models builds (options.MODEL_NAMES repeats them)
 TOP = top_defaults()  # the top-level options' defaults (conf/config.yaml): objective, region
 
-SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
+SHAPELESS_KERNELS = tuple(k for k in KERNELS if k not in SHAPED_KERNELS)  # scipy's Rbf ignores epsilon for these
 
 
 @dataclass
@@ -395,8 +387,6 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
     kernel, select_on = spec["kernel"], spec["select_on"]
     search = spec["shape_search"] and spec["epsilon"] is None and kernel not in SHAPELESS_KERNELS
     chosen, rows = {}, []
-    if search and select_on not in ("val", "test"):
-        raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
     if search and select_on not in encoded:
         raise RetargetError(
             "model.select_on",

@@ -33,10 +33,11 @@ import numpy as np
 from sklearn.pipeline import Pipeline
 
 import retarget_lab
+from retarget_lab.checks import memory_budget, nullable, scale_range
 from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.experiments.options import check_model, check_preprocess, memory_budget, nullable, scale_range
+from retarget_lab.experiments.options import check_model, check_preprocess
 from retarget_lab.inference.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
 from retarget_lab.io.model_integrity import (
     check_inflation,

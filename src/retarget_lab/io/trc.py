@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from retarget_lab.checks import memory_budget
 from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiments.options import memory_budget
 from retarget_lab.io.c3d import check_markers
 from retarget_lab.io.csvfile import decimal, shown, whole_number
 from retarget_lab.io.run_files import atomic_write

@@ -25,19 +25,17 @@ import torch
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from retarget_lab import checks
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiments.options import seed as check_seed
+from retarget_lab.models import params
 from retarget_lab.models.online import OnlineNet, epoch_orders
 from retarget_lab.models.topology import huang_topology
 
-ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
-    "sigmoid": torch.sigmoid,
-    "tanh": torch.tanh,
-}
-OPTIMIZERS = {"sgd": torch.optim.SGD, "adam": torch.optim.Adam}
-INITS = ("pybrain", "uniform", "normal")  # "normal" is the old name of "pybrain": the same draws
-REDUCTIONS = ("sum", "mean")
-TRAINERS = ("online", "batch")
+# The names are declared once in models.params; these map them to torch's functions (strict: the same names).
+ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = dict(
+    zip(params.ACTIVATIONS, (torch.sigmoid, torch.tanh), strict=True)
+)
+OPTIMIZERS = dict(zip(params.OPTIMIZERS, (torch.optim.SGD, torch.optim.Adam), strict=True))
 
 # The paper's networks as PyBrain trained them: buildNetwork(..., bias=True) with randomize()'s N(0, 1) weights,
 # BackpropTrainer(learningrate=0.01, momentum=0., batchlearning=False), 1500 epochs (section 5.3).
@@ -146,7 +144,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
     Parameters
     ----------
     hidden : "huang" (Huang 2003's two layers for the training set's m outputs and n samples, resolved in
-        fit into hidden_layers_) or a sequence of layer sizes (>= 1 each; empty = a linear model).
+        fit into hidden_layers_) or a sequence of layer sizes (a non-empty sequence, each >= 1).
     activation : "sigmoid" or "tanh" for the hidden layers; the output layer is linear.
     trainer : "batch" (one full-batch step per epoch with `optimizer`) or "online" (PyBrain's
         BackpropTrainer: every epoch the samples in a fresh random order from `seed`, one plain SGD step per
@@ -176,6 +174,8 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
     pass_curve_ (online only: the MSE measured during each epoch's pass, every sample's error before its own
     update; PyBrain's `train()` returns 0.5 x this), n_epochs_trained_, n_features_in_, y_ndim_.
     """
+
+    _parameter_checks = params.ANN  # each parameter's type, range or choices, declared once
 
     def __init__(
         self,
@@ -214,27 +214,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
         """Every parameter's value, checked as `fit` checks it first (one-line RetargetErrors named after the
         `model.*` option), and the torch device to train on. Public so that a caller that trains the network
         by other means (a population job) refuses the same settings with the same messages."""
-        for where, value, choices in (
-            ("model.activation", self.activation, ACTIVATIONS),
-            ("model.trainer", self.trainer, TRAINERS),
-            ("model.optimizer", self.optimizer, OPTIMIZERS),
-            ("model.loss_reduction", self.loss_reduction, REDUCTIONS),
-            ("model.init", self.init, INITS),
-        ):
-            if value not in choices:
-                raise RetargetError(where, f"unknown value {value!r} (choose from {', '.join(choices)})")
-        if not self.learning_rate > 0:
-            raise RetargetError("model.learning_rate", f"must be > 0, got {self.learning_rate}")
-        if not (isinstance(self.epochs, (int, np.integer)) and self.epochs >= 1):
-            raise RetargetError("model.epochs", f"must be an integer >= 1, got {self.epochs!r}")
-        check_seed("model.seed", self.seed)  # numpy's and torch's seeding refuse negative or > 2**32 - 1
-        if isinstance(self.hidden, str):
-            if self.hidden != "huang":
-                raise RetargetError("model.hidden", f"must be 'huang' or a list of sizes, got {self.hidden!r}")
-        elif not all(isinstance(h, (int, np.integer)) and h >= 1 for h in self.hidden):
-            raise RetargetError("model.hidden", f"layer sizes must be integers >= 1, got {list(self.hidden)}")
-        if self.device != "cpu" and not str(self.device).startswith("cuda"):
-            raise RetargetError("model.device", f"must be 'cpu' or 'cuda', got {self.device!r}")
+        checks.check_params(self)  # each value against its one declaration (models.params.ANN)
         if self.device != "cpu" and not torch.cuda.is_available():
             raise RetargetError("model.device", "CUDA is not available")
         if self.trainer == "online":  # PyBrain's trainer has no other step, loss or device to offer

@@ -29,7 +29,9 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from retarget_lab.checks import check_params
 from retarget_lab.errors import RetargetError
+from retarget_lab.models import params
 from retarget_lab.models.linalg import RCOND_MIN
 
 
@@ -49,6 +51,8 @@ class GPRegressor(RegressorMixin, BaseEstimator):
     signal_variance_, length_scale_ (d,), noise_variance_, log_marginal_likelihood_, n_features_in_, y_ndim_.
     """
 
+    _parameter_checks = params.GP  # each parameter's type, range or choices, declared once
+
     def __init__(
         self,
         ard: bool = True,
@@ -64,8 +68,8 @@ class GPRegressor(RegressorMixin, BaseEstimator):
         self.seed = seed
 
     def fit(self, X, y) -> GPRegressor:
-        ls_bounds = _bounds(self.length_scale_bounds, "model.length_scale_bounds")
-        noise_bounds = _bounds(self.noise_bounds, "model.noise_bounds")
+        checked = check_params(self)
+        ls_bounds, noise_bounds = checked["length_scale_bounds"], checked["noise_bounds"]
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1).astype(np.float64)
         d = X.shape[1]
@@ -124,13 +128,3 @@ class GPRegressor(RegressorMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
         return tags
-
-
-def _bounds(value, where: str) -> tuple[float, float]:
-    try:
-        low, high = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise RetargetError(where, f"must be [low, high] with 0 < low < high, got {value!r}") from None
-    if not (np.isfinite(low) and np.isfinite(high) and 0 < low < high):
-        raise RetargetError(where, f"must be [low, high] with 0 < low < high, got {value!r}")
-    return low, high

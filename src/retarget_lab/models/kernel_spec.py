@@ -1,7 +1,8 @@
 """The `model.*` configs of the three models beyond the paper (krr, gp, rbfi): estimator and summary.
 
-Their config keys are exactly their estimators' parameters (conf/model/krr.yaml, gp.yaml, rbfi.yaml), so a
-saved model's get_params() is checked by the same options (retarget_lab.experiments.options) as a config.
+Their config keys are exactly their estimators' parameters (conf/model/krr.yaml, gp.yaml, rbfi.yaml), each
+declared once (`models.params`, each estimator's `_parameter_checks`), so a saved model's get_params() is
+checked by the same declaration as a config.
 """
 
 from __future__ import annotations
@@ -10,11 +11,14 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from retarget_lab.models import params
 from retarget_lab.models.gp import GPRegressor
 from retarget_lab.models.krr import KRRRegressor
 from retarget_lab.models.rbfi import RBFIRegressor
 
-KERNEL_MODELS: dict[str, type] = {"krr": KRRRegressor, "gp": GPRegressor, "rbfi": RBFIRegressor}
+KERNEL_MODELS: dict[str, type] = dict(
+    zip(params.KERNEL_MODEL_NAMES, (KRRRegressor, GPRegressor, RBFIRegressor), strict=True)
+)
 MODEL_OF_CLASS = {cls.__name__: name for name, cls in KERNEL_MODELS.items()}
 
 

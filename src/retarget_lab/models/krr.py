@@ -15,7 +15,9 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.kernel_ridge import KernelRidge
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from retarget_lab.checks import check_params
 from retarget_lab.errors import RetargetError
+from retarget_lab.models import params
 from retarget_lab.models.linalg import RCOND_MIN
 
 MIN_CV_SAMPLES = 3  # leave-one-out needs at least 2 poses in every fold
@@ -42,6 +44,8 @@ class KRRRegressor(RegressorMixin, BaseEstimator):
     fewer than 3 samples: no CV, the middle of each grid), n_features_in_, y_ndim_.
     """
 
+    _parameter_checks = params.KRR  # each parameter's type, range or choices, declared once
+
     def __init__(
         self,
         alphas: tuple = (1e-4, 1e-3, 1e-2, 1e-1, 1.0),
@@ -51,8 +55,8 @@ class KRRRegressor(RegressorMixin, BaseEstimator):
         self.length_scales = length_scales
 
     def fit(self, X, y) -> KRRRegressor:
-        alphas = _positive(self.alphas, "model.alphas")
-        scales = _positive(self.length_scales, "model.length_scales")
+        checked = check_params(self)
+        alphas, scales = np.asarray(checked["alphas"]), np.asarray(checked["length_scales"])
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1).astype(np.float64)
         unit = median_distance(X)
@@ -120,10 +124,3 @@ def loo_mse(X: np.ndarray, Y: np.ndarray, gammas: np.ndarray, alphas: np.ndarray
             pred = mu + KR - Kq[:, None] * mu - r * ((V2 @ (w * d)) / (V2 @ d))[:, None]
             errors[g, a] = np.mean((pred - Y) ** 2)
     return errors
-
-
-def _positive(values, where: str) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(values, dtype=np.float64))
-    if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
-        raise RetargetError(where, f"must be a non-empty list of numbers > 0, got {values!r}")
-    return a

@@ -16,24 +16,16 @@ import warnings
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 from scipy.spatial.distance import cdist
-from scipy.special import comb, xlogy
+from scipy.special import comb
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from retarget_lab.checks import check_params
 from retarget_lab.errors import RetargetError
+from retarget_lab.models import params
 from retarget_lab.models.krr import MIN_CV_SAMPLES, median_distance
+from retarget_lab.models.rbf_kernels import RBFI_KERNELS
 
-# phi(r) of scipy's kernels, r = eps * distance
-RBFI_KERNELS = {
-    "thin_plate_spline": lambda r: xlogy(r**2, r),
-    "cubic": lambda r: r**3,
-    "quintic": lambda r: -(r**5),
-    "linear": lambda r: -r,
-    "multiquadric": lambda r: -np.sqrt(r**2 + 1),
-    "inverse_multiquadric": lambda r: 1 / np.sqrt(r**2 + 1),
-    "inverse_quadratic": lambda r: 1 / (r**2 + 1),
-    "gaussian": lambda r: np.exp(-(r**2)),
-}
 SCALE_INVARIANT = ("thin_plate_spline", "cubic", "quintic", "linear")  # eps only rescales c: left at 1
 MIN_DEGREE = {"multiquadric": 0, "linear": 0, "thin_plate_spline": 1, "cubic": 1, "quintic": 2}
 
@@ -54,6 +46,8 @@ class RBFIRegressor(RegressorMixin, BaseEstimator):
     degree_, cv_mse_ (len(epsilons) or 1, len(smoothings)), n_features_in_, y_ndim_.
     """
 
+    _parameter_checks = params.RBFI  # each parameter's type, range or choices, declared once
+
     def __init__(
         self,
         kernel: str = "thin_plate_spline",
@@ -67,11 +61,8 @@ class RBFIRegressor(RegressorMixin, BaseEstimator):
         self.epsilons = epsilons
 
     def fit(self, X, y) -> RBFIRegressor:
-        if self.kernel not in RBFI_KERNELS:
-            known = ", ".join(RBFI_KERNELS)
-            raise RetargetError("model.kernel", f"unknown kernel {self.kernel!r} (choose from {known})")
-        smoothings = _grid(self.smoothings, "model.smoothings", strict=False)
-        factors = _grid(self.epsilons, "model.epsilons", strict=True)
+        checked = check_params(self)
+        smoothings, factors = np.asarray(checked["smoothings"]), np.asarray(checked["epsilons"])
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1).astype(np.float64)
         n, d = X.shape
@@ -149,11 +140,3 @@ def feasible_degree(kernel: str, degree: int | None, d: int, n: int) -> int:
     while k >= 0 and comb(d + k, k, exact=True) > n:
         k -= 1
     return k
-
-
-def _grid(values, where: str, strict: bool) -> np.ndarray:
-    a = np.atleast_1d(np.asarray(values, dtype=np.float64))
-    bad = np.any(a <= 0) if strict else np.any(a < 0)
-    if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)) or bad:
-        raise RetargetError(where, f"must be a non-empty list of numbers {'>' if strict else '>='} 0, got {values!r}")
-    return a

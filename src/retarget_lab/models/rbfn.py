@@ -17,7 +17,9 @@ from scipy.spatial.distance import cdist, pdist, squareform
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from retarget_lab.checks import check_params
 from retarget_lab.errors import RetargetError
+from retarget_lab.models import params
 from retarget_lab.models.linalg import RCOND_MIN, lu_rcond, one_blas_thread
 from retarget_lab.models.rbf_kernels import KERNELS, SHAPED_KERNELS, check_kernel
 from retarget_lab.models.rbfn_batched import rbf_grid_mse
@@ -67,15 +69,15 @@ class RBFNRegressor(RegressorMixin, BaseEstimator):
     n_features_in_, y_ndim_ (1 or 2: predict returns y's dimensionality).
     """
 
+    _parameter_checks = params.RBFN  # each parameter's type, range or choices, declared once
+
     def __init__(self, kernel: str = "multiquadric", epsilon: float | None = None, smooth: float = 0.0) -> None:
         self.kernel = kernel
         self.epsilon = epsilon
         self.smooth = smooth
 
     def fit(self, X, y) -> RBFNRegressor:
-        check_kernel(self.kernel)
-        if self.epsilon is not None and not self.epsilon > 0:
-            raise RetargetError("model.epsilon", f"must be > 0 (or null: scipy's default), got {self.epsilon}")
+        check_params(self)
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         Y = y.reshape(len(y), -1).astype(np.float64)
 

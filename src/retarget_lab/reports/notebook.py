@@ -28,7 +28,7 @@ from retarget_lab.experiments.run import ExperimentResult, run_experiment
 from retarget_lab.inference.retarget import TakeResult, retarget_take
 from retarget_lab.models import PAPER_ANN
 from retarget_lab.reports.tables import SweepTables
-from retarget_lab.reproduction.report import FINAL_TOPOLOGIES, REGIONS, plot_epoch_curves, plot_kernel_bars
+from retarget_lab.reproduction.report import REGIONS, final_topologies, plot_epoch_curves, plot_kernel_bars
 
 DPI = 100
 PREPROCESSING_VARIANTS: dict[str, dict] = {
@@ -119,7 +119,7 @@ def plot_kernels(tables: SweepTables) -> Figure:
 def final_ann(session: CaptureSession, epochs: int = 1500) -> dict:
     """The paper's final ANN (section 5.4) as a `model` dict, for the regions this session has, trained with the
     paper's preset (`PAPER_ANN`: PyBrain's per-sample backprop, N(0, 1) initial weights)."""
-    hidden = {r: list(h) for r, h in FINAL_TOPOLOGIES.items() if r in session.regions}
+    hidden = {r: list(h) for r, h in final_topologies().items() if r in session.regions}
     preset = {k: v for k, v in PAPER_ANN.items() if k != "hidden"}
     return {"name": "ann", **preset, "hidden": None, "region_hidden": hidden, "epochs": epochs}
 

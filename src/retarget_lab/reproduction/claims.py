@@ -14,9 +14,9 @@ from retarget_lab.models import KERNELS
 from retarget_lab.reproduction import rules as R
 from retarget_lab.reproduction.runs import (
     ACTIVATION_COMBOS,
-    FINAL_EPOCHS,
     REGIONS,
     Measurements,
+    paper_variance,
 )
 
 
@@ -83,7 +83,7 @@ def epoch_stats(m: Measurements, seed: int, variant: str, region: str, select_on
         test=float(test[best]),
         test_min=float(test.min()),
         crit=float(crit[best]),
-        at_1500=float(test[min(FINAL_EPOCHS, len(test)) - 1]),
+        at_1500=float(test[min(R.PAPER_FINAL_EPOCHS, len(test)) - 1]),
         end=float(test[-1]),
         crit_end=float(crit[-1]),
         test_median=float(np.median(test)),
@@ -102,9 +102,10 @@ def ann_chosen(m: Measurements, seed: int, variant: str, select_on: str) -> dict
     return ann_at(m, seed, variant, select_on, "at_1500" if select_on == "test" else "test")
 
 
-def kernel_table(m: Measurements, seed: int, select_on: str, variance: float = 0.85) -> pd.DataFrame:
+def kernel_table(m: Measurements, seed: int, select_on: str, variance: float | None = None) -> pd.DataFrame:
     """Test MSE per kernel (rows) and region (columns) at one PCA variance, the shape parameter chosen on
-    `select_on`, plus the mean over regions."""
+    `select_on`, plus the mean over regions; at the preset's variance (conf/preprocess/paper.yaml) by default."""
+    variance = paper_variance() if variance is None else variance
     k = m.kernels[(m.kernels["seed"] == seed) & np.isclose(m.kernels["pca_variance"], variance)]
     out = {}
     for (kernel, region), g in k.groupby(["kernel", "region"], sort=False):

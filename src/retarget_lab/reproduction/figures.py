@@ -25,7 +25,6 @@ from retarget_lab.reproduction.claims import (
 )
 from retarget_lab.reproduction.runs import (
     ACTIVATION_COMBOS,
-    FINAL_EPOCHS,
     GOOD_KERNELS,
     PAPER_ANN_1500,
     PAPER_RBFN,
@@ -73,8 +72,10 @@ def plot_epoch_curves(
         if rbfn_test and region in rbfn_test:
             ax.axhline(rbfn_test[region], color="black", linestyle="--", lw=1, label="RBFN test")
         if paper and region in paper:
-            ax.plot([FINAL_EPOCHS], [paper[region]], marker="*", color="tab:purple", ms=10, ls="", label="paper")
-        ax.axvline(FINAL_EPOCHS, color="0.7", lw=0.8, label=f"{FINAL_EPOCHS} epochs (paper's final)")
+            ax.plot(
+                [R.PAPER_FINAL_EPOCHS], [paper[region]], marker="*", color="tab:purple", ms=10, ls="", label="paper"
+            )
+        ax.axvline(R.PAPER_FINAL_EPOCHS, color="0.7", lw=0.8, label=f"{R.PAPER_FINAL_EPOCHS} epochs (paper's final)")
         ax.set_yscale("log")
         ax.set_title(f"{title}{region}", fontsize=10)
         ax.set_xlabel("epoch")
@@ -216,13 +217,13 @@ def curve_grid(sessions, title: str, lines, paper_marks=None, hlines=None) -> Fi
                 ax.axhline(value, color=color, lw=1, ls="--", label=label)
             if paper_marks and region in paper_marks:
                 ax.plot(
-                    [FINAL_EPOCHS],
+                    [R.PAPER_FINAL_EPOCHS],
                     [paper_marks[region]],
                     marker="*",
                     color="tab:purple",
                     ms=12,
                     ls="",
-                    label=f"paper's test MSE at {FINAL_EPOCHS} epochs",
+                    label=f"paper's test MSE at {R.PAPER_FINAL_EPOCHS} epochs",
                 )
             ax.set_yscale("log")
             ax.set_xlabel(EPOCH_LABEL)
@@ -316,7 +317,8 @@ def figure8(sessions) -> Figure:
         row[0].axhline(R.ABOVE, color="black", ls="--", lw=0.8, label="0.1 (paper)")
         _bar_legend(row[0])
         row[0].set_title(
-            f"{_seeds_note(m, True)}: ANN (Huang's topology, sigmoid) test MSE at {FINAL_EPOCHS} epochs", fontsize=9
+            f"{_seeds_note(m, True)}: ANN (Huang's topology, sigmoid) test MSE at {R.PAPER_FINAL_EPOCHS} epochs",
+            fontsize=9,
         )
         series = {
             v: [[rbfn_mse(m, s, v, "test")[r] for s in m.seeds] for r in REGIONS]

@@ -80,7 +80,7 @@ def render_report(
         f"- command: `{command}`",
         f"- mode: {mode}; seeds {', '.join(map(str, settings.seeds))}; ANN curves "
         f"to {settings.curve_epochs} epochs, shape grid step {settings.shape_step}, kernel study at PCA "
-        f"{variances} (first seed; 0.85 for the others)",
+        f"{variances} (first seed; {settings.variance:.2f} for the others)",
         f"- run time: {seconds:.0f} s on {os.cpu_count()} CPU cores ({platform.machine()}, Python "
         f"{platform.python_version()}), {_dt.datetime.now().isoformat(timespec='seconds')}",
     ]

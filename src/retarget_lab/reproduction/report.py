@@ -34,10 +34,10 @@ from retarget_lab.reproduction.claims import (
 from retarget_lab.reproduction.figures import FIGURES, plot_epoch_curves, plot_kernel_bars, write_figures
 from retarget_lab.reproduction.render import render_report
 from retarget_lab.reproduction.runs import (
-    FINAL_TOPOLOGIES,
     REGIONS,
     Measurements,
     Settings,
+    final_topologies,
     measure_session,
 )
 
@@ -115,12 +115,12 @@ def _command(quick: bool, rig: bool, out: Path, seeds: int | None, sweeps: Seque
 __all__ = [  # what reports/notebook.py, the CLI and the tests use from here
     "CLAIMS",
     "FIGURES",
-    "FINAL_TOPOLOGIES",
     "REGIONS",
     "Claim",
     "Measurements",
     "Settings",
     "build_claims",
+    "final_topologies",
     "measure_session",
     "paper_report",
     "plot_epoch_curves",

@@ -93,6 +93,7 @@ PAPER_RBFN_RAW_TEST = {"upper": 0.072, "eyes": 1.75, "lower": 0.022}
 PAPER_MQ_TEST = {"upper": 0.077, "eyes": 0.043, "lower": 0.01}
 PAPER_LINEAR_TEST = {"upper": 0.077, "eyes": 0.043, "lower": 0.18}
 PAPER_ANN_1500 = {"upper": 0.04, "eyes": 0.03, "lower": 0.01}
+PAPER_FINAL_EPOCHS = 1500  # the epoch of that claim (5.3): what P14 reads, whatever epochs the preset runs
 PAPER_ANN_TRAIN_MIN = 0.01
 PAPER_EPOCHS = (1000, 1500)
 PAPER_NETWORKS_PER_REGION = 30

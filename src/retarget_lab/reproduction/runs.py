@@ -13,16 +13,15 @@ import pandas as pd
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.data.session import CaptureSession
+from retarget_lab.defaults import group_defaults
 from retarget_lab.experiments.run import run_experiment
-from retarget_lab.experiments.search import encode_session, rbf_kernel_study, search_topologies
+from retarget_lab.experiments.search import PAPER_VARIANCES, encode_session, rbf_kernel_study, search_topologies
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import huang_topology
 from retarget_lab.models.population import NetSpec, train_population
 from retarget_lab.reproduction import rules as R
 
 REGIONS = ("upper", "eyes", "lower")
-FINAL_TOPOLOGIES = {"upper": (10, 10), "eyes": (15, 10), "lower": (25,)}  # section 5.3 / 5.4
-FINAL_EPOCHS = 1500
 PAPER_RBFN = {"face": R.PAPER_RBFN_FACE_TEST, **R.PAPER_RBFN_TEST}  # section 5.1, test MSE
 PAPER_RBFN_RAW = R.PAPER_RBFN_RAW_TEST
 PAPER_ANN_1500 = R.PAPER_ANN_1500
@@ -50,22 +49,49 @@ ANN_VARIANTS: dict[str, tuple[dict, str, str]] = {
 ACTIVATION_COMBOS = ("sigmoid [0,1]", "tanh [-1,1]", "sigmoid [-1,1]", "tanh [0,1]")
 
 
+# The paper's presets are the experiment defaults (conf/, retarget_lab.defaults), read when a report starts:
+# changing conf/model/ann.yaml changes the report's final ANN too.
+def final_topologies() -> dict[str, tuple[int, ...]]:
+    """The paper's final topologies (sections 5.3 / 5.4): conf/model/ann.yaml's region_hidden."""
+    return {r: tuple(h) for r, h in (group_defaults("model", "ann")["region_hidden"] or {}).items()}
+
+
+def final_epochs() -> int:
+    """The paper's final ANN's epochs (section 5.3): conf/model/ann.yaml's epochs."""
+    return int(group_defaults("model", "ann")["epochs"])
+
+
+def paper_shape_step() -> float:
+    """The paper's shape-grid step (section 5.2): conf/model/rbfn.yaml's shape_step."""
+    return float(group_defaults("model", "rbfn")["shape_step"])
+
+
+def paper_variance() -> float:
+    """The paper's PCA variance (section 4.1): conf/preprocess/paper.yaml's pca_variance."""
+    return float(group_defaults("preprocess")["pca_variance"])
+
+
 @dataclass(frozen=True)
 class Settings:
-    """How big the runs are: the full report (the paper's grids, 5 seeds) or `quick` (for tests)."""
+    """How big the runs are: the full report (the paper's grids, 5 seeds) or `quick` (for tests); the paper's
+    presets from the experiment defaults."""
 
     quick: bool = False
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     curve_epochs: int = 5000  # length of the ANN curves (the paper trained up to 5000)
-    fit_epochs: int = FINAL_EPOCHS  # the single ANN fit that is timed
-    shape_step: float = 0.01  # the paper's shape grid step
-    variances: tuple[float, ...] = (0.80, 0.85, 0.90, 0.95)  # kernel study, first seed; the others at 0.85
+    fit_epochs: int = field(default_factory=final_epochs)  # the single ANN fit that is timed
+    shape_step: float = field(default_factory=paper_shape_step)  # the paper's shape grid step
+    variances: tuple[float, ...] = PAPER_VARIANCES  # kernel study, first seed; the others at `variance`
+    variance: float = field(default_factory=paper_variance)  # every other run's PCA variance
+    topologies: dict[str, tuple[int, ...]] = field(default_factory=final_topologies)  # the final ANN's
 
     @classmethod
     def make(cls, quick: bool, seeds: int | None = None) -> Settings:
         if quick:
             n = seeds or 2
-            return cls(True, tuple(range(n)), curve_epochs=1600, fit_epochs=100, shape_step=0.1, variances=(0.85,))
+            return cls(
+                True, tuple(range(n)), curve_epochs=1600, fit_epochs=100, shape_step=0.1, variances=(paper_variance(),)
+            )
         return cls(seeds=tuple(range(seeds or 5)))
 
 
@@ -145,12 +171,12 @@ def _measure(
         session = make(seed)
         t = time.perf_counter()
         rbfn, shapes, selection, timing, pca, flagged = _run_rbfn(session, settings)
-        variances = settings.variances if i == 0 else (0.85,)
+        variances = settings.variances if i == 0 else (settings.variance,)
         kernels = rbf_kernel_study(session, variances=variances, step=settings.shape_step)
         networks, curves, population = _run_ann(session, settings, seed)
         ann = run_experiment(
             session,
-            model={"name": "ann", "hidden": None, "region_hidden": {r: list(h) for r, h in FINAL_TOPOLOGIES.items()},
+            model={"name": "ann", "hidden": None, "region_hidden": {r: list(h) for r, h in settings.topologies.items()},
                    "epochs": settings.fit_epochs, "seed": seed},
         )  # fmt: skip
         flagged += _flagged(ann.metrics, f"ANN final topologies, {settings.fit_epochs} epochs")
@@ -237,11 +263,11 @@ def _run_ann(session: CaptureSession, settings: Settings, seed: int) -> tuple[pd
     for variant, (preprocess, activation, topology) in ANN_VARIANTS.items():
         key = repr(sorted(preprocess.items()))
         if key not in encoded:
-            encoded[key] = encode_session(session, 0.85, preprocess)
+            encoded[key] = encode_session(session, settings.variance, preprocess)
         rt, data = encoded[key]
         for region in rt.regions:
             x, y = data["train"][region]
-            hidden = FINAL_TOPOLOGIES[region] if topology == "final" else huang_topology(y.shape[1], len(x))
+            hidden = settings.topologies[region] if topology == "final" else huang_topology(y.shape[1], len(x))
             specs.append(NetSpec.paper(hidden, activation=activation, seed=seed))  # the preset, as model=ann
             X.append(x)
             Y.append(y)

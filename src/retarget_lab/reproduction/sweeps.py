@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.models import KERNELS
+from retarget_lab.models import KERNELS, SHAPED_KERNELS
 from retarget_lab.reports.tables import SweepTables, load_sweep, rank_agreement
 from retarget_lab.reproduction import rules as R
 
@@ -82,7 +82,7 @@ def kernel_mse(at: pd.DataFrame, select_on: str) -> pd.DataFrame | None:
     """Test MSE per kernel (rows) and region (columns) of the trials whose shape was selected on `select_on`
     (kernels without a shape parameter: any trial), the best trial per kernel on that split."""
     sel = _col(at, "model.select_on").astype(str)
-    shaped = ~_col(at, "model.kernel").isin(["linear", "cubic", "quintic", "thin_plate"])
+    shaped = ~_col(at, "model.kernel").isin([k for k in KERNELS if k not in SHAPED_KERNELS])
     mine = at[(sel == select_on) | ~shaped]
     if set(mine["config/model.kernel"]) != set(KERNELS):
         return None
