@@ -148,9 +148,16 @@ def device(where: str, v: Any) -> str:
 
 def hidden_layers(where: str, v: Any) -> str | tuple[int, ...]:
     """'huang' or a non-empty list of layer sizes, each an integer in [1, MAX_LAYER_UNITS]."""
+    if v is not None and not isinstance(v, str) and isinstance(v, (list, tuple)) and not v:
+        raise RetargetError(where, f"must be 'huang' or a list of layer sizes, got {_got(v)}")
+    return network_layers(where, v)
+
+
+def network_layers(where: str, v: Any) -> str | tuple[int, ...]:
+    """An estimator's `hidden`: as `hidden_layers`, or empty (no hidden layer: a linear model)."""
     if v == "huang":
         return v
-    if isinstance(v, str) or not isinstance(v, (list, tuple)) or not v:
+    if isinstance(v, str) or not isinstance(v, (list, tuple)):
         raise RetargetError(where, f"must be 'huang' or a list of layer sizes, got {_got(v)}")
     for i, h in enumerate(v):
         if not _is_int(h) or not 1 <= h <= MAX_LAYER_UNITS:

@@ -131,7 +131,7 @@ def test_cuda_unavailable(data):
     [
         (NetSpec((3,), activation="relu"), "model.activation"),
         (NetSpec((3,), optimizer="lbfgs"), "model.optimizer"),
-        (NetSpec((0,)), "model.hidden"),
+        (NetSpec((0,)), "model.hidden[0]"),  # the bad layer, as the config option names it
         (NetSpec((3,), learning_rate=0.0), "model.learning_rate"),
     ],
 )

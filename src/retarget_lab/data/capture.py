@@ -8,14 +8,18 @@ their markers differently (a muscle model, a blendshape rig), then capture them 
 - the artist's labels (`label_table`): labelling noise on the shapes in use, clipped to [0, 1];
 - occlusion gaps (`occlude`): NaN runs in the takes, never near a labelled frame, always leaving
   `MIN_RIGID` rigid markers visible (stabilisation needs 3);
-- the knob checks of these steps (`check_capture_knobs`), one-line `data.<knob>` errors.
+- the knobs of these steps, declared once (`knob`, `Knobs`: frozen dataclasses that check themselves; the shared
+  rules `SEED`, `NON_NEGATIVE`, ...), one-line `data.<knob>` errors.
 
 Every function draws from the caller's generator in a fixed order, so a session stays deterministic for its seed.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -101,13 +105,7 @@ def occlude(
         arr[span, m] = np.nan
 
 
-# ------------------------------------------------------------------------------------------- knob checks
-def need(knobs: dict, name: str, ok: bool, what: str) -> None:
-    """Raise `data.<name>: <what>, got <value>` unless ok."""
-    if not ok:
-        raise RetargetError(f"data.{name}", f"{what}, got {knobs[name]!r}")
-
-
+# ------------------------------------------------------------------------------------------- knobs
 def is_int(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
@@ -116,17 +114,54 @@ def is_num(v) -> bool:
     return (is_int(v) or isinstance(v, (float, np.floating))) and bool(np.isfinite(v))
 
 
-def check_capture_knobs(knobs: dict) -> None:
-    """The knobs of the shared capture steps: seed, max_gap_frames, noise_mm, head_translation_mm, gap_rate,
-    head_rotation_deg, label_noise (each session checks its rate, with its own reason for the bounds)."""
-    need(knobs, "seed", is_int(knobs["seed"]) and knobs["seed"] >= 0, "must be a non-negative integer")
-    max_gap = knobs["max_gap_frames"]
-    need(knobs, "max_gap_frames", is_int(max_gap) and max_gap >= 1, "must be an integer >= 1")
-    for name in ("noise_mm", "head_translation_mm", "gap_rate"):
-        need(knobs, name, is_num(knobs[name]) and knobs[name] >= 0, "must be a number >= 0")
-    degrees = knobs["head_rotation_deg"]
-    need(knobs, "head_rotation_deg", is_num(degrees) and 0 <= degrees <= 45, "must be a number of degrees in [0, 45]")
-    noise = knobs["label_noise"]
-    need(
-        knobs, "label_noise", is_num(noise) and 0 <= noise <= 0.5, "must be a number in [0, 0.5] (std of weight errors)"
-    )
+@dataclass(frozen=True)
+class Rule:
+    """What a knob's value must be: `ok(value)`, else the one-line error `data.<knob>: <what>, got <value>`."""
+
+    ok: Callable[[Any], bool]
+    what: str
+
+
+def knob(default: Any, rule: Rule | None = None, recorded: bool = True) -> Any:
+    """A knob of a session generator, typed once: the field's annotation, its default and its rule.
+    `recorded`: kept in the session's meta["knobs"] (and so in an exported session.yaml)."""
+    return field(default=default, metadata={"rule": rule, "recorded": recorded})
+
+
+class Knobs:
+    """The base of a generator's knobs (a frozen dataclass of `knob` fields): every value checked on creation,
+    in field order, so a wrong one never starts a generation."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):  # type: ignore[arg-type] - subclasses are dataclasses
+            rule, value = f.metadata.get("rule"), getattr(self, f.name)
+            if rule is not None and not rule.ok(value):
+                raise RetargetError(f"data.{f.name}", f"{rule.what}, got {value!r}")
+
+    def recorded(self) -> dict[str, Any]:
+        """The knobs a session records in meta["knobs"], in field order."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.metadata.get("recorded", True)}  # type: ignore[arg-type]
+
+
+def keyword_signature(function: Callable, knobs: type) -> inspect.Signature:
+    """`function`'s signature with its `**knobs` spelled out as the knobs' fields (keyword-only, with their
+    defaults): what `help()`, `inspect` and the app's unknown-key check (`data.sed`) read."""
+    params = [p for p in inspect.signature(function).parameters.values() if p.kind != p.VAR_KEYWORD]
+    named = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default) for f in fields(knobs)]
+    return inspect.signature(function).replace(parameters=[*params, *named])
+
+
+# The rules of the shared capture steps' knobs (each session checks its rate, with its own reason for the bounds)
+SEED = Rule(lambda v: is_int(v) and v >= 0, "must be a non-negative integer")
+MAX_GAP_FRAMES = Rule(lambda v: is_int(v) and v >= 1, "must be an integer >= 1")
+NON_NEGATIVE = Rule(lambda v: is_num(v) and v >= 0, "must be a number >= 0")  # noise_mm, head_translation_mm, gap_rate
+HEAD_DEGREES = Rule(lambda v: is_num(v) and 0 <= v <= 45, "must be a number of degrees in [0, 45]")
+LABEL_NOISE = Rule(lambda v: is_num(v) and 0 <= v <= 0.5, "must be a number in [0, 0.5] (std of weight errors)")
+
+
+def integer_at_least(low: int, why: str = "") -> Rule:
+    return Rule(lambda v: is_int(v) and v >= low, f"must be an integer >= {low}{why}")
+
+
+def frame_rate(why: str = "") -> Rule:
+    return Rule(lambda v: is_num(v) and 24 <= v <= 2000, f"must be a frame rate in Hz in [24, 2000]{why}")

@@ -30,18 +30,28 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from retarget_lab.data.capture import (
+    HEAD_DEGREES,
+    LABEL_NOISE,
+    MAX_GAP_FRAMES,
+    NON_NEGATIVE,
+    SEED,
+    Knobs,
+    Rule,
     add_noise,
-    check_capture_knobs,
+    frame_rate,
     head_path,
+    integer_at_least,
     is_int,
     is_num,
+    keyword_signature,
+    knob,
     label_table,
     labelled_frames,
-    need,
     occlude,
 )
 from retarget_lab.data.session import RIGID, CaptureSession
@@ -443,21 +453,12 @@ def _pick_frames(rng, truth, regions, clips, n, avoid, spacing, strict):
 
 
 # ------------------------------------------------------------------------------------------- the session
-def make_session(
-    seed: int = 0,
-    n_poses: int = 33,
-    noise_mm: float = 0.2,
-    head_rotation_deg: float = 4.0,
-    head_translation_mm: float = 20.0,
-    gap_rate: float = 1.0,
-    max_gap_frames: int = 20,
-    label_noise: float = 0.05,
-    n_val_frames: int = 9,
-    n_test_frames: int = 9,
-    rate: float = 120.0,
-    identity_jitter: float = 0.03,
-) -> CaptureSession:
-    """The embedded virtual capture session, deterministic for `seed`.
+LABELLED_FRAMES = Rule(lambda v: is_int(v) and 0 <= v <= 60, "must be an integer in [0, 60]")
+
+
+@dataclass(frozen=True)
+class EmbeddedKnobs(Knobs):
+    """The embedded session's knobs (conf/data/embedded.yaml), each typed once and checked on creation.
 
     seed: different seeds give a slightly different actor and a different performance.
     n_poses: training poses (take "facs"); the first 33 are the paper's, more adds extras then random combos.
@@ -467,50 +468,61 @@ def make_session(
     frames of the clips. rate: capture rate in Hz. identity_jitter: how much faces differ between seeds
     (relative size std per axis; markers are also placed 40 * identity_jitter mm differently).
     """
-    _check_knobs(**locals())
-    started = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    actor = make_actor(rng, identity_jitter)
 
-    poses = _pose_list(rng, n_poses)
-    au_facs, apex_frames, apex = _facs_take(rng, poses, rate)
-    aus = {"facs": au_facs} | {name: _clip_take(rng, sec, n, emo, rate) for name, sec, n, emo in CLIPS}
+    seed: int = knob(0, SEED)
+    n_poses: int = knob(33, integer_at_least(2))
+    noise_mm: float = knob(0.2, NON_NEGATIVE)
+    head_rotation_deg: float = knob(4.0, HEAD_DEGREES)
+    head_translation_mm: float = knob(20.0, NON_NEGATIVE)
+    gap_rate: float = knob(1.0, NON_NEGATIVE)
+    max_gap_frames: int = knob(20, MAX_GAP_FRAMES)
+    label_noise: float = knob(0.05, LABEL_NOISE)
+    n_val_frames: int = knob(9, LABELLED_FRAMES)
+    n_test_frames: int = knob(9, LABELLED_FRAMES)
+    rate: float = knob(120.0, frame_rate(" (blinks last ~150 ms)"))
+    identity_jitter: float = knob(0.03, Rule(lambda v: is_num(v) and 0 <= v <= 0.2, "must be a number in [0, 0.2]"))
+
+
+def make_session(**knobs: Any) -> CaptureSession:
+    """The embedded virtual capture session, deterministic for `seed`; the knobs are `EmbeddedKnobs`'."""
+    return embedded_session(EmbeddedKnobs(**knobs))
+
+
+make_session.__signature__ = keyword_signature(make_session, EmbeddedKnobs)  # type: ignore[attr-defined]
+
+
+def embedded_session(knobs: EmbeddedKnobs) -> CaptureSession:
+    """The embedded virtual capture session for checked knobs (`make_session` with keyword arguments)."""
+    k = knobs
+    started = time.perf_counter()
+    rng = np.random.default_rng(k.seed)
+    actor = make_actor(rng, k.identity_jitter)
+
+    poses = _pose_list(rng, k.n_poses)
+    au_facs, apex_frames, apex = _facs_take(rng, poses, k.rate)
+    aus = {"facs": au_facs} | {name: _clip_take(rng, sec, n, emo, k.rate) for name, sec, n, emo in CLIPS}
     truth = {take: arkit_weights(a) for take, a in aus.items()}
     takes = {
-        take: _capture(rng, face(actor, a), rate, head_rotation_deg, head_translation_mm, noise_mm)
+        take: _capture(rng, face(actor, a), k.rate, k.head_rotation_deg, k.head_translation_mm, k.noise_mm)
         for take, a in aus.items()
     }
 
     clips = [c[0] for c in CLIPS]
     regions = np.array([SHAPE_REGIONS[s] for s in ARKIT_SHAPES])
-    spacing = round(0.5 * rate)
-    test = _pick_frames(rng, truth, regions, clips, n_test_frames, [], spacing, strict=True)
-    val = _pick_frames(rng, truth, regions, clips, n_val_frames, test, round(0.3 * rate), strict=False)
+    spacing = round(0.5 * k.rate)
+    test = _pick_frames(rng, truth, regions, clips, k.n_test_frames, [], spacing, strict=True)
+    val = _pick_frames(rng, truth, regions, clips, k.n_val_frames, test, round(0.3 * k.rate), strict=False)
 
     rows = [("facs", int(f), "train") for f in apex_frames]
     weights = [arkit_weights(a) for a in apex]
     for split, picks in (("val", val), ("test", test)):
         rows += [(take, f, split) for take, f in picks]
         weights += [truth[take][f] for take, f in picks]
-    labels = label_table(rng, rows, np.array(weights), list(ARKIT_SHAPES), label_noise)
+    labels = label_table(rng, rows, np.array(weights), list(ARKIT_SHAPES), k.label_noise)
 
     rigid = [i for i, r in enumerate(actor.regions) if r == RIGID]
-    occlude(rng, takes, labelled_frames(labels), rigid, gap_rate, rate, max_gap_frames)
+    occlude(rng, takes, labelled_frames(labels), rigid, k.gap_rate, k.rate, k.max_gap_frames)
 
-    knobs = dict(
-        seed=seed,
-        n_poses=n_poses,
-        noise_mm=noise_mm,
-        head_rotation_deg=head_rotation_deg,
-        head_translation_mm=head_translation_mm,
-        gap_rate=gap_rate,
-        max_gap_frames=max_gap_frames,
-        label_noise=label_noise,
-        n_val_frames=n_val_frames,
-        n_test_frames=n_test_frames,
-        rate=rate,
-        identity_jitter=identity_jitter,
-    )
     session = CaptureSession(
         marker_names=actor.names,
         rigid_markers=[n for n, r in zip(actor.names, actor.regions, strict=True) if r == RIGID],
@@ -519,12 +531,12 @@ def make_session(
         shape_regions=dict(SHAPE_REGIONS),
         takes=takes,
         labels=labels,
-        rate=float(rate),
+        rate=float(k.rate),
         units="mm",
-        name=f"synthetic-{seed}",
+        name=f"synthetic-{k.seed}",
         meta={
             "generator": "retarget_lab.data.embedded.make_session",
-            "knobs": knobs,
+            "knobs": k.recorded(),
             "truth": truth,  # take -> (T, 51) noise-free weights of every frame
             "au": aus,  # take -> (T, len(aus)) FACS intensities of every frame
             "aus": list(AUS),
@@ -570,18 +582,3 @@ def fresh_test_frames(
     rows = [(take, f, "test") for take, f in picks]
     labels = label_table(rng, rows, np.array([truth[t][f] for t, f in picks]), list(ARKIT_SHAPES), label_noise)
     return markers, labels[list(ARKIT_SHAPES)].to_numpy()
-
-
-def _check_knobs(**knobs) -> None:
-    check_capture_knobs(knobs)
-    need(knobs, "n_poses", is_int(knobs["n_poses"]) and knobs["n_poses"] >= 2, "must be an integer >= 2")
-    for name in ("n_val_frames", "n_test_frames"):
-        need(knobs, name, is_int(knobs[name]) and 0 <= knobs[name] <= 60, "must be an integer in [0, 60]")
-    jitter = knobs["identity_jitter"]
-    need(knobs, "identity_jitter", is_num(jitter) and 0 <= jitter <= 0.2, "must be a number in [0, 0.2]")
-    need(
-        knobs,
-        "rate",
-        is_num(knobs["rate"]) and 24 <= knobs["rate"] <= 2000,
-        "must be a frame rate in Hz in [24, 2000] (blinks last ~150 ms)",
-    )

@@ -23,7 +23,9 @@ Geometry as in the embedded session: head frame x towards the actor's left, y up
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -31,14 +33,22 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from retarget_lab.data.capture import (
+    HEAD_DEGREES,
+    LABEL_NOISE,
+    MAX_GAP_FRAMES,
+    NON_NEGATIVE,
+    SEED,
+    Knobs,
+    Rule,
     add_noise,
-    check_capture_knobs,
+    frame_rate,
     head_path,
-    is_int,
+    integer_at_least,
     is_num,
+    keyword_signature,
+    knob,
     label_table,
     labelled_frames,
-    need,
     occlude,
 )
 from retarget_lab.data.naming import to_camel
@@ -245,92 +255,98 @@ def _facs_curves(names: list[str], rate: float, poses: list[tuple[int, ...]] | N
 
 
 # ------------------------------------------------------------------------------------------- the session
-def make_rig_session(
-    rig: BlendshapeRig,
-    curves: Curves | dict[str, Curves],
-    seed: int = 0,
-    marker_vertices: list[int] | None = None,
-    rigid_vertices: list[int] | None = None,
-    markers_per_region: dict[str, int] | None = None,
-    n_rigid: int = 6,
-    identity_scale: float = 1.0,
-    expressiveness: float = 0.2,
-    head_rotation_deg: float = 5.0,
-    head_translation_mm: float = 20.0,
-    noise_mm: float = 0.2,
-    gap_rate: float = 1.0,
-    max_gap_frames: int = 20,
-    rate: float = 120.0,
-    curves_rate: float = 60.0,
-    train_poses: str = "farthest",
-    n_train: int = 40,
-    facs_poses: list[tuple[int, ...]] | None = None,
-    n_val_frames: int = 40,
-    n_test_frames: int = 80,
-    block_seconds: float = 8.0,
-    guard_seconds: float = 0.5,
-    label_noise: float = 0.0,
-) -> CaptureSession:
-    """A capture session of an actor performing `curves`, retargeted onto `rig`. Deterministic for `seed`.
+TRAIN_POSES = ("farthest", "peaks", "facs")
 
-    curves: a Live Link Face CSV path, a DataFrame of weights (columns = shape names, at `curves_rate` Hz),
-    (times, DataFrame), or a dict take name -> any of these. Names are ARKit lowerCamel (or the rig's own);
-    the session's shapes are those of the curves that the rig has (ARKit's browInnerUp and cheekPuff drive
-    both ICT halves); tongueOut, which no marker sees, is left out.
+
+@dataclass(frozen=True)
+class RigKnobs(Knobs):
+    """The rig session's knobs (conf/data/rig.yaml), each typed once and checked on creation; the recorded ones
+    (meta["knobs"]) first, in the order a session records them.
+
     marker_vertices / rigid_vertices: vertex indices of the face and rigid markers (default: `choose_markers`
     with markers_per_region and n_rigid). identity_scale: std of the actor's identity coefficients.
     expressiveness: the actor's deltas are scaled per region by a factor in 1 +- expressiveness.
     head_rotation_deg, head_translation_mm: peak head motion about the stance of a take. noise_mm: marker
     noise std. gap_rate: occlusion gaps per second, each 3..max_gap_frames long. rate: capture rate (the
-    curves are resampled to it). train_poses: "farthest" (n_train frames farthest apart in weight space),
-    "peaks" (each shape's strongest frame) or "facs" (a separate take of `facs_poses`, default every single
-    AU of shapes.FACS_TO_ARKIT). n_val_frames, n_test_frames: labelled frames spread over those blocks.
-    block_seconds, guard_seconds: the split into blocks (see the module docstring). label_noise: std of
-    the artist's error added to the labels of the shapes in use.
+    curves are resampled to it); curves_rate: the rate of curves given without times. train_poses:
+    "farthest" (n_train frames farthest apart in weight space), "peaks" (each shape's strongest frame) or
+    "facs" (a separate take of `facs_poses`, default every single AU of shapes.FACS_TO_ARKIT). n_val_frames,
+    n_test_frames: labelled frames spread over those blocks. block_seconds, guard_seconds: the split into
+    blocks (see the module docstring). label_noise: std of the artist's error added to the labels of the
+    shapes in use.
     """
+
+    seed: int = knob(0, SEED)
+    identity_scale: float = knob(1.0)
+    expressiveness: float = knob(0.2, Rule(lambda v: is_num(v) and 0 <= v < 1, "must be a number in [0, 1)"))
+    head_rotation_deg: float = knob(5.0, HEAD_DEGREES)
+    head_translation_mm: float = knob(20.0, NON_NEGATIVE)
+    noise_mm: float = knob(0.2, NON_NEGATIVE)
+    gap_rate: float = knob(1.0, NON_NEGATIVE)
+    max_gap_frames: int = knob(20, MAX_GAP_FRAMES)
+    rate: float = knob(120.0, frame_rate())
+    train_poses: str = knob("farthest", Rule(lambda v: v in TRAIN_POSES, "must be farthest, peaks or facs"))
+    n_train: int = knob(40, integer_at_least(2))
+    n_val_frames: int = knob(40)
+    n_test_frames: int = knob(80)
+    block_seconds: float = knob(8.0, Rule(lambda v: is_num(v) and v > 0, "must be a positive number of seconds"))
+    guard_seconds: float = knob(0.5)
+    label_noise: float = knob(0.0, LABEL_NOISE)
+    # not recorded: the marker layout and the curves' own rate
+    marker_vertices: list[int] | None = knob(None, recorded=False)
+    rigid_vertices: list[int] | None = knob(None, recorded=False)
+    markers_per_region: dict[str, int] | None = knob(None, recorded=False)
+    n_rigid: int = knob(6, integer_at_least(3, " (stabilisation needs 3 rigid markers)"), recorded=False)
+    curves_rate: float = knob(60.0, recorded=False)
+    facs_poses: list[tuple[int, ...]] | None = knob(None, recorded=False)
+
+
+def make_rig_session(rig: BlendshapeRig, curves: Curves | dict[str, Curves], **knobs: Any) -> CaptureSession:
+    """A capture session of an actor performing `curves`, retargeted onto `rig`. Deterministic for `seed`.
+
+    curves: a Live Link Face CSV path, a DataFrame of weights (columns = shape names, at `curves_rate` Hz),
+    (times, DataFrame), or a dict take name -> any of these. Names are ARKit lowerCamel (or the rig's own);
+    the session's shapes are those of the curves that the rig has (ARKit's browInnerUp and cheekPuff drive
+    both ICT halves); tongueOut, which no marker sees, is left out. The knobs are `RigKnobs`'.
+    """
+    return rig_session(rig, curves, RigKnobs(**knobs))
+
+
+make_rig_session.__signature__ = keyword_signature(make_rig_session, RigKnobs)  # type: ignore[attr-defined]
+
+
+def rig_session(rig: BlendshapeRig, curves: Curves | dict[str, Curves], knobs: RigKnobs) -> CaptureSession:
+    """The rig session for checked knobs (`make_rig_session` with keyword arguments)."""
     started = time.perf_counter()
-    _check(
-        seed=seed,
-        train_poses=train_poses,
-        rate=rate,
-        n_train=n_train,
-        expressiveness=expressiveness,
-        n_rigid=n_rigid,
-        block_seconds=block_seconds,
-        noise_mm=noise_mm,
-        gap_rate=gap_rate,
-        max_gap_frames=max_gap_frames,
-        head_rotation_deg=head_rotation_deg,
-        head_translation_mm=head_translation_mm,
-        label_noise=label_noise,
-    )
-    rng = np.random.default_rng(seed)
-    raw = _takes(curves, curves_rate)
+    rng = np.random.default_rng(knobs.seed)
+    raw = _takes(curves, knobs.curves_rate)
     columns = list(dict.fromkeys(c for _, frame in raw.values() for c in frame.columns))
     known = [c for c in columns if c != "tongueOut" and rig.driver([c]).any()]
     names = [s for s in ARKIT_SHAPES if s in known] + [c for c in known if c not in ARKIT_SHAPES]
     if not names:
         raise RetargetError("data.curves", f"no curve names a blendshape of rig {rig.name!r} ({columns[:3]}...)")
     truth = {
-        take: _resample(t, frame.reindex(columns=names, fill_value=0.0).to_numpy(float), rate)
+        take: _resample(t, frame.reindex(columns=names, fill_value=0.0).to_numpy(float), knobs.rate)
         for take, (t, frame) in raw.items()
     }
     facs_frames: list[int] = []
-    if train_poses == "facs":
-        truth["facs"], facs_frames = _facs_curves(names, rate, facs_poses)
+    if knobs.train_poses == "facs":
+        truth["facs"], facs_frames = _facs_curves(names, knobs.rate, knobs.facs_poses)
 
     # the actor: another identity, its own expressiveness per region
     n_id = 0 if rig.identities is None else len(rig.identities)
-    coefficients = rng.normal(0.0, identity_scale, n_id)
-    gain = {r: rng.uniform(1 - expressiveness, 1 + expressiveness) for r in REGIONS}
+    coefficients = rng.normal(0.0, knobs.identity_scale, n_id)
+    gain = {r: rng.uniform(1 - knobs.expressiveness, 1 + knobs.expressiveness) for r in REGIONS}
     actor_deltas = rig.deltas * np.array([gain[shape_region(s)] for s in rig.shape_names])[:, None, None]
 
-    face, rigid, regions = choose_markers(rig, markers_per_region if marker_vertices is None else {}, n_rigid)
-    if marker_vertices is not None:  # given vertices: region of the shape that moves each most
-        face = np.asarray(marker_vertices, dtype=int)
+    face, rigid, regions = choose_markers(
+        rig, knobs.markers_per_region if knobs.marker_vertices is None else {}, knobs.n_rigid
+    )
+    if knobs.marker_vertices is not None:  # given vertices: region of the shape that moves each most
+        face = np.asarray(knobs.marker_vertices, dtype=int)
         regions = [shape_region(rig.shape_names[b]) for b in np.linalg.norm(rig.deltas[:, face], axis=-1).argmax(0)]
-    if rigid_vertices is not None:
-        rigid = np.asarray(rigid_vertices, dtype=int)
+    if knobs.rigid_vertices is not None:
+        rigid = np.asarray(knobs.rigid_vertices, dtype=int)
     vertices = np.concatenate([rigid, face])
     regions = [RIGID] * len(rigid) + list(regions)
     marker_names = _marker_names(vertices, regions, rig.neutral[:, 0])
@@ -344,53 +360,37 @@ def make_rig_session(
     takes = {}
     for take, w in truth.items():
         head = base + np.einsum("tb,bmi->tmi", w @ G, d)
-        R, t = _head_motion(rng, len(w), rate, head_rotation_deg, head_translation_mm)
-        takes[take] = add_noise(rng, np.einsum("tij,tmj->tmi", R, head - pivot) + t[:, None], noise_mm)
+        R, t = _head_motion(rng, len(w), knobs.rate, knobs.head_rotation_deg, knobs.head_translation_mm)
+        takes[take] = add_noise(rng, np.einsum("tij,tmj->tmi", R, head - pivot) + t[:, None], knobs.noise_mm)
 
     # labelled frames: blocks per take, train poses from the train blocks (or the facs take)
     rows: list[tuple[str, int, str]] = [("facs", f, "train") for f in facs_frames]
-    guard = round(guard_seconds * rate)
-    pattern = ("val", "test") if train_poses == "facs" else PATTERN
+    guard = round(knobs.guard_seconds * knobs.rate)
+    pattern = ("val", "test") if knobs.train_poses == "facs" else PATTERN
     clips = [t for t in truth if t != "facs"]
-    split = {take: _blocks(rng, len(truth[take]), rate, block_seconds, pattern) for take in clips}
+    split = {take: _blocks(rng, len(truth[take]), knobs.rate, knobs.block_seconds, pattern) for take in clips}
     pools = {s: [(take, f) for take in clips for f in _eligible(split[take], s, guard)] for s in SPLITS}
-    if train_poses != "facs":
+    if knobs.train_poses != "facs":
         stacked = np.concatenate([truth[take] for take in clips])
         offset = np.cumsum([0] + [len(truth[take]) for take in clips])
         flat = np.array([offset[clips.index(take)] + f for take, f in pools["train"]], dtype=int)
         if not len(flat):
             raise RetargetError(
-                "data.block_seconds", f"no training frames: takes too short for blocks of {block_seconds} s"
+                "data.block_seconds", f"no training frames: takes too short for blocks of {knobs.block_seconds} s"
             )
-        for g in _train_frames(stacked, flat, n_train, train_poses):
+        for g in _train_frames(stacked, flat, knobs.n_train, knobs.train_poses):
             k = int(np.searchsorted(offset, g, side="right") - 1)
             rows.append((clips[k], int(g - offset[k]), "train"))
-    for s, k in (("val", n_val_frames), ("test", n_test_frames)):
+    for s, k in (("val", knobs.n_val_frames), ("test", knobs.n_test_frames)):
         picks = pools[s]
         rows += [(*picks[i], s) for i in _spread(np.arange(len(picks)), k)]
 
     weights = np.array([truth[take][f] for take, f, _ in rows])
-    labels = label_table(rng, rows, weights, names, label_noise)
-    occlude(rng, takes, labelled_frames(labels), list(range(len(rigid))), gap_rate, rate, max_gap_frames)
-
-    knobs = dict(
-        seed=seed,
-        identity_scale=identity_scale,
-        expressiveness=expressiveness,
-        head_rotation_deg=head_rotation_deg,
-        head_translation_mm=head_translation_mm,
-        noise_mm=noise_mm,
-        gap_rate=gap_rate,
-        max_gap_frames=max_gap_frames,
-        rate=rate,
-        train_poses=train_poses,
-        n_train=n_train,
-        n_val_frames=n_val_frames,
-        n_test_frames=n_test_frames,
-        block_seconds=block_seconds,
-        guard_seconds=guard_seconds,
-        label_noise=label_noise,
+    labels = label_table(rng, rows, weights, names, knobs.label_noise)
+    occlude(
+        rng, takes, labelled_frames(labels), list(range(len(rigid))), knobs.gap_rate, knobs.rate, knobs.max_gap_frames
     )
+
     session = CaptureSession(
         marker_names=marker_names,
         rigid_markers=marker_names[: len(rigid)],
@@ -399,12 +399,12 @@ def make_rig_session(
         shape_regions={s: shape_region(s) for s in names},
         takes=takes,
         labels=labels,
-        rate=float(rate),
+        rate=float(knobs.rate),
         units="mm",
-        name=f"rig-{rig.name}-{seed}",
+        name=f"rig-{rig.name}-{knobs.seed}",
         meta={
             "generator": "retarget_lab.data.rig_session.make_rig_session",
-            "knobs": knobs,
+            "knobs": knobs.recorded(),
             "truth": truth,  # take -> (T, S) weights of every frame (the target's animation)
             "rig": rig.name,
             "marker_vertices": vertices.tolist(),  # rig vertex of every marker, in marker order
@@ -442,24 +442,6 @@ def load_rig_session(rig: str | Path, curves: str | Path | list, seed: int = 0, 
         else:
             raise RetargetError("data.curves", f"curves file not found: {p} (relative to {Path.cwd()})")
     return make_rig_session(target, takes, seed=seed, **knobs)
-
-
-def _check(**knobs) -> None:
-    check_capture_knobs(knobs)
-    need(knobs, "train_poses", knobs["train_poses"] in ("farthest", "peaks", "facs"), "must be farthest, peaks or facs")
-    rate = knobs["rate"]
-    need(knobs, "rate", is_num(rate) and 24 <= rate <= 2000, "must be a frame rate in Hz in [24, 2000]")
-    need(knobs, "n_train", is_int(knobs["n_train"]) and knobs["n_train"] >= 2, "must be an integer >= 2")
-    need(
-        knobs,
-        "n_rigid",
-        is_int(knobs["n_rigid"]) and knobs["n_rigid"] >= 3,
-        "must be an integer >= 3 (stabilisation needs 3 rigid markers)",
-    )
-    expressiveness = knobs["expressiveness"]
-    need(knobs, "expressiveness", is_num(expressiveness) and 0 <= expressiveness < 1, "must be a number in [0, 1)")
-    block = knobs["block_seconds"]
-    need(knobs, "block_seconds", is_num(block) and block > 0, "must be a positive number of seconds")
 
 
 load_rig_session.forwards_to = make_rig_session  # its **knobs: the app names an unknown data.* key

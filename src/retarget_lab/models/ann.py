@@ -144,7 +144,7 @@ class ANNRegressor(RegressorMixin, BaseEstimator):
     Parameters
     ----------
     hidden : "huang" (Huang 2003's two layers for the training set's m outputs and n samples, resolved in
-        fit into hidden_layers_) or a sequence of layer sizes (a non-empty sequence, each >= 1).
+        fit into hidden_layers_) or a sequence of layer sizes (>= 1 each; empty = a linear model).
     activation : "sigmoid" or "tanh" for the hidden layers; the output layer is linear.
     trainer : "batch" (one full-batch step per epoch with `optimizer`) or "online" (PyBrain's
         BackpropTrainer: every epoch the samples in a fresh random order from `seed`, one plain SGD step per

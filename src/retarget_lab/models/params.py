@@ -21,6 +21,7 @@ from retarget_lab.checks import (
     device,
     hidden_layers,
     integer,
+    network_layers,
     nullable,
     number,
     number_list,
@@ -55,7 +56,7 @@ RBFN_SEARCH: dict[str, Check] = {  # models/rbfn.py shape_grid and select_shape,
     "select_on": choice(("val", "test")),
 }
 ANN: dict[str, Check] = {
-    "hidden": hidden_layers,
+    "hidden": network_layers,
     "activation": choice(ACTIVATIONS),
     "optimizer": choice(OPTIMIZERS),
     "learning_rate": number(gt=0),
@@ -69,7 +70,7 @@ ANN: dict[str, Check] = {
     "sample_orders": checked_in_fit,
 }
 ANN_CONFIG: dict[str, Check] = {  # the config's topology: one for every region (null: region_hidden), or per region
-    "hidden": nullable(ANN["hidden"]),
+    "hidden": nullable(hidden_layers),  # the config's: at least one hidden layer (the estimator's may be none)
     "region_hidden": nullable(region_hidden),
 }
 KRR: dict[str, Check] = {"alphas": number_list(gt=0), "length_scales": number_list(gt=0)}
