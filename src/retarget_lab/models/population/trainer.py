@@ -29,8 +29,8 @@ from functools import partial
 
 import numpy as np
 
+from retarget_lab.checks import check_epoch_memory
 from retarget_lab.errors import RetargetError
-from retarget_lab.experiments.options import check_epoch_memory
 from retarget_lab.models.ann import PAPER_ANN, ANNRegressor, init_weights
 from retarget_lab.models.online import LANES, OnlineLanes, epoch_orders
 from retarget_lab.models.population.backend import array_backend
