@@ -1,4 +1,4 @@
-"""The cost of the plausibility checks in retargeting (retarget_lab.inference.plausibility), side by side in one run.
+"""The cost of the plausibility checks in retargeting (retarget_lab.pipeline.plausibility), side by side in one run.
 
     .venv/bin/python benchmarks/retarget_checks.py
 

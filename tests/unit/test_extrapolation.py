@@ -16,9 +16,9 @@ from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.run import run_experiment
 from retarget_lab.inference import extrapolation
 from retarget_lab.inference.extrapolation import ExtrapolationWarning
-from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD, FLOOR, face_radius, implausible_samples
 from retarget_lab.inference.retarget import retarget_take, write_take
 from retarget_lab.io.model_files import load_retargeter, save_retargeter
+from retarget_lab.pipeline.plausibility import DEFAULT_THRESHOLD, FLOOR, face_radius, implausible_samples
 
 REGIONS = ["upper", "eyes", "lower"]
 

@@ -1,4 +1,4 @@
-"""Plausibility in retargeting (retarget_lab.inference.plausibility): marker data unlike the training frames never turns
+"""Plausibility in retargeting (retarget_lab.pipeline.plausibility): marker data unlike the training frames never turns
 into confident weights. Implausible samples are missing (gap-filled or flagged implausible_<region>); a take in
 other units, or with swapped labels, is refused with one line; the default threshold never trips on real
 motion (the embedded clips of two actors, the rig session)."""
@@ -11,9 +11,9 @@ import pytest
 from retarget_lab.data.embedded import make_session
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.run import run_experiment
-from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
 from retarget_lab.inference.retarget import retarget_take
 from retarget_lab.io.model_files import load_retargeter, save_retargeter
+from retarget_lab.pipeline.plausibility import DEFAULT_THRESHOLD
 
 
 def fitted(session):

@@ -23,9 +23,9 @@ import numpy as np
 from retarget_lab.cli.arguments import OneLineParser
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S
-from retarget_lab.inference.plausibility import DEFAULT_THRESHOLD
 from retarget_lab.io.run_files import staged
 from retarget_lab.io.takes import read_take
+from retarget_lab.pipeline.plausibility import DEFAULT_THRESHOLD
 
 UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 

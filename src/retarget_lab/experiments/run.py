@@ -26,7 +26,11 @@ from retarget_lab.evaluation.every_frame import every_frame_metrics, truth_input
 from retarget_lab.evaluation.mse import mean_baseline, region_mse
 from retarget_lab.evaluation.uncertainty import frame_errors
 from retarget_lab.experiments.options import ANN_PARAMS, check_top, model_options, preprocess_options
-from retarget_lab.inference.plausibility import (
+from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
+from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
+from retarget_lab.models.linalg import RCOND_MIN
+from retarget_lab.pipeline.plausibility import (
     DEFAULT_THRESHOLD,
     displaced_samples,
     far_samples,
@@ -34,10 +38,6 @@ from retarget_lab.inference.plausibility import (
     sample_problems,
     zero_samples,
 )
-from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
-from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, RBFNRegressor, select_shape, shape_grid
-from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
-from retarget_lab.models.linalg import RCOND_MIN
 from retarget_lab.pipeline.retargeter import Retargeter
 
 log = logging.getLogger(__name__)
@@ -288,7 +288,7 @@ def labelled_splits(session: CaptureSession) -> dict[str, Labelled]:
 
 def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: float = DEFAULT_THRESHOLD) -> dict:
     """The splits with the val and test frames that have a marker sample the training frames make implausible
-    also left out (retarget_lab.inference.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
+    also left out (retarget_lab.pipeline.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
     out = dict(splits)
     for split, part in splits.items():
         if split == "train":  # the training frames are what defines plausible

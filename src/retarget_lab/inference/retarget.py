@@ -44,7 +44,9 @@ from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference import extrapolation
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S, fill_gaps, max_gap_frames
-from retarget_lab.inference.plausibility import (
+from retarget_lab.inference.rigid_report import rigid_summary
+from retarget_lab.io.run_files import atomic_write
+from retarget_lab.pipeline.plausibility import (
     DEFAULT_THRESHOLD,
     check_labels,
     check_units,
@@ -52,8 +54,6 @@ from retarget_lab.inference.plausibility import (
     implausible_samples,
     zero_samples,
 )
-from retarget_lab.inference.rigid_report import rigid_summary
-from retarget_lab.io.run_files import atomic_write
 from retarget_lab.pipeline.retargeter import Retargeter
 
 WEIGHTS_FORMAT = "retarget_lab.weights"
@@ -119,7 +119,7 @@ def retarget_take(
 
     Markers are matched to the model by label (any order; extra markers are ignored). `name` (the take file)
     is what errors name. smooth: low-pass cutoff in Hz, or None for no filter. plausibility: the threshold of
-    retarget_lab.inference.plausibility (None: no check of the marker data against the training frames); `units` is
+    retarget_lab.pipeline.plausibility (None: no check of the marker data against the training frames); `units` is
     what the take declares, for the message when its size is not the model's. uncertainty: a threshold on
     the predictive std (weight units) of a model that has one (model=gp): frames where any shape's std
     exceeds it are `uncertain` (their weights are kept; the flag says how far to trust them). strict: NaN
@@ -216,7 +216,7 @@ def solve_rigid(rt: Retargeter, frames: np.ndarray) -> tuple[np.ndarray, dict | 
 def screen_take(
     rt: Retargeter, frames: np.ndarray, max_gap: int, fill_method: str, threshold: float | None, name: str, units: str
 ) -> tuple[np.ndarray, np.ndarray, tuple | None]:
-    """The take's marker samples with the implausible ones made missing (retarget_lab.inference.plausibility), the
+    """The take's marker samples with the implausible ones made missing (retarget_lab.pipeline.plausibility), the
     (T, M) mask of those, and fill_gaps' result for the samples returned when it is already known (None);
     refuses a take whose size or labels are not the model's. Exact (0, 0, 0) samples are missing (the
     lost-marker convention of many exporters), not implausible."""

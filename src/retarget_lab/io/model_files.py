@@ -134,7 +134,7 @@ def _preprocess_json(rt: Retargeter) -> dict:
 
 
 def _plausibility_json(rt: Retargeter, arrays: dict) -> dict | None:
-    """The training distribution retarget_lab.inference.plausibility checks takes against (absent in older models)."""
+    """The training distribution retarget_lab.pipeline.plausibility checks takes against (absent in older models)."""
     if getattr(rt, "marker_mean_", None) is None:
         return None
     return {k: _encode(getattr(rt, k), f"plausibility/{k}", arrays) for k in ("marker_mean_", "marker_spread_")}

@@ -28,7 +28,7 @@ from retarget_lab.data.session import Layout
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference import extrapolation
-from retarget_lab.inference.plausibility import fit_plausibility
+from retarget_lab.pipeline.plausibility import fit_plausibility
 from retarget_lab.pipeline.preprocess import make_region_transform
 from retarget_lab.pipeline.stabilise import RigidFit, Stabiliser
 
