@@ -1,4 +1,4 @@
-"""Extrapolation flags (retarget_lab.inference.extrapolation): extrapolated_<region> where a frame's model input
+"""Extrapolation flags (retarget_lab.pipeline.extrapolation): extrapolated_<region> where a frame's model input
 is far from every labelled pose, pinned_<region> where many raw outputs sit beyond [0, 1]; both advisory (the
 weights are kept) unless --strict; calibrated with the models and saved with them."""
 
@@ -14,10 +14,10 @@ from helpers import as_saved_before_hashes
 from retarget_lab.cli.retarget import main
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.run import run_experiment
-from retarget_lab.inference import extrapolation
-from retarget_lab.inference.extrapolation import ExtrapolationWarning
 from retarget_lab.inference.retarget import retarget_take, write_take
 from retarget_lab.io.model_files import load_retargeter, save_retargeter
+from retarget_lab.pipeline import extrapolation
+from retarget_lab.pipeline.extrapolation import ExtrapolationWarning
 from retarget_lab.pipeline.plausibility import DEFAULT_THRESHOLD, FLOOR, face_radius, implausible_samples
 
 REGIONS = ["upper", "eyes", "lower"]

@@ -7,7 +7,7 @@ folder and each take's files are named after it (happy.csv, happy.json). See ret
 
 The printed line counts the frames with NaN weights ("flagged": unstable, missing_<region>) and, apart, the
 frames the model answers outside its training poses (extrapolated_<region>, pinned_<region>:
-retarget_lab.inference.extrapolation), whose weights are kept unless --strict.
+retarget_lab.pipeline.extrapolation), whose weights are kept unless --strict.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def unit_scale(take_units: str, model_units: str | None, path: Path) -> float:
 def flag_counts(result) -> str:
     """ "N frames flagged (flag n, ...), E frames extrapolated or pinned (flag n, ...)" for the printed line:
     the frames with NaN weights, then apart the advisory flags (their weights kept unless --strict)."""
-    from retarget_lab.inference.extrapolation import ADVISORY
+    from retarget_lab.pipeline.extrapolation import ADVISORY
 
     def listed(flags, note: str = "") -> str:
         counts = ", ".join(f"{flag} {int(mask.sum())}" for flag, mask in flags if mask.any())
@@ -78,7 +78,7 @@ def flag_counts(result) -> str:
 def print_warnings(seen: list, printed: set[str]) -> set[str]:
     """Print each new extrapolation warning caught as one line `warning: <message>` on stderr (any other
     warning as Python would); return the set printed."""
-    from retarget_lab.inference.extrapolation import ExtrapolationWarning
+    from retarget_lab.pipeline.extrapolation import ExtrapolationWarning
 
     for w in seen:
         if not issubclass(w.category, ExtrapolationWarning):
@@ -171,10 +171,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     check_options(args)
 
-    from retarget_lab.inference.extrapolation import ExtrapolationWarning
     from retarget_lab.inference.retarget import BLENDER_SCRIPT, retarget_take, write_blender_script, write_take
     from retarget_lab.inference.rigid_report import rigid_lines
     from retarget_lab.io.model_files import load_retargeter, read_manifest
+    from retarget_lab.pipeline.extrapolation import ExtrapolationWarning
 
     with warnings.catch_warnings(record=True) as seen:  # printed as one "warning:" line each, below
         warnings.simplefilter("always", ExtrapolationWarning)

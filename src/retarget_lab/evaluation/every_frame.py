@@ -19,7 +19,7 @@ output (no gap filling, filter or clipping: the same predictions as the labelled
   truth (0.95 for a calibrated Gaussian).
 - flags: per fitted region, over the counted frames with a prediction, the fraction flagged
   `extrapolated_<region>` (None where the model has no extrapolation calibration) and `pinned_<region>`
-  (retarget_lab.inference.extrapolation), and the region's MSE over the frames with either flag and over the
+  (retarget_lab.pipeline.extrapolation), and the region's MSE over the frames with either flag and over the
   others (None where there is none).
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.evaluation.mse import region_mse
-from retarget_lab.inference import extrapolation
+from retarget_lab.pipeline import extrapolation
 from retarget_lab.pipeline.retargeter import Retargeter
 
 

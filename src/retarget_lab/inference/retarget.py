@@ -42,10 +42,10 @@ from scipy.signal import butter, sosfiltfilt
 
 from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
-from retarget_lab.inference import extrapolation
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S, fill_gaps, max_gap_frames
 from retarget_lab.inference.rigid_report import rigid_summary
 from retarget_lab.io.run_files import atomic_write
+from retarget_lab.pipeline import extrapolation
 from retarget_lab.pipeline.plausibility import (
     DEFAULT_THRESHOLD,
     check_labels,

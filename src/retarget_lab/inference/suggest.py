@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.inference.extrapolation import loo_nearest, model_training_inputs, nearest_distances
+from retarget_lab.pipeline.extrapolation import loo_nearest, model_training_inputs, nearest_distances
 from retarget_lab.pipeline.retargeter import Retargeter
 
 

@@ -38,7 +38,6 @@ from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import check_model, check_preprocess
-from retarget_lab.inference.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
 from retarget_lab.io.model_integrity import (
     check_inflation,
     check_layout,
@@ -55,6 +54,7 @@ from retarget_lab.io.run_files import shared_mode
 from retarget_lab.io.safefile import read_text, regular_file
 from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIRegressor, RBFNRegressor
 from retarget_lab.models.kernel_spec import MODEL_OF_CLASS
+from retarget_lab.pipeline.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
 from retarget_lab.pipeline.preprocess import PCAReducer, RangeScaler, Standardizer
 from retarget_lab.pipeline.retargeter import Retargeter
 from retarget_lab.pipeline.stabilise import Stabiliser
@@ -141,7 +141,7 @@ def _plausibility_json(rt: Retargeter, arrays: dict) -> dict | None:
 
 
 def _extrapolation_json(rt: Retargeter, arrays: dict) -> dict | None:
-    """The extrapolation flags' calibration (retarget_lab.inference.extrapolation): each region's limit on a
+    """The extrapolation flags' calibration (retarget_lab.pipeline.extrapolation): each region's limit on a
     frame's nearest distance to a labelled pose, and the labelled poses of a model that keeps none (the ANN)."""
     limits = getattr(rt, "extrapolation_limit_", None)
     if limits is None:
