@@ -447,7 +447,7 @@
   loader: load_session
   problem: no takes (*.c3d or *.trc files)
 
-# reserved names (retarget_lab.data.reserved): a blendshape or region named like a column or key the tool writes beside
+# reserved names (retarget_lab.pipeline.reserved): a blendshape or region named like a column or key the tool writes beside
 # them. The recipes rename it everywhere a user would (session.yaml, labels.csv; model.json), so only the name is at fault.
 - id: yaml-reserved-shape-unstable
   recipe: rename_shape

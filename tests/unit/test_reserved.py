@@ -1,4 +1,4 @@
-"""Reserved names (retarget_lab.data.reserved): a blendshape or region named like a column or key the tool writes
+"""Reserved names (retarget_lab.pipeline.reserved): a blendshape or region named like a column or key the tool writes
 beside them is refused at every door with one line, and the declaration covers what the tool really writes.
 
 The session-folder and saved-model doors through the CLI are cases of tests/bad_inputs/cases.yaml (yaml-reserved-*,
@@ -15,7 +15,12 @@ import pytest
 from helpers import compact_session
 
 from retarget_lab.cli.preview import read_weights_csv
-from retarget_lab.data.reserved import (
+from retarget_lab.data.rig import load_obj_rig
+from retarget_lab.data.session import CaptureSession
+from retarget_lab.errors import RetargetError
+from retarget_lab.io.labels import KEYS as LABEL_KEYS
+from retarget_lab.io.labels import read_labels
+from retarget_lab.pipeline.reserved import (
     REGION_FLAG_PREFIXES,
     RESERVED_COLUMNS,
     RESERVED_REGIONS,
@@ -25,11 +30,6 @@ from retarget_lab.data.reserved import (
     region_problem,
     shape_problem,
 )
-from retarget_lab.data.rig import load_obj_rig
-from retarget_lab.data.session import CaptureSession
-from retarget_lab.errors import RetargetError
-from retarget_lab.io.labels import KEYS as LABEL_KEYS
-from retarget_lab.io.labels import read_labels
 
 STAB = "the stabilisation residual column of weights.csv"
 SHAPES = {  # a name of each class -> the problem the user sees

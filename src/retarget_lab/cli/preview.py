@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 
 from retarget_lab.cli.arguments import OneLineParser
-from retarget_lab.data.reserved import is_flag_column
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io.run_files import unwritable_dir
 from retarget_lab.io.safefile import MAX_TEXT_BYTES, regular_file
+from retarget_lab.pipeline.reserved import is_flag_column
 
 
 def read_weights_csv(path: Path) -> tuple[np.ndarray, pd.DataFrame]:

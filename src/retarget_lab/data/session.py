@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from retarget_lab.data.reserved import RIGID, check_names
 from retarget_lab.errors import RetargetError, few
+from retarget_lab.pipeline.reserved import RIGID, check_names
 
 SPLITS = ("train", "val", "test")
 # A capture's frame rate: no motion-capture system records a face below 1 Hz, and high-speed ones stop near 10 kHz;

@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import RIGID, CaptureSession, rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import float32_problem, write_c3d
@@ -30,6 +29,7 @@ from retarget_lab.io.safefile import load_yaml, read_text
 from retarget_lab.io.takes import is_take, read_take
 from retarget_lab.io.trc import write_trc
 from retarget_lab.io.truth import TRUTH, read_truth, write_truth
+from retarget_lab.pipeline.reserved import check_names
 
 LAYOUT = "session.yaml"
 TAKES = "takes"

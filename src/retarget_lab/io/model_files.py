@@ -34,7 +34,6 @@ from sklearn.pipeline import Pipeline
 
 import retarget_lab
 from retarget_lab.checks import memory_budget, nullable, scale_range
-from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import check_model, check_preprocess
@@ -56,6 +55,7 @@ from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIReg
 from retarget_lab.models.kernel_spec import MODEL_OF_CLASS
 from retarget_lab.pipeline.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
 from retarget_lab.pipeline.preprocess import PCAReducer, RangeScaler, Standardizer
+from retarget_lab.pipeline.reserved import check_names
 from retarget_lab.pipeline.retargeter import Retargeter
 from retarget_lab.pipeline.stabilise import Stabiliser
 
