@@ -15,7 +15,7 @@ import numpy as np
 import optuna
 import pandas as pd
 
-from retarget_lab.data.session import CaptureSession
+from retarget_lab.pipeline.session import CaptureSession
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = ROOT / "tests"

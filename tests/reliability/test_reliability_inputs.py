@@ -32,11 +32,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from retarget_lab.cli.preview import read_weights_csv
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError, exit_on_error
 from retarget_lab.io import load_session, read_c3d, read_labels, read_trc, save_session, write_c3d, write_trc
 from retarget_lab.io.model_files import load_retargeter
 from retarget_lab.io.run_files import METRICS, atomic_write, save_result, write_json
+from retarget_lab.pipeline.session import CaptureSession
 
 CASES_FILE = TESTS / "bad_inputs" / "cases.yaml"
 CASES: list[dict[str, Any]] = yaml.safe_load(CASES_FILE.read_text(encoding="utf-8"))

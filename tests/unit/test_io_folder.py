@@ -6,9 +6,9 @@ import pytest
 import yaml
 from helpers import ROOT, small_session
 
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io import load_session, read_c3d, save_session, write_c3d, write_trc
+from retarget_lab.pipeline.session import CaptureSession
 
 FLOAT32 = 2.0**-24  # C3D stores float32: relative error at most half an ulp
 

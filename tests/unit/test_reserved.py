@@ -16,7 +16,6 @@ from helpers import compact_session
 
 from retarget_lab.cli.preview import read_weights_csv
 from retarget_lab.data.rig import load_obj_rig
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.labels import KEYS as LABEL_KEYS
 from retarget_lab.io.labels import read_labels
@@ -30,6 +29,7 @@ from retarget_lab.pipeline.reserved import (
     region_problem,
     shape_problem,
 )
+from retarget_lab.pipeline.session import CaptureSession
 
 STAB = "the stabilisation residual column of weights.csv"
 SHAPES = {  # a name of each class -> the problem the user sees

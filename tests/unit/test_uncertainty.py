@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from retarget_lab.data.session import Layout
 from retarget_lab.evaluation.mse import region_mse
 from retarget_lab.evaluation.uncertainty import bootstrap_interval, expanded_alpha, frame_errors, median_range
+from retarget_lab.pipeline.session import Layout
 
 
 def _layout() -> Layout:

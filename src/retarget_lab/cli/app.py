@@ -27,7 +27,6 @@ from omegaconf import DictConfig, OmegaConf, read_write
 from retarget_lab import __version__
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
 from retarget_lab.cli.overrides import check_overrides, check_resolves, hydra_errors_as_one_line
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.evaluation.uncertainty import bootstrap_interval
@@ -44,6 +43,7 @@ from retarget_lab.io.run_files import (
     unwritable_dir,
     write_json,
 )
+from retarget_lab.pipeline.session import CaptureSession
 
 log = logging.getLogger("retarget_lab")
 

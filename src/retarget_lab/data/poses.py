@@ -19,8 +19,8 @@ import dataclasses
 import numpy as np
 
 from retarget_lab.data.rig_session import farthest_points
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
+from retarget_lab.pipeline.session import CaptureSession
 from retarget_lab.pipeline.stabilise import Stabiliser
 
 SELECTIONS = ("random", "farthest")

@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.evaluation.mse import region_mse
 from retarget_lab.pipeline import extrapolation
 from retarget_lab.pipeline.retargeter import Retargeter
+from retarget_lab.pipeline.session import CaptureSession
 
 
 def performance_truth(session: CaptureSession) -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from retarget_lab.data.session import Layout
+from retarget_lab.pipeline.session import Layout
 
 
 def region_mse(predicted: np.ndarray, truth: np.ndarray, layout: Layout) -> dict[str, float]:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from retarget_lab.data.session import Layout
+from retarget_lab.pipeline.session import Layout
 
 
 def frame_errors(predicted: np.ndarray, truth: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:

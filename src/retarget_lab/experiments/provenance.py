@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 import retarget_lab
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.io.safefile import regular_file
+from retarget_lab.pipeline.session import CaptureSession
 
 PACKAGES = ("numpy", "scipy", "pandas", "torch", "scikit-learn", "optuna", "hydra-core")
 PACKAGE_DIR = Path(retarget_lab.__file__).resolve().parent

@@ -19,7 +19,6 @@ from scipy.spatial import cKDTree
 from sklearn.base import clone
 
 from retarget_lab.checks import check_ann_memory, check_epoch_memory, check_grid_memory
-from retarget_lab.data.session import SPLITS, CaptureSession, Layout
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluation.every_frame import every_frame_metrics, truth_inputs
@@ -39,6 +38,7 @@ from retarget_lab.pipeline.plausibility import (
     zero_samples,
 )
 from retarget_lab.pipeline.retargeter import Retargeter
+from retarget_lab.pipeline.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
 warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console

@@ -19,7 +19,6 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.run import fit_on_usable
@@ -28,6 +27,7 @@ from retarget_lab.models.ann import PAPER_ANN
 from retarget_lab.models.population import NetSpec, PopulationCallback, train_population
 from retarget_lab.models.rbfn_batched import rbf_grid_predict
 from retarget_lab.pipeline.retargeter import Retargeter
+from retarget_lab.pipeline.session import CaptureSession
 
 PAPER_VARIANCES = (0.80, 0.85, 0.90, 0.95)
 EVAL_SPLITS = ("val", "test")

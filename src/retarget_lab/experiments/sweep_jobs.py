@@ -35,7 +35,6 @@ from omegaconf import DictConfig, OmegaConf
 from sklearn.base import clone
 
 from retarget_lab.data.poses import select_poses
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.experiments.run import (
     EncodedSplits,
@@ -50,6 +49,7 @@ from retarget_lab.experiments.run import (
 from retarget_lab.io.run_files import write_json
 from retarget_lab.models.population import NetSpec, PopulationResult, train_population
 from retarget_lab.models.topology import huang_topology
+from retarget_lab.pipeline.session import CaptureSession
 from retarget_lab.sweep.ledger import FAULT_ATTR, environment_fault
 from retarget_lab.sweep.trial import NullReporter, flush, interrupted_by, open_reporter
 

@@ -40,7 +40,6 @@ import numpy as np
 import pandas as pd
 from scipy.signal import butter, sosfiltfilt
 
-from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference.gaps import DEFAULT_MAX_GAP_S, fill_gaps, max_gap_frames
 from retarget_lab.inference.rigid_report import rigid_summary
@@ -55,6 +54,7 @@ from retarget_lab.pipeline.plausibility import (
     zero_samples,
 )
 from retarget_lab.pipeline.retargeter import Retargeter
+from retarget_lab.pipeline.session import rate_problem
 
 WEIGHTS_FORMAT = "retarget_lab.weights"
 BLENDER_SCRIPT = "apply_weights.py"

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.io.safefile import regular_file
+from retarget_lab.pipeline.session import rate_problem
 
 BLOCK = 512
 PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian integers), MIPS (big-endian)

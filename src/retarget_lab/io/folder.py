@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from retarget_lab.data.session import RIGID, CaptureSession, rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import float32_problem, write_c3d
 from retarget_lab.io.labels import read_labels, write_labels
@@ -30,6 +29,7 @@ from retarget_lab.io.takes import is_take, read_take
 from retarget_lab.io.trc import write_trc
 from retarget_lab.io.truth import TRUTH, read_truth, write_truth
 from retarget_lab.pipeline.reserved import check_names
+from retarget_lab.pipeline.session import RIGID, CaptureSession, rate_problem
 
 LAYOUT = "session.yaml"
 TAKES = "takes"

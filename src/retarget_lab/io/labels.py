@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from retarget_lab.data.session import SPLITS
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.io.csvfile import CsvShape, decimal, read_csv_rows, shown, whole_number
 from retarget_lab.io.run_files import write_csv
 from retarget_lab.pipeline.reserved import check_names
+from retarget_lab.pipeline.session import SPLITS
 
 KEYS = ["take", "frame", "split"]
 TOLERANCE = 0.05

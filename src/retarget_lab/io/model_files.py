@@ -34,7 +34,6 @@ from sklearn.pipeline import Pipeline
 
 import retarget_lab
 from retarget_lab.checks import memory_budget, nullable, scale_range
-from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import check_model, check_preprocess
 from retarget_lab.io.model_integrity import (
@@ -57,6 +56,7 @@ from retarget_lab.pipeline.extrapolation import EXTRAPOLATION_MULTIPLE, Extrapol
 from retarget_lab.pipeline.preprocess import PCAReducer, RangeScaler, Standardizer
 from retarget_lab.pipeline.reserved import check_names
 from retarget_lab.pipeline.retargeter import Retargeter
+from retarget_lab.pipeline.session import Layout
 from retarget_lab.pipeline.stabilise import Stabiliser
 
 FORMAT = "retarget_lab.model"

@@ -17,9 +17,9 @@ from collections import Counter
 
 import numpy as np
 
-from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.pipeline.reserved import RIGID
+from retarget_lab.pipeline.session import Layout
 
 HASH_KEY = "content_sha256"
 MIN_RIGID = 3  # a rigid-body fit needs three non-collinear points

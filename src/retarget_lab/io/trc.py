@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from retarget_lab.checks import memory_budget
-from retarget_lab.data.session import rate_problem
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.c3d import check_markers
 from retarget_lab.io.csvfile import decimal, shown, whole_number
 from retarget_lab.io.run_files import atomic_write
 from retarget_lab.io.safefile import read_text
+from retarget_lab.pipeline.session import rate_problem
 
 GAP_FACTOR = 10  # a TRC's frame span is at most 10 x its rows: at most 9 in 10 frames occluded (skipped)
 

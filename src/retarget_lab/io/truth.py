@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from retarget_lab.data.session import SPLITS, CaptureSession
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.io.csvfile import CsvShape, decimal, read_csv_rows, whole_number
 from retarget_lab.io.run_files import atomic_write
+from retarget_lab.pipeline.session import SPLITS, CaptureSession
 
 TRUTH = "truth"
 

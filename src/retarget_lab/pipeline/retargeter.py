@@ -24,12 +24,12 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from sklearn.base import clone
 
-from retarget_lab.data.session import Layout
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.pipeline import extrapolation
 from retarget_lab.pipeline.plausibility import fit_plausibility
 from retarget_lab.pipeline.preprocess import make_region_transform
+from retarget_lab.pipeline.session import Layout
 from retarget_lab.pipeline.stabilise import RigidFit, Stabiliser
 
 MIN_RIGID = 3

@@ -23,10 +23,10 @@ from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.cli.configs import sweeps_root
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.experiments.run import ExperimentResult, run_experiment
 from retarget_lab.inference.retarget import TakeResult, retarget_take
 from retarget_lab.models import PAPER_ANN
+from retarget_lab.pipeline.session import CaptureSession
 from retarget_lab.reports.tables import SweepTables
 from retarget_lab.reproduction.report import REGIONS, final_topologies, plot_epoch_curves, plot_kernel_bars
 

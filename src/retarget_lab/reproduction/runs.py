@@ -12,13 +12,13 @@ import numpy as np
 import pandas as pd
 from threadpoolctl import threadpool_limits
 
-from retarget_lab.data.session import CaptureSession
 from retarget_lab.defaults import group_defaults
 from retarget_lab.experiments.run import run_experiment
 from retarget_lab.experiments.search import PAPER_VARIANCES, encode_session, rbf_kernel_study, search_topologies
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import huang_topology
 from retarget_lab.models.population import NetSpec, train_population
+from retarget_lab.pipeline.session import CaptureSession
 from retarget_lab.reproduction import rules as R
 
 REGIONS = ("upper", "eyes", "lower")
