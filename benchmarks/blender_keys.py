@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.inference.retarget import BLENDER_SCRIPT, TakeResult, write_take
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 SHAPES = [*ARKIT_SHAPES, "cheekPuffLeft"]  # 52
 RATE = 120.0

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.inference.retarget import BLENDER_SCRIPT, TakeResult, write_take
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 BLENDER = shutil.which("blender")
 RATE, SECONDS = 120.0, 60.0

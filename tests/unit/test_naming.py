@@ -13,9 +13,9 @@ from retarget_lab.data.naming import (
     to_camel,
     to_ict,
 )
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.live_link import read_livelinkface, read_livelinkface_rotations
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 ICT_53 = [to_ict(s) for s in ARKIT_SHAPES if s not in ("browInnerUp", "cheekPuff")] + [
     "browInnerUp_L",

@@ -7,9 +7,9 @@ from matplotlib.image import imread
 
 from retarget_lab.data.rig import procedural_face_rig
 from retarget_lab.data.rig_asset import load_packed_rig
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
 from retarget_lab.inference.preview import plot_weight_curves, render_animation, render_frame
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 
 def _weights(**active):

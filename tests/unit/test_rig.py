@@ -9,8 +9,8 @@ import pytest
 from retarget_lab.data.rig import load_obj_rig, procedural_face_rig
 from retarget_lab.data.rig_asset import load_packed_rig, load_packed_take
 from retarget_lab.data.rig_session import make_rig_session
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 
 def _obj(path, vertices, faces=()):

@@ -15,8 +15,8 @@ import pytest
 from retarget_lab.data.embedded import EmbeddedKnobs, embedded_session, make_session
 from retarget_lab.data.rig import procedural_face_rig
 from retarget_lab.data.rig_session import RigKnobs, make_rig_session
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 
 def _rounded(a) -> bytes:

@@ -14,8 +14,8 @@ from sklearn.preprocessing import MinMaxScaler, StandardScaler
 
 from retarget_lab import RetargetError
 from retarget_lab.data import embedded as syn
-from retarget_lab.data.shapes import ARKIT_SHAPES, FACS_TO_ARKIT, SHAPE_REGIONS
 from retarget_lab.pipeline.session import RIGID
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES, FACS_TO_ARKIT, SHAPE_REGIONS
 
 CLIP_SECONDS = {"neutral": 8, "anger": 9, "fear": 8, "sad": 10, "happy": 10, "monologue": 11}
 

@@ -54,8 +54,8 @@ from retarget_lab.data.capture import (
     labelled_frames,
     occlude,
 )
-from retarget_lab.data.shapes import ARKIT_SHAPES, FACS_TO_ARKIT, SHAPE_REGIONS
 from retarget_lab.pipeline.session import RIGID, CaptureSession
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES, FACS_TO_ARKIT, SHAPE_REGIONS
 
 # ------------------------------------------------------------------------------------------- the actor
 # name, region, rest position (x > 0 is the actor's left; mirrored to the right side), jaw weight.

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import pandas as pd
 
-from retarget_lab.data.shapes import ARKIT_SHAPES
 from retarget_lab.errors import RetargetError
+from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 CONVENTIONS = ("arkit", "camel", "ict")
 ARKIT_52 = [*ARKIT_SHAPES, "tongueOut"]  # everything Live Link Face writes
