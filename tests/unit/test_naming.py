@@ -4,7 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from retarget_lab.data.naming import (
+from retarget_lab.errors import RetargetError
+from retarget_lab.io.live_link import read_livelinkface, read_livelinkface_rotations
+from retarget_lab.pipeline.naming import (
     ARKIT_52,
     convert,
     detect_convention,
@@ -13,8 +15,6 @@ from retarget_lab.data.naming import (
     to_camel,
     to_ict,
 )
-from retarget_lab.errors import RetargetError
-from retarget_lab.io.live_link import read_livelinkface, read_livelinkface_rotations
 from retarget_lab.pipeline.shapes import ARKIT_SHAPES
 
 ICT_53 = [to_ict(s) for s in ARKIT_SHAPES if s not in ("browInnerUp", "cheekPuff")] + [

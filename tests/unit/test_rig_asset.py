@@ -6,12 +6,12 @@ import pandas as pd
 import pytest
 from helpers import SHARED_DATA, run_cli
 
-from retarget_lab.data.naming import ARKIT_52
 from retarget_lab.data.rig import load_obj_rig
 from retarget_lab.data.rig_asset import RIG_FILE, TAKE_FILE, asset_path, load_packed_rig, load_packed_take, pack_rig
 from retarget_lab.data.rig_session import load_rig_session
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.live_link import read_livelinkface
+from retarget_lab.pipeline.naming import ARKIT_52
 
 needs_shared = pytest.mark.skipif(
     not (SHARED_DATA / "ict-facekit").is_dir(), reason=f"shared OBJ data not found at {SHARED_DATA}"

@@ -23,9 +23,9 @@ import numpy as np
 from matplotlib.path import Path as MplPath
 from scipy.spatial import ConvexHull
 
-from retarget_lab.data.naming import NOT_HALVES, to_camel, to_ict
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.obj import read_obj
+from retarget_lab.pipeline.naming import NOT_HALVES, to_camel, to_ict
 from retarget_lab.pipeline.reserved import check_names
 
 NEUTRAL = "generic_neutral_mesh.obj"

@@ -51,10 +51,10 @@ from retarget_lab.data.capture import (
     labelled_frames,
     occlude,
 )
-from retarget_lab.data.naming import to_camel
 from retarget_lab.data.rig import BlendshapeRig, load_obj_rig, procedural_face_rig
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.live_link import read_livelinkface
+from retarget_lab.pipeline.naming import to_camel
 from retarget_lab.pipeline.session import RIGID, SPLITS, CaptureSession
 from retarget_lab.pipeline.shapes import ARKIT_SHAPES, FACS_TO_ARKIT, SHAPE_REGIONS
 

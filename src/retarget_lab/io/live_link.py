@@ -1,7 +1,7 @@
 """Live Link Face CSVs: the blendshape weight curves (and head and eye rotations) Apple's Live Link Face app records.
 
 A CSV has a `Timecode` column (`HH:MM:SS:FF.fff`, FF.fff in frames of the app's fps), `BlendShapeCount`, one
-column per ARKit blendshape in CamelCase (`EyeBlinkLeft`, see retarget_lab.data.naming) and the rotations.
+column per ARKit blendshape in CamelCase (`EyeBlinkLeft`, see retarget_lab.pipeline.naming) and the rotations.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from retarget_lab.data.naming import ARKIT_52, to_arkit
 from retarget_lab.errors import RetargetError
 from retarget_lab.io.csvfile import read_csv_rows
+from retarget_lab.pipeline.naming import ARKIT_52, to_arkit
 
 LLF_ROTATIONS = [
     "HeadYaw",
