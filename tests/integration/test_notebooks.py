@@ -79,7 +79,7 @@ def _rbfn_vs_ann(code: list, tmp_path: Path) -> None:
 
 def _preprocessing(code: list, tmp_path: Path) -> None:
     """Its test-MSE table has a row per model and preprocessing variant."""
-    from retarget_lab.reports.notebook import PREPROCESSING_VARIANTS
+    from retarget_lab.cli.notebook import PREPROCESSING_VARIANTS
 
     table = _text(code[2])
     assert "RBFN" in table and "ANN" in table
@@ -89,8 +89,8 @@ def _preprocessing(code: list, tmp_path: Path) -> None:
 def _your_data(code: list, tmp_path: Path) -> None:
     """It saved the embedded session as a folder, loaded it back and says so with the session's own counts, and
     retargeted the take with the most test frames, frame by frame."""
+    from retarget_lab.cli.notebook import test_take
     from retarget_lab.data.embedded import make_session
-    from retarget_lab.reports.notebook import test_take
 
     session = make_session(seed=0)
     summary = (

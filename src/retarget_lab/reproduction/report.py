@@ -112,7 +112,7 @@ def _command(quick: bool, rig: bool, out: Path, seeds: int | None, sweeps: Seque
     )
 
 
-__all__ = [  # what reports/notebook.py, the CLI and the tests use from here
+__all__ = [  # what cli/notebook.py, the CLI and the tests use from here
     "CLAIMS",
     "FIGURES",
     "REGIONS",
