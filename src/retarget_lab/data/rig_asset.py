@@ -117,7 +117,7 @@ def _save(out: Path, arrays: dict) -> None:
 
 
 def sha256(path: Path) -> str:
-    from retarget_lab.experiments.provenance import file_sha256
+    from retarget_lab.io.safefile import file_sha256
 
     return file_sha256(Path(path)).hex()
 

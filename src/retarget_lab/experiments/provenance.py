@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 import retarget_lab
-from retarget_lab.io.safefile import regular_file
+from retarget_lab.io.safefile import file_sha256
 from retarget_lab.pipeline.session import CaptureSession
 
 PACKAGES = ("numpy", "scipy", "pandas", "torch", "scikit-learn", "optuna", "hydra-core")
@@ -123,13 +123,6 @@ def data_fingerprint(data: dict) -> str:
                 h.update(f"{value}:{f.name}".encode())
                 h.update(file_sha256(f))
     return h.hexdigest()
-
-
-def file_sha256(path: Path) -> bytes:
-    """The SHA-256 of a regular file, read in blocks (a data file can be gigabytes; read_bytes would hold it)."""
-    regular_file(path)  # is_file() above follows links; this also refuses what changed under us
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").digest()
 
 
 def _strings(value: Any) -> list[str]:

@@ -8,6 +8,7 @@ win. Every loader of the project opens its files through these functions, so eac
 
 from __future__ import annotations
 
+import hashlib
 import os
 import stat
 from pathlib import Path
@@ -117,3 +118,10 @@ def load_yaml(text: str, where: str) -> Any:
         raise RetargetError(where, "not valid YAML" + (f" (line {mark.line + 1})" if mark else "")) from None
     except RecursionError:
         raise RetargetError(where, "not valid YAML (nested too deeply)") from None
+
+
+def file_sha256(path: Path) -> bytes:
+    """The SHA-256 of a regular file, read in blocks (a data file can be gigabytes; read_bytes would hold it)."""
+    regular_file(path)  # a caller's is_file() follows links; this also refuses what changed under us
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").digest()
