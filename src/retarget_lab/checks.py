@@ -14,6 +14,7 @@ allocate (`ann_bytes`, `shape_grid_bytes`, `epoch_bytes`) against `memory_budget
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -210,6 +211,18 @@ def apply(schema: Mapping[str, Check], values: Mapping, prefix: str) -> dict:
         if key in out:
             out[key] = check(f"{prefix}{key}", out[key])
     return out
+
+
+def unknown_option(prefix: str, keys, known) -> None:
+    """Refuse the first of `keys` not in `known`, naming the closest known key when one is close (a typo:
+    `model.kernal` -> model.kernel), else listing them: an unknown key would be recorded and silently ignored."""
+    unknown = sorted(set(keys) - set(known), key=str)
+    if unknown:
+        key = str(unknown[0])
+        close = difflib.get_close_matches(key, [str(k) for k in known], n=1, cutoff=0.6)
+        hint = f"; did you mean {prefix}{close[0]}?" if close else ""
+        listed = ", ".join(str(k) for k in known)
+        raise RetargetError(f"{prefix}{key}", f"unknown option{hint} (known: {listed})")
 
 
 def check_params(estimator: Any, prefix: str = "model.") -> dict:

@@ -25,12 +25,13 @@ from hydra.utils import get_method
 from omegaconf import DictConfig, OmegaConf, read_write
 
 from retarget_lab import __version__
+from retarget_lab.checks import boolean, unknown_option
 from retarget_lab.cli.configs import CONF_DIR, CONF_PACKAGE, help_text, sweeps_root  # noqa: F401 - CONF_DIR re-exported
 from retarget_lab.cli.overrides import check_overrides, check_resolves, hydra_errors_as_one_line
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import EXIT_USAGE, RetargetError, exit_on_error, few
 from retarget_lab.evaluation.uncertainty import bootstrap_interval
-from retarget_lab.experiments.options import boolean, check_config, unknown_option
+from retarget_lab.experiments.options import check_config
 from retarget_lab.experiments.options import seed as check_seed
 from retarget_lab.io.run_files import (
     CURVES,

@@ -20,7 +20,6 @@ sweeper.
 
 from __future__ import annotations
 
-import difflib
 import re
 from collections.abc import Collection, Mapping
 from typing import Any
@@ -37,29 +36,20 @@ from retarget_lab.checks import (
     integer,
     nullable,
     number,
-    scale_range,
     seed,
     text,
+    unknown_option,
 )
 from retarget_lab.checks import apply as _apply
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.models import params
+from retarget_lab.pipeline.params import check_preprocess
 
 MAX_WORKERS = 1024  # threads of a population job: more is a typo, whatever the machine
 
 
 # ---------------------------------------------------------------------------------------------- the schema
-PREPROCESS: dict[str, Check] = {
-    "stabilise": boolean,
-    "refine_iterations": integer(0, 1000),
-    "regions": boolean,
-    "standardise": boolean,
-    "pca_variance": nullable(number(gt=0, le=1)),
-    "pca_components": nullable(integer(1)),
-    "whiten": boolean,
-    "scale": nullable(scale_range),
-}
 FIT_ONLY = ("initial_weights", "sample_orders")  # ANNRegressor's Python-only parameters: no config key
 ANN_PARAMS = tuple(k for k in params.ANN if k not in ("hidden", *FIT_ONLY))  # the config's keys ANNRegressor takes
 # Each model's keys: its estimator's parameters (models.params), and what its config adds beside them.
@@ -96,24 +86,6 @@ TOP: dict[str, Check] = {
 TRIAL: dict[str, Check] = {"report_every": integer(1), "workers": integer(1, MAX_WORKERS)}
 TRIAL_FILLED = ("storage", "study", "id", "batch")
 BLOCKS = ("data", "model", "preprocess", "trial", "hydra")  # the top-level keys that are config blocks
-
-
-def unknown_option(prefix: str, keys, known) -> None:
-    """Refuse the first of `keys` not in `known`, naming the closest known key when one is close (a typo:
-    `model.kernal` -> model.kernel), else listing them: an unknown key would be recorded and silently ignored."""
-    unknown = sorted(set(keys) - set(known), key=str)
-    if unknown:
-        key = str(unknown[0])
-        close = difflib.get_close_matches(key, [str(k) for k in known], n=1, cutoff=0.6)
-        hint = f"; did you mean {prefix}{close[0]}?" if close else ""
-        listed = ", ".join(str(k) for k in known)
-        raise RetargetError(f"{prefix}{key}", f"unknown option{hint} (known: {listed})")
-
-
-def check_preprocess(options: Mapping) -> dict:
-    """The `preprocess.*` options, type- and range-checked; an unknown key is an error."""
-    unknown_option("preprocess.", options, PREPROCESS)
-    return _apply(PREPROCESS, options, "preprocess.")
 
 
 def check_model(spec: Mapping) -> dict:

@@ -33,9 +33,8 @@ import numpy as np
 from sklearn.pipeline import Pipeline
 
 import retarget_lab
-from retarget_lab.checks import memory_budget, nullable, scale_range
+from retarget_lab.checks import check_params, memory_budget, nullable, scale_range
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.experiments.options import check_model, check_preprocess
 from retarget_lab.io.model_integrity import (
     check_inflation,
     check_layout,
@@ -53,6 +52,7 @@ from retarget_lab.io.safefile import read_text, regular_file
 from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIRegressor, RBFNRegressor
 from retarget_lab.models.kernel_spec import MODEL_OF_CLASS
 from retarget_lab.pipeline.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
+from retarget_lab.pipeline.params import check_preprocess
 from retarget_lab.pipeline.preprocess import PCAReducer, RangeScaler, Standardizer
 from retarget_lab.pipeline.reserved import check_names
 from retarget_lab.pipeline.retargeter import Retargeter
@@ -425,7 +425,7 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray], layout: Layout) -> Ret
         name = {"RBFNRegressor": "rbfn", "ANNRegressor": "ann", **MODEL_OF_CLASS}.get(type(m).__name__)
         if name is None:
             raise RetargetError(f"models.{r}", f"a {type(m).__name__} is not a model")
-        _checked(f"models.{r}.params", lambda m=m, name=name: check_model({"name": name, **m.get_params()}))
+        _checked(f"models.{r}.params", lambda m=m: check_params(m))  # its estimator's one declaration
     unknown = sorted(set(models_) - set(layout.regions))
     if unknown:
         raise RetargetError("models", f"region {unknown[0]!r} is not in the layout")
@@ -551,7 +551,8 @@ def _regions(value, where: str) -> dict[str, str]:
 
 
 def _checked(where: str, check):
-    """A retarget_lab.experiments.options check, its message re-anchored at the model file's key."""
+    """An option check (an estimator's or the preprocessing's declaration), its message re-anchored at the model
+    file's key."""
     try:
         return check()
     except RetargetError as err:
