@@ -18,22 +18,18 @@ import pandas as pd
 from scipy.spatial import cKDTree
 from sklearn.base import clone
 
-from retarget_lab.data.session import SPLITS, CaptureSession, Layout
+from retarget_lab.checks import check_ann_memory, check_epoch_memory, check_grid_memory
 from retarget_lab.defaults import top_defaults
 from retarget_lab.errors import RetargetError, few
 from retarget_lab.evaluation.every_frame import every_frame_metrics, truth_inputs
 from retarget_lab.evaluation.mse import mean_baseline, region_mse
 from retarget_lab.evaluation.uncertainty import frame_errors
-from retarget_lab.experiments.options import (
-    ANN_PARAMS,
-    check_ann_memory,
-    check_epoch_memory,
-    check_grid_memory,
-    check_top,
-    model_options,
-    preprocess_options,
-)
-from retarget_lab.inference.plausibility import (
+from retarget_lab.experiments.options import ANN_PARAMS, check_top, model_options, preprocess_options
+from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
+from retarget_lab.models import KERNELS, SHAPED_KERNELS, ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
+from retarget_lab.models.linalg import RCOND_MIN
+from retarget_lab.pipeline.plausibility import (
     DEFAULT_THRESHOLD,
     displaced_samples,
     far_samples,
@@ -41,19 +37,15 @@ from retarget_lab.inference.plausibility import (
     sample_problems,
     zero_samples,
 )
-from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
-from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
-from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
-from retarget_lab.models.linalg import RCOND_MIN
 from retarget_lab.pipeline.retargeter import Retargeter
+from retarget_lab.pipeline.session import SPLITS, CaptureSession, Layout
 
 log = logging.getLogger(__name__)
 warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console
 
-MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)  # what make_models builds (options.MODEL_NAMES repeats them)
 TOP = top_defaults()  # the top-level options' defaults (conf/config.yaml): objective, region
 
-SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
+SHAPELESS_KERNELS = tuple(k for k in KERNELS if k not in SHAPED_KERNELS)  # scipy's Rbf ignores epsilon for these
 
 
 @dataclass
@@ -296,7 +288,7 @@ def labelled_splits(session: CaptureSession) -> dict[str, Labelled]:
 
 def drop_implausible(rt: Retargeter, splits: dict[str, Labelled], threshold: float = DEFAULT_THRESHOLD) -> dict:
     """The splits with the val and test frames that have a marker sample the training frames make implausible
-    also left out (retarget_lab.inference.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
+    also left out (retarget_lab.pipeline.plausibility, as in a retargeted take); `rt` has its preprocessing fitted."""
     out = dict(splits)
     for split, part in splits.items():
         if split == "train":  # the training frames are what defines plausible
@@ -395,8 +387,6 @@ def _select_shapes(rt: Retargeter, spec: Mapping, encoded: dict, fit_regions: li
     kernel, select_on = spec["kernel"], spec["select_on"]
     search = spec["shape_search"] and spec["epsilon"] is None and kernel not in SHAPELESS_KERNELS
     chosen, rows = {}, []
-    if search and select_on not in ("val", "test"):
-        raise RetargetError("model.select_on", f"must be 'val' or 'test', got {select_on!r}")
     if search and select_on not in encoded:
         raise RetargetError(
             "model.select_on",
