@@ -99,6 +99,27 @@ CASES = {
     "unknown top-level key": (["+sed=3"], "sed: unknown option; did you mean seed?"),
     "seed beyond numpy": (["seed=99999999999999999999"], f"seed: {SEED}, got 99999999999999999999"),
     "job key to no key": (["model.smooth=${nope}"], "model.smooth: ${nope}: no key 'nope' in the config"),
+    # the journal's lock and the callbacks (docs/cluster.md, docs/tracking.md)
+    "journal lock unknown": (
+        ["hydra.sweeper.journal_lock=flock"],
+        "hydra.sweeper.journal_lock: unknown journal lock 'flock' (choose from symlink, open)",
+    ),
+    "callbacks not a list": (
+        ["hydra.sweeper.callbacks=mlflow"],
+        "hydra.sweeper.callbacks: must be a list of {_target_: dotted.name, key: value}, got 'mlflow'",
+    ),
+    "callback without a target": (
+        ["hydra.sweeper.callbacks=[{tracking_uri:x}]"],
+        "hydra.sweeper.callbacks[0]: must be a mapping with a _target_ (a dotted name), got {'tracking_uri': 'x'}",
+    ),
+    "callback not importable": (
+        ["hydra.sweeper.callbacks=[{_target_:retarget_lab.sweep.callbacks.MlflowLogger}]"],
+        "hydra.sweeper.callbacks[0]._target_: cannot import 'retarget_lab.sweep.callbacks.MlflowLogger' (module",
+    ),
+    "callback refuses a key": (
+        ["hydra.sweeper.callbacks=[{_target_:retarget_lab.sweep.callbacks.MLflowLogger,tracking:x}]"],
+        "hydra.sweeper.callbacks[0]: retarget_lab.sweep.callbacks.MLflowLogger: TypeError: ",
+    ),
 }
 
 

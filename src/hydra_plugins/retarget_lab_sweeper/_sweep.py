@@ -30,8 +30,10 @@ from retarget_lab.errors import RetargetError, few
 from retarget_lab.experiments.options import TRIAL, check_sweeper, check_trial
 from retarget_lab.experiments.provenance import record_study_provenance
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER, unwritable_dir
+from retarget_lab.sweep.callbacks import Callbacks, make_callbacks
 from retarget_lab.sweep.console import Console
 from retarget_lab.sweep.identity import FINGERPRINT_ATTR, IDENTITY_ATTR, differences, fingerprint, identity, summary
+from retarget_lab.sweep.journal import LOCK_ENV as JOURNAL_LOCK_ENV
 from retarget_lab.sweep.ledger import (
     FAIL_REASON,
     FAULT_ATTR,
@@ -154,6 +156,8 @@ class OptunaSweep:
             raise RetargetError("hydra.sweep.dir", f"cannot create {sweep_dir}: {problem}")
         self.shown = None  # one job is composed (and checked) without the storage, before its URL makes its folder
         self._check_job_config(space)
+        self.callbacks = Callbacks(make_callbacks(conf.callbacks, sweep_dir))  # retarget_lab.sweep.callbacks
+        os.environ[JOURNAL_LOCK_ENV] = conf.journal_lock  # this process's and its jobs' (sweep/journal.py)
         self.url = self._storage_url()
         self.shown = mask_url(self.url)  # what every message, log and job config holds (no password)
         self._hide_password()
@@ -725,6 +729,7 @@ class OptunaSweep:
             # study.optimize() after the trial is stored; nothing is lost.
             if "Study.stop" not in str(err):
                 raise
+        self.callbacks.told(self.study, asked.trial_id, self.console.say)
 
 
 def cause(err: BaseException) -> str:

@@ -92,6 +92,11 @@ class RetargetOptunaSweeperConf:
     # job's log and the launcher's lines too, a line per batch; also with hydra.verbose=true).
     console: Any = "progress"
     progress_every: Any = 30.0  # float
+    # Optuna callbacks called after each told trial: [{_target_: dotted.Class, key: value}, ...], e.g.
+    # retarget_lab.sweep.callbacks.MLflowLogger (docs/tracking.md). null: none.
+    callbacks: Optional[Any] = None  # noqa: UP045 - a list of mappings, or null
+    # A journal storage's lock (docs/cluster.md): symlink (Optuna's default; NFSv2+) | open (O_EXCL; NFSv3+).
+    journal_lock: Any = "symlink"
 
 
 ConfigStore.instance().store(

@@ -17,12 +17,19 @@ submitted job is always one the launcher knows and a cancel always completes. (S
 Its JobReturns raise a failed job's error without Hydra's "Error executing job with overrides: [...]" line on
 stderr: the sweeper names the failed trials and the reason in its own lines.
 
+A sweeper that runs as a SLURM job itself (scripts/sweep_job.sh sets $RETARGET_LAB_SWEEP_JOB to its job id) ties
+its jobs to that job: they are named `rl-sweep-<id>` as the sweeper's job renames itself (so that
+`scancel --name=rl-sweep-<id>` ends exactly this sweep), carry the comment `retarget-lab sweep <id>`, and each
+first starts a watchdog that cancels its own job once the sweeper's job is no longer pending or running (a
+sweeper killed with SIGKILL, its node lost, its time limit): nothing of the sweep outlives it (docs/cluster.md).
+
 Registered only where hydra-submitit-launcher is installed (`pip install "retarget-lab[cluster]"`).
 """
 
 # No `from __future__ import annotations`: Hydra's plugin scan runs this module before it is in sys.modules, where
 # dataclasses cannot resolve string annotations (as in config.py).
 import logging
+import os
 import signal
 import subprocess
 import sys
@@ -36,7 +43,40 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from hydra.core.utils import JobReturn, JobStatus
 
+from retarget_lab.errors import RetargetError
+
 log = logging.getLogger(__name__)
+
+
+SWEEP_JOB_ENV = "RETARGET_LAB_SWEEP_JOB"  # the SLURM job id of the sweeper's own job (scripts/sweep_job.sh)
+WATCH_ENV = "RETARGET_LAB_SWEEP_WATCH_S"  # how often a tied job checks the sweeper's job (seconds, default 30)
+# A tied job's first setup line: while the sweeper's job is pending or running (or scontrol cannot tell:
+# a busy controller is no reason to cancel) the job goes on; once SLURM says it ended, or forgot it, the job
+# cancels itself. In the background of the job's batch script, so SLURM ends it with the job.
+WATCHDOG = (
+    '( while :; do s=$(scontrol show job -o {parent} 2>&1); case "$s" in '
+    "*JobState=PENDING*|*JobState=RUNNING*|*JobState=CONFIGURING*|*JobState=SUSPENDED*|*JobState=RESIZING*) ;; "
+    "*JobState=*|*'Invalid job id'*) scancel \"$SLURM_JOB_ID\"; exit 0 ;; esac; sleep {every}; done ) "
+    ">/dev/null 2>&1 &"
+)
+
+
+def sweep_job_name(parent: str) -> str:
+    """The job name of a sweep run as SLURM job `parent`, its own and its trial jobs'."""
+    return f"rl-sweep-{parent}"
+
+
+def _tied(queue: dict[str, Any]) -> dict[str, Any]:
+    """The launcher's parameters with, inside a sweeper job, its name, comment and watchdog line."""
+    parent = os.environ.get(SWEEP_JOB_ENV, "").strip()
+    if not parent:
+        return queue
+    every = os.environ.get(WATCH_ENV, "").strip() or "30"
+    if not parent.isdigit() or not every.isdigit() or int(every) < 1:
+        bad = SWEEP_JOB_ENV if not parent.isdigit() else WATCH_ENV
+        raise RetargetError(bad, f"must be {'a SLURM job id' if bad == SWEEP_JOB_ENV else 'whole seconds >= 1'}")
+    setup = [WATCHDOG.format(parent=parent, every=every), *(queue.get("setup") or [])]
+    return queue | {"name": sweep_job_name(parent), "comment": f"retarget-lab sweep {parent}", "setup": setup}
 
 
 class JobNotFinished(RuntimeError):
@@ -68,7 +108,7 @@ if SlurmLauncher is not None:
                 **{f"{self._EXECUTOR}_max_num_timeout": v for k, v in self.params.items() if k == "max_num_timeout"},
             )
             base = set(OmegaConf.structured(BaseQueueConf).keys())
-            queue = {k: v for k, v in self.params.items() if k not in init_keys}
+            queue = _tied({k: v for k, v in self.params.items() if k not in init_keys})
             executor.update_parameters(**{(k if k in base else f"{self._EXECUTOR}_{k}"): v for k, v in queue.items()})
             sweep_dir = Path(str(self.config.hydra.sweep.dir))
             sweep_dir.mkdir(parents=True, exist_ok=True)

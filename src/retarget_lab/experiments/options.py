@@ -426,6 +426,18 @@ MAX_BATCH = 10_000  # trials asked, composed and launched together (n_jobs, popu
 SAMPLER_TYPES = ("tpe", "random", "grid", "cmaes", "bruteforce")
 PRUNER_TYPES = ("median", "hyperband", "none")
 CONSOLE_MODES = ("progress", "quiet", "verbose")  # retarget_lab.sweep.console.MODES
+JOURNAL_LOCKS = ("symlink", "open")  # retarget_lab.sweep.journal.LOCKS
+
+
+def callback_list(where: str, v: Any) -> list:
+    """`hydra.sweeper.callbacks`: a list of {_target_: dotted.name, key: value, ...} (retarget_lab.sweep.callbacks
+    imports and builds them)."""
+    if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Collection):
+        raise RetargetError(where, f"must be a list of {{_target_: dotted.name, key: value}}, got {_got(v)}")
+    for i, item in enumerate(v):
+        if not isinstance(item, Mapping) or not isinstance(item.get("_target_"), str) or not item["_target_"]:
+            raise RetargetError(f"{where}[{i}]", f"must be a mapping with a _target_ (a dotted name), got {_got(item)}")
+    return list(v)
 
 
 def resource(where: str, v: Any) -> Any:
@@ -445,6 +457,8 @@ SWEEPER: dict[str, Check] = {
     "resume": choice(("auto", "force")),
     "console": choice(CONSOLE_MODES, "console mode"),
     "progress_every": number(gt=0),
+    "journal_lock": choice(JOURNAL_LOCKS, "journal lock"),
+    "callbacks": nullable(callback_list),
 }
 SAMPLER: dict[str, Check] = {
     "type": choice(SAMPLER_TYPES, "sampler"),

@@ -9,6 +9,11 @@ JSONDecodeError: the study is unreachable until the file is fixed by hand.
 `repair_torn_tail` holds Optuna's own lock (so a live appender is never mistaken for a torn one), checks every
 line, and when only the LAST line is bad copies the file to `<journal>.torn-<UTC time>` and truncates the bad
 line away. A bad line with good records after it is no torn append: refused, the file left as it is.
+
+`journal_lock` is the lock every process of a sweep takes on the journal (Optuna's appends, the repair):
+`hydra.sweeper.journal_lock`, which the sweeper hands its jobs as $RETARGET_LAB_JOURNAL_LOCK. Both of Optuna's
+locks create the same `<journal>.lock` (a symlink, or a file opened with O_EXCL), so a process that took the
+other kind still waits for it; the choice is what the shared filesystem makes atomic (docs/cluster.md).
 """
 
 from __future__ import annotations
@@ -19,9 +24,20 @@ import shutil
 from datetime import datetime, timezone
 from pathlib import Path
 
-from optuna.storages.journal import JournalFileSymlinkLock
+from optuna.storages.journal import JournalFileOpenLock, JournalFileSymlinkLock
 
 from retarget_lab.errors import RetargetError
+
+LOCKS = {"symlink": JournalFileSymlinkLock, "open": JournalFileOpenLock}  # options.JOURNAL_LOCKS
+LOCK_ENV = "RETARGET_LAB_JOURNAL_LOCK"
+
+
+def journal_lock(path: str | Path) -> JournalFileSymlinkLock | JournalFileOpenLock:
+    """The lock of journal `path` that $RETARGET_LAB_JOURNAL_LOCK names (symlink, Optuna's default, when unset)."""
+    kind = os.environ.get(LOCK_ENV) or "symlink"
+    if kind not in LOCKS:
+        raise RetargetError(LOCK_ENV, f"unknown journal lock {kind!r} (choose from {', '.join(LOCKS)})")
+    return LOCKS[kind](str(path))
 
 
 def repair_torn_tail(path: str | Path) -> str | None:
@@ -41,7 +57,7 @@ def repair_torn_tail(path: str | Path) -> str | None:
             return None
     except RetargetError:  # perhaps an append in flight: decided under the lock
         pass
-    lock = JournalFileSymlinkLock(str(path))
+    lock = journal_lock(path)
     lock.acquire()
     try:
         keep, size = _good_length(path)

@@ -42,7 +42,7 @@ from sqlalchemy.exc import ArgumentError, SQLAlchemyError
 
 from retarget_lab.errors import RetargetError
 from retarget_lab.sweep import optuna_private
-from retarget_lab.sweep.journal import repair_torn_tail
+from retarget_lab.sweep.journal import journal_lock, repair_torn_tail
 
 JOURNAL_PREFIX = "journal:"  # the project's older spelling of a journal file, kept as an alias
 JOURNAL_SUFFIXES = (".log", ".journal")  # a plain path ending so is a journal file (as optuna-dashboard reads it)
@@ -211,7 +211,7 @@ def _open_storage(url: str) -> BaseStorage:
         warning = repair_torn_tail(journal_path(url))  # before Optuna replays it (or appends to a torn line)
         if warning:
             print(f"warning: {warning}", file=sys.stderr, flush=True)
-        return JournalStorage(JournalFileBackend(journal_path(url)))
+        return JournalStorage(JournalFileBackend(journal_path(url), lock_obj=journal_lock(journal_path(url))))
     if url.startswith("sqlite:///"):
         storage_file(url[len("sqlite:///") :].split("?")[0])
     # SQLite serialises writers; wait for a concurrent sweep's write instead of failing at once. A database
