@@ -190,7 +190,7 @@ def test_a_killed_sweeper_job_leaves_none_of_its_trial_jobs_running(cluster: Clu
         wait_for(lambda: not jobs(name), 60, "the trial jobs to cancel themselves")
     finally:
         cancel(*(job for job, _ in jobs(name)))
-    states = slurm("sacct", "-n", "-X", "-P", "-j", ",".join(trials), "-o", "State").split()
+    states = slurm("sacct", "-n", "-X", "-P", "-j", ",".join(trials), "-o", "State").splitlines()
     assert states and all(s.startswith("CANCELLED") for s in states), states
 
 

@@ -6,6 +6,7 @@ sweep folder (a population sweep: its trials are told one by one) and from a rea
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -119,8 +120,12 @@ def mlflow_server(tmp_path: Path):
             time.sleep(0.5)
         yield url
     finally:
-        os.killpg(proc.pid, 15)  # its own session: the server and its workers
-        proc.wait(timeout=30)
+        os.killpg(proc.pid, signal.SIGTERM)  # its own session: the server and its workers
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:  # a loaded machine: its workers may take longer to stop
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
         log.close()
 
 
