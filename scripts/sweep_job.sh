@@ -32,7 +32,7 @@ scontrol update jobid="$SLURM_JOB_ID" jobname="$name" \
     || echo "warning: scripts/sweep_job.sh: cannot rename job $SLURM_JOB_ID to $name; cancel it with scancel $SLURM_JOB_ID" >&2
 
 trials() {  # this sweep's trial jobs (array job ids), not this job
-    squeue -h -n "$name" -o %A 2>/dev/null | sort -u | grep -vx "$SLURM_JOB_ID"
+    squeue -h -n "$name" -t PD,CF,R,S -o %A 2>/dev/null | sort -u | grep -vx "$SLURM_JOB_ID"
 }
 cancel_trials() {
     local ids
@@ -55,5 +55,10 @@ sweeper=$!
 trap 'kill -TERM "$sweeper" 2>/dev/null; wait "$sweeper"; cancel_trials; exit 143' TERM INT
 wait "$sweeper"
 status=$?
+if [ "$status" -le 128 ]; then
+    # It returned: every job it waited for has written its result, though SLURM may list it as running a
+    # moment longer. Let those end as they would (not CANCELLED) before cancelling anything left.
+    for _ in $(seq 30); do [ -z "$(trials)" ] && break; sleep 1; done
+fi
 cancel_trials  # a sweeper killed with SIGKILL (or the OOM killer) cancelled nothing
 exit "$status"

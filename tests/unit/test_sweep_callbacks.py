@@ -75,7 +75,7 @@ def test_callbacks_are_called_with_each_told_trial_and_a_failing_one_warns_once(
     for value in (1.0, 2.0):
         trial = study.ask()
         study.tell(trial, value)
-        callbacks.told(study, trial._trial_id, said.append)
+        callbacks.told(study, study._storage, trial._trial_id, said.append)
     assert SEEN == [("cb", 0, "COMPLETE"), ("a", 0, str(tmp_path)), ("cb", 1, "COMPLETE"), ("a", 1, str(tmp_path))]
     assert len(said) == 1 and said[0].startswith("warning: hydra.sweeper.callbacks[2]: failed on trial #0 (")
     assert "ConnectionError: tracking server at 127.0.0.1:1 refused" in said[0]

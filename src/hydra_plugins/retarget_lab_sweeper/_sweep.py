@@ -729,7 +729,7 @@ class OptunaSweep:
             # study.optimize() after the trial is stored; nothing is lost.
             if "Study.stop" not in str(err):
                 raise
-        self.callbacks.told(self.study, asked.trial_id, self.console.say)
+        self.callbacks.told(self.study, self.storage, asked.trial_id, self.console.say)
 
 
 def cause(err: BaseException) -> str:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import optuna
+from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial, TrialState
 
 from retarget_lab.errors import RetargetError
@@ -91,10 +92,11 @@ class Callbacks:
         self.callbacks = callbacks
         self.failed: dict[int, int] = {}  # callback index -> failures so far
 
-    def told(self, study: optuna.Study, trial_id: int, say: Callable[[str], None]) -> None:
+    def told(self, study: optuna.Study, storage: BaseStorage, trial_id: int, say: Callable[[str], None]) -> None:
+        """Call every callback with `study` and trial `trial_id` as told (state, value, attrs, curve)."""
         if not self.callbacks:
             return
-        trial = study._storage.get_trial(trial_id)  # the trial as told (state, value, attrs, curve)
+        trial = storage.get_trial(trial_id)
         for index, callback in enumerate(self.callbacks):
             try:
                 callback(study, trial)
@@ -155,9 +157,13 @@ class MLflowLogger:
             for step, v in sorted(trial.intermediate_values.items())
             if math.isfinite(v)
         ]
-        for rows, size, key in ((params, 100, "params"), (tag_rows, 100, "tags"), (metric_rows, 1000, "metrics")):
-            for i in range(0, len(rows), size):  # MLflow's log_batch limits
-                self.client.log_batch(run_id, **{key: rows[i : i + size]})
+        try:
+            for rows, size, key in ((params, 100, "params"), (tag_rows, 100, "tags"), (metric_rows, 1000, "metrics")):
+                for i in range(0, len(rows), size):  # MLflow's log_batch limits
+                    self.client.log_batch(run_id, **{key: rows[i : i + size]})
+        except Exception:  # a run half written is marked so, not left RUNNING
+            self.client.set_terminated(run_id, status="FAILED")
+            raise
         self.client.set_terminated(
             run_id, status=STATUS.get(trial.state, "FAILED"), end_time=_ms(trial.datetime_complete)
         )
