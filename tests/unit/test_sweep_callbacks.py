@@ -136,3 +136,34 @@ def test_the_two_locks_exclude_each_other(tmp_path: Path, monkeypatch: pytest.Mo
     Path(path).write_bytes(b'{"op_code": 0}\n{"op_co')  # the repair under the open lock
     monkeypatch.setenv(LOCK_ENV, "open")
     assert "torn" in repair_torn_tail(path) and Path(path).read_bytes() == b'{"op_code": 0}\n'
+
+
+def test_a_sweeper_job_ties_its_slurm_jobs_and_a_bad_id_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    launcher = pytest.importorskip("hydra_plugins.retarget_lab_sweeper.slurm_launcher")
+    if launcher.SlurmLauncher is None:
+        pytest.skip("hydra-submitit-launcher is not installed (the [cluster] extra)")
+    monkeypatch.delenv(launcher.SWEEP_JOB_ENV, raising=False)
+    assert launcher._tied({"setup": ["a"]}) == {"setup": ["a"]}  # on a login node: as configured
+    for parent in ("17", "123456"):
+        monkeypatch.setenv(launcher.SWEEP_JOB_ENV, parent)
+        tied = launcher._tied({"setup": ["source venv/bin/activate"], "name": "app"})
+        assert tied["name"] == f"rl-sweep-{parent}" and tied["comment"] == f"retarget-lab sweep {parent}"
+        assert tied["setup"][1:] == ["source venv/bin/activate"]  # the watchdog first: a user line may block
+        assert f"scontrol show job -o {parent} " in tied["setup"][0] and tied["setup"][0].endswith("&")
+    for bad in ("17; rm -rf ~", "abc", "-1"):
+        monkeypatch.setenv(launcher.SWEEP_JOB_ENV, bad)
+        with pytest.raises(RetargetError) as err:
+            launcher._tied({})
+        assert err.value.where == launcher.SWEEP_JOB_ENV
+
+
+def test_the_sweep_job_script_outside_sbatch_is_one_line(tmp_path: Path) -> None:
+    import os
+    import subprocess
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLURM_")}
+    script = Path(__file__).resolve().parents[2] / "scripts" / "sweep_job.sh"
+    done = subprocess.run(["bash", str(script), "-m"], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert done.returncode == 2 and done.stderr.splitlines() == [
+        "error: scripts/sweep_job.sh: run it with sbatch (it is the sweeper's SLURM job)"
+    ]
