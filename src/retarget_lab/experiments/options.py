@@ -24,7 +24,7 @@ import difflib
 import math
 import os
 import re
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -151,6 +151,16 @@ def choice(options: tuple[str, ...], noun: str = "value") -> Check:
         return v
 
     return check
+
+
+def directions(where: str, v: Any) -> str | list[str]:
+    """`minimize` | `maximize`, or a list of them (a multi-objective study: one per value the job returns)."""
+    one = choice(("minimize", "maximize"), "direction")
+    if isinstance(v, str):
+        return one(where, v)
+    if isinstance(v, (list, tuple)) and v:
+        return [one(f"{where}[{i}]", d) for i, d in enumerate(v)]
+    raise RetargetError(where, f"must be minimize, maximize or a non-empty list of them, got {_got(v)}")
 
 
 def nullable(inner: Check) -> Check:
@@ -287,10 +297,52 @@ def poses(where: str, v: Any) -> dict:
     return _apply(schema, v, f"{where}.")
 
 
+# What may follow the split in a list `objective: [val, <name>, ...]` (a multi-objective sweep, one
+# hydra.sweeper.direction each): the run's metric each name stands for, as a path into metrics.json.
+EXTRA_OBJECTIVES: dict[str, tuple[str, ...]] = {
+    "smoothness": ("every_frame", "smoothness", "ratio"),  # predicted / true frame-to-frame jitter, every frame
+    "fit_seconds": ("fit_seconds",),
+}
+
+
+def objectives(where: str, v: Any) -> str | list[str]:
+    """`objective`: a split (train | val | test: its overall MSE), or a list of the split then EXTRA_OBJECTIVES."""
+    split = choice(("train", "val", "test"), "split")
+    if not isinstance(v, (list, tuple)):
+        return choice(("train", "val", "test"))(where, v)
+    if v:
+        extra = choice(tuple(EXTRA_OBJECTIVES), "objective")
+        return [split(f"{where}[0]", v[0]), *(extra(f"{where}[{i}]", x) for i, x in enumerate(v[1:], 1))]
+    raise RetargetError(where, f"must be a split or a list [split, {', '.join(EXTRA_OBJECTIVES)}...], got {_got(v)}")
+
+
+def objective_split(objective: str | Sequence[str]) -> str:
+    """The split whose MSE a run optimises: `objective` itself, or a list's first entry."""
+    return objective if isinstance(objective, str) else str(objective[0])
+
+
+def objective_values(metrics: Mapping, objective: str | Sequence[str]) -> float | list[float]:
+    """What a job returns: metrics["objective"], or, for an objective list, it and each extra's metric."""
+    if isinstance(objective, str):
+        return metrics["objective"]
+    values = [metrics["objective"]]
+    for name in objective[1:]:
+        value: Any = metrics
+        for key in EXTRA_OBJECTIVES[name]:
+            value = value.get(key) if isinstance(value, Mapping) else None
+        if not isinstance(value, (int, float)):
+            path = ".".join(EXTRA_OBJECTIVES[name])
+            raise RetargetError(
+                "objective", f"{name}: the run has no {path} (a session without true weights on every frame?)"
+            )
+        values.append(float(value))
+    return values
+
+
 TOP: dict[str, Check] = {
     "poses": poses,
     "seed": seed,
-    "objective": choice(("train", "val", "test")),
+    "objective": objectives,
     "region": nullable(text),
     "overwrite": boolean,
     "curves_format": choice(("parquet", "csv")),
@@ -447,7 +499,7 @@ def resource(where: str, v: Any) -> Any:
 SWEEPER: dict[str, Check] = {
     "n_trials": integer(1, MAX_TRIALS),
     "n_jobs": integer(1, MAX_BATCH),
-    "direction": choice(("minimize", "maximize"), "direction"),
+    "direction": directions,
     "study_name": nullable(text),
     "storage": nullable(text),
     "max_failure_rate": number(ge=0, le=1),
@@ -457,6 +509,7 @@ SWEEPER: dict[str, Check] = {
     "resume": choice(("auto", "force")),
     "console": choice(CONSOLE_MODES, "console mode"),
     "progress_every": number(gt=0),
+    "custom_search_space": nullable(text),
     "journal_lock": choice(JOURNAL_LOCKS, "journal lock"),
     "callbacks": nullable(callback_list),
 }

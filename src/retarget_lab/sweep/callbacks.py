@@ -186,8 +186,10 @@ class MLflowLogger:
 def _metrics(trial: FrozenTrial) -> tuple[dict[str, float], dict[str, Any]]:
     """(the final value and every finite numeric user attr, the other user attrs)."""
     metrics: dict[str, float] = {}
-    if trial.values is not None and len(trial.values) == 1 and math.isfinite(trial.values[0]):
-        metrics["value"] = float(trial.values[0])
+    values = trial.values or []
+    for i, value in enumerate(values):  # one objective: `value`; several (a Pareto sweep): `value/0`, `value/1`, ...
+        if math.isfinite(value):
+            metrics["value" if len(values) == 1 else f"value/{i}"] = float(value)
     others = {}
     for key, value in trial.user_attrs.items():
         numeric = isinstance(value, (int, float)) and not isinstance(value, bool)

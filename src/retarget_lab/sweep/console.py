@@ -28,6 +28,7 @@ from typing import Any, TextIO
 from optuna.trial import FrozenTrial, TrialState
 from tqdm import tqdm
 
+from retarget_lab.errors import few
 from retarget_lab.sweep.ledger import DISCARDED, counts
 
 MODES = ("progress", "quiet", "verbose")
@@ -36,6 +37,9 @@ REGION_PARAM = "region"  # a study whose trials differ in this param shows the b
 STEPS_ATTR = "steps_total"  # trial user attr: the steps a job will report in all (population jobs write it)
 BAR_POLL_S = 1.0  # the shortest time between two reads of the study for the bar
 READ_SHARE = 0.05  # at most this share of the time is spent reading the study
+# The share of a trial its reported steps stand for: the rest is its evaluation, its folder and its tell, which a
+# population job does after the last epoch. Counting all steps as the whole trial, the time left sat at 0 then.
+STEP_SHARE = 0.9
 _REGION_IN_TEXT = re.compile(r"[{,]\s*region\s*:\s*['\"]?([A-Za-z_][\w-]*)")
 _BATCH = re.compile(r"(\S*\.batch=)'(?:[^'\\]|\\.)*'")
 
@@ -51,21 +55,21 @@ class Stats:
     warned: int = 0  # complete trials whose run warned (their user attr `warnings`; the texts: job logs)
 
 
-def stats(trials: Sequence[FrozenTrial], maximize: bool = False) -> Stats:
+def stats(trials: Sequence[FrozenTrial], maximize: bool = False, directions: Sequence[str] | None = None) -> Stats:
     running = [t for t in trials if t.state == TrialState.RUNNING]
     done = sum(map(counts, trials))
     share = 0.0
     for trial in running:
         total = trial.user_attrs.get(STEPS_ATTR)
         if isinstance(total, (int, float)) and total > 0 and trial.intermediate_values:
-            share += min(max(trial.intermediate_values) / total, 1.0)
+            share += STEP_SHARE * min(max(trial.intermediate_values) / total, 1.0)
     return Stats(
         done=done,
         running=len(running),
         failed=sum(t.state == TrialState.FAIL and DISCARDED not in t.user_attrs for t in trials),
         pruned=sum(t.state == TrialState.PRUNED for t in trials),
         progress=done + share,
-        best=best_text(trials, maximize),
+        best=pareto_text(trials, directions) if directions else best_text(trials, maximize),
         warned=warned(trials),
     )
 
@@ -94,6 +98,30 @@ def best_text(trials: Sequence[FrozenTrial], maximize: bool = False) -> str:
     return ", ".join(f"{region} {best(group)}" for region, group in groups.items())
 
 
+def pareto_front(trials: Sequence[FrozenTrial], directions: Sequence[str]) -> list[FrozenTrial]:
+    """The COMPLETE trials no other COMPLETE trial dominates (as good in every objective, better in one)."""
+    signs = [1.0 if d == "minimize" else -1.0 for d in directions]
+    points = [
+        (t, [s * v for s, v in zip(signs, t.values, strict=True)])
+        for t in trials
+        if t.state == TrialState.COMPLETE and t.values is not None and len(t.values) == len(signs)
+    ]
+
+    def dominated(p: list[float]) -> bool:
+        return any(all(a <= b for a, b in zip(q, p)) and q != p for _, q in points)
+
+    return [t for t, p in points if not dominated(p)]
+
+
+def pareto_text(trials: Sequence[FrozenTrial], directions: Sequence[str]) -> str:
+    """'Pareto front 3 (#2, #5, #7)' of a multi-objective study, '-' before any complete trial."""
+    front = pareto_front(trials, directions)
+    if not front:
+        return "-"
+    numbers = [f"#{t.number}" for t in front]
+    return f"Pareto front {len(front)} ({few(numbers)})"
+
+
 def trial_region(trial: FrozenTrial) -> str | None:
     """The region a trial trains: its `region` param, or the `region:` of a swept dict such as ann_search's
     `network={region: upper, hidden: [20,10]}` (Optuna stores a dict choice as its override text)."""
@@ -112,6 +140,16 @@ def line(s: Stats, total: int, elapsed: float, eta: float | None) -> str:
         f"trials {s.done}/{total} done, {s.running} running, {s.failed} failed, {s.pruned} pruned | "
         f"best {s.best} | {clock(elapsed)} elapsed, {left} left"
     ) + (f" | {s.warned} with warnings (their metrics.json, job logs; retarget-lab-report)" if s.warned else "")
+
+
+def final_line(s: Stats, total: int, elapsed: float, tail: str = "") -> str:
+    """The sweep's last line: the count, the best, the time it took, then `tail` (what is missing, where the
+    sweep is, what to run next)."""
+    warnings = f" | {s.warned} with warnings (their metrics.json, job logs)" if s.warned else ""
+    return (
+        f"trials {s.done}/{total} done, {s.running} running, {s.failed} failed, {s.pruned} pruned | "
+        f"best {s.best} | {clock(elapsed)} elapsed{warnings}{tail}"
+    )
 
 
 def clock(seconds: float) -> str:
@@ -144,8 +182,10 @@ class Console:
         every: float = 30.0,
         maximize: bool = False,
         stream: TextIO | None = None,
+        directions: Sequence[str] | None = None,
     ) -> None:
         self.read, self.total, self.mode, self.every, self.maximize = read, total, mode, every, maximize
+        self.directions = directions  # several: a multi-objective study, whose best is its Pareto front
         self.stream = stream or sys.stderr
         self.tty = self.stream.isatty()
         self._lock = threading.Lock()
@@ -155,6 +195,8 @@ class Console:
         self._start = time.monotonic()
         self._start_progress = 0.0
         self._last_line = 0.0
+        self._end: float | None = None  # the estimated end (monotonic), counted down between estimates
+        self._estimated_at = -1.0  # the progress it was estimated at
 
     # ---- the launcher and the jobs
 
@@ -174,7 +216,7 @@ class Console:
 
     def start(self, trials: Sequence[FrozenTrial]) -> None:
         self._start = time.monotonic()
-        self._start_progress = stats(trials, self.maximize).progress
+        self._start_progress = stats(trials, self.maximize, self.directions).progress
         self._last_line = self._start
         if self.mode != "progress":
             return
@@ -185,6 +227,7 @@ class Console:
                 file=self.stream,
                 bar_format="{bar:20} {desc}",
                 dynamic_ncols=True,
+                leave=False,  # cleared at the end: the final line replaces it (not a second copy above it)
             )
         self._thread = threading.Thread(target=self._poll, name="sweep-progress", daemon=True)
         self._thread.start()
@@ -194,7 +237,9 @@ class Console:
         """Redraw (the bar), or print a line when due (no terminal) or always (verbose)."""
         if trials is None:
             trials = self.read()
-        s = stats(trials, self.maximize)
+        s = stats(trials, self.maximize, self.directions)
+        if s.done >= self.total:
+            return  # the final line says it, once (not a last redraw or line with the same count above it)
         now = time.monotonic()
         text = line(s, self.total, now - self._start, self._eta(s, now))
         with self._lock:
@@ -215,9 +260,9 @@ class Console:
             elif self.mode != "quiet" or message.startswith("error"):
                 print(message, file=self.stream, flush=True)
 
-    def close(self, final: bool = True, note: str = "") -> None:
-        """Stop the display; print the final line, ending with `note` (not after an error: that is the last
-        line)."""
+    def close(self, final: bool = True, note: str = "", lines: Sequence[str] = ()) -> None:
+        """Stop the display; print `lines`, then the final line, ending with `note` (neither after an error: that
+        is the last line)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
@@ -226,17 +271,24 @@ class Console:
                 self._bar.close()
                 self._bar = None
         if final:
-            s = stats(self.read(), self.maximize)
-            now = time.monotonic()
-            print(line(s, self.total, now - self._start, self._eta(s, now)) + note, file=self.stream, flush=True)
+            s = stats(self.read(), self.maximize, self.directions)
+            for text in lines:
+                print(text, file=self.stream, flush=True)
+            print(final_line(s, self.total, time.monotonic() - self._start, note), file=self.stream, flush=True)
 
     def _eta(self, s: Stats, now: float) -> float | None:
+        """The time left, counted down between the moments the progress moves. Re-estimated from the rate so far
+        when the progress moved, or when the countdown ran out without the sweep ending (the rate was lower):
+        without that, it rose while no trial ended and sat at 0 while the last ones were written."""
         made = s.progress - self._start_progress
         if s.done >= self.total:
             return 0.0
         if made <= 0:
             return None
-        return (now - self._start) / made * (self.total - s.progress)
+        if s.progress != self._estimated_at or self._end is None or self._end <= now + 0.5:
+            rate = made / (now - self._start)
+            self._end, self._estimated_at = now + (self.total - s.progress) / rate, s.progress
+        return self._end - now
 
     def _poll(self) -> None:
         wait = BAR_POLL_S if self.tty else min(self.every, BAR_POLL_S * 5)
