@@ -99,6 +99,11 @@ class RetargetOptunaSweeperConf:
     # hydra-optuna-sweeper's: a dotpath to `f(cfg: DictConfig, trial: optuna.trial.Trial) -> None`, called after
     # the params are suggested, that suggests more (`trial.suggest_float("z", ...)`); each becomes `name=value`.
     custom_search_space: Any = None  # str or null
+    # Optuna callbacks called after each told trial: [{_target_: dotted.Class, key: value}, ...], e.g.
+    # retarget_lab.sweep.callbacks.MLflowLogger (docs/tracking.md). null: none.
+    callbacks: Optional[Any] = None  # noqa: UP045 - a list of mappings, or null
+    # A journal storage's lock (docs/cluster.md): symlink (Optuna's default; NFSv2+) | open (O_EXCL; NFSv3+).
+    journal_lock: Any = "symlink"
 
 
 # `optuna`: hydra-optuna-sweeper's name, so that its sweep files select this sweeper unchanged; their
