@@ -26,7 +26,7 @@ from decimal import ROUND_CEILING, Decimal
 from typing import Any
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import ChoiceSweep, IntervalSweep, Override, RangeSweep
+from hydra.core.override_parser.types import ChoiceSweep, IntervalSweep, Override, QuotedString, RangeSweep
 from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution, IntDistribution
 
 from retarget_lab.errors import RetargetError
@@ -184,6 +184,8 @@ def hydra_text(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, (int, float)):
         return repr(value)
+    if isinstance(value, QuotedString):  # a quoted string inside a parsed dict or list: its text
+        value = value.text
     if isinstance(value, str):
         # Hydra quoted strings: escape quotes, and double the backslashes that precede a quote or the end.
         return "'" + re.sub(r"(\\*)('|$)", lambda m: m.group(1) * 2 + ("\\'" if m.group(2) else ""), value) + "'"

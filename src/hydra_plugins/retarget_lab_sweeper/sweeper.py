@@ -12,6 +12,10 @@ from omegaconf import DictConfig
 
 from retarget_lab.errors import exit_on_error
 
+from ._grid import register
+
+register()  # ${ann_grid:}: sweep files' grids from their session (Hydra resolves them at sweep start)
+
 EXIT_INTERRUPTED = 128  # + the signal's number, as a shell reports a command it stopped: Ctrl-C 130, SIGTERM 143
 
 

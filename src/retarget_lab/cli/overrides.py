@@ -75,6 +75,9 @@ def hydra_error(err: BaseException, argv: Sequence[str] = (), config_module: str
     if isinstance(err, MissingConfigException) and err.missing_cfg_file:
         group, _, name = err.missing_cfg_file.rpartition("/")
         return RetargetError(group or "defaults", f"no config {name!r} (choose from {', '.join(err.options or [])})")
+    ours = next((e for e in _chain(err) if isinstance(e, RetargetError)), None)
+    if ours is not None:  # a resolver of ours failed (the sweeper's ${ann_grid:} on a bad data.path): its own line
+        return ours
     cause = err if isinstance(err, OmegaConfBaseException) else err.__cause__
     if not isinstance(cause, OmegaConfBaseException):
         return RetargetError("config", _first_line(err))

@@ -81,17 +81,27 @@ def search_topologies(
     return shrink_topologies(tuple(start or search_start(n_outputs, n_train, step)), step, min_size)
 
 
-def ann_search_grid(session: CaptureSession, **options) -> list[dict]:
+def ann_search_grid(session: CaptureSession, preprocess: Mapping | None = None, **options) -> list[dict]:
     """The search's (region, topology) pairs for `session`: [{"region": ..., "hidden": [...]}, ...], in
-    `paper_ann_search`'s order (regions, then topologies). Its choice() line for sweeps/ann_search.yaml:
-        python -c "from retarget_lab.experiments.search import ann_search_choice; print(ann_search_choice())"
-    `options`: start / step / min_size as for `search_topologies`."""
-    rt, encoded = encode_session(session, PAPER_VARIANCES[0])  # the training rows per region, as the search
-    pairs = []  # sees them (the topologies depend on the outputs and rows, not on the PCA variance)
+    `paper_ann_search`'s order (regions, then topologies): each region from its own Huang topology (`search_start`)
+    shrunk in steps of 5. sweeps/ann_search.yaml builds its grid with it at sweep start (`${ann_grid:}`, the
+    sweeper's resolver). `preprocess`: the sweep's preprocess options (which regions there are; the PCA variance
+    does not matter: the topologies depend on the outputs and training rows only). `options`: start / step /
+    min_size as for `search_topologies`."""
+    rt, encoded = encode_session(session, PAPER_VARIANCES[0], preprocess)  # the training rows as the search sees them
+    pairs = []
     for region in rt.regions:
         x, y = encoded["train"][region]
         pairs += [{"region": region, "hidden": list(h)} for h in search_topologies(y.shape[1], len(x), **options)]
     return pairs
+
+
+def describe_grid(pairs: Sequence[Mapping]) -> str:
+    """'upper 12 from 20-10, eyes 25 from 25-20, ...': each region's network count and start (its first)."""
+    regions: dict[str, list] = {}
+    for pair in pairs:
+        regions.setdefault(pair["region"], []).append(pair["hidden"])
+    return ", ".join(f"{r} {len(h)} from {'-'.join(map(str, h[0]))}" for r, h in regions.items())
 
 
 def ann_search_choice(session: CaptureSession | None = None) -> str:
