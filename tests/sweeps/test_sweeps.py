@@ -12,6 +12,7 @@ import pytest
 import yaml
 from helpers import ROOT, run_cli
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 from PIL import Image
 
 from retarget_lab.cli.app import CONF_DIR
@@ -97,13 +98,13 @@ def test_topology_choices_are_the_shrink_list() -> None:
 
 
 def test_ann_search_sweep_trains_the_library_search(embedded_session) -> None:
-    """sweeps/ann_search.yaml lists (region, topology) pairs; they are exactly paper_ann_search's networks
-    (each region from its own Huang topology shrunk in steps of 5), 86 x 4 variances = 344 jobs."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    sweeper = yaml.safe_load((SWEEPS / "ann_search.yaml").read_text())["hydra"]["sweeper"]
-    override = OverridesParser.create().parse_override(f"network={sweeper['params']['network']}")
-    listed = [{"region": v["region"], "hidden": list(v["hidden"])} for v in override.value().list]
+    """sweeps/ann_search.yaml's (region, topology) pairs, built at sweep start from its session (${ann_grid:},
+    tests/sweeps/test_sweep_grids.py), are exactly paper_ann_search's networks (each region from its own Huang
+    topology shrunk in steps of 5), 86 x 4 variances = 344 jobs on the embedded session."""
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["+sweeps=ann_search"], return_hydra_config=True)
+    sweeper = OmegaConf.to_container(cfg.hydra.sweeper, resolve=True)  # as Hydra resolves it for the sweeper
+    listed = [{"region": v["region"], "hidden": list(v["hidden"])} for v in sweeper["params"]["network"]]
     assert listed == ann_search_grid(embedded_session)
     library = paper_ann_search(embedded_session, epochs=1).networks
     for variance, nets in library.groupby("pca_variance"):
