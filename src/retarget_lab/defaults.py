@@ -62,6 +62,11 @@ def group_defaults(group: str, option: str | None = None) -> dict[str, Any]:
     return {k: _resolve(v, top, f"{group}/{option}.yaml: {k}") for k, v in values.items() if k not in NOT_OPTIONS}
 
 
+def group_target(group: str, option: str) -> str | None:
+    """conf/<group>/<option>.yaml's `_target_` (the factory a data option calls), None when it has none."""
+    return _read(f"{group}/{option}.yaml").get("_target_")
+
+
 def group_options(group: str) -> list[str]:
     """The options of a config group (the names of its YAML files), sorted."""
     folder = resources.files(CONF_PACKAGE).joinpath(group)

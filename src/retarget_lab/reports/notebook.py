@@ -5,27 +5,39 @@
 - `sweep_rbfn_test`, `sweep_kernel_table`: the RBFN numbers of a kernel sweep's tables.
 - `final_ann`, `retarget_session_take`, `test_take`, `plot_take`: fit / retarget / plot a clip of a session.
 - `preprocessing_grid`, `plot_preprocessing`: `run_experiment` over preprocessing variants, as a tidy frame.
+- `open_data`: the session a notebook's `DATA` parameter names (a data= option, data= overrides or a session
+  folder) and the same as sweep overrides; `sweep_dirs` a folder name for it.
+- `sweep_curves` (from your sweeps) / `result_curves` (from `run_experiment`), `plot_mse_vs_epoch`,
+  `interval_table`: MSE versus epoch per region, RBFN and ANN, with 95 % bootstrap intervals.
 
 Figures are matplotlib `Figure`s (no pyplot state); a notebook shows one as a cell's last expression.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import shlex
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import yaml
 from matplotlib.figure import Figure
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.cli.configs import sweeps_root
 from retarget_lab.data.session import CaptureSession
+from retarget_lab.defaults import group_defaults, group_options, group_target
+from retarget_lab.errors import RetargetError
+from retarget_lab.evaluation.uncertainty import bootstrap_interval
 from retarget_lab.experiments.run import ExperimentResult, run_experiment
 from retarget_lab.inference.retarget import TakeResult, retarget_take
+from retarget_lab.io import load_session
 from retarget_lab.models import PAPER_ANN
 from retarget_lab.reports.tables import SweepTables
 from retarget_lab.reproduction.report import FINAL_TOPOLOGIES, REGIONS, plot_epoch_curves, plot_kernel_bars
@@ -46,6 +58,12 @@ PREPROCESSING_VARIANTS: dict[str, dict] = {
 __all__ = [
     "PREPROCESSING_VARIANTS",
     "final_ann",
+    "interval_table",
+    "open_data",
+    "plot_mse_vs_epoch",
+    "result_curves",
+    "sweep_curves",
+    "sweep_dirs",
     "plot_epoch_curves",
     "plot_preprocessing",
     "plot_take",
@@ -246,3 +264,175 @@ def plot_pca_variance(grid: pd.DataFrame, split: str = "test") -> Figure:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+# ---------------------------------------------------------------------------------------------- the user's data
+def open_data(data: str | Path) -> tuple[CaptureSession, list[str]]:
+    """The session a notebook's `DATA` parameter names, and the overrides that give a sweep the same data:
+    "embedded" or "rig" (a `data=` option, conf/data/), `data=` overrides ("data=rig data.n_train=30"), or a
+    capture-session folder (docs/session_format.md; `data=session data.path=DIR` for the sweeps)."""
+    text = str(data).strip()
+    if text and Path(text).expanduser().is_dir():
+        folder = Path(text).expanduser().absolute()
+        return load_session(folder), ["data=session", f"data.path={folder}"]
+    words = shlex.split(text)
+    if not words:
+        raise RetargetError("DATA", "empty: give embedded, rig, data= overrides or a session folder")
+    option = words[0].removeprefix("data=")
+    if "=" in option or option not in group_options("data"):
+        raise RetargetError(
+            "DATA", f"{text!r} is no session folder nor data option ({', '.join(group_options('data'))})"
+        )
+    spec = group_defaults("data", option)
+    for word in words[1:]:
+        key, eq, value = word.partition("=")
+        if not key.startswith("data.") or not eq or key[5:] not in spec:
+            raise RetargetError("DATA", f"{word!r}: expected data.KEY=VALUE with KEY one of {', '.join(spec)}")
+        spec[key[5:]] = yaml.safe_load(value)
+    if any(v == "???" for v in spec.values()):
+        raise RetargetError(
+            "DATA", f"data={option} needs {', '.join(f'data.{k}' for k, v in spec.items() if v == '???')}"
+        )
+    module, _, name = group_target("data", option).rpartition(".")
+    session = getattr(importlib.import_module(module), name)(**spec)
+    return session, [f"data={option}", *words[1:]]
+
+
+def sweep_dirs(data_overrides: Sequence[str]) -> str:
+    """A folder name for the data a notebook's sweeps run on ("rig", "session-my_session", ...), so that sweeps of
+    different data never share a study (the sweeper would refuse to add to it)."""
+    name = data_overrides[0].removeprefix("data=")
+    path = next((o.partition("=")[2] for o in data_overrides if o.startswith("data.path=")), None)
+    extra = [o for o in data_overrides[1:] if not o.startswith("data.path=")]
+    label = "-".join([name, *([Path(path).name] if path else []), *extra])
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+
+
+# ---------------------------------------------------------------------------------------------- curves and intervals
+@dataclass
+class RegionCurves:
+    """What one region's panel of `plot_mse_vs_epoch` draws, in weight units."""
+
+    curves: dict[str, pd.DataFrame]  # split -> epoch, mse: the ANN's learning curves
+    points: pd.DataFrame  # epoch, mse, lo, hi: the ANN's `split` MSE with its 95 % interval, per trained length
+    rbfn: tuple[float, float, float] | None  # (mse, lo, hi) of the RBFN, drawn as a line and a band
+    resampled: str  # what the intervals resampled ("9 frames", "6 blocks")
+
+
+def sweep_curves(ann: SweepTables, rbf: SweepTables | None = None, split: str = "test") -> dict[str, RegionCurves]:
+    """Per region, from your own sweeps (`load_sweep`): the ANN's best trial's curves (on the sweep's
+    objective), and the `split` MSE and 95 % bootstrap interval of every trial of the same network (an
+    ann_epochs sweep: one per epoch count; an ann_search: the best topology's); the RBFN's best trial's MSE
+    and interval (`reports.tables.frame_intervals`: the intervals the report prints)."""
+    trials = _done(ann)
+    out = {}
+    regions = [r for r in REGIONS if f"mse/{split}/{r}" in trials.columns] or ["overall"]  # a region's own trials
+    for region in [r for r in regions if f"mse/{split}/{r}" in trials.columns]:
+        mine = trials[trials[f"mse/{split}/{region}"].notna()]
+        if mine.empty:
+            continue
+        best = mine.loc[mine["value"].idxmin()]
+        same = mine[mine["network"] == best["network"]] if "network" in mine.columns else mine
+        curves = ann.curves[(ann.curves["region"] == region) & ann.curves["trial"].isin(same["number"])]
+        longest = curves.groupby("trial")["epoch"].max().idxmax() if len(curves) else None
+        mine_curves = curves[curves["trial"] == longest]
+        ends = curves.groupby("trial")["epoch"].max()
+        points = pd.DataFrame(
+            {
+                "epoch": [
+                    ends.get(n, row.get("config/model.epochs")) for n, row in same.set_index("number").iterrows()
+                ],
+                "mse": same[f"mse/{split}/{region}"].to_numpy(),
+                "lo": same.get(f"mse_lo/{split}/{region}", pd.Series(np.nan, same.index)).to_numpy(),
+                "hi": same.get(f"mse_hi/{split}/{region}", pd.Series(np.nan, same.index)).to_numpy(),
+            }
+        ).sort_values("epoch")
+        out[region] = RegionCurves(
+            {str(s): g[["epoch", "mse"]] for s, g in mine_curves.groupby("split", observed=True)},
+            points,
+            _rbfn_point(rbf, split, region),
+            str(best.get(f"ci_n/{split}/{region}", "")),
+        )
+    return out
+
+
+def _rbfn_point(rbf: SweepTables | None, split: str, region: str) -> tuple[float, float, float] | None:
+    t = _done(rbf) if rbf is not None else pd.DataFrame()
+    if t.empty or f"mse/{split}/{region}" not in t.columns:
+        return None
+    best = t.loc[t["value"].idxmin()]
+    return tuple(float(best.get(f"{k}/{split}/{region}", np.nan)) for k in ("mse", "mse_lo", "mse_hi"))
+
+
+def result_curves(results: Mapping[str, ExperimentResult], split: str = "test") -> dict[str, RegionCurves]:
+    """`sweep_curves` for in-process `run_experiment` results {"RBFN": ..., "ANN": ...}: the ANN's curves and
+    its final `split` MSE with the 95 % bootstrap interval over the labelled frames, the RBFN as a band."""
+    ann = next((r for r in results.values() if len(r.curves)), None)
+    rbfn = next((r for r in results.values() if not len(r.curves)), None)
+    regions = list((ann or rbfn).metrics["mse"][split])
+    out = {}
+    for region in [r for r in regions if r != "overall"] or regions:  # "overall" alone: a whole-face model
+        a = _result_interval(ann, split, region) if ann is not None else None
+        r = _result_interval(rbfn, split, region) if rbfn is not None else None
+        curves = ann.curves[ann.curves["region"] == region] if ann is not None else pd.DataFrame()
+        points = [(int(curves["epoch"].max()), *a[:3])] if a and len(curves) else []
+        out[region] = RegionCurves(
+            {str(s): g[["epoch", "mse"]] for s, g in curves.groupby("split")} if len(curves) else {},
+            pd.DataFrame(points, columns=["epoch", "mse", "lo", "hi"]),
+            r[:3] if r else None,
+            (a or r or ("",) * 4)[3],
+        )
+    return out
+
+
+def _result_interval(result: ExperimentResult, split: str, region: str) -> tuple | None:
+    errors = (result.metrics.get("frame_errors") or {}).get(split, {}).get(region)
+    if errors is None:
+        return None
+    keys = (result.metrics.get("frame_keys") or {}).get(split) or {}
+    interval = bootstrap_interval(np.asarray(errors, dtype=float), keys.get("take"), keys.get("frame"))
+    return float(result.metrics["mse"][split][region]), *interval, interval.short
+
+
+def interval_table(panels: Mapping[str, RegionCurves]) -> pd.DataFrame:
+    """One row per (model, region): the MSE, its 95 % interval and what was resampled (the ANN at its longest
+    training)."""
+    rows = []
+    for region, p in panels.items():
+        if len(p.points):
+            last = p.points.iloc[-1]
+            rows.append(dict(model="ANN", region=region, epochs=int(last["epoch"]), mse=last["mse"], lo=last["lo"]))
+            rows[-1].update(hi=last["hi"], resampled=p.resampled)
+        if p.rbfn is not None:
+            rows.append(dict(model="RBFN", region=region, epochs=None, mse=p.rbfn[0], lo=p.rbfn[1], hi=p.rbfn[2]))
+            rows[-1].update(resampled=p.resampled)
+    return pd.DataFrame(rows, columns=["model", "region", "epochs", "mse", "lo", "hi", "resampled"])
+
+
+def plot_mse_vs_epoch(panels: Mapping[str, RegionCurves], split: str = "test", title: str = "") -> Figure:
+    """One panel per region: the ANN's MSE versus epoch (train / val / test), its `split` MSE with the 95 %
+    bootstrap interval at each trained length (error bars), and the RBFN's as a dashed line in its band."""
+    fig = Figure(figsize=(4.2 * len(panels), 3.4), dpi=DPI)
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (region, p) in zip(axes, panels.items()):
+        for s, curve in p.curves.items():
+            ax.plot(curve["epoch"], curve["mse"], lw=1.1, color=SPLIT_COLOURS.get(s, "gray"), label=f"ANN {s}")
+        if len(p.points):
+            err = np.vstack([p.points["mse"] - p.points["lo"], p.points["hi"] - p.points["mse"]]).clip(min=0)
+            ax.errorbar(p.points["epoch"], p.points["mse"], yerr=err, fmt="o", color="black", ms=4, capsize=3)
+            ax.lines[-1].set_label(f"ANN {split}, 95 % interval")
+        if p.rbfn is not None:
+            ax.axhline(p.rbfn[0], color="tab:purple", ls="--", lw=1, label=f"RBFN {split}")
+            if np.isfinite(p.rbfn[1:]).all():
+                ax.axhspan(p.rbfn[1], p.rbfn[2], color="tab:purple", alpha=0.15, label="RBFN 95 % interval")
+        ax.set_yscale("log")
+        ax.set_title(f"{title}{region}" + (f" ({p.resampled})" if p.resampled else ""), fontsize=10)
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("MSE (weight units)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+SPLIT_COLOURS = {"train": "tab:blue", "val": "tab:orange", "test": "tab:green"}
