@@ -34,11 +34,15 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_notebooks_have_parameters_and_no_outputs() -> None:
-    """Every notebook: one `parameters` cell (papermill's tag) that sets DATA, and no committed outputs."""
+    """Every notebook: one `parameters` cell (papermill's tag) whose DATA and QUICK papermill reads (what
+    `papermill --help-notebook` lists), and no committed outputs."""
+    import papermill
+
     for path in sorted(NOTEBOOKS.glob("*.ipynb")):
         nb = nbformat.read(path, as_version=4)
         tagged = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
-        assert len(tagged) == 1 and "DATA = " in tagged[0].source, path.name
+        assert len(tagged) == 1, path.name
+        assert {"DATA", "QUICK"} <= set(papermill.inspect_notebook(str(path))), path.name
         assert all(not c.get("outputs") and not c.get("execution_count") for c in nb.cells if c.cell_type == "code")
     assert {p.name for p in NOTEBOOKS.glob("*.ipynb")} == set(EXPECTED_IMAGES)
 

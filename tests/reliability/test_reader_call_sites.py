@@ -47,6 +47,8 @@ ALLOWED = {
     ("retarget_lab/cli/configs.py", "help_text", "read_text"),
     ("retarget_lab/cli/configs.py", "help_text", "yaml.safe_load"),
     ("retarget_lab/cli/configs.py", "other_commands", "read_text"),  # the package's own console scripts
+    # the VALUE of a `data.KEY=VALUE` word in a notebook's DATA parameter (a string, not a file)
+    ("retarget_lab/reports/notebook.py", "open_data", "yaml.safe_load"),
     ("retarget_lab/data/rig_asset.py", "load_packed_rig", "np.load"),
     ("retarget_lab/data/rig_asset.py", "load_packed_take", "np.load"),
     # the kernel's own status file (a few hundred bytes)

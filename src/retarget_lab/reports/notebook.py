@@ -406,7 +406,8 @@ def interval_table(panels: Mapping[str, RegionCurves]) -> pd.DataFrame:
         if p.rbfn is not None:
             rows.append(dict(model="RBFN", region=region, epochs=None, mse=p.rbfn[0], lo=p.rbfn[1], hi=p.rbfn[2]))
             rows[-1].update(resampled=p.resampled)
-    return pd.DataFrame(rows, columns=["model", "region", "epochs", "mse", "lo", "hi", "resampled"])
+    table = pd.DataFrame(rows, columns=["model", "region", "epochs", "mse", "lo", "hi", "resampled"])
+    return table.astype({"epochs": "Int64"})  # the RBFN has none
 
 
 def plot_mse_vs_epoch(panels: Mapping[str, RegionCurves], split: str = "test", title: str = "") -> Figure:
