@@ -476,7 +476,8 @@ def test_a_killed_sweeper_is_adopted_by_a_rerun(cluster: Cluster, tmp_path: Path
     assert 2 <= len(done) < 5
     rerun = run_cli(*args)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
-    assert f"{len(done)}/5 trials done or running, {5 - len(done)} to go" in rerun.stderr.splitlines()[0]
+    start_line = next(line for line in rerun.stderr.splitlines() if line.startswith("study "))
+    assert f"{len(done)}/5 trials done or running, {5 - len(done)} to go" in start_line
     study = study_of(cluster.url, name)
     kept = counted(study)
     assert len(kept) == 5 and len({point(t) for t in kept}) == 5 and done <= {t.number for t in kept}

@@ -7,10 +7,10 @@
 - `${ann_grid_trials:4}` -> 4 x the number of networks: `n_trials` / `n_jobs` of a grid that crosses the networks
   with a 4-point param (sweeps/ann_search.yaml's PCA variances).
 
-Hydra resolves `hydra.sweeper` when it instantiates the sweeper, i.e. once at sweep start, before the sweeper's
-first line; the grid is computed once per process (cached on the data, poses and preprocess options) and said on
-stderr: how many networks, per region, from which session. The library function does the work; this module only
-reads the config (the core stays Hydra-free).
+Hydra resolves `hydra.sweeper` when it instantiates the sweeper, i.e. once at sweep start; the grid is computed
+once per process (cached on the data, poses and preprocess options), and the sweeper's `setup` says it on stderr
+(`say_grids`), before its own first line: how many networks, per region, from which session. The library
+function does the work; this module only reads the config (the core stays Hydra-free).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from retarget_lab.errors import RetargetError
 
-_GRIDS: dict[str, tuple[str, list[dict]]] = {}  # the job config's data/poses/preprocess (JSON) -> its pairs
+_GRIDS: dict[str, tuple[str, list[dict]]] = {}  # the job config's data/poses/preprocess (JSON) -> line, pairs
+_SAID: set[str] = set()  # the grids whose line was printed
 
 
 def register() -> None:
@@ -56,27 +57,36 @@ def session_grid(root: DictConfig) -> list[dict]:
     options = {k: OmegaConf.to_container(root[k], resolve=True) if k in root else None for k in GRID_KEYS}
     key = json.dumps(options, sort_keys=True, default=str)
     if key not in _GRIDS:
-        _GRIDS[key] = _build(options, root)
-        print(_GRIDS[key][0] + _replaced(root), file=sys.stderr)
+        _GRIDS[key] = _build(options)
     return _GRIDS[key][1]
+
+
+def say_grids(config: DictConfig) -> None:
+    """The line of each grid built so far, once, judged against the sweep's composed config (Hydra also reads
+    the values while it composes, e.g. to apply `~hydra.sweeper.params.network`, before the overrides are in)."""
+    for key, (line, _) in _GRIDS.items():
+        if key not in _SAID:
+            _SAID.add(key)
+            print(line + _replaced(config), file=sys.stderr, flush=True)
 
 
 GRID_KEYS = ("data", "poses", "preprocess")  # what decides the regions and their training rows
 
 
 def _replaced(root: DictConfig) -> str:
-    """' (the command line's network= replaces it)' when a sweep override takes the grid's place."""
+    """What the first line adds when the grid is not what the sweep searches: a command-line sweep override in
+    its place, or no param that reads it (`~hydra.sweeper.params.network`)."""
     params = OmegaConf.select(root, "hydra.sweeper.params", default=None, throw_on_resolution_failure=False)
-    task = OmegaConf.select(root, "hydra.overrides.task", default=None, throw_on_resolution_failure=False)
-    if not isinstance(params, DictConfig) or task is None:
-        return ""
-    raw = OmegaConf.to_container(params, resolve=False)
+    task = OmegaConf.select(root, "hydra.overrides.task", default=None, throw_on_resolution_failure=False) or []
+    raw = OmegaConf.to_container(params, resolve=False) if isinstance(params, DictConfig) else {}
     ours = {str(k) for k, v in raw.items() if isinstance(v, str) and "${ann_grid:" in v}
+    if not ours:
+        return " (no hydra.sweeper.params entry reads it)"
     given = [k for k in (str(o).split("=", 1)[0].lstrip("+~") for o in task) if k in ours]
     return f" (the command line's {given[0]}= replaces it)" if given else ""
 
 
-def _build(options: dict[str, Any], root: DictConfig) -> tuple[str, list[dict]]:
+def _build(options: dict[str, Any]) -> tuple[str, list[dict]]:
     """(the sweep's line about the grid, the pairs)."""
     # Imported here: the app and the search pull in torch and scikit-learn, and the plugin scan runs at every start.
     from retarget_lab.cli.app import load_data
@@ -85,12 +95,15 @@ def _build(options: dict[str, Any], root: DictConfig) -> tuple[str, list[dict]]:
 
     session = select_poses(load_data(OmegaConf.create(options["data"])), **(options["poses"] or {}))
     pairs = ann_search_grid(session, options["preprocess"])
-    return f"grid: {len(pairs)} networks from {_which(root, options['data'])}: {describe_grid(pairs)}", pairs
+    return f"grid: {len(pairs)} networks from {_which(options['data'])}: {describe_grid(pairs)}", pairs
 
 
-def _which(root: DictConfig, data: dict[str, Any]) -> str:
-    """'the embedded session (data=embedded)', 'session folder /x (data=session)': what the user chose."""
-    choice = OmegaConf.select(root, "hydra.runtime.choices.data", default=None, throw_on_resolution_failure=False)
+def _which(data: dict[str, Any]) -> str:
+    """'the rig session', 'session folder /x (data=session)': the data option whose factory `data` calls."""
+    from retarget_lab.defaults import group_options, group_target
+
+    target = data.get("_target_")
+    choice = next((o for o in group_options("data") if group_target("data", o) == target), target)
     if data.get("path") is not None:
-        return f"session folder {data['path']} (data={choice or data.get('_target_')})"
-    return f"the {choice or data.get('_target_')} session"
+        return f"session folder {data['path']} (data={choice})"
+    return f"the {choice} session"

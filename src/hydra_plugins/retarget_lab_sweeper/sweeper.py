@@ -12,7 +12,7 @@ from omegaconf import DictConfig
 
 from retarget_lab.errors import exit_on_error
 
-from ._grid import register
+from ._grid import register, say_grids
 
 register()  # ${ann_grid:}: sweep files' grids from their session (Hydra resolves them at sweep start)
 
@@ -28,6 +28,7 @@ class RetargetOptunaSweeper(Sweeper):
     def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig) -> None:
         from ._sweep import OptunaSweep
 
+        say_grids(config)  # the grids Hydra's resolve of hydra.sweeper built (sweeps/ann_search.yaml's ${ann_grid:})
         self.sweep_impl = OptunaSweep(
             self.conf, hydra_context=hydra_context, task_function=task_function, config=config
         )
