@@ -131,3 +131,19 @@ def test_rig_sweep_searches_the_rig_grid(tmp_path: Path) -> None:
     trials = study.get_trials()
     assert len(trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
     assert trials[0].distributions["network"].choices == choices(expected)
+
+
+@pytest.mark.parametrize(
+    ("override", "note"),
+    [
+        ("network={region: upper, hidden: [5]}", " (the command line's network= replaces it)"),
+        ("~hydra.sweeper.params.network", " (no hydra.sweeper.params entry reads it)"),
+        ("model.epochs=3", ""),
+    ],
+)
+def test_the_grid_line_says_when_the_grid_is_not_searched(override: str, note: str) -> None:
+    from hydra_plugins.retarget_lab_sweeper._grid import _replaced
+
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["+sweeps=ann_search", override], return_hydra_config=True)
+    assert _replaced(cfg) == note
