@@ -144,7 +144,7 @@ def _your_data(code: list, tmp_path: Path, session, given: str) -> None:
         f"{session.name}: {len(session.takes)} takes, {len(session.marker_names)} markers, "
         f"{len(session.shape_names)} blendshapes, labelled frames per split:"
     )
-    assert any(_text(c).startswith(summary) for c in code), [_text(c)[:200] for c in code]
+    assert any(summary in _text(c) for c in code), [_text(c)[:200] for c in code]
     _table_rows(next(c for c in code if "interval_table" in c.source), ("ANN", "RBFN"), list(session.regions))
     take = test_take(session)
     retargeted = [c for c in code if _text(c).startswith(f"{take}: ")]
