@@ -147,3 +147,26 @@ def test_the_grid_line_says_when_the_grid_is_not_searched(override: str, note: s
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose(config_name="config", overrides=["+sweeps=ann_search", override], return_hydra_config=True)
     assert _replaced(cfg) == note
+
+
+def test_a_yaml_list_of_dicts_with_strings_is_a_choice() -> None:
+    """What ${ann_grid:} returns (a list of dicts), written in a sweep file as a YAML list: used to be a traceback
+    (Hydra's QuotedString inside the parsed dicts)."""
+    for value in ([{"region": "upper", "hidden": [5]}, {"region": "eyes", "hidden": [10, 5]}], [{"k": "it's"}]):
+        space = parse_search_space({"network": value}, [], OverridesParser.create())
+        texts = space.params["network"].texts
+        assert len(texts) == len(value) and space.params["network"].distribution.choices == texts
+        assert OverridesParser.create().parse_override(f"x={texts[0]}").value() == value[0]
+
+
+def test_a_resolver_failing_with_our_error_is_its_one_line() -> None:
+    from retarget_lab.cli.overrides import hydra_error
+
+    def fail() -> None:
+        raise RetargetError("data.path", "/nowhere: session folder not found")
+
+    OmegaConf.register_new_resolver("test_grids_fail", fail, replace=True)
+    cfg = OmegaConf.create({"hydra": {"sweeper": {"params": {"network": "${test_grids_fail:}"}}}})
+    with pytest.raises(Exception) as caught:
+        OmegaConf.resolve(cfg)
+    assert str(hydra_error(caught.value)) == "data.path: /nowhere: session folder not found"
