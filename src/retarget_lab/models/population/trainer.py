@@ -157,10 +157,58 @@ def _check_epoch_memory(epochs: int, lane_groups: dict[tuple, list[int]], n_nets
     check_epoch_memory(epochs, sum(n for _, n in rows), (n_evals + 1) * (2 * n_nets + LANES * blocks))
 
 
-def _run_epochs(bucket: Bucket, epochs: range, curves, trained, reason, active, limits) -> None:
+@dataclass(frozen=True)
+class Population:
+    """The checked population, what every training step reads: the networks (`specs`, defaults filled in), the
+    eval-set names, each network's rows (its training rows, then each eval set's: one forward pass computes
+    them all) and their counts, which input matrix each network has (networks with the same input rows, one
+    region and PCA variance say, share layer 0's products), each network's epoch limit and its targets' ndim."""
+
+    specs: list[NetSpec]
+    names: list[str]
+    data: list[tuple[np.ndarray, np.ndarray]]
+    sizes: list[tuple[int, ...]]  # per network: (training rows, rows of each eval set)
+    inputs: list[int]
+    limits: np.ndarray
+    y_ndim: list[int]
+
+    @property
+    def epochs(self) -> int:
+        """The epochs the longest network trains (the curves' length)."""
+        return int(self.limits.max()) if len(self.specs) else 0
+
+
+@dataclass(frozen=True)
+class TrainState:
+    """The training's state, one entry per network, shared by the buckets, the online lanes and the callback;
+    the arrays are updated in place (each network's entries by the one job that trains it).
+    curves: [train, *evals] x epoch x network, NaN where a network did not train; trained: epochs completed
+    with a finite train MSE; reason: why it stopped ("epochs", "callback", "diverged"); active: still training;
+    limits: each network's own epoch limit."""
+
+    curves: np.ndarray
+    trained: np.ndarray
+    reason: np.ndarray
+    active: np.ndarray
+    limits: np.ndarray
+
+    @classmethod
+    def start(cls, population: Population) -> TrainState:
+        P = len(population.specs)
+        return cls(
+            curves=np.full((1 + len(population.names), population.epochs, P), np.nan),
+            trained=np.zeros(P, dtype=int),
+            reason=np.array(["epochs"] * P, dtype=object),
+            active=np.ones(P, dtype=bool),
+            limits=population.limits,
+        )
+
+
+# ------------------------------------------------------------------------------------------ the training steps
+def _run_epochs(bucket: Bucket, epochs: range, state: TrainState) -> None:
     """Train `bucket` through `epochs`, recording its curves; networks that diverge (train MSE not finite) or
     reach their own epoch limit stop (their weights freeze, their curves stay NaN from there)."""
-    ids = bucket.ids
+    ids, curves, trained, active, limits = bucket.ids, state.curves, state.trained, state.active, state.limits
     first_limit = limits[ids].min()
     for t in epochs:
         act = active[ids]
@@ -174,7 +222,7 @@ def _run_epochs(bucket: Bucket, epochs: range, curves, trained, reason, active, 
         now[:, ~act] = np.nan
         curves[:, t - 1, ids] = now
         diverged = act & ~np.isfinite(now[0])
-        reason[ids[diverged]] = "diverged"
+        state.reason[ids[diverged]] = "diverged"
         act &= ~diverged
         trained[ids[act]] = t
         act &= limits[ids] > t
@@ -183,14 +231,15 @@ def _run_epochs(bucket: Bucket, epochs: range, curves, trained, reason, active, 
             bucket.set_active(act)
 
 
-def _run_lanes(lanes: OnlineLanes, ids: list[int], epochs: range, curves, trained, reason, active, limits) -> None:
+def _run_lanes(lanes: OnlineLanes, ids: list[int], epochs: range, state: TrainState) -> None:
     """Train online networks ids (lanes of `lanes`, one epoch limit) through `epochs` (1-based), as
     `_run_epochs` does a bucket: curves recorded, each stopped when it diverges (curves cut before that
     epoch), reaches its limit or was stopped (its weights then stay as they were)."""
+    active = state.active
     for p, i in enumerate(ids):
         if not active[i]:
             lanes.stop(p)
-    t0, t1 = epochs.start - 1, min(epochs.stop - 1, int(limits[ids[0]]))
+    t0, t1 = epochs.start - 1, min(epochs.stop - 1, int(state.limits[ids[0]]))
     if not active[ids].any() or t1 <= t0:
         return
     ends = lanes.run(t0, t1)  # 0-based, per lane: epochs t0 .. end-1 had a finite train MSE
@@ -198,12 +247,194 @@ def _run_lanes(lanes: OnlineLanes, ids: list[int], epochs: range, curves, traine
         if not active[i]:
             continue
         end = int(ends[p])
-        curves[:, t0:end, i] = lanes.curves[:, t0:end, p]
-        trained[i] = end
+        state.curves[:, t0:end, i] = lanes.curves[:, t0:end, p]
+        state.trained[i] = end
         if end < t1:
-            reason[i] = "diverged"
-        if end < t1 or end >= limits[i]:
+            state.reason[i] = "diverged"
+        if end < t1 or end >= state.limits[i]:
             active[i] = False
+
+
+# ------------------------------------------------------------------------------------------ checking the inputs
+def _checked_specs(specs: Sequence[NetSpec], epochs: int, device: str, workers: int) -> list[NetSpec]:
+    if not (isinstance(workers, (int, np.integer)) and workers >= 1):
+        raise RetargetError("workers", f"must be an integer >= 1, got {workers!r}")
+    if not (isinstance(epochs, (int, np.integer)) and epochs >= 1):
+        raise RetargetError("model.epochs", f"must be an integer >= 1, got {epochs!r}")
+    specs = [NetSpec(**{**spec.__dict__, "hidden": tuple(spec.hidden)}) for spec in specs]
+    for spec in specs:
+        _check_spec(spec, epochs, device)
+    return specs
+
+
+def _checked_population(specs: list[NetSpec], X_train, Y_train, evals, epochs: int) -> Population:
+    """Every network's data checked (shared or per network) and stacked: training rows, then each eval set's."""
+    P, names = len(specs), list(evals or {})
+    train = [
+        _check_data(x, y, "X_train") for x, y in zip(_per_spec(X_train, P, "X_train"), _per_spec(Y_train, P, "Y_train"))
+    ]
+    evals_data = {
+        name: [
+            _check_data(x, y, f"evals.{name}")
+            for x, y in zip(_per_spec(evals[name][0], P, f"evals.{name}"), _per_spec(evals[name][1], P, name))
+        ]
+        for name in names
+    }
+    data = []
+    for i, (x, y) in enumerate(train):
+        for name in names:
+            xe, ye = evals_data[name][i]
+            if xe.shape[1] != x.shape[1] or ye.shape[1] != y.shape[1]:
+                raise RetargetError(f"evals.{name}", f"network {i}: eval data has other dimensions than X_train")
+        data.append(
+            (
+                np.vstack([x, *(evals_data[n][i][0] for n in names)]),
+                np.vstack([y, *(evals_data[n][i][1] for n in names)]),
+            )
+        )
+    input_ids: dict[tuple, int] = {}
+    return Population(
+        specs=specs,
+        names=names,
+        data=data,
+        sizes=[(len(train[i][0]), *(len(evals_data[n][i][0]) for n in names)) for i in range(P)],
+        inputs=[input_ids.setdefault((x.shape, x.tobytes()), len(input_ids)) for x, _ in data],
+        limits=np.array([spec.epochs or epochs for spec in specs]),
+        y_ndim=[np.ndim(y) for y in _per_spec(Y_train, P, "Y_train")],
+    )
+
+
+# ------------------------------------------------------------------------------------------ the online lanes
+def _lane_groups(pop: Population) -> dict[tuple, list[int]]:
+    """Online networks that can share one lanes kernel: the same sample orders (seed and rows), layer sizes but
+    the inputs, activation and epoch limit."""
+    groups: dict[tuple, list[int]] = {}
+    for i, spec in enumerate(pop.specs):
+        if spec.trainer == "online":
+            x, y = pop.data[i]
+            key = (spec.seed, len(x), pop.sizes[i][1:], spec.hidden, y.shape[1], spec.activation, pop.limits[i])
+            groups.setdefault(key, []).append(i)
+    return groups
+
+
+def _online_lanes(pop: Population, lane_groups: dict[tuple, list[int]]) -> list[tuple[OnlineLanes, list[int]]]:
+    """LANES online networks at a time through one kernel (`OnlineLanes`); each lane is bit for bit the network
+    trained alone. Networks with the same seed and training rows share their sample orders."""
+    online: list[tuple[OnlineLanes, list[int]]] = []
+    orders: dict[tuple[int, int], np.ndarray] = {}
+    for (seed, rows, n_eval, *_), members in lane_groups.items():
+        n = rows - sum(n_eval)
+        if (seed, n) not in orders:
+            orders[seed, n] = epoch_orders(seed, n, pop.epochs)
+        for a in range(0, len(members), LANES):
+            ids = members[a : a + LANES]
+            nets = []
+            for i in ids:
+                (x, y), spec = pop.data[i], pop.specs[i]
+                coefs, intercepts = init_weights([x.shape[1], *spec.hidden, y.shape[1]], spec.init, spec.seed)
+                nets.append(dict(coefs=coefs, intercepts=intercepts, learning_rate=spec.learning_rate, X=x, Y=y))
+            lanes = OnlineLanes(nets, pop.specs[ids[0]].activation, orders[seed, n], n_eval, pop.epochs)
+            online.append((lanes, ids))
+    return online
+
+
+# ------------------------------------------------------------------------------------------ the buckets
+def _buckets(xp, pop: Population, skip: set[int]) -> list[Bucket]:
+    """The batch networks (all but `skip`) grouped by what cannot be padded away, each group cut into buckets."""
+    groups: dict[tuple, list[int]] = {}
+    for i, spec in enumerate(pop.specs):
+        if i not in skip:
+            groups.setdefault((len(spec.hidden), spec.activation, spec.optimizer, pop.sizes[i]), []).append(i)
+    buckets = []
+    for (_, _, _, sizes), ids in groups.items():
+        layer_sizes = [[pop.data[i][0].shape[1], *pop.specs[i].hidden, pop.data[i][1].shape[1]] for i in ids]
+        for part in plan_buckets(layer_sizes, [pop.inputs[i] for i in ids], sum(sizes), sizes[0]):
+            members, member_sizes = [ids[k] for k in part], [layer_sizes[k] for k in part]
+            buckets.append(
+                Bucket(xp, members, pop.specs, pop.data, pop.inputs, member_sizes, sizes[0], list(sizes[1:]))
+            )
+    return buckets
+
+
+# ------------------------------------------------------------------------------------------ the epoch loop
+def _due_epochs(callback, callback_epochs, epochs: int) -> list[int]:
+    """The epochs at which the callback sees the population: all, or `callback_epochs`; none without one."""
+    if callback is None:
+        return []
+    due = list(range(1, epochs + 1)) if callback_epochs is None else sorted({int(e) for e in callback_epochs})
+    return [t for t in due if 1 <= t <= epochs]
+
+
+def _call_back(callback: PopulationCallback, end: int, pop: Population, state: TrainState, buckets) -> None:
+    """The callback sees the networks that trained epoch `end`; the ones it returns stop."""
+    now = state.trained == end
+    train_now = np.where(now, state.curves[0, end - 1], np.nan)
+    evals_now = {n: np.where(now, state.curves[1 + k, end - 1], np.nan) for k, n in enumerate(pop.names)}
+    stop = callback(end, train_now, evals_now)
+    if stop is None:
+        return
+    stop = now & np.asarray(stop, dtype=bool)
+    state.reason[stop] = "callback"
+    state.active[stop] = False  # in place: the state object is frozen, its arrays are not
+    for bucket in buckets:
+        if not np.array_equal(bucket.active, state.active[bucket.ids]):
+            bucket.set_active(state.active[bucket.ids])
+
+
+def _train(jobs: list, pop: Population, state: TrainState, callback, due: list[int], workers: int, buckets) -> None:
+    """Run the jobs (buckets and lanes) stretch by stretch, from one due epoch to the next.
+
+    Between two epochs at which the callback is due, networks do not depend on each other, so each job runs
+    that stretch of epochs alone and its arrays stay in the CPU caches (cycling through every bucket each epoch
+    made the search ~1.5x slower); `workers` threads run the jobs side by side (numpy, BLAS and the online
+    kernel release the GIL), dearest first so the stretch ends evenly. At a due epoch the callback sees the
+    whole population."""
+    # numpy's error state is per thread: the workers ignore overflow as xp.threads makes this thread do
+    # (a saturating sigmoid overflows exp to inf and gives exactly 0; divergence is reported, not warned)
+    quiet = partial(np.seterr, all="ignore")
+    pool = ThreadPoolExecutor(workers, initializer=quiet) if workers > 1 and len(jobs) > 1 else None
+    due_set, start = set(due), 0
+    try:
+        for end in sorted({*due, pop.epochs}):
+            stretch = range(start + 1, end + 1)
+            if pool is None:
+                for job in jobs:
+                    job(stretch, state)
+            else:
+                for future in [pool.submit(job, stretch, state) for job in jobs]:
+                    future.result()
+            if end in due_set and (state.trained == end).any():
+                _call_back(callback, end, pop, state, buckets)
+            start = end
+            if not state.active.any():
+                break
+    finally:
+        if pool is not None:
+            pool.shutdown()
+
+
+def _results(pop: Population, state: TrainState, buckets: list[Bucket], online: list) -> list[PopulationResult]:
+    def result(i: int, weights: tuple, pass_curve: np.ndarray | None = None) -> PopulationResult:
+        n = state.trained[i]  # the curves end where this network stopped
+        return PopulationResult(
+            spec=pop.specs[i],
+            coefs=weights[0],
+            intercepts=weights[1],
+            train_curve=state.curves[0, :n, i].copy(),
+            eval_curves={name: state.curves[1 + k, :n, i].copy() for k, name in enumerate(pop.names)},
+            stop_reason=str(state.reason[i]),
+            y_ndim=pop.y_ndim[i],
+            pass_curve=pass_curve,
+        )
+
+    results: list[PopulationResult | None] = [None] * len(pop.specs)
+    for bucket in buckets:
+        for p, i in enumerate(bucket.ids):
+            results[i] = result(i, bucket.weights(p))
+    for lanes, ids in online:  # online networks also keep the MSE seen during each epoch's pass
+        for p, i in enumerate(ids):
+            results[i] = result(i, lanes.weights(p), lanes.pass_curve[: state.trained[i], p].copy())
+    return results  # type: ignore[return-value]
 
 
 def train_population(
@@ -233,162 +464,21 @@ def train_population(
     device "cpu" (numpy, or torch with backend="torch") or "cuda"; `threads`: BLAS / torch threads during
     training (None leaves the current setting; 1 was fastest on the 2-core development machine); `workers`:
     threads that train different buckets side by side (2 on 2 cores: ~1.3x faster here; the results are
-    the same for any number, as each bucket is computed alone)."""
+    the same for any number, as each bucket is computed alone).
+
+    The steps: check the inputs (`Population`), make the online lanes and the buckets, run them stretch by
+    stretch between the callback's epochs (`_train`, on one `TrainState`), cut out each network's result."""
     xp = array_backend(device, backend)
-    if not (isinstance(workers, (int, np.integer)) and workers >= 1):
-        raise RetargetError("workers", f"must be an integer >= 1, got {workers!r}")
-    if not (isinstance(epochs, (int, np.integer)) and epochs >= 1):
-        raise RetargetError("model.epochs", f"must be an integer >= 1, got {epochs!r}")
-    specs = [NetSpec(**{**spec.__dict__, "hidden": tuple(spec.hidden)}) for spec in specs]
-    for spec in specs:
-        _check_spec(spec, epochs, device)
-    P = len(specs)
-    names = list(evals or {})
-    train = [
-        _check_data(x, y, "X_train") for x, y in zip(_per_spec(X_train, P, "X_train"), _per_spec(Y_train, P, "Y_train"))
-    ]
-    evals_data = {
-        name: [
-            _check_data(x, y, f"evals.{name}")
-            for x, y in zip(_per_spec(evals[name][0], P, f"evals.{name}"), _per_spec(evals[name][1], P, name))
-        ]
-        for name in names
-    }
-    # Each network's rows: training rows, then each eval set's rows (one forward pass computes them all).
-    data = []
-    for i in range(P):
-        x, y = train[i]
-        for name in names:
-            xe, ye = evals_data[name][i]
-            if xe.shape[1] != x.shape[1] or ye.shape[1] != y.shape[1]:
-                raise RetargetError(f"evals.{name}", f"network {i}: eval data has other dimensions than X_train")
-        data.append(
-            (
-                np.vstack([x, *(evals_data[n][i][0] for n in names)]),
-                np.vstack([y, *(evals_data[n][i][1] for n in names)]),
-            )
-        )
-    # Networks with the same input rows (one region and PCA variance, say) share layer 0's products.
-    input_ids: dict[tuple, int] = {}
-    inputs = [input_ids.setdefault((x.shape, x.tobytes()), len(input_ids)) for x, _ in data]
-    limits = np.array([spec.epochs or epochs for spec in specs])
-    E = int(limits.max()) if P else 0
-    y_ndim = [np.ndim(y) for y in _per_spec(Y_train, P, "Y_train")]
-
-    # Online networks: LANES at a time through one kernel (`OnlineLanes`), those that share their sample orders
-    # (seed and rows), layer sizes but the inputs, activation and epoch limit; each lane is bit for bit the
-    # network trained alone.
-    lane_groups: dict[tuple, list[int]] = {}
-    for i, spec in enumerate(specs):
-        if spec.trainer == "online":
-            n_eval = tuple(len(evals_data[name][i][0]) for name in names)
-            key = (spec.seed, len(data[i][0]), n_eval, spec.hidden, data[i][1].shape[1], spec.activation, limits[i])
-            lane_groups.setdefault(key, []).append(i)
-    _check_epoch_memory(E, lane_groups, P, len(names))
-    online: list[tuple[OnlineLanes, list[int]]] = []
-    orders: dict[tuple[int, int], np.ndarray] = {}
-    for (seed, rows, n_eval, *_), members in lane_groups.items():
-        n = rows - sum(n_eval)
-        if (seed, n) not in orders:
-            orders[seed, n] = epoch_orders(seed, n, E)
-        for a in range(0, len(members), LANES):
-            ids = members[a : a + LANES]
-            nets = []
-            for i in ids:
-                x, y = data[i]
-                coefs, intercepts = init_weights(
-                    [x.shape[1], *specs[i].hidden, y.shape[1]], specs[i].init, specs[i].seed
-                )
-                nets.append(dict(coefs=coefs, intercepts=intercepts, learning_rate=specs[i].learning_rate, X=x, Y=y))
-            online.append((OnlineLanes(nets, specs[ids[0]].activation, orders[seed, n], n_eval, E), ids))
-    is_online = {i for _, ids in online for i in ids}
-
-    # Groups: what cannot be padded away; then buckets inside each group.
-    groups: dict[tuple, list[int]] = {}
-    for i, spec in enumerate(specs):
-        if i in is_online:
-            continue
-        sizes = (len(train[i][0]), *(len(evals_data[n][i][0]) for n in names))
-        groups.setdefault((len(spec.hidden), spec.activation, spec.optimizer, sizes), []).append(i)
-
+    specs = _checked_specs(specs, epochs, device, workers)
+    pop = _checked_population(specs, X_train, Y_train, evals, epochs)
+    lane_groups = _lane_groups(pop)
+    _check_epoch_memory(pop.epochs, lane_groups, len(specs), len(pop.names))
+    online = _online_lanes(pop, lane_groups)
     with xp.threads(threads):
-        buckets = []
-        for (_, _, _, sizes), ids in groups.items():
-            layer_sizes = [[data[i][0].shape[1], *specs[i].hidden, data[i][1].shape[1]] for i in ids]
-            for part in plan_buckets(layer_sizes, [inputs[i] for i in ids], sum(sizes), sizes[0]):
-                members, member_sizes = [ids[k] for k in part], [layer_sizes[k] for k in part]
-                buckets.append(Bucket(xp, members, specs, data, inputs, member_sizes, sizes[0], list(sizes[1:])))
-        curves = np.full((1 + len(names), E, P), np.nan)  # [train, *evals] x epoch x network
-        trained = np.zeros(P, dtype=int)  # epochs completed (with finite train MSE)
-        reason = np.array(["epochs"] * P, dtype=object)
-        active = np.ones(P, dtype=bool)
-        # Between two epochs at which the callback is due (all epochs, or `callback_epochs`), networks do not
-        # depend on each other, so each bucket runs that stretch of epochs alone and its arrays stay in the
-        # CPU caches (cycling through every bucket each epoch made the search ~1.5x slower). At a due epoch the
-        # callback sees the whole population.
-        due: list[int] = []
-        if callback is not None:
-            due = list(range(1, E + 1)) if callback_epochs is None else sorted({int(e) for e in callback_epochs})
-            due = [t for t in due if 1 <= t <= E]
-        due_set = set(due)
-        # Buckets and online networks are independent between two callback epochs: `workers` threads train
-        # them side by side (numpy, BLAS and the online kernel release the GIL), dearest first so the stretch
-        # ends evenly.
+        buckets = _buckets(xp, pop, {i for _, ids in online for i in ids})
+        state = TrainState.start(pop)
         jobs = [(bucket.cost, partial(_run_epochs, bucket)) for bucket in buckets]
         jobs += [(lanes.cost, partial(_run_lanes, lanes, ids)) for lanes, ids in online]
         order = [job for _, job in sorted(jobs, key=lambda job: -job[0])]
-        # numpy's error state is per thread: the workers ignore overflow as xp.threads makes this thread do
-        # (a saturating sigmoid overflows exp to inf and gives exactly 0; divergence is reported, not warned)
-        quiet = partial(np.seterr, all="ignore")
-        pool = ThreadPoolExecutor(workers, initializer=quiet) if workers > 1 and len(jobs) > 1 else None
-        try:
-            start = 0
-            for end in sorted({*due, E}):
-                stretch = range(start + 1, end + 1)
-                args = (stretch, curves, trained, reason, active, limits)
-                if pool is None:
-                    for job in order:
-                        job(*args)
-                else:
-                    for future in [pool.submit(job, *args) for job in order]:
-                        future.result()
-                if end in due_set and (trained == end).any():
-                    now = trained == end  # the networks that trained this epoch
-                    train_now = np.where(now, curves[0, end - 1], np.nan)
-                    evals_now = {n: np.where(now, curves[1 + k, end - 1], np.nan) for k, n in enumerate(names)}
-                    stop = callback(end, train_now, evals_now)
-                    if stop is not None:
-                        stop = now & np.asarray(stop, dtype=bool)
-                        reason[stop] = "callback"
-                        active &= ~stop
-                        for bucket in buckets:
-                            if not np.array_equal(bucket.active, active[bucket.ids]):
-                                bucket.set_active(active[bucket.ids])
-                start = end
-                if not active.any():
-                    break
-        finally:
-            if pool is not None:
-                pool.shutdown()
-
-        def result(i: int, weights: tuple, pass_curve: np.ndarray | None = None) -> PopulationResult:
-            n = trained[i]  # the curves end where this network stopped
-            return PopulationResult(
-                spec=specs[i],
-                coefs=weights[0],
-                intercepts=weights[1],
-                train_curve=curves[0, :n, i].copy(),
-                eval_curves={name: curves[1 + k, :n, i].copy() for k, name in enumerate(names)},
-                stop_reason=str(reason[i]),
-                y_ndim=y_ndim[i],
-                pass_curve=pass_curve,
-            )
-
-        results: list[PopulationResult | None] = [None] * P
-        for bucket in buckets:
-            for p, i in enumerate(bucket.ids):
-                results[i] = result(i, bucket.weights(p))
-        for lanes, ids in online:  # online networks also keep the MSE seen during each epoch's pass
-            for p, i in enumerate(ids):
-                results[i] = result(i, lanes.weights(p), lanes.pass_curve[: trained[i], p].copy())
-    return results
+        _train(order, pop, state, callback, _due_epochs(callback, callback_epochs, pop.epochs), workers, buckets)
+        return _results(pop, state, buckets, online)
