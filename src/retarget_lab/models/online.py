@@ -360,14 +360,19 @@ def exact_exp() -> bool:
     and its neighbours there (where the table index and the range test change)."""
     global _EXACT_EXP
     if _EXACT_EXP is None:
-        rng = np.random.default_rng(0)
-        mags = np.exp2(rng.uniform(-54, 9, 1 << 18))
-        edges = np.exp2(np.arange(-56, 11, dtype=np.float64))
-        edges = np.concatenate([edges, np.nextafter(edges, 0), np.nextafter(edges, np.inf)])
-        x = np.concatenate([mags, edges, rng.uniform(-40, 40, 1 << 16), [0.0, -0.0, 512.0, -745.2, 709.8]])
-        x = np.concatenate([x, -x])
+        x = exp_test_points()
         _EXACT_EXP = bool(np.array_equal(glibc_exp(x).view(np.int64), _numba_exp(x).view(np.int64)))
     return _EXACT_EXP
+
+
+def exp_test_points() -> np.ndarray:
+    """The numbers `exact_exp` checks `glibc_exp` on (also `population.backend`'s check against numpy's exp)."""
+    rng = np.random.default_rng(0)
+    mags = np.exp2(rng.uniform(-54, 9, 1 << 18))
+    edges = np.exp2(np.arange(-56, 11, dtype=np.float64))
+    edges = np.concatenate([edges, np.nextafter(edges, 0), np.nextafter(edges, np.inf)])
+    x = np.concatenate([mags, edges, rng.uniform(-40, 40, 1 << 16), [0.0, -0.0, 512.0, -745.2, 709.8]])
+    return np.concatenate([x, -x])
 
 
 # ------------------------------------------------------------------------------------------ four networks at once

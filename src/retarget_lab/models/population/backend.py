@@ -20,6 +20,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.errors import RetargetError
+from retarget_lab.models.online import _sigmoid_glibc, exact_exp, exp_test_points, glibc_exp
 
 
 def _sigmoid_(a: np.ndarray) -> np.ndarray:
@@ -28,6 +29,30 @@ def _sigmoid_(a: np.ndarray) -> np.ndarray:
     np.exp(a, out=a)
     a += 1.0
     return np.divide(1.0, a, out=a)  # np.reciprocal is 2x slower (not vectorised for float64)
+
+
+def _sigmoid_glibc_(a: np.ndarray) -> np.ndarray:
+    """`_sigmoid_` with `online.glibc_exp` in one compiled, vectorised loop: the same operations (negate, exp,
+    + 1, 1 / x), so the same bits wherever `numpy_exp_is_glibc()` (numpy's float64 exp is then the C library's,
+    one number at a time, and this loop ~3x faster); `a` must be C-contiguous (every bucket array is)."""
+    _sigmoid_glibc(a.reshape(-1), a.size)
+    return a
+
+
+_NUMPY_EXP_IS_GLIBC: bool | None = None
+
+
+def numpy_exp_is_glibc() -> bool:
+    """Whether np.exp gives `glibc_exp`'s bits here, checked once on `exp_test_points()` (where `exact_exp()`
+    holds too: the lanes kernels' own check). numpy uses its own vectorised float64 exp on AVX-512 CPUs, whose
+    last bits may differ: there the buckets keep np.exp, which is fast on such CPUs anyway."""
+    global _NUMPY_EXP_IS_GLIBC
+    if _NUMPY_EXP_IS_GLIBC is None:
+        x = exp_test_points()
+        with np.errstate(over="ignore"):
+            same = np.array_equal(glibc_exp(x).view(np.int64), np.exp(x).view(np.int64))
+        _NUMPY_EXP_IS_GLIBC = bool(same and exact_exp())
+    return _NUMPY_EXP_IS_GLIBC
 
 
 def _tanh_(a: np.ndarray) -> np.ndarray:
@@ -50,8 +75,11 @@ def _tanh_grad_(delta: np.ndarray, h: np.ndarray, tmp: np.ndarray) -> None:
 
 class NumpyBackend:
     name = "numpy"
-    act = {"sigmoid": _sigmoid_, "tanh": _tanh_}
     act_grad = {"sigmoid": _sigmoid_grad_, "tanh": _tanh_grad_}
+
+    def __init__(self) -> None:
+        # The sigmoid's exp was about a third of a bucket epoch on an AVX2 CPU (numpy's scalar exp there).
+        self.act = {"sigmoid": _sigmoid_glibc_ if numpy_exp_is_glibc() else _sigmoid_, "tanh": _tanh_}
 
     def asarray(self, a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=np.float64)
