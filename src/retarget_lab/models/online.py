@@ -351,6 +351,26 @@ def _sigmoid_glibc(h, n):
             h[q] = 1.0 / (1.0 + (_exp_fast(x) if _exp_fast_range(x) else np.exp(x)))
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def sigmoid_glibc_flat(h):
+    """`_sigmoid_glibc` over a whole flat array, with 0 allowed on the fast path: the buckets' padded hidden
+    units are exactly 0, and _exp_fast(+-0) is exactly 1, np.exp's value (their sigmoid is 0.5 either way)."""
+    n, fast = h.size, True
+    for q in range(n):
+        fast &= _exp_fast_range(-h[q]) | (h[q] == 0.0)
+    if not fast:
+        _sigmoid_glibc(h, n)  # element by element where some -h is outside the range
+        return
+    q = 0
+    while q + 4 <= n:  # four at a time, written out: LLVM's SLP vectoriser puts them in one vector
+        e0, e1, e2, e3 = _exp_fast(-h[q]), _exp_fast(-h[q + 1]), _exp_fast(-h[q + 2]), _exp_fast(-h[q + 3])
+        h[q], h[q + 1], h[q + 2], h[q + 3] = 1.0 / (1.0 + e0), 1.0 / (1.0 + e1), 1.0 / (1.0 + e2), 1.0 / (1.0 + e3)
+        q += 4
+    while q < n:
+        h[q] = 1.0 / (1.0 + _exp_fast(-h[q]))
+        q += 1
+
+
 _EXACT_EXP: bool | None = None
 
 

@@ -20,7 +20,7 @@ import torch
 from threadpoolctl import threadpool_limits
 
 from retarget_lab.errors import RetargetError
-from retarget_lab.models.online import _sigmoid_glibc, exact_exp, exp_test_points, glibc_exp
+from retarget_lab.models.online import exact_exp, exp_test_points, glibc_exp, sigmoid_glibc_flat
 
 
 def _sigmoid_(a: np.ndarray) -> np.ndarray:
@@ -35,7 +35,7 @@ def _sigmoid_glibc_(a: np.ndarray) -> np.ndarray:
     """`_sigmoid_` with `online.glibc_exp` in one compiled, vectorised loop: the same operations (negate, exp,
     + 1, 1 / x), so the same bits wherever `numpy_exp_is_glibc()` (numpy's float64 exp is then the C library's,
     one number at a time, and this loop ~3x faster); `a` must be C-contiguous (every bucket array is)."""
-    _sigmoid_glibc(a.reshape(-1), a.size)
+    sigmoid_glibc_flat(a.reshape(-1))
     return a
 
 
