@@ -6,6 +6,7 @@
     .venv/bin/python benchmarks/ann_sweep.py --subset 0       # skip the one-job-per-trial comparison
     .venv/bin/python benchmarks/ann_sweep.py --sqlite         # SQLite instead of the sweep file's journal file
     .venv/bin/python benchmarks/ann_sweep.py --against house --epochs 2 --pairs 2   # CPU: this src/ vs house's
+    .venv/bin/python benchmarks/ann_sweep.py --batch --against 10ef049 --pairs 1     # the full-batch search
 
 `--against REV`: the sweep and its report with this checkout's `src/` and with REV's (`git archive`, on
 PYTHONPATH, which comes before the editable install), in alternating pairs (new, old, old, new, ...), each a
@@ -204,6 +205,7 @@ def main() -> None:
     parser.add_argument("--sqlite", action="store_true", help="SQLite storage instead of the sweep file's journal file")
     parser.add_argument("--against", metavar="REV", help="CPU seconds of this checkout's src/ vs REV's, outputs equal")
     parser.add_argument("--pairs", type=int, default=2, help="with --against: alternating pairs of runs")
+    parser.add_argument("--batch", action="store_true", help="the full-batch search: model.trainer=batch, init=uniform")
     args = parser.parse_args()
     _common.print_machine()
     work = Path(tempfile.mkdtemp(prefix="ann_sweep_"))
@@ -211,6 +213,7 @@ def main() -> None:
     storage_dir.mkdir(parents=True, exist_ok=True)
     extra = [f"model.epochs={args.epochs}"] if args.epochs else []
     extra += [f"trial.report_every={args.report_every}"] if args.report_every else []
+    extra += ["model.trainer=batch", "model.init=uniform"] if args.batch else []
     print(f"sweep dir {work}, storage in {storage_dir}, overrides {extra or 'none'}")
     if args.against:
         against(args.against, extra, args.pairs, storage_dir, work)

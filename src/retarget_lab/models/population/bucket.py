@@ -65,7 +65,7 @@ class Bucket:
         self.P = P = len(ids)
         R, K = n_train + sum(n_eval), len(sizes[0]) - 1
         dims = [max(col) for col in zip(*sizes)]
-        self.c = c = [d + 1 for d in dims[1:-1]] + [dims[-1]]
+        self.c = [d + 1 for d in dims[1:-1]] + [dims[-1]]
 
         # Runs [a, b) of networks with one input matrix, which gets a ones column (layer 0's bias input).
         self.runs, a = [], 0
@@ -73,11 +73,21 @@ class Bucket:
             if b == P or inputs[ids[b]] != inputs[ids[a]]:
                 self.runs.append((a, b, np.hstack([data[ids[a]][0], np.ones((R, 1))])))
                 a = b
+        self.m_out = np.array([s[-1] for s in sizes], dtype=float)  # real outputs, for the MSE
+        blocks, owner, Y, scale = self._initial_weights(specs, data, R, K)
+        self._buffers(blocks, owner, Y, scale, R, specs)
+        self.forward()
+
+    def _initial_weights(self, specs, data, R: int, K: int):
+        """Every network's initial weights (`init_weights`) in the padded blocks (layer 0 per run, then the
+        stacked later layers), which network each weight is of (-1: padding or a constant unit's), the targets
+        (R, P, M) and each network's loss scale."""
+        ids, sizes, P, c = self.ids, self.sizes, self.P, self.c
+        n_train = self.n
         blocks = [np.zeros((x.shape[1], b - a, c[0])) for a, b, x in self.runs]  # layer 0, per run
         blocks += [np.zeros((P, ci, co)) for ci, co in zip(c[:-1], c[1:])]  # layers 1 .. K-1
         owner = [np.zeros(w.shape, dtype=int) - 1 for w in blocks]  # which network a weight is of; -1: none
         Y = np.zeros((R, P, c[-1]))
-        self.m_out = np.array([s[-1] for s in sizes], dtype=float)  # real outputs, for the MSE
         scale = np.ones(P)  # d(0.5 * sum of squares)/d(output) = err ("sum"); mean of squares: 2 err / (n m)
         for r, (a, b, _) in enumerate(self.runs):
             for p in range(a, b):
@@ -93,7 +103,12 @@ class Bucket:
                         Wk[-1, -1] = CONSTANT_BIAS
                 if specs[i].loss_reduction == "mean":
                     scale[p] = 2.0 / (n_train * self.m_out[p])
+        return blocks, owner, Y, scale
 
+    def _buffers(self, blocks, owner, Y, scale, R: int, specs) -> None:
+        """The flat parameter vector and its views, the layer buffers, and the views the products read and write
+        (made once: no copies per epoch)."""
+        xp, P, c, n_train, ids = self.xp, self.P, self.c, self.n, self.ids
         self.owner = np.concatenate([o.ravel() for o in owner])
         self.cost = R * (len(self.owner) + ELEMENTWISE_MACS * P * sum(c[:-1]))  # ~multiply-adds per epoch
         self.theta = xp.asarray(np.concatenate([w.ravel() for w in blocks]))
@@ -108,7 +123,7 @@ class Bucket:
         self.tmp = [xp.asarray(np.zeros((n_train, P * ck))) for ck in c[:-1]]
         self.scale = None if np.all(scale == 1) else xp.asarray(np.repeat(scale, c[-1])[None, :])
         # Row k of `splits` picks split k's rows (train, then each eval set): splits @ err^2 sums them.
-        bounds = np.cumsum([0, n_train, *n_eval])
+        bounds = np.cumsum([0, n_train, *self.n_eval])
         splits = np.zeros((len(bounds) - 1, R))
         for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
             splits[k, a:b] = 1.0
@@ -130,7 +145,6 @@ class Bucket:
         self.set_active(np.ones(P, dtype=bool))
         if self.adam:
             self.m, self.v = xp.asarray(np.zeros(len(self.owner))), xp.asarray(np.zeros(len(self.owner)))
-        self.forward()
 
     def _views(self, flat, blocks: list[np.ndarray], k: int) -> list:
         """Views of `flat` shaped like the blocks: k = 0, layer 0's matrices per run, (d + 1, (b - a) c_0);
