@@ -88,3 +88,13 @@ def test_buckets_compiled_sigmoid_gives_numpys_bits():
         got = a.copy()
         sigmoid_glibc_flat(got)
         np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))
+
+
+def test_buckets_sigmoid_on_a_strided_view_writes_through():
+    """A view that is not C-contiguous gets the same values in place (reshape would silently copy it)."""
+    from retarget_lab.models.population.backend import NumpyBackend, _sigmoid_
+
+    a = np.random.default_rng(1).standard_normal((40, 30)) * 5
+    view, ref = a.T, _sigmoid_(a.T.copy())
+    assert NumpyBackend().act["sigmoid"](view) is view
+    np.testing.assert_array_equal(a.T, ref)

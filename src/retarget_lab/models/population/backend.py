@@ -34,7 +34,10 @@ def _sigmoid_(a: np.ndarray) -> np.ndarray:
 def _sigmoid_glibc_(a: np.ndarray) -> np.ndarray:
     """`_sigmoid_` with `online.glibc_exp` in one compiled, vectorised loop: the same operations (negate, exp,
     + 1, 1 / x), so the same bits wherever `numpy_exp_is_glibc()` (numpy's float64 exp is then the C library's,
-    one number at a time, and this loop ~3x faster); `a` must be C-contiguous (every bucket array is)."""
+    one number at a time, and this loop ~2x faster over a bucket's arrays); any other layout than C-contiguous
+    (no bucket array has one) goes to `_sigmoid_`."""
+    if not a.flags.c_contiguous:  # reshape would copy, and the result would not reach `a`
+        return _sigmoid_(a)
     sigmoid_glibc_flat(a.reshape(-1))
     return a
 
