@@ -3,6 +3,7 @@ defaults:
   - data: embedded
   - preprocess: paper
   - model: rbfn
+  - postprocess: none  # after any model: none | clip | savgol | one_euro (conf/postprocess/)
   - _self_
 
 seed: 0             # the ANN's initialisation seed (the data has its own: data.seed)

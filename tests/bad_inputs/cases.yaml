@@ -802,6 +802,32 @@
   option: overwrite
   problem: must be true or false, got 'yes'
 
+# postprocess.* (issue 28, retarget_lab.pipeline.postprocess): checked with the other options, before the data
+- id: config-savgol-even-window
+  overrides: [postprocess=savgol, postprocess.window=8]
+  option: postprocess.window
+  problem: must be an odd number of frames, got 8
+
+- id: config-savgol-order-not-below-window
+  overrides: [postprocess=savgol, postprocess.window=5, postprocess.order=5]
+  option: postprocess.order
+  problem: must be less than postprocess.window (5), got 5
+
+- id: config-savgol-window-as-fraction
+  overrides: [postprocess=savgol, postprocess.window=7.5]
+  option: postprocess.window
+  problem: must be an integer in [3, 10001], got 7.5
+
+- id: config-one-euro-zero-cutoff
+  overrides: [postprocess=one_euro, postprocess.min_cutoff=0]
+  option: postprocess.min_cutoff
+  problem: must be a number > 0, got 0
+
+- id: config-one-euro-negative-beta
+  overrides: [postprocess=one_euro, postprocess.beta=-0.5]
+  option: postprocess.beta
+  problem: must be a number >= 0, got -0.5
+
 - id: session-folder-missing
   recipe: remove
   file: .

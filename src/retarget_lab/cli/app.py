@@ -232,7 +232,7 @@ def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> di
     save_retargeter(
         result.retargeter,
         out_dir / "model",
-        meta={"units": session.units, "rate": session.rate, "session": session.name},
+        meta={"units": session.units, "rate": session.rate, "session": session.name} | postprocess_meta(result),
     )
     curves_format = config.get("curves_format", top_defaults()["curves_format"])
     save_result(result, out_dir, curves_format)  # last: metrics.json marks the run complete
@@ -241,6 +241,13 @@ def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> di
     from retarget_lab.reports.tables import config_attrs
 
     return trial_attrs(result.metrics) | config_attrs(config)  # config/<key>: reports without the job folder
+
+
+def postprocess_meta(result) -> dict:
+    """The run's postprocess for model.json's meta, so `retarget-lab-retarget` applies it to a take; nothing for
+    none (a default run's model folder is what it was before postprocess existed)."""
+    post = result.metrics.get("postprocess") or {"name": "none"}
+    return {} if post["name"] == "none" else {"postprocess": post}
 
 
 def trial_attrs(metrics: dict) -> dict:

@@ -8,6 +8,10 @@ folder and each take's files are named after it (happy.csv, happy.json). See ret
 The printed line counts the frames with NaN weights ("flagged": unstable, missing_<region>) and, apart, the
 frames the model answers outside its training poses (extrapolated_<region>, pinned_<region>:
 retarget_lab.inference.extrapolation), whose weights are kept unless --strict.
+
+A model folder written by a run with `postprocess=clip|savgol|one_euro` records it in model.json's meta, and
+its filter is applied to every take at the take's rate (`--postprocess none`: not applied); the printed line
+names it. A temporal postprocess and --smooth do not stack: choose one.
 """
 
 from __future__ import annotations
@@ -114,6 +118,28 @@ def check_options(args: argparse.Namespace) -> None:
         raise RetargetError("--smooth", f"must be a cutoff frequency > 0 Hz, got {args.smooth}")
 
 
+def model_postprocess(model_dir: Path, choice: str, smooth: float | None):
+    """The saved model's postprocess (model.json meta "postprocess", checked as the postprocess.* options),
+    or None when it has none or `choice` is "none"."""
+    from retarget_lab.experiments.options import postprocess_options
+    from retarget_lab.io.model_files import read_manifest
+    from retarget_lab.pipeline.postprocess import Postprocess
+
+    meta = read_manifest(model_dir).get("meta", {})
+    stored = meta.get("postprocess") if isinstance(meta, dict) else None
+    if choice == "none" or stored is None:
+        return None
+    try:
+        post = Postprocess.from_options(postprocess_options(stored))
+    except RetargetError as err:
+        raise RetargetError(f"{model_dir / 'model.json'} meta", f"{err.where}: {err.problem}") from None
+    if post.temporal and smooth is not None:
+        raise RetargetError(
+            "--smooth", f"the model filters with its postprocess {post.name!r}; pass --postprocess none to use --smooth"
+        )
+    return post
+
+
 def check_cutoff(smooth: float | None, rate: float, take: Path) -> None:
     """The cutoff between MIN_CUTOFF x and 1 x the take's Nyquist frequency (half its rate)."""
     nyquist = rate / 2
@@ -139,6 +165,13 @@ def main(argv: list[str] | None = None) -> None:
         help="zero-phase Butterworth low-pass cutoff in Hz (default: no filter, as in the paper)",
     )
     parser.add_argument("--no-clip", action="store_true", help="keep weights outside [0, 1] (default: clip)")
+    parser.add_argument(
+        "--postprocess",
+        choices=("model", "none"),
+        default="model",
+        help="model: apply the postprocess the model's run recorded (postprocess=savgol|one_euro|clip; "
+        "default); none: do not",
+    )
     parser.add_argument(
         "--max-gap",
         type=float,
@@ -183,6 +216,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.uncertainty is not None and not rt.has_std:
         raise RetargetError("--uncertainty", f"{args.model_dir} gives no predictive std (only model=gp does)")
     model_units = read_manifest(args.model_dir).get("meta", {}).get("units")
+    post = model_postprocess(args.model_dir, args.postprocess, args.smooth)
     csv_paths = output_paths(args.takes, args.out)
     folder = csv_paths[0].parent
     lines = []
@@ -210,6 +244,7 @@ def main(argv: list[str] | None = None) -> None:
                     units=units,
                     uncertainty=args.uncertainty,
                     strict=args.strict,
+                    postprocess=post,
                 )
             seconds = time.perf_counter() - started
             printed = print_warnings(seen, printed)
@@ -218,7 +253,8 @@ def main(argv: list[str] | None = None) -> None:
             lines.append(
                 f"{take}: {result.n_frames} frames, {result.n_frames / rate:.2f} s at {rate:g} Hz, "
                 f"{flag_counts(result)}, {int(result.filled.sum())} samples gap-filled, "
-                f"retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
+                + (f"postprocess {post.name}, " if post is not None else "")
+                + f"retargeted in {seconds * 1000:.0f} ms -> {csv_path}"
             )
             lines += [f"  {line}" for line in (rigid_lines(result.rigid, units) if result.rigid else [])]
         # One script per folder: it keys the first take's curves, or the JSON named after "--" on Blender's

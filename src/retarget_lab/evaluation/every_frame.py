@@ -8,8 +8,9 @@ Which frames count (`performance_truth`): every frame of a take with per-frame t
 - without a per-frame split, a take that holds training labels (the embedded session's FACS pose take: the
   poses, not a performance).
 
-What is reported (`every_frame_metrics`, metrics.json key "every_frame"), in weight units, on the model's raw
-output (no gap filling, filter or clipping: the same predictions as the labelled-frame MSE):
+What is reported (`every_frame_metrics`, metrics.json key "every_frame"), in weight units, on the model's
+output after the run's `postprocess.*` (retarget_lab.pipeline.postprocess; none by default: the raw output),
+filtered over each whole take, without gap filling: the same predictions as the labelled-frame MSE:
 - mse: per region and overall, over the counted frames whose region's markers are all visible, and the same
   for the training-mean baseline;
 - smoothness: the mean absolute second difference |w[t+1] - 2 w[t] + w[t-1]| of the predicted curves over
@@ -17,10 +18,12 @@ output (no gap filling, filter or clipping: the same predictions as the labelled
   frames, and their ratio (1: as smooth as the truth; 5: five times the frame-to-frame jitter);
 - for a model with a predictive std (model=gp): its mean, and the fraction of weights within 2 std of the
   truth (0.95 for a calibrated Gaussian).
+- active_weights: the mean number of weights per counted frame with a prediction above
+  pipeline.postprocess.ACTIVE_THRESHOLD, predicted and true (sparsity);
 - flags: per fitted region, over the counted frames with a prediction, the fraction flagged
   `extrapolated_<region>` (None where the model has no extrapolation calibration) and `pinned_<region>`
-  (retarget_lab.inference.extrapolation), and the region's MSE over the frames with either flag and over the
-  others (None where there is none).
+  (retarget_lab.inference.extrapolation, on the raw output, as a retargeted take flags it), and the region's
+  MSE over the frames with either flag and over the others (None where there is none).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from retarget_lab.data.session import CaptureSession
 from retarget_lab.errors import RetargetError
 from retarget_lab.evaluation.mse import region_mse
 from retarget_lab.inference import extrapolation
+from retarget_lab.pipeline.postprocess import Postprocess, active_weights
 from retarget_lab.pipeline.retargeter import Retargeter
 
 
@@ -94,9 +98,11 @@ def every_frame_metrics(
     fit_regions: list[str],
     train_weights: np.ndarray,
     inputs: dict[str, dict[str, np.ndarray]] | None = None,
+    post: Postprocess | None = None,
 ) -> dict | None:
     """The "every_frame" entry of metrics.json (see the module docstring), or None without per-frame truth.
-    `inputs`: the takes' encoded frames (`truth_inputs`) when the caller already has them.
+    `inputs`: the takes' encoded frames (`truth_inputs`) when the caller already has them; `post`: the run's
+    postprocess (None: none).
 
     Only the fitted regions' shapes are predicted and measured: the values are those of the whole-matrix
     definition (`rt.predict(frames)` on every shape, then its fitted columns), bit for bit. Every array that
@@ -114,14 +120,15 @@ def every_frame_metrics(
     preds, d2_pred, d2_truth, stds, flag_rows = [], [], [], [], []
     for take, (truth, mask) in parts.items():
         encoded = rt.encode(session.takes[take]) if inputs is None else inputs[take]
-        fitted = _decoded(rt, encoded, fit_regions)  # (T, len(cols)), C-ordered: = rt.predict(frames)[:, cols]
+        raw = _decoded(rt, encoded, fit_regions)  # (T, len(cols)), C-ordered: = rt.predict(frames)[:, cols]
+        fitted = _postprocessed(rt, raw, fit_regions, post, session.rate)
         if every_shape:
             pred = np.full_like(truth, np.nan)
             pred[:, cols] = fitted
             preds.append(pred[mask])
         else:
             preds.append(fitted[mask])
-        flag_rows.append(_flag_rows(rt, encoded, fitted, known.takes[take][0], mask, fit_regions))
+        flag_rows.append(_flag_rows(rt, encoded, raw, known.takes[take][0], mask, fit_regions, fitted))
         mid = _triples(fitted[:, sel], mask)
         d2_pred.append(_second_difference(fitted[:, sel])[mid])
         d2_truth.append(known.takes[take][1][mid])
@@ -143,6 +150,8 @@ def every_frame_metrics(
             "n_triples": int(len(p2)),
         },
     }
+    rows = np.isfinite(pred[:, at]).all(axis=1)
+    out["active_weights"] = {"pred": active_weights(pred[rows][:, at]), "truth": active_weights(truth[rows][:, at])}
     out["flags"] = _flag_metrics(flag_rows, fit_regions)
     if stds:
         std = np.concatenate(stds)
@@ -152,9 +161,11 @@ def every_frame_metrics(
     return out
 
 
-def _flag_rows(rt, encoded, fitted, truth, mask, fit_regions) -> dict[str, tuple]:
+def _flag_rows(rt, encoded, fitted, truth, mask, fit_regions, measured=None) -> dict[str, tuple]:
     """region -> (extrapolated or None, pinned, squared error per frame) over the take's counted frames with a
-    prediction of the region; `fitted` and `truth` hold the fitted regions' shapes side by side."""
+    prediction of the region; `fitted` (the raw output, which the flags read), `measured` (the postprocessed
+    output the errors are of; default `fitted`) and `truth` hold the fitted regions' shapes side by side."""
+    measured = fitted if measured is None else measured
     far = extrapolation.extrapolated(rt, {r: encoded[r] for r in fit_regions})
     offsets = np.cumsum([0] + [len(rt.region_shapes_[r]) for r in fit_regions])
     local = {r: np.arange(offsets[i], offsets[i + 1]) for i, r in enumerate(fit_regions)}
@@ -162,7 +173,7 @@ def _flag_rows(rt, encoded, fitted, truth, mask, fit_regions) -> dict[str, tuple
     out = {}
     for r in fit_regions:
         rows = mask & np.isfinite(fitted[:, local[r]]).all(axis=1)
-        err = np.mean((fitted[rows][:, local[r]] - truth[rows][:, local[r]]) ** 2, axis=1)
+        err = np.mean((measured[rows][:, local[r]] - truth[rows][:, local[r]]) ** 2, axis=1)
         out[r] = (far[r][rows] if r in far else None, pinned[r][rows], err)
     return out
 
@@ -185,6 +196,14 @@ def _flag_metrics(flag_rows: list[dict], fit_regions: list[str]) -> dict:
             "mse_unflagged": float(err[~flagged].mean()) if (~flagged).any() else None,
         }
     return out
+
+
+def _postprocessed(rt: Retargeter, fitted: np.ndarray, fit_regions: list[str], post, rate: float) -> np.ndarray:
+    """The take's fitted-shape predictions (`_decoded`) postprocessed, each region's shapes as one group."""
+    if post is None or post.name == "none":
+        return fitted
+    offsets = np.cumsum([0] + [len(rt.region_shapes_[r]) for r in fit_regions])
+    return post.apply(fitted, rate, [np.arange(a, b) for a, b in zip(offsets[:-1], offsets[1:])])
 
 
 def _decoded(rt: Retargeter, encoded: dict[str, np.ndarray], fit_regions: list[str]) -> np.ndarray:

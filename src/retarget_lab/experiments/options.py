@@ -273,6 +273,16 @@ RBFI: dict[str, Check] = {
     "epsilons": number_list(gt=0),
 }
 SCHEMAS: dict[str, dict[str, Check]] = {"rbfn": RBFN, "ann": ANN, "krr": KRR, "gp": GP, "rbfi": RBFI}
+# postprocess.* (retarget_lab.pipeline.postprocess): the keys of each, as conf/postprocess/<name>.yaml holds them.
+POSTPROCESS_NAMES = ("none", "clip", "savgol", "one_euro")  # pipeline.postprocess.NAMES
+MAX_FILTER_WINDOW = 10_001  # frames of a Savitzky-Golay window: more than a minute at 120 Hz is a typo
+MAX_FILTER_ORDER = 10  # a local polynomial of higher degree is numerically unstable and no smoother
+POSTPROCESS: dict[str, dict[str, Check]] = {
+    "none": {},
+    "clip": {},
+    "savgol": {"window": integer(3, MAX_FILTER_WINDOW), "order": integer(0, MAX_FILTER_ORDER)},
+    "one_euro": {"min_cutoff": number(gt=0), "beta": number(ge=0), "d_cutoff": number(gt=0)},
+}
 POSE_SELECTIONS = ("random", "farthest")  # retarget_lab.data.poses.SELECTIONS
 
 
@@ -298,7 +308,7 @@ TOP: dict[str, Check] = {
 # The sweeper's block (`trial.*`): storage, study, id and batch are filled in per job by the sweeper.
 TRIAL: dict[str, Check] = {"report_every": integer(1), "workers": integer(1, MAX_WORKERS)}
 TRIAL_FILLED = ("storage", "study", "id", "batch")
-BLOCKS = ("data", "model", "preprocess", "trial", "hydra")  # the top-level keys that are config blocks
+BLOCKS = ("data", "model", "preprocess", "postprocess", "trial", "hydra")  # the top-level keys that are config blocks
 
 
 def _apply(schema: Mapping[str, Check], values: Mapping, prefix: str) -> dict:
@@ -384,6 +394,34 @@ def preprocess_options(options: Mapping) -> dict:
     return check_preprocess(group_defaults("preprocess") | dict(options))
 
 
+def check_postprocess(options: Mapping) -> dict:
+    """The `postprocess.*` options: a known name, only that filter's keys, each typed and bounded; a
+    Savitzky-Golay window odd and greater than its order."""
+    if not isinstance(options, Mapping):
+        raise RetargetError("postprocess", f"must be a mapping with a name, got {_got(options)}")
+    name = choice(POSTPROCESS_NAMES, "postprocess")("postprocess.name", options.get("name"))
+    unknown_option("postprocess.", options, ["name", *POSTPROCESS[name]])
+    out = _apply(POSTPROCESS[name], options, "postprocess.")
+    if name == "savgol" and "window" in out:
+        if out["window"] % 2 == 0:
+            raise RetargetError("postprocess.window", f"must be an odd number of frames, got {out['window']}")
+        if "order" in out and out["order"] >= out["window"]:
+            raise RetargetError(
+                "postprocess.order", f"must be less than postprocess.window ({out['window']}), got {out['order']}"
+            )
+    return out
+
+
+def postprocess_options(options: Mapping | None) -> dict:
+    """The `postprocess.*` options with the keys left out taken from conf/postprocess/<name>.yaml (None or {}:
+    the default, none), checked."""
+    options = dict(options or {})
+    name = options.get("name", "none")
+    if name not in POSTPROCESS_NAMES:
+        check_postprocess(options)  # the one-line error naming the choices
+    return check_postprocess(group_defaults("postprocess", name) | options)
+
+
 def check_top(config: Mapping) -> dict:
     """The top-level `seed`, `objective` and `region`."""
     return _apply(TOP, config, "")
@@ -415,6 +453,8 @@ def check_config(config: Mapping, raw: Mapping | None = None, added: Collection[
     check_model_keys(config.get("model") or {})
     check_model(config.get("model") or {})
     check_preprocess(config.get("preprocess") or {})
+    if config.get("postprocess") is not None:
+        check_postprocess(config["postprocess"])
     check_trial(config.get("trial") or {})
 
 

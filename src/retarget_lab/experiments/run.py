@@ -31,6 +31,7 @@ from retarget_lab.experiments.options import (
     check_grid_memory,
     check_top,
     model_options,
+    postprocess_options,
     preprocess_options,
 )
 from retarget_lab.inference.plausibility import (
@@ -45,6 +46,7 @@ from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
 from retarget_lab.models.linalg import RCOND_MIN
+from retarget_lab.pipeline.postprocess import ACTIVE_THRESHOLD, Postprocess, active_weights
 from retarget_lab.pipeline.retargeter import Retargeter
 
 log = logging.getLogger(__name__)
@@ -76,6 +78,7 @@ def run_experiment(
     objective: str = TOP["objective"],
     region: str | None = TOP["region"],
     report: Callable[[int, float], bool] | None = None,
+    postprocess: Mapping | None = None,
 ) -> ExperimentResult:
     """Fit the pipeline on the "train" frames and measure MSE on train, val and test.
 
@@ -84,14 +87,15 @@ def run_experiment(
     experiment `retarget-lab model=ann` runs. `objective` names the split whose overall MSE is returned (a
     sweeper optimises it); `region` restricts the experiment to one region (the paper's ANN search trains each
     region on its own). `report(step, mse)` is called with the objective split's MSE during ANN training and may
-    return True to stop (pruning).
+    return True to stop (pruning). `postprocess` is the `postprocess.*` options (None: none), applied to every
+    prediction before it is measured (retarget_lab.pipeline.postprocess; `postprocess_predicted`).
 
     The steps are public so that a population job (experiments.sweep_jobs) runs the same ones:
     `plan_experiment` (every check that needs no data), `encode_splits` (the preprocessing, fitted on the
     training frames), `check_fit` (the checks that need the encoded sizes), `fit_experiment` and
     `assemble_result` (metrics, curves and predictions).
     """
-    plan = plan_experiment(session, model, preprocess, objective, region)
+    plan = plan_experiment(session, model, preprocess, objective, region, postprocess)
     started = time.perf_counter()
     data = encode_splits(plan.retargeter, session)
     check_fit(plan, data)
@@ -111,6 +115,7 @@ class ExperimentPlan:
     objective: str
     region: str | None
     retargeter: Retargeter
+    postprocess: dict = field(default_factory=lambda: {"name": "none"})  # the postprocess.* options
 
     @property
     def fit_regions(self) -> list[str]:
@@ -135,12 +140,14 @@ def plan_experiment(
     preprocess: Mapping | None = None,
     objective: str = TOP["objective"],
     region: str | None = TOP["region"],
+    postprocess: Mapping | None = None,
 ) -> ExperimentPlan:
     """Check every option (type, range, the objective split and region against the session) and build the
     unfitted pipeline; the options left out take their defaults (`model_options`, `preprocess_options`)."""
     session.validate()
     model = model_options(model)
     preprocess = preprocess_options(preprocess or {})
+    postprocess = postprocess_options(postprocess)
     check_top({"objective": objective, "region": region})
     if objective not in SPLITS:
         raise RetargetError("objective", f"must be one of {', '.join(SPLITS)}, got {objective!r}")
@@ -150,7 +157,7 @@ def plan_experiment(
     rt = Retargeter(layout, make_models(model, layout, regions=preprocess["regions"]), **preprocess)
     if region is not None and region not in rt.regions:
         raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
-    return ExperimentPlan(model, preprocess, objective, region, rt)
+    return ExperimentPlan(model, preprocess, objective, region, rt, postprocess)
 
 
 def encode_splits(rt: Retargeter, session: CaptureSession) -> EncodedSplits:
@@ -220,7 +227,9 @@ def assemble_result(
     if shape is not None:
         metrics["shape"] = shape
     metrics["fit_seconds"] = fit_seconds
-    predicted = _predicted(rt, data.encoded, splits)
+    post = Postprocess.from_options(plan.postprocess)
+    predicted = postprocess_predicted(rt, post, session, splits, _predicted(rt, data.encoded, splits))
+    metrics["postprocess"] = post.as_dict()
     metrics.update(_evaluate(rt, splits, predicted, fit_regions))
     metrics.update(exclusion_metrics(splits))
     metrics["pca_components"] = {r: int(data.encoded["train"][0][r].shape[1]) for r in fit_regions}  # PCA count
@@ -235,7 +244,8 @@ def assemble_result(
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
     if data.takes is None:  # the every-frame pass's encoded takes: one encoding for all who share `data`
         data.takes = truth_inputs(rt, session)
-    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, data.takes)
+    predictions = _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, data.takes, post)
+    add_face_metrics(metrics, rt, splits, predicted, fit_regions)
     return ExperimentResult(metrics, curves, predictions, rt, selection)
 
 
@@ -680,13 +690,13 @@ def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> st
     return "upper" if np.isclose(epsilon, grid.max()) else None
 
 
-def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs=None) -> pd.DataFrame:
+def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs=None, post=None) -> pd.DataFrame:
     """docs/beyond_paper.md: every-frame MSE and smoothness where the session has per-frame truth (metrics
     key "every_frame"; `inputs`: the takes' encoded frames, if the caller has them), and a model's predictive
     std beside each prediction (column "std", model=gp)."""
     if "pose_selection" in session.meta:
         metrics["poses"] = session.meta["pose_selection"]
-    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1], inputs)
+    every = every_frame_metrics(rt, session, fit_regions, splits["train"][1], inputs, post)
     if every is not None:
         metrics["every_frame"] = every
     if not rt.has_std:
@@ -694,3 +704,47 @@ def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs
     cols = np.flatnonzero(np.isin([rt.layout.shape_regions[n] for n in rt.layout.shape_names], fit_regions))
     std = [rt.predict_std(frames)[:, cols].T.ravel() for frames, _ in splits.values()]  # _predictions' order
     return predictions.assign(std=np.concatenate(std))
+
+
+# ---------------------------------------------------------------------------- postprocess, sparsity, roughness
+def postprocess_predicted(
+    rt: Retargeter, post: Postprocess, session: CaptureSession, splits: dict, predicted: dict
+) -> dict[str, np.ndarray]:
+    """Each split's predictions postprocessed (pipeline.postprocess). clip acts on each frame alone; a temporal
+    filter needs the frames around a labelled frame, so the model predicts every frame of the take it comes
+    from, the filter runs over that take (per region, per run of frames with every marker), and the labelled
+    frame gets its filtered value: what retargeting the take would write for it."""
+    if post.name == "none":
+        return predicted
+    if not post.temporal:
+        return {s: post.apply(p, session.rate) for s, p in predicted.items()}
+    groups = [rt.region_shapes_[r] for r in rt.regions]
+    filtered: dict[str, np.ndarray] = {}  # take -> its postprocessed predictions, shared by the splits
+    out = {}
+    for split, part in splits.items():
+        takes, frames = _label_keys(session, split, part)
+        rows = predicted[split].copy()
+        for take in dict.fromkeys(takes):
+            if take not in filtered:
+                filtered[take] = post.apply(rt.predict(session.takes[take]), session.rate, groups)
+            at = takes == take
+            rows[at] = filtered[take][frames[at].astype(int)]
+        out[split] = rows
+    return out
+
+
+def add_face_metrics(metrics: dict, rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str]) -> None:
+    """metrics["active_weights"]: per split, the mean number of the fitted shapes' weights per labelled frame
+    above ACTIVE_THRESHOLD, predicted and labelled (sparsity, beside the MSE); metrics["roughness"]: the
+    every-frame pass's mean absolute second difference of the predicted curves and the truth's (None where
+    the session has no per-frame truth: labelled frames are not consecutive)."""
+    cols = np.concatenate([rt.region_shapes_[r] for r in fit_regions])
+    table: dict = {"threshold": ACTIVE_THRESHOLD}
+    for split, (_, weights) in splits.items():
+        table[split] = {"pred": active_weights(predicted[split][:, cols]), "label": active_weights(weights[:, cols])}
+    every = metrics.get("every_frame") or {}
+    if "active_weights" in every:
+        table["every_frame"] = every["active_weights"]
+    metrics["active_weights"] = table
+    smooth = every.get("smoothness") or {}
+    metrics["roughness"] = {k: smooth.get(k) for k in ("pred", "truth", "ratio")} if smooth else None

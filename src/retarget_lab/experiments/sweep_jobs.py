@@ -90,6 +90,7 @@ def run_trial(config: dict, session: CaptureSession, out_dir: Path, save: SaveRu
             objective=config["objective"],
             region=config["region"],
             report=report,
+            postprocess=config.get("postprocess"),
         )
         reporter.set_user_attrs(save(result, config, out_dir, session))
     if pruned:
@@ -267,7 +268,7 @@ def _prepare(trial: _Trial, encodings: dict) -> list[_Net]:
     """run_experiment's plan, preprocessing and checks for one trial; its networks (not trained yet)."""
     config, session = trial.config, trial.session
     trial.plan = plan = plan_experiment(
-        session, config["model"], config["preprocess"], config["objective"], config["region"]
+        session, config["model"], config["preprocess"], config["objective"], config["region"], config.get("postprocess")
     )
     rt = plan.retargeter
     # The preprocessing is fitted once per (data, poses, preprocess) and shared: it does not depend on the model.

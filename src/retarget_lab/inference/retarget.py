@@ -24,6 +24,10 @@ Temporal filter (off by default, as in the paper): a zero-phase Butterworth low-
 and backwards with `scipy.signal.sosfiltfilt`, so order 4 in effect and no delay) with the cutoff in Hz,
 applied to each contiguous run of valid frames of a region on its own, never across a NaN gap.
 
+Postprocess (a saved model's `postprocess.*`, retarget_lab.pipeline.postprocess; `postprocess=None`: none):
+the experiment's filter (savgol, one_euro) at the take's rate, per region and contiguous run of valid frames
+as the low-pass, after the low-pass's place in the chain; its clip is the clipping step below.
+
 Clipping (on by default for the curves written out): weights are clipped to [0, 1], the range a blendshape
 slider accepts, after filtering. `clip=False` keeps the raw model outputs (the model may overshoot a little).
 """
@@ -54,6 +58,7 @@ from retarget_lab.inference.plausibility import (
 )
 from retarget_lab.inference.rigid_report import rigid_summary
 from retarget_lab.io.run_files import atomic_write
+from retarget_lab.pipeline.postprocess import Postprocess
 from retarget_lab.pipeline.retargeter import Retargeter
 
 WEIGHTS_FORMAT = "retarget_lab.weights"
@@ -114,6 +119,7 @@ def retarget_take(
     units: str = "mm",
     uncertainty: float | None = None,
     strict: bool = False,
+    postprocess: Postprocess | None = None,
 ) -> TakeResult:
     """Weight curves for a take: positions (T, M_take, 3) with NaN gaps, `labels` its M_take marker names.
 
@@ -124,6 +130,7 @@ def retarget_take(
     the predictive std (weight units) of a model that has one (model=gp): frames where any shape's std
     exceeds it are `uncertain` (their weights are kept; the flag says how far to trust them). strict: NaN
     for a region's weights where it is flagged extrapolated_ or pinned_ too (see the module docstring).
+    postprocess: the saved model's filter (retarget_lab.pipeline.postprocess), after `smooth`, before `clip`.
     """
     started = time.perf_counter()
     positions = np.asarray(positions, dtype=float)
@@ -173,10 +180,14 @@ def retarget_take(
     uncertain = None if uncertainty is None else np.nan_to_num(std, nan=0.0).max(axis=1) > uncertainty
     if smooth is not None:
         weights = lowpass(weights, rate, smooth, [rt.region_shapes_[r] for r in rt.regions])
+    if postprocess is not None and postprocess.name != "none":
+        weights = postprocess.apply(weights, rate, [rt.region_shapes_[r] for r in rt.regions], clip=False)
     if clip:
         weights = np.clip(weights, 0.0, 1.0)  # NaN stays NaN
     options = {"max_gap_s": fill_max_gap_s, "fill_method": fill_method, "smooth_hz": smooth, "clip": clip}
     options["strict"] = bool(strict)
+    if postprocess is not None and postprocess.name != "none":
+        options["postprocess"] = postprocess.as_dict()
     return TakeResult(
         name=name,
         rate=float(rate),

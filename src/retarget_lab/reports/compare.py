@@ -5,13 +5,16 @@ sweep folders and writes into OUT:
 - runs.csv: one row per run: session, model, poses (n, selection, seed), the labelled test frames' MSE with its
   95 % bootstrap interval over those frames, or blocks of neighbouring ones (retarget_lab.evaluation.uncertainty;
   test_ci_unit says which), the every-frame MSE and its baseline,
-  the smoothness ratio (predicted over true mean absolute second difference), the fit time;
+  the smoothness ratio (predicted over true mean absolute second difference), the roughness itself (the
+  predicted curves' mean absolute second difference), the active weights per frame (|w| > 0.01,
+  pipeline.postprocess.ACTIVE_THRESHOLD) on every frame and on the labelled test frames, beside the truth's,
+  the run's postprocess, the fit time;
 - families.csv and compare.md: per session and model, at each session's largest number of poses: the median
   over the runs (seeds) of each number, with the test interval of the median run and the range over runs;
 - poses.csv and figures/mse_vs_poses.png: every-frame and test MSE against the number of training poses, per
   model and selection, median over seeds with a band from the lowest to the highest seed;
-- figures/every_frame.png: per session, the 9-frame test MSE beside the every-frame MSE, and the smoothness
-  ratio, per model;
+- figures/every_frame.png: per session, the 9-frame test MSE beside the every-frame MSE, the smoothness
+  ratio, and the active weights per frame beside the truth's, per model;
 - with --curves SHAPE: figures/curves.png, that shape's predicted curve of every model (runs on all poses)
   beside the truth over 8 s of the performance take where the truth moves it most (each session is rebuilt
   from its run's config.json data section, each model loaded from the run's model/ folder).
@@ -51,10 +54,13 @@ def find_runs(sources: list[Path]) -> list[Path]:
 
 
 def model_label(config: dict) -> str:
-    """The model family, with the GP's isotropic variant told apart from the ARD one."""
+    """The model family, with the GP's isotropic variant told apart from the ARD one, and a postprocess other
+    than none after a '+' (rbfn+savgol): a filtered model is another row."""
     model = config.get("model", {})
     name = model.get("name", "?")
-    return "gp-iso" if name == "gp" and model.get("ard") is False else name
+    name = "gp-iso" if name == "gp" and model.get("ard") is False else name
+    post = (config.get("postprocess") or {}).get("name", "none")
+    return name if post == "none" else f"{name}+{post}"
 
 
 def labelled_test_errors(run: Path) -> pd.Series:
@@ -84,6 +90,8 @@ def run_row(run: Path) -> dict:
     lo, hi = interval
     every = metrics.get("every_frame") or {}
     smooth = every.get("smoothness") or {}
+    active = metrics.get("active_weights") or {}
+    every_active = every.get("active_weights") or {}
     return {
         "run": str(run),
         "session": metrics.get("provenance", {}).get("data", {}).get("session", "?"),
@@ -99,16 +107,26 @@ def run_row(run: Path) -> dict:
         "test_ci_n": interval.short,
         "every_mse": every.get("mse", {}).get("overall", np.nan),
         "every_baseline": every.get("baseline_mse", {}).get("overall", np.nan),
-        "smooth_ratio": smooth.get("ratio", np.nan),
+        "smooth_ratio": _number(smooth.get("ratio")),
+        "roughness": _number(smooth.get("pred")),
+        "active_every": _number(every_active.get("pred")),
+        "active_truth": _number(every_active.get("truth")),
+        "active_test": _number((active.get("test") or {}).get("pred")),
+        "postprocess": (metrics.get("postprocess") or {}).get("name", "none"),
         "fit_seconds": metrics.get("fit_seconds", np.nan),
     }
+
+
+def _number(v) -> float:
+    """A metrics.json number, NaN where a run has none (null, or a run older than the key)."""
+    return np.nan if v is None else float(v)
 
 
 def load_runs(sources: list[Path]) -> pd.DataFrame:
     rows = [run_row(r) for r in find_runs(sources)]
     table = pd.DataFrame(rows)
     order = {m: i for i, m in enumerate(MODEL_ORDER)}
-    table["_order"] = table["model"].map(lambda m: order.get(m, len(order)))
+    table["_order"] = table["model"].map(lambda m: order.get(m.split("+")[0], len(order)))
     return table.sort_values(["session", "_order", "poses", "selection", "pose_seed"]).drop(columns="_order")
 
 
@@ -121,6 +139,9 @@ def _median_range_columns(group: pd.DataFrame, columns: list[str]) -> dict:
     return out
 
 
+FAMILY_COLUMNS = ["test_mse", "every_mse", "smooth_ratio", "roughness", "active_every", "active_test"]
+
+
 def families(table: pd.DataFrame) -> pd.DataFrame:
     """Per session and model, at the session's largest pose count: medians over runs and their ranges, and
     the bootstrap interval of the median-test-MSE run."""
@@ -131,10 +152,11 @@ def families(table: pd.DataFrame) -> pd.DataFrame:
             mid = group.iloc[int(np.argsort(group["test_mse"].to_numpy())[len(group) // 2])]
             rows.append(
                 {"session": session, "model": model, "poses": int(group["poses"].iloc[0]), "runs": len(group)}
-                | _median_range_columns(group, ["test_mse", "every_mse", "smooth_ratio", "fit_seconds"])
+                | _median_range_columns(group, [*FAMILY_COLUMNS, "fit_seconds"])
                 | {"test_lo": mid["test_lo"], "test_hi": mid["test_hi"], "n_test": int(mid["n_test"])}
                 | {"test_ci_n": mid["test_ci_n"]}
                 | {"every_baseline": float(group["every_baseline"].median())}
+                | {"active_truth": float(group["active_truth"].median())}
             )
     return pd.DataFrame(rows)
 
@@ -155,22 +177,27 @@ def markdown(fam: pd.DataFrame, curves: pd.DataFrame) -> str:
         "MSE in weight units. test: the labelled test frames (95 % bootstrap interval of the median run, over its",
         "frames, or over blocks of neighbouring frames where their errors are correlated: runs.csv test_ci_unit);",
         "every frame: all frames of the performance clips with truth; smoothness: predicted / true mean absolute",
-        "second difference (1 = as smooth as the truth). Medians over runs, [min, max] over runs where runs > 1.",
+        "second difference (1 = as smooth as the truth); roughness: the predicted curves' mean absolute second",
+        "difference; active / frame: weights above 0.01 per frame, every frame (the truth's in brackets) and the",
+        "labelled test frames. A model+filter row ran with that postprocess. Medians over runs, [min, max] over",
+        "runs where runs > 1.",
         "",
     ]
     for session, part in fam.groupby("session", sort=False):
         lines += [f"## {session} ({int(part['poses'].iloc[0])} training poses)", ""]
         lines += [
-            "| model | runs | test MSE [95 % CI] | every-frame MSE | smoothness | fit s |",
-            "|---|---|---|---|---|---|",
+            "| model | runs | test MSE [95 % CI] | every-frame MSE | active / frame (truth) | active / test frame "
+            "| roughness | smoothness | fit s |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for _, r in part.iterrows():
             lines.append(
                 f"| {r['model']} | {r['runs']} | {r['test_mse']:.5f} [{r['test_lo']:.5f}, {r['test_hi']:.5f}] "
                 f"({r['test_ci_n']}) | {r['every_mse']:.5f}{_spread(r, 'every_mse')} | "
-                f"{r['smooth_ratio']:.1f} | {r['fit_seconds']:.2f} |"
+                f"{r['active_every']:.1f} ({r['active_truth']:.1f}) | {r['active_test']:.1f} | "
+                f"{r['roughness']:.4f} | {r['smooth_ratio']:.1f} | {r['fit_seconds']:.2f} |"
             )
-        lines += [f"| mean pose (baseline) | | | {part['every_baseline'].median():.5f} | | |", ""]
+        lines += [f"| mean pose (baseline) | | | {part['every_baseline'].median():.5f} | | | | | |", ""]
     if curves["poses"].nunique() > 1:
         lines += ["## Every-frame MSE against the number of training poses (median [min, max] over seeds)", ""]
         for (session, selection), part in curves.groupby(["session", "selection"], sort=False):
@@ -226,9 +253,10 @@ def plot_mse_vs_poses(curves: pd.DataFrame, path: Path) -> Path | None:
 
 def plot_every_frame(fam: pd.DataFrame, path: Path) -> Path:
     sessions = list(dict.fromkeys(fam["session"]))
-    fig, axes = plt.subplots(len(sessions), 2, figsize=(11, 3.6 * len(sessions)), squeeze=False)
+    fig, axes = plt.subplots(len(sessions), 3, figsize=(16, 3.6 * len(sessions)), squeeze=False)
     for row, session in zip(axes, sessions):
         part = fam[fam["session"] == session]
+        _plot_active(row[2], part, session)
         x = np.arange(len(part))
         ax = row[0]
         err = np.vstack([part["test_mse"] - part["test_lo"], part["test_hi"] - part["test_mse"]]).clip(min=0)
@@ -254,6 +282,19 @@ def plot_every_frame(fam: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+def _plot_active(ax, part: pd.DataFrame, session: str) -> None:
+    """Sparsity beside the error: active weights per frame (|w| > 0.01) of each model, every frame and labelled
+    test frames, with the truth's as a line."""
+    x = np.arange(len(part))
+    ax.bar(x - 0.2, part["active_every"], 0.4, color="C4", label="every frame")
+    ax.bar(x + 0.2, part["active_test"], 0.4, color="C5", label="labelled test frames")
+    truth = part["active_truth"].median()
+    if np.isfinite(truth):
+        ax.axhline(truth, color="0.4", ls=":", label="truth, every frame")
+    ax.set(xticks=x, xticklabels=part["model"], ylabel="weights > 0.01 per frame", title=f"{session}: sparsity")
+    ax.legend(fontsize=7)
+
+
 def _session_of(run: Path):
     """The run's session, rebuilt from config.json's data section (its factory called with the other keys)."""
     import importlib
@@ -263,9 +304,20 @@ def _session_of(run: Path):
     return getattr(importlib.import_module(module), name)(**spec)
 
 
+def _take_curves(model_dir: Path, take: np.ndarray, rate: float) -> np.ndarray:
+    """A saved model's weights for every frame of a take, after the postprocess its run recorded (model.json
+    meta), filtered over the whole take as the run measured it."""
+    from retarget_lab.experiments.options import postprocess_options
+    from retarget_lab.io.model_files import load_retargeter, read_manifest
+    from retarget_lab.pipeline.postprocess import Postprocess
+
+    rt = load_retargeter(model_dir)
+    post = Postprocess.from_options(postprocess_options(read_manifest(model_dir).get("meta", {}).get("postprocess")))
+    return post.apply(rt.predict(take), rate, [rt.region_shapes_[r] for r in rt.regions])
+
+
 def plot_clip_curves(table: pd.DataFrame, shape: str, path: Path, seconds: float = 8.0) -> Path:
     from retarget_lab.evaluation.every_frame import performance_truth
-    from retarget_lab.io.model_files import load_retargeter
 
     runs = table[table["selection"] == "all"].drop_duplicates(["session", "model"])
     if runs.empty:
@@ -286,7 +338,7 @@ def plot_clip_curves(table: pd.DataFrame, shape: str, path: Path, seconds: float
         t = frames / session.rate
         ax.plot(t, truth[frames, j], color="k", lw=2.0, label="truth")
         for _, r in part.iterrows():
-            pred = load_retargeter(Path(r["run"]) / "model").predict(session.takes[take][frames])
+            pred = _take_curves(Path(r["run"]) / "model", session.takes[take], session.rate)[frames]
             ax.plot(t, pred[:, j], lw=0.9, label=r["model"])
         ax.set(xlabel=f"{take}: seconds", ylabel=f"{shape} weight", title=f"{session_name}: {shape}, every frame")
         ax.legend(fontsize=7, ncol=len(part) + 1)
