@@ -55,7 +55,7 @@ def _defaults(function) -> dict:
     return {k: p.default for k, p in inspect.signature(function).parameters.items() if p.default is not p.empty}
 
 
-@pytest.mark.parametrize("group", ["model", "preprocess", "data"])
+@pytest.mark.parametrize("group", ["model", "preprocess", "postprocess", "data"])
 def test_the_reader_sees_what_hydra_composes(group) -> None:
     """retarget_lab.conf reads each group file as Hydra does (numbers, nulls, ${seed}), without Hydra."""
     for option in conf.group_options(group):
@@ -63,7 +63,9 @@ def test_the_reader_sees_what_hydra_composes(group) -> None:
         composed.pop("_target_", None)
         assert conf.group_defaults(group, option) == composed, option
     top = _compose()
-    assert conf.top_defaults() == {k: v for k, v in top.items() if k not in ("model", "preprocess", "data")}
+    assert conf.top_defaults() == {
+        k: v for k, v in top.items() if k not in ("model", "preprocess", "postprocess", "data")
+    }
 
 
 @pytest.mark.parametrize("name", conf.group_options("model"))

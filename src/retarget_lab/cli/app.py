@@ -246,8 +246,10 @@ def save_run(result, config: dict, out_dir: Path, session: CaptureSession) -> di
 def postprocess_meta(result) -> dict:
     """The run's postprocess for model.json's meta, so `retarget-lab-retarget` applies it to a take; nothing for
     none (a default run's model folder is what it was before postprocess existed)."""
+    from retarget_lab.io.model_files import POSTPROCESS_META  # torch and scikit-learn: imported when saving
+
     post = result.metrics.get("postprocess") or {"name": "none"}
-    return {} if post["name"] == "none" else {"postprocess": post}
+    return {} if post["name"] == "none" else {POSTPROCESS_META: post}
 
 
 def trial_attrs(metrics: dict) -> dict:
@@ -396,8 +398,31 @@ def summary(metrics: dict, session: CaptureSession) -> str:
     if "ann" in metrics:
         lines.append("hidden layers: " + ", ".join(f"{r} {v['hidden_layers']}" for r, v in metrics["ann"].items()))
     lines.append("PCA components: " + ", ".join(f"{r} {n}" for r, n in metrics["pca_components"].items()))
+    lines += face_lines(metrics)
     lines.append(f"objective ({metrics['objective_split']} MSE): {metrics['objective']:.5f}")
     return "\n".join(lines)
+
+
+def face_lines(metrics: dict) -> list[str]:
+    """The postprocess (when not none), the active weights per labelled frame beside the labels' and the
+    roughness beside the truth's (pipeline.postprocess, evaluation.every_frame)."""
+    lines = []
+    post = metrics.get("postprocess") or {"name": "none"}
+    if post["name"] != "none":
+        lines.append("postprocess: " + " ".join([post["name"], *(f"{k}={v}" for k, v in post.items() if k != "name")]))
+    active = metrics.get("active_weights") or {}
+    split = "test" if "test" in active else metrics.get("objective_split")
+    if isinstance(active.get(split), dict) and active[split]["pred"] is not None:
+        lines.append(
+            f"active weights per {split} frame (> {active['threshold']:g}): {active[split]['pred']:.1f} "
+            f"(labels {active[split]['label']:.1f})"
+        )
+    rough = metrics.get("roughness") or {}
+    if rough.get("pred") is not None and rough.get("truth") is not None:
+        lines.append(
+            f"roughness, every frame (mean |2nd difference|): {rough['pred']:.5f} (truth {rough['truth']:.5f})"
+        )
+    return lines
 
 
 def intervals(metrics: dict, regions: list[str]) -> list[str]:

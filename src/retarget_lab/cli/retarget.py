@@ -119,20 +119,15 @@ def check_options(args: argparse.Namespace) -> None:
 
 
 def model_postprocess(model_dir: Path, choice: str, smooth: float | None):
-    """The saved model's postprocess (model.json meta "postprocess", checked as the postprocess.* options),
-    or None when it has none or `choice` is "none"."""
-    from retarget_lab.experiments.options import postprocess_options
-    from retarget_lab.io.model_files import read_manifest
+    """The saved model's postprocess (model.json meta, io.model_files.read_postprocess), or None when it has
+    none or `choice` is "none"."""
+    from retarget_lab.io.model_files import read_postprocess
     from retarget_lab.pipeline.postprocess import Postprocess
 
-    meta = read_manifest(model_dir).get("meta", {})
-    stored = meta.get("postprocess") if isinstance(meta, dict) else None
-    if choice == "none" or stored is None:
+    stored = None if choice == "none" else read_postprocess(model_dir)
+    if stored is None or stored["name"] == "none":
         return None
-    try:
-        post = Postprocess.from_options(postprocess_options(stored))
-    except RetargetError as err:
-        raise RetargetError(f"{model_dir / 'model.json'} meta", f"{err.where}: {err.problem}") from None
+    post = Postprocess.from_options(stored)
     if post.temporal and smooth is not None:
         raise RetargetError(
             "--smooth", f"the model filters with its postprocess {post.name!r}; pass --postprocess none to use --smooth"

@@ -415,6 +415,8 @@ def check_postprocess(options: Mapping) -> dict:
 def postprocess_options(options: Mapping | None) -> dict:
     """The `postprocess.*` options with the keys left out taken from conf/postprocess/<name>.yaml (None or {}:
     the default, none), checked."""
+    if options is not None and not isinstance(options, Mapping):
+        check_postprocess(options)  # the one-line error
     options = dict(options or {})
     name = options.get("name", "none")
     if name not in POSTPROCESS_NAMES:

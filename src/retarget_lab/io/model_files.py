@@ -36,7 +36,14 @@ import retarget_lab
 from retarget_lab.data.reserved import check_names
 from retarget_lab.data.session import Layout
 from retarget_lab.errors import RetargetError, few
-from retarget_lab.experiments.options import check_model, check_preprocess, memory_budget, nullable, scale_range
+from retarget_lab.experiments.options import (
+    check_model,
+    check_preprocess,
+    memory_budget,
+    nullable,
+    postprocess_options,
+    scale_range,
+)
 from retarget_lab.inference.extrapolation import EXTRAPOLATION_MULTIPLE, ExtrapolationWarning
 from retarget_lab.io.model_integrity import (
     check_inflation,
@@ -63,6 +70,7 @@ FORMAT_VERSION = 1
 MODEL_JSON = "model.json"
 ARRAYS = "arrays.npz"
 MAX_MANIFEST_BYTES = 64 << 20
+POSTPROCESS_META = "postprocess"  # meta key: the run's postprocess.* options (retarget_lab.pipeline.postprocess)
 NPY_HEADER_BYTES = 64 * 1024  # an .npy member's header (numpy pads it to 64 bytes; large shapes write more)
 
 # The only classes a model file can name. Adding one here is a deliberate code change, never a file's choice.
@@ -318,6 +326,26 @@ def read_manifest(folder: str | Path) -> dict:
             str(path), f"format_version {version!r} is not supported (this library reads {FORMAT_VERSION})"
         )
     return manifest
+
+
+def read_postprocess(folder: str | Path) -> dict | None:
+    """The `postprocess.*` options the model's run recorded in model.json's meta (POSTPROCESS_META), checked as
+    the app checks them (a hand-edited window of 8 is one line naming the file), or None when it has none."""
+    path = Path(folder) / MODEL_JSON
+    meta = read_manifest(folder).get("meta")
+    raw = meta.get(POSTPROCESS_META) if isinstance(meta, dict) else None
+    if raw is None:
+        return None
+    try:
+        value = _decode(raw, {})  # plain values only: no array references
+    except (KeyError, ValueError, TypeError, AttributeError):
+        value = None
+    if not isinstance(value, dict):
+        raise RetargetError(f"{path} meta.{POSTPROCESS_META}", "must be a mapping of postprocess options")
+    try:
+        return postprocess_options(value)
+    except RetargetError as err:
+        raise RetargetError(f"{path} meta", f"{err.where}: {err.problem}") from None
 
 
 def _read_arrays(path: Path, manifest: dict, layout: Layout) -> dict[str, np.ndarray]:

@@ -307,12 +307,11 @@ def _session_of(run: Path):
 def _take_curves(model_dir: Path, take: np.ndarray, rate: float) -> np.ndarray:
     """A saved model's weights for every frame of a take, after the postprocess its run recorded (model.json
     meta), filtered over the whole take as the run measured it."""
-    from retarget_lab.experiments.options import postprocess_options
-    from retarget_lab.io.model_files import load_retargeter, read_manifest
+    from retarget_lab.io.model_files import load_retargeter, read_postprocess
     from retarget_lab.pipeline.postprocess import Postprocess
 
     rt = load_retargeter(model_dir)
-    post = Postprocess.from_options(postprocess_options(read_manifest(model_dir).get("meta", {}).get("postprocess")))
+    post = Postprocess.from_options(read_postprocess(model_dir))
     return post.apply(rt.predict(take), rate, [rt.region_shapes_[r] for r in rt.regions])
 
 
