@@ -38,6 +38,7 @@ from retarget_lab.io.run_files import write_csv  # noqa: E402
 from retarget_lab.io.safefile import MAX_TEXT_BYTES, read_text, regular_file  # noqa: E402
 
 MODEL_ORDER = ("rbfn", "ann", "krr", "gp", "gp-iso", "rbfi")
+POSTPROCESS_ORDER = ("none", "clip", "savgol", "one_euro")  # pipeline.postprocess.NAMES: a model's rows in this order
 
 
 # ---------------------------------------------------------------------------------------------- loading
@@ -55,12 +56,16 @@ def find_runs(sources: list[Path]) -> list[Path]:
 
 def model_label(config: dict) -> str:
     """The model family, with the GP's isotropic variant told apart from the ARD one, and a postprocess other
-    than none after a '+' (rbfn+savgol): a filtered model is another row."""
+    than none after a '+' with its parameters in its config's order (rbfn+savgol(9,2)): a filtered model is
+    another row, and so is each filter setting."""
     model = config.get("model", {})
     name = model.get("name", "?")
     name = "gp-iso" if name == "gp" and model.get("ard") is False else name
-    post = (config.get("postprocess") or {}).get("name", "none")
-    return name if post == "none" else f"{name}+{post}"
+    post = dict(config.get("postprocess") or {"name": "none"})
+    kind = post.pop("name", "none")
+    if kind == "none":
+        return name
+    return f"{name}+{kind}" + (f"({','.join(f'{v:g}' for v in post.values())})" if post else "")
 
 
 def labelled_test_errors(run: Path) -> pd.Series:
@@ -127,7 +132,9 @@ def load_runs(sources: list[Path]) -> pd.DataFrame:
     table = pd.DataFrame(rows)
     order = {m: i for i, m in enumerate(MODEL_ORDER)}
     table["_order"] = table["model"].map(lambda m: order.get(m.split("+")[0], len(order)))
-    return table.sort_values(["session", "_order", "poses", "selection", "pose_seed"]).drop(columns="_order")
+    table["_post"] = table["postprocess"].map(lambda p: POSTPROCESS_ORDER.index(p) if p in POSTPROCESS_ORDER else 9)
+    keys = ["session", "_order", "_post", "model", "poses", "selection", "pose_seed"]
+    return table.sort_values(keys).drop(columns=["_order", "_post"])
 
 
 # ---------------------------------------------------------------------------------------------- tables
@@ -275,6 +282,8 @@ def plot_every_frame(fam: pd.DataFrame, path: Path) -> Path:
             title=f"{session}: jitter (1 = as smooth as the truth)",
             yscale="log",
         )
+        for ax in row:  # model+filter labels are long: slanted, so they do not run into each other
+            plt.setp(ax.get_xticklabels(), rotation=25, ha="right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
