@@ -5,6 +5,7 @@ filtered over their take), recorded in metrics.json, and the default run unchang
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
@@ -211,3 +212,92 @@ def test_clip_and_the_face_metrics(embedded_session, raw):
     assert active["test"]["pred"] == pytest.approx(active_weights(frames.to_numpy()))
     assert 0 < active["every_frame"]["truth"] < len(embedded_session.shape_names)
     assert set(res.metrics["roughness"]) == {"pred", "truth", "ratio"}
+
+
+# ---------------------------------------------------------------------------------------------- reports and takes
+@pytest.mark.slow
+def test_compare_shows_sparsity_and_roughness_per_filter(embedded_session, raw, tmp_path):
+    from retarget_lab.cli.app import save_run
+    from retarget_lab.reports.compare import compare
+
+    post = {"name": "savgol", "window": 7, "order": 2}
+    runs = {"raw": raw, "savgol": run_experiment(embedded_session, model=RBFN, postprocess=post)}
+    data = {"_target_": "retarget_lab.data.embedded.make_session", "seed": 0}
+    for name, result in runs.items():
+        config = {"model": RBFN, "postprocess": result.metrics["postprocess"], "data": data, "curves_format": "csv"}
+        save_run(result, config, tmp_path / "runs" / name, embedded_session)
+    written = compare([tmp_path / "runs"], tmp_path / "out", curves="jawOpen")
+    assert {p.name for p in written} >= {"compare.md", "every_frame.png", "curves.png"}
+    table = pd.read_csv(tmp_path / "out" / "runs.csv").set_index("model")
+    assert list(table.index) == ["rbfn", "rbfn+savgol(7,2)"]
+    for label, result in zip(table.index, runs.values(), strict=True):
+        every = result.metrics["every_frame"]
+        assert table.loc[label, "active_every"] == pytest.approx(every["active_weights"]["pred"])
+        assert table.loc[label, "active_truth"] == pytest.approx(every["active_weights"]["truth"])
+        assert table.loc[label, "active_test"] == pytest.approx(result.metrics["active_weights"]["test"]["pred"])
+        assert table.loc[label, "roughness"] == pytest.approx(every["smoothness"]["pred"])
+        assert table.loc[label, "test_mse"] == pytest.approx(result.metrics["mse"]["test"]["overall"])
+    text = (tmp_path / "out" / "compare.md").read_text()
+    assert "| active / frame (truth) | active / test frame | roughness |" in text and "| rbfn+savgol(7,2) |" in text
+
+
+def _finite_runs(ok: np.ndarray) -> list[tuple[int, int]]:
+    out, start = [], None
+    for i, good in enumerate([*ok, False]):
+        if good and start is None:
+            start = i
+        elif not good and start is not None:
+            out.append((start, i))
+            start = None
+    return out
+
+
+@pytest.mark.slow
+def test_retarget_applies_the_models_postprocess(embedded_session, tmp_path):
+    """A run with postprocess=one_euro saves it in its model folder; retarget-lab-retarget filters a take with it
+    at the take's rate (here 60 Hz, not the session's 120), the same as the reference loop over the unfiltered
+    curves it writes with --postprocess none --no-clip; --smooth beside it is one error line."""
+    from helpers import run_cli
+
+    from retarget_lab.io.model_files import load_retargeter
+    from retarget_lab.io.trc import write_trc
+
+    done = run_cli(
+        "retarget-lab",
+        "model.shape_search=false",
+        "model.epsilon=1.0",
+        "postprocess=one_euro",
+        "postprocess.beta=0.5",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    )
+    assert done.returncode == 0, done.stderr
+    take = tmp_path / "fear.trc"
+    write_trc(take, embedded_session.marker_names, embedded_session.takes["fear"][::2], 60.0)
+    model = str(tmp_path / "run" / "model")
+    done = run_cli("retarget-lab-retarget", model, str(take), "--out", str(tmp_path / "w.csv"))
+    assert done.returncode == 0 and "postprocess one_euro" in done.stdout, done.stderr
+    done = run_cli(
+        "retarget-lab-retarget",
+        model,
+        str(take),
+        "--out",
+        str(tmp_path / "raw.csv"),
+        "--postprocess",
+        "none",
+        "--no-clip",
+    )
+    assert done.returncode == 0 and "postprocess" not in done.stdout, done.stderr
+    names = list(embedded_session.shape_names)
+    got = pd.read_csv(tmp_path / "w.csv")[names].to_numpy(float)
+    unfiltered = pd.read_csv(tmp_path / "raw.csv")[names].to_numpy(float)
+    expected = np.full_like(unfiltered, np.nan)
+    for cols in load_retargeter(model).region_shapes_.values():
+        for a, b in _finite_runs(np.isfinite(unfiltered[:, cols]).all(axis=1)):
+            for j in cols:
+                expected[a:b, j] = one_euro_reference(list(unfiltered[a:b, j]), 60.0, 1.0, 0.5, 1.0)
+    # the CSV holds 6 decimals: its inputs and outputs are each off by <= 5e-7, and the filter averages
+    np.testing.assert_allclose(got, np.clip(expected, 0, 1), rtol=0, atol=1.5e-6)
+    done = run_cli("retarget-lab-retarget", model, str(take), "--out", str(tmp_path / "s.csv"), "--smooth", "5")
+    assert done.returncode == 2 and done.stderr.strip().splitlines() == [
+        "error: --smooth: the model filters with its postprocess 'one_euro'; pass --postprocess none to use --smooth"
+    ]
