@@ -217,6 +217,9 @@ def _whole_matrix_every_frame(rt, session, fit_regions, train_weights):
             "n_triples": int(len(p2)),
         },
     }
+    rows = np.isfinite(pred[:, cols]).all(axis=1)  # sparsity: weights above 0.01 per frame (issue 28)
+    active = [float(np.mean(np.sum(np.abs(w[rows][:, cols]) > 0.01, axis=1))) for w in (pred, truth)]
+    out["active_weights"] = {"pred": active[0], "truth": active[1]}
     out["flags"] = _whole_matrix_flags(rt, session, parts, fit_regions)
     if stds:
         std = np.concatenate(stds)
