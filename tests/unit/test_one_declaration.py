@@ -75,7 +75,7 @@ def test_no_choice_list_of_a_model_option_is_written_twice() -> None:
 def test_the_implementations_name_exactly_the_declared_activations() -> None:
     """Maps from a declared name to its implementation (torch's, the numba kernels', the population backends')
     cover the declared choices, no more and no fewer."""
-    for table in (ACTIVATION_CODES, NumpyBackend.act, TorchBackend.act):
+    for table in (ACTIVATION_CODES, NumpyBackend().act, TorchBackend.act):
         assert set(table) == set(params.ACTIVATIONS)
     from retarget_lab.models import ann
 

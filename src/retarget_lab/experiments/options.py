@@ -44,7 +44,7 @@ from retarget_lab.checks import apply as _apply
 from retarget_lab.defaults import group_defaults
 from retarget_lab.errors import RetargetError
 from retarget_lab.models import params
-from retarget_lab.pipeline.params import check_preprocess
+from retarget_lab.pipeline.params import check_postprocess, check_preprocess
 
 MAX_WORKERS = 1024  # threads of a population job: more is a typo, whatever the machine
 
@@ -137,7 +137,7 @@ TOP: dict[str, Check] = {
 # The sweeper's block (`trial.*`): storage, study, id and batch are filled in per job by the sweeper.
 TRIAL: dict[str, Check] = {"report_every": integer(1), "workers": integer(1, MAX_WORKERS)}
 TRIAL_FILLED = ("storage", "study", "id", "batch")
-BLOCKS = ("data", "model", "preprocess", "trial", "hydra")  # the top-level keys that are config blocks
+BLOCKS = ("data", "model", "preprocess", "postprocess", "trial", "hydra")  # the top-level keys that are config blocks
 
 
 def check_model(spec: Mapping) -> dict:
@@ -228,6 +228,8 @@ def check_config(config: Mapping, raw: Mapping | None = None, added: Collection[
     check_model_keys(config.get("model") or {})
     check_model(config.get("model") or {})
     check_preprocess(config.get("preprocess") or {})
+    if config.get("postprocess") is not None:
+        check_postprocess(config["postprocess"])
     check_trial(config.get("trial") or {})
 
 
