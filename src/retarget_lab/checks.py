@@ -57,14 +57,15 @@ def _is_number(v: Any) -> bool:
     return (_is_int(v) or isinstance(v, (float, np.floating))) and math.isfinite(float(v))
 
 
-def _got(v: Any) -> str:
+def shown(v: Any) -> str:
+    """A value as an error line quotes it: its repr, cut to 60 characters."""
     text = repr(v)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
 def boolean(where: str, v: Any) -> bool:
     if not _is_bool(v):
-        raise RetargetError(where, f"must be true or false, got {_got(v)}")
+        raise RetargetError(where, f"must be true or false, got {shown(v)}")
     return bool(v)
 
 
@@ -74,7 +75,7 @@ def integer(low: int | None = None, high: int | None = None) -> Check:
 
     def check(where: str, v: Any) -> int:
         if not _is_int(v) or (low is not None and v < low) or (high is not None and v > high):
-            raise RetargetError(where, f"must be an integer{rng}, got {_got(v)}{_as_integer(v)}")
+            raise RetargetError(where, f"must be an integer{rng}, got {shown(v)}{_as_integer(v)}")
         return int(v)
 
     return check
@@ -91,7 +92,7 @@ def _as_integer(v: Any) -> str:
 def seed(where: str, v: Any) -> int:
     """A random seed: an integer numpy accepts everywhere (RandomState's [0, 2**32 - 1])."""
     if not _is_int(v) or not 0 <= v <= MAX_SEED:
-        raise RetargetError(where, f"must be an integer seed in [0, {MAX_SEED}], got {_got(v)}{_as_integer(v)}")
+        raise RetargetError(where, f"must be an integer seed in [0, {MAX_SEED}], got {shown(v)}{_as_integer(v)}")
     return int(v)
 
 
@@ -108,7 +109,7 @@ def number(gt: float | None = None, ge: float | None = None, le: float | None = 
         ok = _is_number(v)
         ok = ok and (gt is None or v > gt) and (ge is None or v >= ge) and (le is None or v <= le)
         if not ok:
-            raise RetargetError(where, f"must be a number{rng}, got {_got(v)}")
+            raise RetargetError(where, f"must be a number{rng}, got {shown(v)}")
         return float(v)
 
     return check
@@ -121,7 +122,7 @@ def _num(b: float) -> str:
 def choice(options: tuple[str, ...], noun: str = "value") -> Check:
     def check(where: str, v: Any) -> str:
         if not isinstance(v, str) or v not in options:
-            raise RetargetError(where, f"unknown {noun} {_got(v)} (choose from {', '.join(options)})")
+            raise RetargetError(where, f"unknown {noun} {shown(v)} (choose from {', '.join(options)})")
         return v
 
     check.choices = tuple(options)  # type: ignore[attr-defined] - read by the one-declaration test
@@ -137,20 +138,20 @@ def nullable(inner: Check) -> Check:
 
 def text(where: str, v: Any) -> str:
     if not isinstance(v, str) or not v:
-        raise RetargetError(where, f"must be a non-empty string, got {_got(v)}")
+        raise RetargetError(where, f"must be a non-empty string, got {shown(v)}")
     return v
 
 
 def device(where: str, v: Any) -> str:
     if not isinstance(v, str) or not (v == "cpu" or v == "cuda" or v.startswith("cuda:")):
-        raise RetargetError(where, f"must be 'cpu' or 'cuda', got {_got(v)}")
+        raise RetargetError(where, f"must be 'cpu' or 'cuda', got {shown(v)}")
     return v
 
 
 def hidden_layers(where: str, v: Any) -> str | tuple[int, ...]:
     """'huang' or a non-empty list of layer sizes, each an integer in [1, MAX_LAYER_UNITS]."""
     if v is not None and not isinstance(v, str) and isinstance(v, (list, tuple)) and not v:
-        raise RetargetError(where, f"must be 'huang' or a list of layer sizes, got {_got(v)}")
+        raise RetargetError(where, f"must be 'huang' or a list of layer sizes, got {shown(v)}")
     return network_layers(where, v)
 
 
@@ -159,26 +160,26 @@ def network_layers(where: str, v: Any) -> str | tuple[int, ...]:
     if v == "huang":
         return v
     if isinstance(v, str) or not isinstance(v, (list, tuple)):
-        raise RetargetError(where, f"must be 'huang' or a list of layer sizes, got {_got(v)}")
+        raise RetargetError(where, f"must be 'huang' or a list of layer sizes, got {shown(v)}")
     for i, h in enumerate(v):
         if not _is_int(h) or not 1 <= h <= MAX_LAYER_UNITS:
             raise RetargetError(
-                f"{where}[{i}]", f"must be an integer layer size in [1, {MAX_LAYER_UNITS}], got {_got(h)}"
+                f"{where}[{i}]", f"must be an integer layer size in [1, {MAX_LAYER_UNITS}], got {shown(h)}"
             )
     return tuple(int(h) for h in v)
 
 
 def region_hidden(where: str, v: Any) -> dict:
     if not isinstance(v, Mapping):
-        raise RetargetError(where, f"must be a mapping region -> layer sizes, got {_got(v)}")
+        raise RetargetError(where, f"must be a mapping region -> layer sizes, got {shown(v)}")
     return {str(r): hidden_layers(f"{where}.{r}", h) for r, h in v.items()}
 
 
 def scale_range(where: str, v: Any) -> tuple[float, float]:
     if isinstance(v, str) or not isinstance(v, (list, tuple)) or len(v) != 2 or not all(map(_is_number, v)):
-        raise RetargetError(where, f"must be [low, high] with low < high, or null; got {_got(v)}")
+        raise RetargetError(where, f"must be [low, high] with low < high, or null; got {shown(v)}")
     if not float(v[0]) < float(v[1]):
-        raise RetargetError(where, f"must be [low, high] with low < high, or null; got {_got(v)}")
+        raise RetargetError(where, f"must be [low, high] with low < high, or null; got {shown(v)}")
     return float(v[0]), float(v[1])
 
 
@@ -191,7 +192,7 @@ def number_list(ge: float | None = None, gt: float | None = None) -> Check:
         ok = isinstance(values, (list, tuple)) and 0 < len(values) <= MAX_GRID_VALUES
         ok = ok and all(_is_number(x) and (ge is None or x >= ge) and (gt is None or x > gt) for x in values)
         if not ok:
-            raise RetargetError(where, f"must be a list of 1 to {MAX_GRID_VALUES} numbers{bound}, got {_got(v)}")
+            raise RetargetError(where, f"must be a list of 1 to {MAX_GRID_VALUES} numbers{bound}, got {shown(v)}")
         return tuple(float(x) for x in values)
 
     return check
@@ -200,7 +201,7 @@ def number_list(ge: float | None = None, gt: float | None = None) -> Check:
 def positive_range(where: str, v: Any) -> tuple[float, float]:
     low, high = scale_range(where, v)
     if not low > 0:
-        raise RetargetError(where, f"must be [low, high] with 0 < low < high, got {_got(v)}")
+        raise RetargetError(where, f"must be [low, high] with 0 < low < high, got {shown(v)}")
     return low, high
 
 

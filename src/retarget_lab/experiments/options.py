@@ -27,7 +27,6 @@ from typing import Any
 from retarget_lab.checks import (
     MAX_GRID_POINTS,
     Check,
-    _got,
     boolean,
     check_ann_memory,
     check_epoch_memory,
@@ -37,6 +36,7 @@ from retarget_lab.checks import (
     nullable,
     number,
     seed,
+    shown,
     text,
     unknown_option,
 )
@@ -66,7 +66,7 @@ POSE_SELECTIONS = ("random", "farthest")  # retarget_lab.data.poses.SELECTIONS
 def poses(where: str, v: Any) -> dict:
     """The `poses.*` options: n (null = every training pose, else an integer >= 2), selection, seed."""
     if not isinstance(v, Mapping):
-        raise RetargetError(where, f"must be a mapping with n, selection and seed, got {_got(v)}")
+        raise RetargetError(where, f"must be a mapping with n, selection and seed, got {shown(v)}")
     unknown = sorted(set(v) - {"n", "selection", "seed"})
     if unknown:
         raise RetargetError(f"{where}.{unknown[0]}", "unknown option (known: n, selection, seed)")
@@ -81,7 +81,7 @@ def directions(where: str, v: Any) -> str | list[str]:
         return one(where, v)
     if isinstance(v, (list, tuple)) and v:
         return [one(f"{where}[{i}]", d) for i, d in enumerate(v)]
-    raise RetargetError(where, f"must be minimize, maximize or a non-empty list of them, got {_got(v)}")
+    raise RetargetError(where, f"must be minimize, maximize or a non-empty list of them, got {shown(v)}")
 
 
 # What may follow the split in a list `objective: [val, <name>, ...]` (a multi-objective sweep, one
@@ -100,7 +100,7 @@ def objectives(where: str, v: Any) -> str | list[str]:
     if v:
         extra = choice(tuple(EXTRA_OBJECTIVES), "objective")
         return [split(f"{where}[0]", v[0]), *(extra(f"{where}[{i}]", x) for i, x in enumerate(v[1:], 1))]
-    raise RetargetError(where, f"must be a split or a list [split, {', '.join(EXTRA_OBJECTIVES)}...], got {_got(v)}")
+    raise RetargetError(where, f"must be a split or a list [split, {', '.join(EXTRA_OBJECTIVES)}...], got {shown(v)}")
 
 
 def objective_split(objective: str | Sequence[str]) -> str:
@@ -186,7 +186,7 @@ def model_options(spec: Mapping) -> dict:
     leaves out get Huang's), where Hydra's `model.region_hidden={upper: [5]}` merges into the YAML's mapping."""
     name = _apply(COMMON_MODEL, spec, "model.").get("name")
     if name not in MODEL_NAMES:
-        raise RetargetError("model.name", f"unknown model {_got(name)} (choose from {', '.join(MODEL_NAMES)})")
+        raise RetargetError("model.name", f"unknown model {shown(name)} (choose from {', '.join(MODEL_NAMES)})")
     check_model_keys(spec)
     return check_model(group_defaults("model", name) | dict(spec))
 
@@ -248,10 +248,12 @@ def callback_list(where: str, v: Any) -> list:
     """`hydra.sweeper.callbacks`: a list of {_target_: dotted.name, key: value, ...} (retarget_lab.sweep.callbacks
     imports and builds them)."""
     if isinstance(v, (str, bytes, Mapping)) or not isinstance(v, Collection):
-        raise RetargetError(where, f"must be a list of {{_target_: dotted.name, key: value}}, got {_got(v)}")
+        raise RetargetError(where, f"must be a list of {{_target_: dotted.name, key: value}}, got {shown(v)}")
     for i, item in enumerate(v):
         if not isinstance(item, Mapping) or not isinstance(item.get("_target_"), str) or not item["_target_"]:
-            raise RetargetError(f"{where}[{i}]", f"must be a mapping with a _target_ (a dotted name), got {_got(item)}")
+            raise RetargetError(
+                f"{where}[{i}]", f"must be a mapping with a _target_ (a dotted name), got {shown(item)}"
+            )
     return list(v)
 
 

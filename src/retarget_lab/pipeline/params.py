@@ -10,7 +10,6 @@ from collections.abc import Mapping
 
 from retarget_lab.checks import (
     Check,
-    _got,
     apply,
     boolean,
     choice,
@@ -18,6 +17,7 @@ from retarget_lab.checks import (
     nullable,
     number,
     scale_range,
+    shown,
     unknown_option,
 )
 from retarget_lab.defaults import group_defaults
@@ -56,7 +56,7 @@ def check_postprocess(options: Mapping) -> dict:
     """The `postprocess.*` options: a known name, only that filter's keys, each typed and bounded; a
     Savitzky-Golay window odd and greater than its order."""
     if not isinstance(options, Mapping):
-        raise RetargetError("postprocess", f"must be a mapping with a name, got {_got(options)}")
+        raise RetargetError("postprocess", f"must be a mapping with a name, got {shown(options)}")
     name = choice(tuple(POSTPROCESS), "postprocess")("postprocess.name", options.get("name"))
     unknown_option("postprocess.", options, ["name", *POSTPROCESS[name]])
     out = apply(POSTPROCESS[name], options, "postprocess.")
