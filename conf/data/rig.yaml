@@ -15,6 +15,7 @@ n_test_frames: 80
 rate: 120.0             # capture rate in Hz; the curves are resampled to it
 identity_scale: 1.0     # std of the actor's identity coefficients (ICT identity000..004)
 expressiveness: 0.2     # the actor's deltas scaled per region by 1 +- this
+actor_perturbation: 0.0 # the actor's deltas off the character's, per shape and per vertex (relative std; 0: off)
 head_rotation_deg: 5.0
 head_translation_mm: 20.0
 noise_mm: 0.2

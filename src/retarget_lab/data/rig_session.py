@@ -270,6 +270,7 @@ def make_rig_session(
     block_seconds: float = 8.0,
     guard_seconds: float = 0.5,
     label_noise: float = 0.0,
+    actor_perturbation: float = 0.0,
 ) -> CaptureSession:
     """A capture session of an actor performing `curves`, retargeted onto `rig`. Deterministic for `seed`.
 
@@ -286,7 +287,12 @@ def make_rig_session(
     "peaks" (each shape's strongest frame) or "facs" (a separate take of `facs_poses`, default every single
     AU of shapes.FACS_TO_ARKIT). n_val_frames, n_test_frames: labelled frames spread over those blocks.
     block_seconds, guard_seconds: the split into blocks (see the module docstring). label_noise: std of
-    the artist's error added to the labels of the shapes in use.
+    the artist's error added to the labels of the shapes in use. actor_perturbation: how far the actor's
+    deltas are from the character's beyond the region gains (an actor is not the character): each shape's
+    delta at each marker is scaled by 1 + p a_shape and gets p |delta| e_vertex added, a and the three
+    components of e standard normal (their own random stream: 0 leaves the session as it was).
+    `meta["forward"]` is the character's forward model at the markers (blendfit's model.source=rig): its
+    neutral (M, 3) and the deltas (S, M, 3) of the session's shapes, mm, in the head frame.
     """
     started = time.perf_counter()
     _check(
@@ -303,6 +309,7 @@ def make_rig_session(
         head_rotation_deg=head_rotation_deg,
         head_translation_mm=head_translation_mm,
         label_noise=label_noise,
+        actor_perturbation=actor_perturbation,
     )
     rng = np.random.default_rng(seed)
     raw = _takes(curves, curves_rate)
@@ -339,7 +346,7 @@ def make_rig_session(
     scale = MM_PER_UNIT.get(rig.units, 1.0)
     G = rig.driver(names)
     base = rig.identity(coefficients)[vertices] * scale
-    d = actor_deltas[:, vertices] * scale
+    d = perturb_deltas(actor_deltas[:, vertices] * scale, actor_perturbation, seed)
     pivot = np.array([0.0, np.percentile(rig.neutral[:, 1], 10), np.median(rig.neutral[:, 2])]) * scale
     takes = {}
     for take, w in truth.items():
@@ -390,7 +397,9 @@ def make_rig_session(
         block_seconds=block_seconds,
         guard_seconds=guard_seconds,
         label_noise=label_noise,
+        actor_perturbation=actor_perturbation,
     )
+    character = (G @ rig.deltas[:, vertices].reshape(len(rig.deltas), -1)).reshape(len(names), len(vertices), 3)
     session = CaptureSession(
         marker_names=marker_names,
         rigid_markers=marker_names[: len(rigid)],
@@ -406,6 +415,7 @@ def make_rig_session(
             "generator": "retarget_lab.data.rig_session.make_rig_session",
             "knobs": knobs,
             "truth": truth,  # take -> (T, S) weights of every frame (the target's animation)
+            "forward": {"neutral": rig.neutral[vertices] * scale, "deltas": character * scale},
             "rig": rig.name,
             "marker_vertices": vertices.tolist(),  # rig vertex of every marker, in marker order
             "identity": coefficients.tolist(),
@@ -415,6 +425,17 @@ def make_rig_session(
         },
     )
     return session.validate()
+
+
+def perturb_deltas(deltas: np.ndarray, amount: float, seed: int) -> np.ndarray:
+    """The actor's own deltas (B, M, 3): per shape a gain 1 + amount a_b, per vertex amount |delta| e_bv added
+    (a, e standard normal, from a stream of their own so that amount 0 draws nothing and changes nothing)."""
+    if amount == 0:
+        return deltas
+    rng = np.random.default_rng([seed, 28])
+    gain = 1.0 + amount * rng.standard_normal(len(deltas))
+    size = np.linalg.norm(deltas, axis=-1, keepdims=True)
+    return deltas * gain[:, None, None] + amount * size * rng.standard_normal(deltas.shape)
 
 
 def load_rig_session(rig: str | Path, curves: str | Path | list, seed: int = 0, **knobs) -> CaptureSession:
@@ -458,6 +479,8 @@ def _check(**knobs) -> None:
     )
     expressiveness = knobs["expressiveness"]
     need(knobs, "expressiveness", is_num(expressiveness) and 0 <= expressiveness < 1, "must be a number in [0, 1)")
+    p = knobs["actor_perturbation"]
+    need(knobs, "actor_perturbation", is_num(p) and 0 <= p <= 1, "must be a number in [0, 1]")
     block = knobs["block_seconds"]
     need(knobs, "block_seconds", is_num(block) and block > 0, "must be a positive number of seconds")
 

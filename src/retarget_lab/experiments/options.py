@@ -50,7 +50,7 @@ RBFI_KERNEL_NAMES = (
     "inverse_quadratic",
     "gaussian",
 )
-MODEL_NAMES = ("rbfn", "ann", "krr", "gp", "rbfi")
+MODEL_NAMES = ("rbfn", "ann", "krr", "gp", "rbfi", "blendfit")
 MAX_GRID_VALUES = 100  # a cross-validated hyper-parameter list (KRR, RBFI): each value is a leave-one-out pass
 MAX_LAYER_UNITS = 100_000  # an ANN layer wider than this is a typo, whatever the memory
 MAX_GRID_POINTS = 100_000  # shape-grid values (the paper's grid has 401)
@@ -272,7 +272,42 @@ RBFI: dict[str, Check] = {
     "smoothings": number_list(ge=0),
     "epsilons": number_list(gt=0),
 }
-SCHEMAS: dict[str, dict[str, Check]] = {"rbfn": RBFN, "ann": ANN, "krr": KRR, "gp": GP, "rbfi": RBFI}
+
+MAX_EXCLUSIVE = 1000  # exclusive pairs of blendfit: more is a typo
+
+
+def name_pairs(where: str, v: Any) -> tuple[tuple[str, str], ...]:
+    """A list of at most MAX_EXCLUSIVE pairs of two different non-empty shape names."""
+    if isinstance(v, str) or not isinstance(v, (list, tuple)) or len(v) > MAX_EXCLUSIVE:
+        raise RetargetError(where, f"must be a list of [name, name] pairs (at most {MAX_EXCLUSIVE}), got {_got(v)}")
+    for i, pair in enumerate(v):
+        ok = isinstance(pair, (list, tuple)) and len(pair) == 2 and all(isinstance(n, str) and n for n in pair)
+        if not ok or pair[0] == pair[1]:
+            raise RetargetError(f"{where}[{i}]", f"must be two different shape names, got {_got(pair)}")
+    return tuple((str(a), str(b)) for a, b in v)
+
+
+# blendfit (retarget_lab.models.blendfit): keys are its estimator's parameters but shape_names (set per region).
+BLENDFIT: dict[str, Check] = {
+    "source": choice(("labels", "rig"), "source"),
+    "alphas": number_list(gt=0),
+    "l1": number(ge=0),
+    "l2": number(ge=0),
+    "temporal": number(ge=0),
+    "symmetry": number(ge=0),
+    "exclusion": number(ge=0),
+    "exclusive": name_pairs,
+    "solve": choice(("frame", "take"), "solve"),
+    "roughness": number(ge=0),
+}
+SCHEMAS: dict[str, dict[str, Check]] = {
+    "rbfn": RBFN,
+    "ann": ANN,
+    "krr": KRR,
+    "gp": GP,
+    "rbfi": RBFI,
+    "blendfit": BLENDFIT,
+}
 POSE_SELECTIONS = ("random", "farthest")  # retarget_lab.data.poses.SELECTIONS
 
 
@@ -332,7 +367,7 @@ def check_model(spec: Mapping) -> dict:
     alone: a sweep may carry both), plus the shape grid's size bound."""
     spec = _apply(COMMON_MODEL, spec, "model.")
     spec = _apply(SCHEMAS.get(spec.get("name"), ANN), spec, "model.")
-    if spec.get("name") in ("krr", "gp", "rbfi"):
+    if spec.get("name") in ("krr", "gp", "rbfi", "blendfit"):
         return spec
     if spec.get("name") == "rbfn":
         if "shape_width" not in spec and "shape_step" not in spec:  # a saved model's parameters: no grid

@@ -43,6 +43,8 @@ from retarget_lab.inference.plausibility import (
 )
 from retarget_lab.io.run_files import TRIAL_WARNINGS_LOGGER
 from retarget_lab.models import ANNRegressor, RBFNRegressor, select_shape, shape_grid
+from retarget_lab.models.blendfit import BlendfitRegressor
+from retarget_lab.models.forward import fit_forward, region_forward, reprojection_mm, rig_forward
 from retarget_lab.models.kernel_spec import KERNEL_MODELS, kernel_model, kernel_summary
 from retarget_lab.models.linalg import RCOND_MIN
 from retarget_lab.pipeline.retargeter import Retargeter
@@ -50,10 +52,13 @@ from retarget_lab.pipeline.retargeter import Retargeter
 log = logging.getLogger(__name__)
 warn_log = logging.getLogger(TRIAL_WARNINGS_LOGGER)  # a sweep keeps these in the job logs, off its console
 
-MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS)  # what make_models builds (options.MODEL_NAMES repeats them)
+MODEL_NAMES = ("rbfn", "ann", *KERNEL_MODELS, "blendfit")  # what make_models builds (options.MODEL_NAMES repeats them)
 TOP = top_defaults()  # the top-level options' defaults (conf/config.yaml): objective, region
 
 SHAPELESS_KERNELS = ("linear", "cubic", "quintic", "thin_plate")  # scipy's Rbf ignores epsilon for these
+# blendfit solves in the stabilised markers' own mm: its regions' input transforms are the identity.
+IDENTITY_PREPROCESS = {"standardise": False, "pca_variance": None, "pca_components": None, "whiten": False}
+IDENTITY_PREPROCESS["scale"] = None
 
 
 @dataclass
@@ -111,6 +116,7 @@ class ExperimentPlan:
     objective: str
     region: str | None
     retargeter: Retargeter
+    rig: dict | None = None  # the session's rig forward model (data=rig: session.meta["forward"]), or None
 
     @property
     def fit_regions(self) -> list[str]:
@@ -147,10 +153,15 @@ def plan_experiment(
     if not session.has_split(objective):
         raise RetargetError("objective", f"the session has no {objective!r} frames to measure")
     layout = session.layout
+    if model["name"] == "blendfit":
+        preprocess = preprocess | IDENTITY_PREPROCESS
+    rig = session.meta.get("forward")
+    if model["name"] == "blendfit" and model["source"] == "rig" and rig is None:
+        raise RetargetError("model.source", "rig needs a session built from a rig (data=rig); this one has none")
     rt = Retargeter(layout, make_models(model, layout, regions=preprocess["regions"]), **preprocess)
     if region is not None and region not in rt.regions:
         raise RetargetError("region", f"unknown region {region!r} (regions: {', '.join(rt.regions)})")
-    return ExperimentPlan(model, preprocess, objective, region, rt)
+    return ExperimentPlan(model, preprocess, objective, region, rt, rig)
 
 
 def encode_splits(rt: Retargeter, session: CaptureSession) -> EncodedSplits:
@@ -194,13 +205,24 @@ def fit_experiment(
     inputs, targets = encoded["train"]
     evals = {s: e for s, e in encoded.items() if s != "train"}
     callback = _pruning_callback(report, rt, fit_regions, plan.objective) if report else None
+    from_rig = plan.model["name"] == "blendfit" and plan.model["source"] == "rig"
     rt.fit_models(
         {r: inputs[r] for r in fit_regions},
         {r: targets[r] for r in fit_regions},
         {s: ({r: x[r] for r in fit_regions}, {r: y[r] for r in fit_regions}) for s, (x, y) in evals.items()},
         callback,
+        {r: {"forward": f} for r, f in stabilised_rig(rt, plan.rig).items()} if from_rig else None,
     )
     return selection, shape
+
+
+def stabilised_rig(rt: Retargeter, rig: Mapping | None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """region -> (neutral, D) of the session's rig in `rt`'s stabilised coordinates ({} without a rig)."""
+    if rig is None:
+        return {}
+    reference = None if rt.stabiliser_ is None else rt.stabiliser_.reference_
+    neutral, deltas = rig_forward(rig["neutral"], rig["deltas"], rt.rigid_index_, reference)
+    return {r: region_forward(neutral, deltas, rt.region_markers_[r], rt.region_shapes_[r]) for r in rt.regions}
 
 
 def assemble_result(
@@ -232,6 +254,9 @@ def assemble_result(
     add_warnings(metrics, selection, splits)
     if name in KERNEL_MODELS:
         metrics[name] = {r: kernel_summary(rt.models_[r], rt.target_gain**2) for r in fit_regions}
+    if name == "blendfit":
+        metrics["blendfit"] = {r: blendfit_summary(rt.models_[r]) for r in fit_regions}
+    add_reprojection(metrics, rt, splits, predicted, fit_regions, plan.rig)
     predictions = _predictions(rt, splits, predicted, session, fit_regions)
     if data.takes is None:  # the every-frame pass's encoded takes: one encoding for all who share `data`
         data.takes = truth_inputs(rt, session)
@@ -365,6 +390,12 @@ def make_models(spec: Mapping, layout: Layout, regions: bool = True):
     name = spec["name"]
     if name in KERNEL_MODELS:
         return kernel_model(spec)
+    if name == "blendfit":
+        params = {k: spec[k] for k in BlendfitRegressor._get_param_names() if k in spec and k != "shape_names"}
+        region_layout = layout if regions else layout.whole_face()
+        return {
+            r: BlendfitRegressor(**params, shape_names=tuple(region_layout.shapes_in(r))) for r in region_layout.regions
+        }
     if name == "rbfn":
         return RBFNRegressor(kernel=spec["kernel"], epsilon=spec["epsilon"], smooth=spec["smooth"])
     params = {k: spec[k] for k in ANN_PARAMS}
@@ -678,6 +709,56 @@ def grid_edge(epsilon: float | None, selection: pd.DataFrame, region: str) -> st
     if np.isclose(epsilon, grid.min()):
         return "lower"
     return "upper" if np.isclose(epsilon, grid.max()) else None
+
+
+# ---------------------------------------------------------------------------- errors on the face
+def blendfit_summary(model: BlendfitRegressor) -> dict:
+    """What a region's blendfit chose: its forward model's source, ridge alpha and leave-one-out error (mm^2)."""
+    loo = [v for v in model.loo_mse_ if np.isfinite(v)]
+    return {
+        "source": model.source,
+        "alpha": model.alpha_,
+        "loo_mse_mm2": min(loo) if loo else None,
+        "symmetry_pairs": int(len(model.symmetry_pairs_)),
+        "exclusive_pairs": int(len(model.exclusive_pairs_)),
+    }
+
+
+def add_reprojection(
+    metrics: dict, rt: Retargeter, splits: dict, predicted: dict, fit_regions: list[str], rig: Mapping | None
+) -> None:
+    """metrics["reprojection_mm"][split][region | overall]: the mean distance in mm between each labelled frame's
+    stabilised markers and where a forward model puts them for the predicted weights. The forward model: the
+    session's rig (data=rig), else blendfit's own, else one fitted on the training poses (ridge, leave-one-out
+    alpha; `models.forward`). Needs the stabilised markers in the session's units: absent unstabilised."""
+    if rt.stabiliser_ is None:
+        return
+    forward = stabilised_rig(rt, rig)
+    own = isinstance(rt.models_.get(fit_regions[0]), BlendfitRegressor)
+    source = "rig" if forward else "blendfit" if own else "fit"
+    train_frames, train_weights = splits["train"]
+    train = rt.align(train_frames)
+    out: dict = {}
+    for region in fit_regions:
+        idx, cols = rt.region_markers_[region], rt.region_shapes_[region]
+        if region not in forward:
+            model = rt.models_[region]
+            if source == "blendfit":
+                forward[region] = (model.neutral_, model.D_)
+            else:
+                x = train[:, idx].reshape(len(train), -1)
+                forward[region] = fit_forward(x, train_weights[:, cols], (1e-3, 1e-2, 1e-1, 1.0, 10.0))[:2]
+        neutral, D = forward[region]
+        for split, (frames, _) in splits.items():
+            x = rt.align(frames)[:, idx].reshape(len(frames), -1)
+            err = reprojection_mm(D, predicted[split][:, cols], x, neutral)
+            out.setdefault(split, {})[region] = float(np.nanmean(err)) if np.isfinite(err).any() else None
+    for table in out.values():  # overall: over the regions' markers, each marker counted once
+        sizes = {r: len(rt.region_markers_[r]) for r in table}
+        known = {r: v for r, v in table.items() if v is not None}
+        table["overall"] = sum(v * sizes[r] for r, v in known.items()) / sum(sizes[r] for r in known) if known else None
+    metrics["reprojection_mm"] = out
+    metrics["reprojection_forward"] = source
 
 
 def _beyond_paper(rt, session, splits, fit_regions, metrics, predictions, inputs=None) -> pd.DataFrame:

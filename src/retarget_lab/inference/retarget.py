@@ -150,7 +150,7 @@ def retarget_take(
     n = len(frames)
     frames, rigid = solve_rigid(rt, frames)
     encoded = rt.encode(frames)
-    outputs = rt.predict_encoded({r: encoded[r] for r in rt.regions if r in rt.models_})
+    outputs = rt.predict_encoded({r: encoded[r] for r in rt.regions if r in rt.models_}, sequence=True)
     for r in rt.regions:  # a region without a fitted model (a one-region experiment) stays NaN, flagged
         outputs.setdefault(r, np.full((n, len(rt.region_shapes_[r])), np.nan))
     weights = rt.decode_weights(outputs, n)

@@ -53,6 +53,7 @@ from retarget_lab.io.model_integrity import (
 from retarget_lab.io.run_files import shared_mode
 from retarget_lab.io.safefile import read_text, regular_file
 from retarget_lab.models import ANNRegressor, GPRegressor, KRRRegressor, RBFIRegressor, RBFNRegressor
+from retarget_lab.models.blendfit import BlendfitRegressor
 from retarget_lab.models.kernel_spec import MODEL_OF_CLASS
 from retarget_lab.pipeline.preprocess import PCAReducer, RangeScaler, Standardizer
 from retarget_lab.pipeline.retargeter import Retargeter
@@ -69,7 +70,7 @@ NPY_HEADER_BYTES = 64 * 1024  # an .npy member's header (numpy pads it to 64 byt
 CLASSES: dict[str, type] = {
     cls.__name__: cls
     for cls in (Standardizer, PCAReducer, RangeScaler, Stabiliser, RBFNRegressor, ANNRegressor)
-    + (KRRRegressor, GPRegressor, RBFIRegressor)
+    + (KRRRegressor, GPRegressor, RBFIRegressor, BlendfitRegressor)
 }
 # Private fitted attributes that are part of the state (get_feature_names_out of the PCA step needs it).
 PRIVATE_STATE: dict[str, tuple[str, ...]] = {"PCAReducer": ("_n_features_out",)}
@@ -421,7 +422,9 @@ def _build(manifest: dict, arrays: dict[str, np.ndarray], layout: Layout) -> Ret
     pre = _checked("preprocess", lambda: check_preprocess(dict(manifest["preprocess"])))
     models_ = {r: _rebuild(spec, arrays, f"models.{r}") for r, spec in manifest["models"].items()}
     for r, m in models_.items():
-        name = {"RBFNRegressor": "rbfn", "ANNRegressor": "ann", **MODEL_OF_CLASS}.get(type(m).__name__)
+        name = {"RBFNRegressor": "rbfn", "ANNRegressor": "ann", "BlendfitRegressor": "blendfit", **MODEL_OF_CLASS}.get(
+            type(m).__name__
+        )
         if name is None:
             raise RetargetError(f"models.{r}", f"a {type(m).__name__} is not a model")
         _checked(f"models.{r}.params", lambda m=m, name=name: check_model({"name": name, **m.get_params()}))

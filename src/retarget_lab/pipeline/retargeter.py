@@ -138,9 +138,15 @@ class Retargeter:
         return self
 
     def fit_models(
-        self, inputs: dict, targets: dict, evals: Mapping | None = None, callback: Callable | None = None
+        self,
+        inputs: dict,
+        targets: dict,
+        evals: Mapping | None = None,
+        callback: Callable | None = None,
+        fit_params: Mapping[str, dict] | None = None,
     ) -> Retargeter:
-        """Fit one model per region on encoded inputs and targets; `evals` = {split: (inputs, targets)}."""
+        """Fit one model per region on encoded inputs and targets; `evals` = {split: (inputs, targets)};
+        `fit_params`: region -> extra keywords of its model's fit (blendfit's rig forward model)."""
         self.models_ = {}
         for region in inputs:  # usually every region; the paper's ANN search fits one at a time
             model = clone(self.estimator(region))
@@ -150,6 +156,7 @@ class Retargeter:
                 kwargs["eval_set"] = {k: (x[region], y[region]) for k, (x, y) in evals.items()}
             if callback is not None and "callback" in accepts:
                 kwargs["callback"] = _bind_region(callback, region)
+            kwargs.update((fit_params or {}).get(region, {}))
             self.models_[region] = model.fit(inputs[region], targets[region], **kwargs)
         return self.calibrate_extrapolation(inputs)
 
@@ -252,16 +259,22 @@ class Retargeter:
         return weights
 
     # ------------------------------------------------------------------ prediction
-    def predict_encoded(self, inputs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def predict_encoded(self, inputs: Mapping[str, np.ndarray], sequence: bool = False) -> dict[str, np.ndarray]:
         """Model outputs per region; rows whose inputs are not finite stay NaN (never invented), and so does a
-        region without a fitted model (an experiment that fitted one region only)."""
+        region without a fitted model (an experiment that fitted one region only). `sequence`: the rows are
+        a take's consecutive frames; a model with `predict_sequence` (blendfit's temporal term) solves each
+        run of finite rows as one sequence."""
         outputs = {}
         for region, x in inputs.items():
             n_out = len(self.region_shapes_[region])
             y = np.full((len(x), n_out), np.nan)
             ok = np.isfinite(x).all(axis=1)
-            if ok.any() and region in self.models_:
-                y[ok] = np.asarray(self.models_[region].predict(x[ok])).reshape(ok.sum(), n_out)
+            model = self.models_.get(region)
+            if ok.any() and model is not None and sequence and hasattr(model, "predict_sequence"):
+                for start, stop in _runs(ok):
+                    y[start:stop] = np.asarray(model.predict_sequence(x[start:stop])).reshape(stop - start, n_out)
+            elif ok.any() and model is not None:
+                y[ok] = np.asarray(model.predict(x[ok])).reshape(ok.sum(), n_out)
             outputs[region] = y
         return outputs
 
@@ -289,6 +302,12 @@ class Retargeter:
         """(n, M, 3) marker frames -> (n, B) blendshape weights (NaN for a region whose markers are missing)."""
         frames = np.asarray(frames, dtype=float)
         return self.decode_weights(self.predict_encoded(self.encode(frames)), len(frames))
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of every run of True in `mask`."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist()))
 
 
 def _bind_region(callback: Callable, region: str) -> Callable:
