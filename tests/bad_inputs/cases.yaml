@@ -802,6 +802,26 @@
   option: overwrite
   problem: must be true or false, got 'yes'
 
+- id: config-blendfit-unknown-source
+  overrides: [model=blendfit, model.source=mesh]
+  option: model.source
+  problem: unknown source 'mesh' (choose from labels, rig)
+
+- id: config-blendfit-negative-l1
+  overrides: [model=blendfit, model.l1=-0.5]
+  option: model.l1
+  problem: must be a number >= 0, got -0.5
+
+- id: config-blendfit-rig-source-without-a-rig
+  overrides: [model=blendfit, model.source=rig]
+  option: model.source
+  problem: rig needs a session built from a rig (data=rig); this one has none
+
+- id: config-blendfit-non-convex-exclusion
+  overrides: [model=blendfit, model.exclusion=5]
+  option: model.exclusion
+  problem: 5.0 makes the solve non-convex; use a value below model.l2
+
 - id: session-folder-missing
   recipe: remove
   file: .
