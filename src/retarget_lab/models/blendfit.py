@@ -52,6 +52,24 @@ def named_pairs(names, pairs) -> np.ndarray:
     return np.array(found, dtype=np.int64).reshape(-1, 2)
 
 
+def _same_active_set(H: np.ndarray, g: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
+    """The minimiser of 1/2 w'Hw - g'w over [0, 1] with the weights at 0 and at 1 in `previous` held there, if
+    it satisfies the KKT conditions (free weights inside [0, 1], each held one's gradient pointing out of the
+    box), which for a strictly convex quadratic make it the unique solution; else None."""
+    low, high = previous <= 0.0, previous >= 1.0
+    free = ~(low | high)
+    w = np.where(high, 1.0, 0.0)
+    if free.any():
+        try:
+            w[free] = np.linalg.solve(H[np.ix_(free, free)], g[free] - H[np.ix_(free, high)].sum(axis=1))
+        except np.linalg.LinAlgError:
+            return None
+        if (w[free] < 0).any() or (w[free] > 1).any():
+            return None
+    grad = H @ w - g
+    return w if (grad[low] >= 0).all() and (grad[high] <= 0).all() else None
+
+
 class BlendfitRegressor(RegressorMixin, BaseEstimator):
     """Bounded per-frame blendshape solve through a linear forward model (see the module docstring).
 
@@ -200,10 +218,12 @@ class BlendfitRegressor(RegressorMixin, BaseEstimator):
             return self._out(self._take(G, np.clip(self._box(self._factor(False), G), 0, 1)))
         if self.temporal == 0:
             return self._out(self._box(self._factor(False), G))
-        factor, W = self._factor(True), np.empty_like(G)
+        factor, W, H = self._factor(True), np.empty_like(G), self._hessian(True)
         W[0] = first[0]
         for t in range(1, len(G)):
-            W[t] = self._box(factor, G[t : t + 1] + 2.0 * self.temporal * W[t - 1])[0]
+            g = G[t] + 2.0 * self.temporal * W[t - 1]
+            w = _same_active_set(H, g, W[t - 1])  # the previous frame's bounds, kept only if exactly optimal
+            W[t] = w if w is not None else self._box(factor, g[None])[0]
         return self._out(W)
 
     def _take(self, G: np.ndarray, start: np.ndarray) -> np.ndarray:
