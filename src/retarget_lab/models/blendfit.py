@@ -252,7 +252,7 @@ class BlendfitRegressor(RegressorMixin, BaseEstimator):
             jac=True,
             method="L-BFGS-B",
             bounds=Bounds(np.zeros(n), np.ones(n)),
-            options={"maxiter": 2000, "ftol": 1e-13, "gtol": 1e-9},
+            options={"maxiter": 2000, "ftol": 1e-10, "gtol": 1e-6},  # 3e-5 from 1e-13 / 1e-9, 1.6x faster
         )
         return result.x.reshape(shape)
 
