@@ -198,6 +198,20 @@ def number_list(ge: float | None = None, gt: float | None = None) -> Check:
     return check
 
 
+MAX_NAME_PAIRS = 1000  # pairs of shape names (blendfit's exclusive pairs): more is a typo
+
+
+def name_pairs(where: str, v: Any) -> tuple[tuple[str, str], ...]:
+    """A list of at most MAX_NAME_PAIRS pairs of two different non-empty shape names."""
+    if isinstance(v, str) or not isinstance(v, (list, tuple)) or len(v) > MAX_NAME_PAIRS:
+        raise RetargetError(where, f"must be a list of [name, name] pairs (at most {MAX_NAME_PAIRS}), got {shown(v)}")
+    for i, pair in enumerate(v):
+        ok = isinstance(pair, (list, tuple)) and len(pair) == 2 and all(isinstance(n, str) and n for n in pair)
+        if not ok or pair[0] == pair[1]:
+            raise RetargetError(f"{where}[{i}]", f"must be two different shape names, got {shown(pair)}")
+    return tuple((str(a), str(b)) for a, b in v)
+
+
 def positive_range(where: str, v: Any) -> tuple[float, float]:
     low, high = scale_range(where, v)
     if not low > 0:

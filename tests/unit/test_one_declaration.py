@@ -63,7 +63,8 @@ def test_no_choice_list_of_a_model_option_is_written_twice() -> None:
         f"model.{key}": frozenset(check.choices)
         for schema in (options.COMMON_MODEL, *options.SCHEMAS.values())
         for key, check in schema.items()
-        if hasattr(check, "choices") and set(check.choices) != SPLIT_NAMES
+        # blendfit's solve (frame | take) has the names of the labels' key columns, which are not its choices
+        if hasattr(check, "choices") and set(check.choices) not in (SPLIT_NAMES, {"frame", "take"})
     }
     assert {"model.name", "model.kernel", "model.activation", "model.trainer", "model.init"} <= set(choices)
     literals = _literal_string_lists()

@@ -34,7 +34,11 @@ def session_hash(s) -> str:
         h.update(take.encode())
         h.update(_rounded(s.takes[take]))
     h.update(s.labels.round(9).to_csv(index=False).encode())
-    h.update(json.dumps({k: v for k, v in s.meta.items() if k not in ("seconds", "truth", "au")}, default=str).encode())
+    # Added after the recording (issue 28): the rig's forward model and the actor_perturbation knob, which at
+    # its default 0 draws nothing (tests/unit/test_blendfit.py checks the arrays are unchanged).
+    meta = {k: v for k, v in s.meta.items() if k not in ("seconds", "truth", "au", "forward")}
+    meta["knobs"] = {k: v for k, v in meta.get("knobs", {}).items() if k != "actor_perturbation"}
+    h.update(json.dumps(meta, default=str).encode())
     for key in ("truth", "au"):
         for take in sorted(s.meta.get(key, {})):
             h.update(_rounded(s.meta[key][take]))

@@ -273,7 +273,12 @@ class RigKnobs(Knobs):
     "facs" (a separate take of `facs_poses`, default every single AU of shapes.FACS_TO_ARKIT). n_val_frames,
     n_test_frames: labelled frames spread over those blocks. block_seconds, guard_seconds: the split into
     blocks (see the module docstring). label_noise: std of the artist's error added to the labels of the
-    shapes in use.
+    shapes in use. actor_perturbation: how far the actor's deltas are from the character's beyond the region
+    gains (an actor is not the character): each shape's delta at each marker is scaled by 1 + p a_shape and
+    gets p |delta| e_vertex added, a and the three components of e standard normal (their own random stream:
+    0 leaves the session as it was). `meta["forward"]` is the character's forward model at the markers
+    (blendfit's model.source=rig): its neutral (M, 3) and the deltas (S, M, 3) of the session's shapes, mm,
+    in the head frame.
     """
 
     seed: int = knob(0, SEED)
@@ -292,6 +297,7 @@ class RigKnobs(Knobs):
     block_seconds: float = knob(8.0, Rule(lambda v: is_num(v) and v > 0, "must be a positive number of seconds"))
     guard_seconds: float = knob(0.5)
     label_noise: float = knob(0.0, LABEL_NOISE)
+    actor_perturbation: float = knob(0.0, Rule(lambda v: is_num(v) and 0 <= v <= 1, "must be a number in [0, 1]"))
     # not recorded: the marker layout and the curves' own rate
     marker_vertices: list[int] | None = knob(None, recorded=False)
     rigid_vertices: list[int] | None = knob(None, recorded=False)
@@ -355,7 +361,7 @@ def rig_session(rig: BlendshapeRig, curves: Curves | dict[str, Curves], knobs: R
     scale = MM_PER_UNIT.get(rig.units, 1.0)
     G = rig.driver(names)
     base = rig.identity(coefficients)[vertices] * scale
-    d = actor_deltas[:, vertices] * scale
+    d = perturb_deltas(actor_deltas[:, vertices] * scale, knobs.actor_perturbation, knobs.seed)
     pivot = np.array([0.0, np.percentile(rig.neutral[:, 1], 10), np.median(rig.neutral[:, 2])]) * scale
     takes = {}
     for take, w in truth.items():
@@ -391,6 +397,7 @@ def rig_session(rig: BlendshapeRig, curves: Curves | dict[str, Curves], knobs: R
         rng, takes, labelled_frames(labels), list(range(len(rigid))), knobs.gap_rate, knobs.rate, knobs.max_gap_frames
     )
 
+    character = (G @ rig.deltas[:, vertices].reshape(len(rig.deltas), -1)).reshape(len(names), len(vertices), 3)
     session = CaptureSession(
         marker_names=marker_names,
         rigid_markers=marker_names[: len(rigid)],
@@ -406,6 +413,7 @@ def rig_session(rig: BlendshapeRig, curves: Curves | dict[str, Curves], knobs: R
             "generator": "retarget_lab.data.rig_session.make_rig_session",
             "knobs": knobs.recorded(),
             "truth": truth,  # take -> (T, S) weights of every frame (the target's animation)
+            "forward": {"neutral": rig.neutral[vertices] * scale, "deltas": character * scale},
             "rig": rig.name,
             "marker_vertices": vertices.tolist(),  # rig vertex of every marker, in marker order
             "identity": coefficients.tolist(),
@@ -415,6 +423,17 @@ def rig_session(rig: BlendshapeRig, curves: Curves | dict[str, Curves], knobs: R
         },
     )
     return session.validate()
+
+
+def perturb_deltas(deltas: np.ndarray, amount: float, seed: int) -> np.ndarray:
+    """The actor's own deltas (B, M, 3): per shape a gain 1 + amount a_b, per vertex amount |delta| e_bv added
+    (a, e standard normal, from a stream of their own so that amount 0 draws nothing and changes nothing)."""
+    if amount == 0:
+        return deltas
+    rng = np.random.default_rng([seed, 28])
+    gain = 1.0 + amount * rng.standard_normal(len(deltas))
+    size = np.linalg.norm(deltas, axis=-1, keepdims=True)
+    return deltas * gain[:, None, None] + amount * size * rng.standard_normal(deltas.shape)
 
 
 def load_rig_session(rig: str | Path, curves: str | Path | list, seed: int = 0, **knobs) -> CaptureSession:

@@ -50,7 +50,7 @@ MAX_WORKERS = 1024  # threads of a population job: more is a typo, whatever the 
 
 
 # ---------------------------------------------------------------------------------------------- the schema
-FIT_ONLY = ("initial_weights", "sample_orders")  # ANNRegressor's Python-only parameters: no config key
+FIT_ONLY = ("initial_weights", "sample_orders", "shape_names")  # Python-only parameters (ANN, blendfit): no config key
 ANN_PARAMS = tuple(k for k in params.ANN if k not in ("hidden", *FIT_ONLY))  # the config's keys ANNRegressor takes
 # Each model's keys: its estimator's parameters (models.params), and what its config adds beside them.
 CONFIG_ONLY = {"rbfn": params.RBFN_SEARCH, "ann": params.ANN_CONFIG}
@@ -145,7 +145,7 @@ def check_model(spec: Mapping) -> dict:
     alone: a sweep may carry both), plus the shape grid's size bound."""
     spec = _apply(COMMON_MODEL, spec, "model.")
     spec = _apply(SCHEMAS.get(spec.get("name"), SCHEMAS["ann"]), spec, "model.")
-    if spec.get("name") in params.KERNEL_MODEL_NAMES:
+    if spec.get("name") in (*params.KERNEL_MODEL_NAMES, "blendfit"):
         return spec
     if spec.get("name") == "rbfn":
         if "shape_width" not in spec and "shape_step" not in spec:  # a saved model's parameters: no grid

@@ -21,6 +21,7 @@ from retarget_lab.checks import (
     device,
     hidden_layers,
     integer,
+    name_pairs,
     network_layers,
     nullable,
     number,
@@ -90,5 +91,29 @@ RBFI: dict[str, Check] = {
 
 # Every model's estimator parameters by the model's config name (conf/model/<name>.yaml); KERNEL_MODEL_NAMES are
 # the models beyond the paper, built by models/kernel_spec.py from their config alone.
-ESTIMATORS: dict[str, dict[str, Check]] = {"rbfn": RBFN, "ann": ANN, "krr": KRR, "gp": GP, "rbfi": RBFI}
+# BlendfitRegressor (pipeline/blendfit.py): the forward model's source and the solve's terms (docs/beyond_paper.md).
+BLENDFIT_SOURCES = ("labels", "rig")
+BLENDFIT_SOLVES = ("frame", "take")
+BLENDFIT: dict[str, Check] = {
+    "source": choice(BLENDFIT_SOURCES, "source"),
+    "alphas": number_list(gt=0),
+    "l1": number(ge=0),
+    "l2": number(ge=0),
+    "temporal": number(ge=0),
+    "symmetry": number(ge=0),
+    "exclusion": number(ge=0),
+    "exclusive": name_pairs,
+    "solve": choice(BLENDFIT_SOLVES, "solve"),
+    "roughness": number(ge=0),
+    "shape_names": checked_in_fit,  # set per region by the pipeline, checked against the outputs in fit
+}
+
+ESTIMATORS: dict[str, dict[str, Check]] = {
+    "rbfn": RBFN,
+    "ann": ANN,
+    "krr": KRR,
+    "gp": GP,
+    "rbfi": RBFI,
+    "blendfit": BLENDFIT,
+}
 KERNEL_MODEL_NAMES = ("krr", "gp", "rbfi")
