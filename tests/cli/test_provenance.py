@@ -101,7 +101,7 @@ def test_version_and_help(tmp_path):
     assert done.returncode == 0, done.stderr
     text = done.stdout
     assert text.startswith(f"retarget-lab {retarget_lab.__version__}:") and "powered by Hydra" not in text
-    assert "  data: embedded*, rig, session" in text and "  model: ann, gp, krr, rbfi, rbfn*" in text
+    assert "  data: embedded*, rig, session" in text and "  model: ann, blendfit, gp, krr, rbfi, rbfn*" in text
     for path in sorted((ROOT / "sweeps").rglob("*.yaml")):
         first = next(
             line[1:].strip()

@@ -170,7 +170,7 @@ def test_the_declared_choices_are_the_models():
 
     assert options.SCHEMAS["rbfi"]["kernel"].choices == tuple(RBFI_KERNELS)
     assert options.POSE_SELECTIONS == poses.SELECTIONS
-    assert options.MODEL_NAMES == ("rbfn", "ann", *KERNEL_MODELS)
+    assert options.MODEL_NAMES == ("rbfn", "ann", *KERNEL_MODELS, "blendfit")
 
 
 def _whole_matrix_every_frame(rt, session, fit_regions, train_weights):
