@@ -746,12 +746,12 @@
 - id: config-unknown-ann-key
   overrides: [model=ann, +model.learning_rte=0.1]
   option: model.learning_rte
-  problem: "unknown option; did you mean model.learning_rate? (known: name, hidden, region_hidden, activation, optimizer, learning_rate, epochs, loss_reduction, init, trainer, seed, device)"
+  problem: "unknown option; did you mean model.learning_rate? (known: name, hidden, activation, optimizer, learning_rate, epochs, loss_reduction, init, trainer, seed, device, region_hidden)"
 
 - id: config-unknown-top-level-key
   overrides: [+sed=3]
   option: sed
-  problem: "unknown option; did you mean seed? (known: poses, seed, objective, region, overwrite, curves_format, data, model, preprocess, trial, hydra)"
+  problem: "unknown option; did you mean seed? (known: poses, seed, objective, region, overwrite, curves_format, data, model, preprocess, postprocess, trial, hydra)"
 
 - id: config-unknown-preprocess-key
   overrides: [+preprocess.whitten=false]
@@ -771,12 +771,12 @@
 - id: config-key-not-in-config
   overrides: [objectiv=test]
   option: objectiv
-  problem: "unknown option; did you mean objective? (known: hydra, data, preprocess, model, seed, poses, objective, region, curves_format, overwrite, trial)"
+  problem: "unknown option; did you mean objective? (known: hydra, data, preprocess, model, postprocess, seed, poses, objective, region, curves_format, overwrite, trial)"
 
 - id: config-no-such-group-option
   overrides: [model=rbfm]
   option: model
-  problem: "no config 'rbfm' (choose from ann, gp, krr, rbfi, rbfn)"
+  problem: "no config 'rbfm' (choose from ann, blendfit, gp, krr, rbfi, rbfn)"
 
 - id: config-hydra-option-of-wrong-type
   overrides: [hydra.job.chdir=maybe]
