@@ -330,6 +330,19 @@ def _numba_exp(x: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sigmoid_fast(h, n):
+    """h[:n] = 1 / (1 + _exp_fast(-h[:n])), every -h known to be in _exp_fast's range (or exactly 0)."""
+    q = 0
+    while q + 4 <= n:  # four at a time, written out: LLVM's SLP vectoriser puts them in one vector
+        e0, e1, e2, e3 = _exp_fast(-h[q]), _exp_fast(-h[q + 1]), _exp_fast(-h[q + 2]), _exp_fast(-h[q + 3])
+        h[q], h[q + 1], h[q + 2], h[q + 3] = 1.0 / (1.0 + e0), 1.0 / (1.0 + e1), 1.0 / (1.0 + e2), 1.0 / (1.0 + e3)
+        q += 4
+    while q < n:
+        h[q] = 1.0 / (1.0 + _exp_fast(-h[q]))
+        q += 1
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sigmoid_glibc(h, n):
     """h[:n] = 1 / (1 + exp(-h[:n])) with `_exp_fast` when every -h is in its range (one vectorised loop),
     else one element at a time, np.exp for those outside."""
@@ -337,14 +350,7 @@ def _sigmoid_glibc(h, n):
     for q in range(n):
         fast &= _exp_fast_range(-h[q])
     if fast:
-        q = 0
-        while q + 4 <= n:  # four at a time, written out: LLVM's SLP vectoriser puts them in one vector
-            e0, e1, e2, e3 = _exp_fast(-h[q]), _exp_fast(-h[q + 1]), _exp_fast(-h[q + 2]), _exp_fast(-h[q + 3])
-            h[q], h[q + 1], h[q + 2], h[q + 3] = 1.0 / (1.0 + e0), 1.0 / (1.0 + e1), 1.0 / (1.0 + e2), 1.0 / (1.0 + e3)
-            q += 4
-        while q < n:
-            h[q] = 1.0 / (1.0 + _exp_fast(-h[q]))
-            q += 1
+        _sigmoid_fast(h, n)
     else:
         for q in range(n):
             x = -h[q]
@@ -361,14 +367,7 @@ def sigmoid_glibc_flat(h):
     if not fast:
         _sigmoid_glibc(h, n)  # element by element where some -h is outside the range
         return
-    q = 0
-    while q + 4 <= n:  # four at a time, written out: LLVM's SLP vectoriser puts them in one vector
-        e0, e1, e2, e3 = _exp_fast(-h[q]), _exp_fast(-h[q + 1]), _exp_fast(-h[q + 2]), _exp_fast(-h[q + 3])
-        h[q], h[q + 1], h[q + 2], h[q + 3] = 1.0 / (1.0 + e0), 1.0 / (1.0 + e1), 1.0 / (1.0 + e2), 1.0 / (1.0 + e3)
-        q += 4
-    while q < n:
-        h[q] = 1.0 / (1.0 + _exp_fast(-h[q]))
-        q += 1
+    _sigmoid_fast(h, n)
 
 
 _EXACT_EXP: bool | None = None
