@@ -20,7 +20,6 @@ import _common
 _common.clean_blas_env()
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 import subprocess  # noqa: E402
@@ -30,9 +29,7 @@ import time  # noqa: E402
 import uuid  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import optuna  # noqa: E402
-
-from retarget_lab.sweep.trial import open_storage  # noqa: E402
+from _cluster import cluster_url, values  # noqa: E402
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,13 +37,6 @@ MODES = {
     "1 job": ("hydra.launcher.cpus_per_task=2", "trial.workers=2"),
     "2 jobs": ("hydra.sweeper.population_size=172", "hydra.launcher.cpus_per_task=1", "trial.workers=1"),
 }
-
-
-def cluster_url() -> str:
-    done = subprocess.run(["bash", str(ROOT / "scripts" / "cluster.sh"), "status"], capture_output=True, text=True)
-    if done.returncode != 0:
-        sys.exit("the cluster is not up: bash scripts/cluster.sh up")
-    return done.stdout.strip().splitlines()[-1]
 
 
 def sweep(url: str, study: str, out: Path, epochs: int, extra: tuple[str, ...]) -> float:
@@ -83,11 +73,6 @@ def spans(out: Path) -> list[str]:
             return rows
         time.sleep(1)
     return rows
-
-
-def values(url: str, study: str) -> dict[str, float]:
-    trials = optuna.load_study(study_name=study, storage=open_storage(url)).get_trials()
-    return {json.dumps(t.params, sort_keys=True): t.value for t in trials}
 
 
 def main() -> None:

@@ -19,7 +19,6 @@ import _common
 _common.clean_blas_env()
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 import subprocess  # noqa: E402
@@ -29,19 +28,10 @@ import time  # noqa: E402
 import uuid  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import optuna  # noqa: E402
-
-from retarget_lab.sweep.trial import open_storage  # noqa: E402
+from _cluster import cluster_url, values  # noqa: E402
 
 BIN = Path(sys.executable).parent
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def cluster_url() -> str:
-    done = subprocess.run(["bash", str(ROOT / "scripts" / "cluster.sh"), "status"], capture_output=True, text=True)
-    if done.returncode != 0:
-        sys.exit("the cluster is not up: bash scripts/cluster.sh up")
-    return done.stdout.strip().splitlines()[-1]
 
 
 def sweep(storage: str, study: str, out: Path, epochs: int, every: int, extra: tuple[str, ...]) -> float:
@@ -67,11 +57,6 @@ def sweep(storage: str, study: str, out: Path, epochs: int, every: int, extra: t
     if done.returncode != 0:
         sys.exit(f"{' '.join(args)} failed:\n{done.stderr[-3000:]}")
     return seconds
-
-
-def values(url: str, study: str) -> dict[str, float]:
-    trials = optuna.load_study(study_name=study, storage=open_storage(url)).get_trials()
-    return {json.dumps(t.params, sort_keys=True): t.value for t in trials}
 
 
 def main() -> None:
